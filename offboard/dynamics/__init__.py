@@ -1,0 +1,1 @@
+"""Plants, pure: the paper's Lagrangian model and a 6-DoF rigid body; one fixed-step RK4."""
