@@ -1,0 +1,182 @@
+"""A 6-DoF multicopter rigid body in NED / FRD with quaternions, motor lag, drag and wind.
+
+State ``x`` (17,)::
+
+    x = (p_ned (3), v_ned (3), q_ned_frd (4), omega_frd (3), thrust_n (1), torque_frd_nm (3))
+         m            m/s       (w, x, y, z)     rad/s         N              N·m
+
+``thrust_n`` and ``torque_frd_nm`` are the *realized* actuator outputs; they follow the commanded
+values through a first-order lag of time constant ``motor_time_constant_s`` (a lumped motor/ESC
+model). Thrust acts along ``-z_frd``.
+
+Forces (NED): gravity ``m g e3``, thrust ``-T R e3``, and aerodynamic drag on the air-relative velocity
+in body axes, ``F_frd = -(c_lin ∘ v_rel + c_quad ∘ |v_rel| ∘ v_rel)`` per axis, with
+``v_rel = Rᵀ (v_ned - wind_ned)``. Moments (FRD): ``J ω̇ = τ - ω × J ω - c_ang ∘ ω``.
+
+The input (commanded thrust, commanded torque, wind) is held over an integration step; integrate with
+``rk4_step(derivative_held_input, t, x, h, (params, thrust_cmd_n, torque_cmd_nm, wind_ned))``
+and renormalize the quaternion afterwards (``normalize_state``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from offboard._jit import njit
+from offboard.frames import rotation_from_quat
+from offboard.mat3 import cross, mtv, mv, solve3
+
+STATE_SIZE = 17
+STATE_NAMES = (
+    "n",
+    "e",
+    "d",
+    "vn",
+    "ve",
+    "vd",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "p",
+    "q",
+    "r",
+    "thrust",
+    "tau_x",
+    "tau_y",
+    "tau_z",
+)
+
+
+class RigidBodyParams(NamedTuple):
+    """Physical parameters of the rigid body (all SI).
+
+    Attributes
+    ----------
+    mass_kg : float
+    inertia_kg_m2 : ndarray (3, 3)
+        Body inertia about the centre of mass, FRD axes.
+    gravity_m_s2 : float
+        Acts along +down.
+    drag_linear_n_s_m : ndarray (3,)
+        Linear drag coefficients per body axis (N per m/s).
+    drag_quadratic_n_s2_m2 : ndarray (3,)
+        Quadratic drag coefficients per body axis (N per (m/s)²).
+    drag_angular_nm_s : ndarray (3,)
+        Rotational damping per body axis (N·m per rad/s).
+    motor_time_constant_s : float
+        First-order lag of thrust and torques; 0 means no lag (outputs equal commands).
+    """
+
+    mass_kg: float
+    inertia_kg_m2: np.ndarray
+    gravity_m_s2: float
+    drag_linear_n_s_m: np.ndarray
+    drag_quadratic_n_s2_m2: np.ndarray
+    drag_angular_nm_s: np.ndarray
+    motor_time_constant_s: float
+
+
+def default_params() -> RigidBodyParams:
+    """A 1.5 kg quadrotor of about 0.5 m span (inertia like PX4's x500 SITL model)."""
+    return RigidBodyParams(
+        mass_kg=1.5,
+        inertia_kg_m2=np.diag([0.029, 0.029, 0.055]),
+        gravity_m_s2=9.81,
+        drag_linear_n_s_m=np.array([0.10, 0.10, 0.20]),
+        drag_quadratic_n_s2_m2=np.array([0.05, 0.05, 0.10]),
+        drag_angular_nm_s=np.array([0.003, 0.003, 0.003]),
+        motor_time_constant_s=0.02,
+    )
+
+
+def initial_state(
+    position_ned_m: np.ndarray | None = None, q_ned_frd: np.ndarray | None = None
+) -> np.ndarray:
+    """A state at rest at ``position_ned_m`` (default 0), attitude ``q_ned_frd`` (default level, north)."""
+    x = np.zeros(STATE_SIZE)
+    if position_ned_m is not None:
+        x[0:3] = position_ned_m
+    x[6:10] = (1.0, 0.0, 0.0, 0.0) if q_ned_frd is None else q_ned_frd
+    return x
+
+
+@njit(cache=True)
+def derivative(
+    x: np.ndarray,
+    thrust_cmd_n: float,
+    torque_cmd_nm: np.ndarray,
+    wind_ned_m_s: np.ndarray,
+    p: RigidBodyParams,
+) -> np.ndarray:
+    """``ẋ`` (17,) for commanded thrust (N), commanded body torque (3,) (N·m) and wind (3,) NED (m/s)."""
+    v = x[3:6]
+    q = x[6:10]
+    w = x[10:13]
+    if p.motor_time_constant_s > 0.0:
+        thrust = x[13]
+        torque = x[14:17].copy()
+    else:
+        thrust = thrust_cmd_n
+        torque = torque_cmd_nm
+    R = rotation_from_quat(q)
+    v_rel_frd = mtv(R, v - wind_ned_m_s)
+    f_frd = np.empty(3)
+    for i in range(3):
+        f_frd[i] = -(
+            p.drag_linear_n_s_m[i] * v_rel_frd[i]
+            + p.drag_quadratic_n_s2_m2[i] * abs(v_rel_frd[i]) * v_rel_frd[i]
+        )
+    f_frd[2] -= thrust
+    xd = np.empty(STATE_SIZE)
+    xd[0:3] = v
+    xd[3:6] = mv(R, f_frd) / p.mass_kg
+    xd[5] += p.gravity_m_s2
+    xd[6] = 0.5 * (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2])
+    xd[7] = 0.5 * (q[0] * w[0] + q[2] * w[2] - q[3] * w[1])
+    xd[8] = 0.5 * (q[0] * w[1] - q[1] * w[2] + q[3] * w[0])
+    xd[9] = 0.5 * (q[0] * w[2] + q[1] * w[1] - q[2] * w[0])
+    Jw = mv(p.inertia_kg_m2, w)
+    m_frd = torque - cross(w, Jw) - p.drag_angular_nm_s * w
+    xd[10:13] = solve3(p.inertia_kg_m2, m_frd)
+    if p.motor_time_constant_s > 0.0:
+        xd[13] = (thrust_cmd_n - thrust) / p.motor_time_constant_s
+        xd[14:17] = (torque_cmd_nm - torque) / p.motor_time_constant_s
+    else:
+        xd[13] = 0.0
+        xd[14:17] = 0.0
+    return xd
+
+
+@njit(cache=True)
+def derivative_held_input(t: float, x: np.ndarray, params: tuple) -> np.ndarray:
+    """``f(t, x, (p, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s))`` for ``rk4_step``."""
+    p, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s = params
+    return derivative(x, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
+
+
+@njit(cache=True)
+def normalize_state(
+    x: np.ndarray, thrust_cmd_n: float, torque_cmd_nm: np.ndarray, p: RigidBodyParams
+) -> np.ndarray:
+    """Renormalize the quaternion (``w >= 0``); without motor lag, realized outputs = commands."""
+    out = x.copy()
+    q = out[6:10]
+    n = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    s = 1.0 / n if q[0] >= 0.0 else -1.0 / n
+    out[6:10] = q * s
+    if p.motor_time_constant_s <= 0.0:
+        out[13] = thrust_cmd_n
+        out[14:17] = torque_cmd_nm
+    return out
+
+
+@njit(cache=True)
+def specific_force_frd(x: np.ndarray, xdot: np.ndarray, gravity_m_s2: float) -> np.ndarray:
+    """What an accelerometer measures (m/s², FRD): ``Rᵀ (a_ned - g e3)``."""
+    a = xdot[3:6].copy()
+    a[2] -= gravity_m_s2
+    return mtv(rotation_from_quat(x[6:10]), a)

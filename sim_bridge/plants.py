@@ -1,0 +1,282 @@
+"""The emulator's plants: the paper's Lagrangian model and the 6-DoF rigid body, behind one small interface.
+
+Both integrate with the project's ``rk4_step`` at a fixed step, take the same input (collective thrust
+in N along ``-z_frd`` and a body torque in N·m on FRD axes, both clipped to the vehicle's limits) and
+report their true state in NED/FRD (:class:`TrueState`). Everything here is pure: no clocks, no sockets;
+randomness comes from seeded ``numpy.random.Generator`` objects owned by the plant.
+
+Ground: with ``ground_contact`` the ground is the plane ``down = 0`` (home altitude). A body that reaches
+it stops there: vertical and horizontal velocity and body rates are zeroed and roll/pitch are levelled
+(yaw kept), i.e. it rests on its landing gear. This is the emulator's addition; neither model has a
+ground of its own.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from offboard import frames
+from offboard.dynamics import paper_plant, rigid_body
+from offboard.dynamics.rk4 import rk4_step
+
+# The project's RK4, run as Python around the compiled derivatives. Calling the compiled ``rk4_step`` with a
+# function argument makes Numba's on-disk cache index hold a dispatcher type, and saving that index fails
+# ("ReferenceError: underlying object has vanished") once a second derivative is compiled. The arithmetic
+# is the same; only the four derivative calls are dispatched from Python (about 20 µs a step).
+_rk4 = getattr(rk4_step, "py_func", rk4_step)
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """Actuator limits, also the normalization of SET_ACTUATOR_CONTROL_TARGET (see docs/emulator.md)."""
+
+    max_thrust_n: float
+    max_torque_nm: np.ndarray  # (3,) roll, pitch, yaw on FRD axes
+
+    def clip(self, thrust_n: float, torque_frd_nm: np.ndarray) -> tuple[float, np.ndarray]:
+        """Clip thrust to ``[0, max_thrust_n]`` and each torque to ``±max_torque_nm``."""
+        thrust = min(max(float(thrust_n), 0.0), self.max_thrust_n)
+        return thrust, np.clip(
+            np.asarray(torque_frd_nm, dtype=float), -self.max_torque_nm, self.max_torque_nm
+        )
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """What the emulator's controllers are told about the vehicle (may differ from the plant)."""
+
+    mass_kg: float
+    inertia_kg_m2: np.ndarray  # (3, 3)
+    gravity_m_s2: float
+
+
+@dataclass
+class TrueState:
+    """The plant's true state in NED/FRD (SI units)."""
+
+    time_s: float
+    position_ned_m: np.ndarray
+    velocity_ned_m_s: np.ndarray
+    q_ned_frd: np.ndarray
+    omega_frd_rad_s: np.ndarray
+    specific_force_frd_m_s2: np.ndarray
+    thrust_n: float
+    torque_frd_nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+class Plant(Protocol):
+    """What the vehicle needs from a plant."""
+
+    limits: VehicleLimits
+    nominal: NominalModel
+    time_s: float
+
+    def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None: ...
+
+    def true_state(self) -> TrueState: ...
+
+    def on_ground(self) -> bool: ...
+
+
+class PaperPlant:
+    """The paper's Lagrangian model (``offboard.dynamics.paper_plant``) in the paper frame, published in
+    NED/FRD.
+
+    The body torque is mapped to the generalized torque on ``η`` with
+    ``frames.generalized_from_body_torque`` and
+    the published state with ``frames`` (``quat_from_paper_angles``, ``body_rates_from_paper_rates``,
+    ``paper_to_ned``), so that a client converting back with ``frames`` recovers the plant's state exactly.
+    """
+
+    def __init__(
+        self,
+        params: paper_plant.PaperPlantParams,
+        limits: VehicleLimits,
+        nominal: NominalModel,
+        initial_state: np.ndarray | None = None,
+        ground_contact: bool = True,
+    ) -> None:
+        self.params = params
+        self.limits = limits
+        self.nominal = nominal
+        self.ground_contact = ground_contact
+        self.x = np.zeros(paper_plant.STATE_SIZE) if initial_state is None else np.array(initial_state, float)
+        self.time_s = 0.0
+        self._thrust_n = 0.0
+        self._tau_frd = np.zeros(3)
+        self._last_xdot = paper_plant.plant_derivative(self.x, 0.0, np.zeros(3), params)
+
+    def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
+        """Integrate one RK4 step of ``h_s`` seconds with thrust (N) and body torque (N·m) held."""
+        thrust, tau_frd = self.limits.clip(thrust_n, torque_frd_nm)
+        tau_gen = frames.generalized_from_body_torque(self.x[6:9].copy(), tau_frd)
+        self.x = _rk4(
+            paper_plant.plant_derivative_held_input, self.time_s, self.x, h_s, (self.params, thrust, tau_gen)
+        )
+        self.time_s += h_s
+        self._thrust_n, self._tau_frd = thrust, tau_frd
+        if self.ground_contact and self.x[2] <= 0.0:
+            self.x[2] = 0.0
+            self.x[3:6] = 0.0
+            self.x[7:9] = 0.0
+            self.x[9:12] = 0.0
+        self._last_xdot = paper_plant.plant_derivative(self.x, thrust, tau_gen, self.params)
+
+    def step_generalized(self, h_s: float, thrust_n: float, tau_generalized_nm: np.ndarray) -> None:
+        """Like :meth:`step` but with the generalized torque on ``η`` given directly (offline comparisons)."""
+        tau_frd = frames.body_torque_from_generalized(
+            self.x[6:9].copy(), np.asarray(tau_generalized_nm, float)
+        )
+        self.step(h_s, thrust_n, tau_frd)
+
+    def on_ground(self) -> bool:
+        return self.ground_contact and self.x[2] <= 1e-9
+
+    def true_state(self) -> TrueState:
+        eta, eta_dot = self.x[6:9].copy(), self.x[9:12].copy()
+        q = frames.quat_from_paper_angles(eta)
+        a_ned = np.zeros(3) if self.on_ground() else frames.paper_to_ned(self._last_xdot[3:6].copy())
+        a_ned[2] -= self.params.gravity_m_s2
+        f_frd = frames.rotation_from_quat(q).T @ a_ned
+        return TrueState(
+            time_s=self.time_s,
+            position_ned_m=frames.paper_to_ned(self.x[0:3].copy()),
+            velocity_ned_m_s=frames.paper_to_ned(self.x[3:6].copy()),
+            q_ned_frd=q,
+            omega_frd_rad_s=frames.body_rates_from_paper_rates(eta, eta_dot),
+            specific_force_frd_m_s2=f_frd,
+            thrust_n=self._thrust_n,
+            torque_frd_nm=self._tau_frd.copy(),
+        )
+
+
+@dataclass(frozen=True)
+class WindModel:
+    """Constant wind plus first-order Gauss-Markov gusts per NED axis (seeded)."""
+
+    constant_ned_m_s: np.ndarray
+    gust_std_m_s: float = 0.0
+    gust_time_constant_s: float = 2.0
+    seed: int = 0
+
+
+class RigidBodyPlant:
+    """The 6-DoF rigid body (``offboard.dynamics.rigid_body``) with wind gusts and ground contact."""
+
+    def __init__(
+        self,
+        params: rigid_body.RigidBodyParams,
+        limits: VehicleLimits,
+        nominal: NominalModel,
+        wind: WindModel,
+        initial_state: np.ndarray | None = None,
+        ground_contact: bool = True,
+    ) -> None:
+        self.params = params
+        self.limits = limits
+        self.nominal = nominal
+        self.wind = wind
+        self.ground_contact = ground_contact
+        self.x = rigid_body.initial_state() if initial_state is None else np.array(initial_state, float)
+        self.time_s = 0.0
+        self._rng = np.random.default_rng(wind.seed)
+        self._gust = np.zeros(3)
+        self._thrust_cmd = 0.0
+        self._torque_cmd = np.zeros(3)
+        self._last_xdot = rigid_body.derivative(self.x, 0.0, np.zeros(3), self.wind_ned_m_s(), params)
+
+    def wind_ned_m_s(self) -> np.ndarray:
+        """Current wind (constant + gust), NED, m/s."""
+        return np.asarray(self.wind.constant_ned_m_s, float) + self._gust
+
+    def _advance_gust(self, h_s: float) -> None:
+        if self.wind.gust_std_m_s <= 0.0:
+            return
+        a = math.exp(-h_s / self.wind.gust_time_constant_s)
+        self._gust = a * self._gust + math.sqrt(
+            1.0 - a * a
+        ) * self.wind.gust_std_m_s * self._rng.standard_normal(3)
+
+    def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
+        """Integrate one RK4 step of ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held."""
+        thrust, torque = self.limits.clip(thrust_n, torque_frd_nm)
+        self._advance_gust(h_s)
+        wind = self.wind_ned_m_s()
+        x = _rk4(
+            rigid_body.derivative_held_input, self.time_s, self.x, h_s, (self.params, thrust, torque, wind)
+        )
+        self.x = rigid_body.normalize_state(x, thrust, torque, self.params)
+        self.time_s += h_s
+        self._thrust_cmd, self._torque_cmd = thrust, torque
+        if self.ground_contact and self.x[2] >= 0.0:
+            self.x[2] = 0.0
+            self.x[3:6] = 0.0
+            self.x[10:13] = 0.0
+            yaw = float(frames.euler_zyx_from_quat(self.x[6:10].copy())[2])
+            self.x[6:10] = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
+        self._last_xdot = rigid_body.derivative(self.x, thrust, torque, wind, self.params)
+
+    def on_ground(self) -> bool:
+        return self.ground_contact and self.x[2] >= -1e-9
+
+    def true_state(self) -> TrueState:
+        f = rigid_body.specific_force_frd(self.x, self._last_xdot, self.params.gravity_m_s2)
+        if self.on_ground():  # at rest on the ground: a = 0, the accelerometer reads -g along the vertical
+            f = frames.rotation_from_quat(self.x[6:10].copy()).T @ np.array(
+                [0.0, 0.0, -self.params.gravity_m_s2]
+            )
+        return TrueState(
+            time_s=self.time_s,
+            position_ned_m=self.x[0:3].copy(),
+            velocity_ned_m_s=self.x[3:6].copy(),
+            q_ned_frd=self.x[6:10].copy(),
+            omega_frd_rad_s=self.x[10:13].copy(),
+            specific_force_frd_m_s2=f,
+            thrust_n=float(self.x[13]),
+            torque_frd_nm=self.x[14:17].copy(),
+        )
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of the seeded white noise on what the vehicle publishes (its estimate)."""
+
+    position_m: float = 0.0
+    velocity_m_s: float = 0.0
+    attitude_rad: float = 0.0
+    gyro_rad_s: float = 0.0
+    accel_m_s2: float = 0.0
+    seed: int = 0
+
+
+class NoisySensors:
+    """Turns a :class:`TrueState` into the published estimate by adding seeded noise (none if all 0)."""
+
+    def __init__(self, noise: SensorNoise) -> None:
+        self.noise = noise
+        self._rng = np.random.default_rng(noise.seed)
+
+    def measure(self, s: TrueState) -> TrueState:
+        n = self.noise
+        if max(n.position_m, n.velocity_m_s, n.attitude_rad, n.gyro_rad_s, n.accel_m_s2) <= 0.0:
+            return s
+        r = self._rng.standard_normal(15)
+        q = s.q_ned_frd
+        if n.attitude_rad > 0.0:
+            dq = np.concatenate(([1.0], 0.5 * n.attitude_rad * r[6:9]))
+            q = frames.quat_multiply(q, dq / np.linalg.norm(dq))
+            q = q if q[0] >= 0.0 else -q
+        return TrueState(
+            time_s=s.time_s,
+            position_ned_m=s.position_ned_m + n.position_m * r[0:3],
+            velocity_ned_m_s=s.velocity_ned_m_s + n.velocity_m_s * r[3:6],
+            q_ned_frd=q,
+            omega_frd_rad_s=s.omega_frd_rad_s + n.gyro_rad_s * r[9:12],
+            specific_force_frd_m_s2=s.specific_force_frd_m_s2 + n.accel_m_s2 * r[12:15],
+            thrust_n=s.thrust_n,
+            torque_frd_nm=s.torque_frd_nm,
+        )
