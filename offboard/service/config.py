@@ -1,0 +1,177 @@
+"""``offboard run`` configuration: link ids, control loop, outputs, mission, safety, vehicle thrust model.
+
+Loaded from YAML with ``offboard.configtools`` (one-line errors naming the key). Two files:
+``configs/service.yaml`` (this module's keys, documented in ``docs/service.md``) and a vehicle file
+(``configs/vehicles/*.yaml``) referenced from it, holding what the service must know of the airframe to
+normalize its outputs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from offboard.configtools import ConfigError, Section, load_yaml
+
+GRAVITY_M_S2 = 9.81
+OUTPUTS = ("attitude", "torque")
+STATE_SOURCES = ("auto", "odometry", "local_position")
+ACTIONS = ("hold", "land")
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """What the service needs to know of the airframe to normalize thrust and torques.
+
+    ``thrust_model = "hover"``: normalized thrust = ``hover_thrust · thrust_n / (mass_kg · g)`` (PX4's
+    MPC_THR_HOVER model); ``"max"``: normalized thrust = ``thrust_n / max_thrust_n``. Torque mode always
+    divides by ``max_thrust_n`` and ``max_torque_nm`` (body FRD).
+    """
+
+    name: str = "paper-quad"
+    mass_kg: float = 1.0
+    thrust_model: str = "hover"
+    hover_thrust: float = 0.5
+    max_thrust_n: float = 2.0 * GRAVITY_M_S2
+    max_torque_nm: np.ndarray = field(default_factory=lambda: np.array([5.0, 5.0, 5.0]))
+
+    def normalized_thrust(self, thrust_n: float) -> float:
+        """Collective thrust (N) → 0..1 (unclipped) by the configured model."""
+        if self.thrust_model == "hover":
+            return self.hover_thrust * thrust_n / (self.mass_kg * GRAVITY_M_S2)
+        return thrust_n / self.max_thrust_n
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """All settings of the service (see ``docs/service.md`` for each key)."""
+
+    source: str = "<defaults>"
+    controller_config: Path | None = None
+    vehicle: VehicleModel = field(default_factory=VehicleModel)
+    # link
+    system_id: int = 1
+    component_id: int = 191
+    target_system: int = 1
+    target_component: int = 1
+    heartbeat_rate_hz: float = 1.0
+    # loop
+    max_rate_hz: float = 100.0
+    stream_rate_hz: float = 0.0  # 0: max_rate_hz
+    state_source: str = "auto"
+    output: str = "attitude"
+    feedforward_rates: bool = False
+    # mission
+    arm: bool = False
+    prestream_s: float = 1.0
+    offboard_retries: int = 5
+    command_timeout_s: float = 1.5
+    command_retries: int = 3
+    trajectory_start: str = "current"  # current | config
+    end_action: str = "land"
+    hold_s: float = 5.0
+    resume_after_loss: bool = True
+    discovery_timeout_s: float = 30.0
+    # safety
+    max_state_age_s: float = 0.2
+    failsafe_after_s: float = 1.0
+    failsafe_action: str = "hold"
+    exit_action: str = "hold"
+    max_tilt_rad: float = math.radians(35.0)
+    thrust_min: float = 0.0
+    thrust_max: float = 0.95
+    weight_norm_max: float = 100.0
+    # logging
+    tlog: bool = True
+    csv: bool = True
+
+    @property
+    def stream_rate(self) -> float:
+        """Requested state stream rate (Hz)."""
+        return self.stream_rate_hz if self.stream_rate_hz > 0.0 else self.max_rate_hz
+
+    def with_overrides(self, **changes: object) -> ServiceConfig:
+        """A copy with some fields changed (CLI flags)."""
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+def load_vehicle(path: str | Path) -> VehicleModel:
+    """Read a vehicle file (``configs/vehicles/*.yaml``)."""
+    src = str(path)
+    root = Section(load_yaml(path), src)
+    model = root.string("thrust_model", "hover", choices=("hover", "max"))
+    vehicle = VehicleModel(
+        name=root.string("name", Path(path).stem),
+        mass_kg=root.number("mass_kg", positive=True),
+        thrust_model=model,
+        hover_thrust=root.number("hover_thrust", 0.5, min_value=0.01, max_value=1.0),
+        max_thrust_n=root.number("max_thrust_n", positive=True),
+        max_torque_nm=root.vector("max_torque_nm", 3),
+    )
+    if np.any(vehicle.max_torque_nm <= 0.0):
+        raise ConfigError(src, "max_torque_nm", "every limit must be > 0")
+    if vehicle.max_thrust_n <= vehicle.mass_kg * GRAVITY_M_S2:
+        weight_n = vehicle.mass_kg * GRAVITY_M_S2
+        raise ConfigError(src, "max_thrust_n", f"must exceed the weight m·g = {weight_n:g} N")
+    root.close()
+    return vehicle
+
+
+def load_service_config(path: str | Path) -> ServiceConfig:
+    """Read ``configs/service.yaml``; file references are relative to the file's directory."""
+    src = str(path)
+    base = Path(path).parent
+    root = Section(load_yaml(path), src)
+    controller = root.string("controller_config", "paper.yaml")
+    vehicle_file = root.string("vehicle", "vehicles/paper_quad.yaml")
+    vehicle_path = base / vehicle_file
+    if not vehicle_path.is_file():
+        raise root.error("vehicle", f"file not found: {vehicle_path}")
+    link = root.section("link")
+    loop = root.section("loop")
+    mission = root.section("mission")
+    safety = root.section("safety")
+    logs = root.section("log")
+    cfg = ServiceConfig(
+        source=src,
+        controller_config=base / controller,
+        vehicle=load_vehicle(vehicle_path),
+        system_id=link.integer("system_id", 1, min_value=1),
+        component_id=link.integer("component_id", 191, min_value=0),
+        target_system=link.integer("target_system", 1, min_value=1),
+        target_component=link.integer("target_component", 1, min_value=0),
+        heartbeat_rate_hz=link.number("heartbeat_rate_hz", 1.0, positive=True),
+        max_rate_hz=loop.number("max_rate_hz", 100.0, positive=True, max_value=2000.0),
+        stream_rate_hz=loop.number("stream_rate_hz", 0.0, min_value=0.0),
+        state_source=loop.string("state_source", "auto", choices=STATE_SOURCES),
+        output=loop.string("output", "attitude", choices=OUTPUTS),
+        feedforward_rates=loop.boolean("feedforward_rates", False),
+        arm=mission.boolean("arm", False),
+        prestream_s=mission.number("prestream_s", 1.0, min_value=0.0),
+        offboard_retries=mission.integer("offboard_retries", 5, min_value=1),
+        command_timeout_s=mission.number("command_timeout_s", 1.5, positive=True),
+        command_retries=mission.integer("command_retries", 3, min_value=1),
+        trajectory_start=mission.string("trajectory_start", "current", choices=("current", "config")),
+        end_action=mission.string("end_action", "land", choices=ACTIONS),
+        hold_s=mission.number("hold_s", 5.0, min_value=0.0),
+        resume_after_loss=mission.boolean("resume_after_loss", True),
+        discovery_timeout_s=mission.number("discovery_timeout_s", 30.0, positive=True),
+        max_state_age_s=safety.number("max_state_age_s", 0.2, positive=True),
+        failsafe_after_s=safety.number("failsafe_after_s", 1.0, min_value=0.0),
+        failsafe_action=safety.string("failsafe_action", "hold", choices=ACTIONS),
+        exit_action=safety.string("exit_action", "hold", choices=ACTIONS),
+        max_tilt_rad=math.radians(safety.number("max_tilt_deg", 35.0, positive=True, max_value=89.0)),
+        thrust_min=safety.number("thrust_min", 0.0, min_value=0.0, max_value=1.0),
+        thrust_max=safety.number("thrust_max", 0.95, min_value=0.0, max_value=1.0),
+        weight_norm_max=safety.number("weight_norm_max", 100.0, positive=True),
+        tlog=logs.boolean("tlog", True),
+        csv=logs.boolean("csv", True),
+    )
+    if cfg.thrust_min >= cfg.thrust_max:
+        raise safety.error("thrust_min", f"must be below thrust_max ({cfg.thrust_max:g})")
+    for s in (link, loop, mission, safety, logs, root):
+        s.close()
+    return cfg

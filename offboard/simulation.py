@@ -1,0 +1,125 @@
+"""Closed-loop simulation of the law on the paper's plant: the offline replication's compiled core.
+
+The closed-loop state is ``(x (12), z (state_size(L)))`` — plant then controller, the listing's layout without its
+constant V — integrated with the project's RK4 on a given time grid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from offboard._jit import njit
+from offboard.control.law import (
+    MEMORY_SIZE,
+    MODE_FAITHFUL,
+    OUT_TAU,
+    OUT_U,
+    OUTPUT_SIZE,
+    STATUS_OK,
+    LawParams,
+    evaluate,
+    initialize_filter,
+)
+from offboard.control.trajectory import min_jerk_sample
+from offboard.dynamics.paper_plant import STATE_SIZE, PaperPlantParams, plant_derivative
+from offboard.dynamics.rk4 import rk4_combine
+
+
+@njit(cache=True)
+def closed_loop_derivative(t: float, xz: np.ndarray, params: tuple) -> np.ndarray:
+    """``d/dt (x, z)`` of plant + law. ``params = (plant, law, reference (9,), memory, status (1,))``.
+
+    A failed law evaluation (degenerate force, non-finite value) is recorded in ``status[0]`` and yields a zero
+    derivative; the caller stops at the end of that step.
+    """
+    plant, law, reference, memory, status = params
+    x = xz[:STATE_SIZE]
+    z = xz[STATE_SIZE:]
+    ref = min_jerk_sample(reference, t)
+    out = np.empty(OUTPUT_SIZE)
+    xz_dot = np.zeros(xz.shape[0])
+    z_dot = np.empty(z.shape[0])
+    s = evaluate(t, x, ref, reference[8], z, memory, law, out, z_dot, True)
+    if s != STATUS_OK:
+        if status[0] == STATUS_OK:
+            status[0] = s
+            status[1] = t
+        return xz_dot
+    xz_dot[:STATE_SIZE] = plant_derivative(x, out[OUT_U], out[OUT_TAU : OUT_TAU + 3], plant)
+    xz_dot[STATE_SIZE:] = z_dot
+    return xz_dot
+
+
+@njit(cache=True)
+def simulate(
+    t_grid: np.ndarray, xz0: np.ndarray, plant: PaperPlantParams, law: LawParams, reference: np.ndarray,
+    status: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """Integrate ``closed_loop_derivative`` on ``t_grid`` with RK4; returns ``(XZ (N, n), steps_done)``.
+
+
+    In faithful mode the derivative is first called once at ``(t0, xz0)`` — the File Exchange ``ode4``'s size
+    check — because the listing's derivative keeps state between calls. In paper mode the command filter starts
+    at rest on the initial command. Integration stops after the first step whose state is not finite or whose
+    law evaluation failed (``status = (code, t)``).
+    """
+    n_t = t_grid.shape[0]
+    XZ = np.full((n_t, xz0.shape[0]), np.nan)
+    memory = np.zeros(MEMORY_SIZE)
+    xz = xz0.copy()
+    params = (plant, law, reference, memory, status)
+    if law.mode == MODE_FAITHFUL:
+        closed_loop_derivative(t_grid[0], xz, params)
+    else:
+        s = initialize_filter(t_grid[0], xz[:STATE_SIZE], min_jerk_sample(reference, t_grid[0]), reference[8],
+                              xz[STATE_SIZE:], law)
+        if s != STATUS_OK:
+            status[0] = s
+            status[1] = t_grid[0]
+            XZ[0] = xz
+            return XZ, 0
+    XZ[0] = xz
+    for i in range(1, n_t):
+        h = t_grid[i] - t_grid[i - 1]
+        t = t_grid[i - 1]
+        k1 = closed_loop_derivative(t, xz, params)
+        k2 = closed_loop_derivative(t + 0.5 * h, xz + 0.5 * h * k1, params)
+        k3 = closed_loop_derivative(t + 0.5 * h, xz + 0.5 * h * k2, params)
+        k4 = closed_loop_derivative(t_grid[i], xz + h * k3, params)
+        xz = rk4_combine(xz, h, k1, k2, k3, k4)
+        XZ[i] = xz
+        finite = True
+        for v in xz:
+            if not math.isfinite(v):
+                finite = False
+                break
+        if not finite and status[0] == STATUS_OK:
+            status[0] = 2
+            status[1] = t_grid[i]
+        if status[0] != STATUS_OK:
+            return XZ, i
+    return XZ, n_t - 1
+
+
+@njit(cache=True)
+def controls_on_grid(
+    t_grid: np.ndarray, XZ: np.ndarray, n_valid: int, law: LawParams, reference: np.ndarray
+) -> np.ndarray:
+    """The law re-evaluated on the output grid, as the listing's main script does (``calculateControl``).
+
+    Returns (N, OUTPUT_SIZE). In faithful mode the backward-difference memory starts from zero at ``t0``, so ė2
+    is the difference over one output step (the first row uses ė2 = 0).
+    """
+    n_t = t_grid.shape[0]
+    outputs = np.full((n_t, OUTPUT_SIZE), np.nan)
+    memory = np.zeros(MEMORY_SIZE)
+    z_dot = np.empty(XZ.shape[1] - STATE_SIZE)
+    out = np.empty(OUTPUT_SIZE)
+    for i in range(min(n_valid + 1, n_t)):
+        x = XZ[i, :STATE_SIZE]
+        z = XZ[i, STATE_SIZE:].copy()
+        evaluate(t_grid[i], x, min_jerk_sample(reference, t_grid[i]), reference[8], z, memory, law, out, z_dot, True)
+        outputs[i] = out
+    return outputs
