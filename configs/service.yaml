@@ -1,0 +1,43 @@
+# offboard run: the service's settings (every key is described in docs/service.md).
+controller_config: paper.yaml            # the law's gains and the trajectory (relative to this file)
+vehicle: vehicles/paper_quad.yaml        # thrust model and limits used to normalize the outputs
+
+link:
+  system_id: 1            # our ids: an onboard computer of vehicle 1
+  component_id: 191       # MAV_COMP_ID_ONBOARD_COMPUTER
+  target_system: 1        # the vehicle we fly; every other system is ignored (and counted)
+  target_component: 1     # its autopilot; 0 = whichever component heartbeats as an autopilot
+  heartbeat_rate_hz: 1.0
+
+loop:
+  max_rate_hz: 100        # control steps per second at most (one per new state sample)
+  stream_rate_hz: 0       # state stream requested with SET_MESSAGE_INTERVAL; 0 = max_rate_hz
+  state_source: auto      # auto (ODOMETRY, else LOCAL_POSITION_NED + ATTITUDE_QUATERNION) | odometry | local_position
+  output: attitude        # attitude (SET_ATTITUDE_TARGET) | torque (SET_ACTUATOR_CONTROL_TARGET)
+  feedforward_rates: false
+
+mission:
+  arm: false              # --arm sets it: arm from here (otherwise wait for the pilot to arm)
+  prestream_s: 1.0        # seconds of setpoints streamed before asking for OFFBOARD
+  offboard_retries: 5
+  command_timeout_s: 1.5
+  command_retries: 3
+  trajectory_start: current   # current: the trajectory's displacement from where the vehicle is; config: as written
+  end_action: land        # hold | land, after hold_s at the end point
+  hold_s: 5.0
+  resume_after_loss: true # after an offboard loss, re-engage from where the vehicle is when state returns
+  discovery_timeout_s: 30.0
+
+safety:
+  max_state_age_s: 0.2    # older state (or NaN) freezes learning and holds a level hover setpoint
+  failsafe_after_s: 1.0   # ... and after this long commands failsafe_action
+  failsafe_action: hold
+  exit_action: hold       # Ctrl-C / SIGTERM leaves the vehicle in this mode (acknowledged)
+  max_tilt_deg: 35.0
+  thrust_min: 0.0
+  thrust_max: 0.95
+  weight_norm_max: 100.0  # a network weight norm above this freezes learning
+
+log:
+  tlog: true
+  csv: true

@@ -1,0 +1,251 @@
+"""Scenario configuration: YAML → validated ``ScenarioConfig`` (plant, law, reference, simulation).
+
+``load_config(path)`` reads a file such as ``configs/paper.yaml``. Every problem raises ``ConfigError`` with one
+line naming the file and the dotted key: unknown keys, wrong shapes, non-positive-definite gains, and Theorem 1's
+conditions (``K_r1 − mΛ1 > 0``; ``K_r2 − J(η)Λ2 > 0`` over the configured attitude envelope).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from offboard.configtools import ConfigError, Section, load_yaml
+from offboard.control.law import MODES, NN1_INPUTS, NN2_INPUTS, RATE_SOURCES, LawParams
+from offboard.control.trajectory import MinimumJerk
+from offboard.dynamics.paper_plant import CORIOLIS_CHRISTOFFEL, CORIOLIS_LISTING, PaperPlantParams, inertia_matrix
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.yaml"
+CORIOLIS_FORMS = {"listing": CORIOLIS_LISTING, "christoffel": CORIOLIS_CHRISTOFFEL}
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """A validated scenario.
+
+    Attributes
+    ----------
+    source : str
+        The file it came from (for messages).
+    plant : PaperPlantParams
+        The simulated plant.
+    law : LawParams
+        The controller's parameters, mode included.
+    reference : MinimumJerk
+        The position reference and desired yaw.
+    duration_s, dt_s : float
+        Simulated duration and the fixed step (also the output grid).
+    initial_state : ndarray (12,)
+        Plant state at t = 0 (layout of ``offboard.dynamics.paper_plant``).
+    envelope_max_tilt_rad : float
+        The tilt bound over which Theorem 1's condition was checked.
+    """
+
+    source: str
+    plant: PaperPlantParams
+    law: LawParams
+    reference: MinimumJerk
+    duration_s: float
+    dt_s: float
+    initial_state: np.ndarray
+    envelope_max_tilt_rad: float
+
+    @property
+    def mode(self) -> str:
+        """``"faithful"`` or ``"paper"``."""
+        return next(name for name, code in MODES.items() if code == self.law.mode)
+
+    @property
+    def hidden_units(self) -> int:
+        return int(self.law.v1.shape[1])
+
+    def with_mode(self, mode: str) -> ScenarioConfig:
+        """The same scenario with the law in ``mode`` (``faithful`` or ``paper``)."""
+        if mode not in MODES:
+            raise ConfigError(self.source, "controller.mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
+        return dataclasses.replace(self, law=self.law._replace(mode=MODES[mode]))
+
+    def with_input_weights(self, v1: np.ndarray, v2: np.ndarray) -> ScenarioConfig:
+        """The same scenario with fixed input weights ``v1`` (12, L) and ``v2`` (9, L)."""
+        L = self.hidden_units
+        if v1.shape != (NN1_INPUTS, L) or v2.shape != (NN2_INPUTS, L):
+            raise ConfigError(self.source, "controller.input_weights", f"V1 must be 12x{L} and V2 9x{L}")
+        return dataclasses.replace(self, law=self.law._replace(v1=v1, v2=v2))
+
+    def with_timing(self, dt_s: float | None = None, duration_s: float | None = None) -> ScenarioConfig:
+        """The same scenario with another step or duration (validated as in the file)."""
+        dt = self.dt_s if dt_s is None else float(dt_s)
+        duration = self.duration_s if duration_s is None else float(duration_s)
+        _check_timing(self.source, dt, duration)
+        return dataclasses.replace(self, dt_s=dt, duration_s=duration)
+
+    def time_grid(self) -> np.ndarray:
+        """Output grid ``0, dt, 2dt, …, duration`` (s): element i is ``i*dt`` (as Octave's ``0:dt:T`` range)."""
+        n = int(round(self.duration_s / self.dt_s))
+        t = np.arange(n + 1, dtype=float) * self.dt_s
+        t[-1] = self.duration_s
+        return t
+
+
+def _check_timing(source: str, dt: float, duration: float) -> None:
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ConfigError(source, "simulation.dt_s", f"must be > 0, got {dt:g}")
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ConfigError(source, "simulation.duration_s", f"must be > 0, got {duration:g}")
+    n = duration / dt
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ConfigError(source, "simulation.dt_s", f"must divide duration_s ({duration:g} s) into whole steps")
+
+
+def load_input_weights(path: Path, n_inputs: int, hidden_units: int, source: str, key: str) -> np.ndarray:
+    """Read ``n_inputs*L`` values (one per line, column-major as the listing's ``reshape``) → (n_inputs, L)."""
+    try:
+        values = np.loadtxt(path, delimiter=",", ndmin=1).ravel()
+    except FileNotFoundError:
+        raise ConfigError(source, key, f"file not found: {path}") from None
+    except ValueError as exc:
+        raise ConfigError(source, key, f"not a list of numbers: {path} ({exc})") from None
+    if values.size != n_inputs * hidden_units:
+        raise ConfigError(source, key, f"{path} has {values.size} values, expected {n_inputs}*{hidden_units}")
+    if not np.all(np.isfinite(values)):
+        raise ConfigError(source, key, f"{path} holds non-finite values")
+    return values.reshape(hidden_units, n_inputs).T.copy()
+
+
+def random_input_weights(seed: int, hidden_units: int) -> tuple[np.ndarray, np.ndarray]:
+    """``V = 2 rand − 1`` (uniform in [-1, 1]) for both networks from numpy's default generator."""
+    rng = np.random.default_rng(seed)
+    v1 = 2.0 * rng.random(NN1_INPUTS * hidden_units) - 1.0
+    v2 = 2.0 * rng.random(NN2_INPUTS * hidden_units) - 1.0
+    return (v1.reshape(hidden_units, NN1_INPUTS).T.copy(), v2.reshape(hidden_units, NN2_INPUTS).T.copy())
+
+
+def theorem1_margins(
+    k_r1: np.ndarray, lambda1: np.ndarray, mass_kg: float, k_r2: np.ndarray, lambda2: np.ndarray,
+    sigma: np.ndarray, max_tilt_rad: float, n_grid: int = 25,
+) -> tuple[float, float, tuple[float, float]]:
+    """Smallest eigenvalues of the symmetric parts of ``K_r1 − mΛ1`` and of ``K_r2 − J(η)Λ2`` over the envelope.
+
+    ``J(η)`` is the plant's eq. (3) with Σ = ``sigma``, evaluated on a grid of ψ ∈ [−π, π] and
+    θ ∈ [−max_tilt, max_tilt] (``J`` does not depend on φ). Returns ``(margin1, margin2, (ψ, θ) of margin2)``.
+    """
+    m1 = k_r1 - mass_kg * lambda1
+    margin1 = float(np.min(np.linalg.eigvalsh(0.5 * (m1 + m1.T))))
+    margin2, where = math.inf, (0.0, 0.0)
+    for psi in np.linspace(-math.pi, math.pi, n_grid):
+        for th in np.linspace(-max_tilt_rad, max_tilt_rad, n_grid):
+            J = inertia_matrix(np.array([psi, th, 0.0]), sigma)
+            m2 = k_r2 - J @ lambda2
+            e = float(np.min(np.linalg.eigvalsh(0.5 * (m2 + m2.T))))
+            if e < margin2:
+                margin2, where = e, (float(psi), float(th))
+    return margin1, margin2, where
+
+
+def load_config(path: str | Path | None = None) -> ScenarioConfig:
+    """Load and validate a scenario file (default ``configs/paper.yaml``)."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG
+    source = str(p)
+    root = Section(load_yaml(p), source)
+    base_dir = p.resolve().parent
+
+    # plant
+    ps = root.section("plant", required=True)
+    ps.string("model", "paper", choices=["paper"])
+    plant = PaperPlantParams(
+        mass_kg=ps.number("mass_kg", positive=True),
+        gravity_m_s2=ps.number("gravity_m_s2", positive=True),
+        sigma_kg_m2=ps.matrix("sigma_kg_m2", 3, positive_definite=True),
+        uncertainty_xyz_gain=ps.number("uncertainty_xyz_gain", 1.0),
+        uncertainty_eta_gain=ps.number("uncertainty_eta_gain", 1.0),
+        coriolis=CORIOLIS_FORMS[ps.string("coriolis", "listing", choices=CORIOLIS_FORMS)],
+    )
+    ps.close()
+
+    # controller
+    cs = root.section("controller", required=True)
+    mode = cs.string("mode", "paper", choices=MODES)
+    mass = cs.number("mass_kg", positive=True)
+    gravity = cs.number("gravity_m_s2", positive=True)
+    sigma_nominal = cs.matrix("sigma_kg_m2", 3, positive_definite=True)
+    L = cs.integer("hidden_units", min_value=1)
+    gains = {name: cs.matrix(name, 3, positive_definite=True)
+             for name in ("Lambda1", "Lambda2", "K_r1", "K_r2", "K_i1", "K_i2")}
+    F1 = cs.matrix("F1", L, positive_definite=True)
+    F2 = cs.matrix("F2", L, positive_definite=True)
+    kappa = cs.number("kappa", positive=True)
+    ws = cs.section("input_weights", required=True)
+    seed = ws.raw("seed", None)
+    v1_file, v2_file = ws.raw("v1_csv", None), ws.raw("v2_csv", None)
+    if seed is not None:
+        seed = ws.integer("seed", min_value=0)
+        v1, v2 = random_input_weights(seed, L)
+    elif v1_file is not None and v2_file is not None:
+        v1 = load_input_weights(base_dir / ws.string("v1_csv"), NN1_INPUTS, L, source, ws.key("v1_csv"))
+        v2 = load_input_weights(base_dir / ws.string("v2_csv"), NN2_INPUTS, L, source, ws.key("v2_csv"))
+    else:
+        raise ws.error("seed", "give either seed or both v1_csv and v2_csv")
+    ws.close()
+    rate_source = cs.string("rate_source", "analytic", choices=RATE_SOURCES)
+    fs = cs.section("command_filter")
+    bandwidth = fs.number("bandwidth_rad_s", 200.0, positive=True)
+    damping = fs.number("damping", 1.0, positive=True)
+    fs.close()
+    min_fz = cs.number("min_vertical_force_n", 1e-6, positive=True)
+    wmax_raw = cs.raw("weight_norm_max", None)
+    wmax = math.inf if wmax_raw is None else cs.number("weight_norm_max", positive=True)
+    es = cs.section("attitude_envelope")
+    max_tilt = es.number("max_tilt_rad", 1.2, positive=True, max_value=math.pi / 2 - 1e-3)
+    es.close()
+    cs.close()
+
+    margin1, margin2, (psi_w, th_w) = theorem1_margins(
+        gains["K_r1"], gains["Lambda1"], mass, gains["K_r2"], gains["Lambda2"], sigma_nominal, max_tilt
+    )
+    if margin1 <= 0.0:
+        raise cs.error("K_r1", f"Theorem 1 needs K_r1 - m*Lambda1 > 0 (smallest eigenvalue {margin1:.3g})")
+    if margin2 <= 0.0:
+        raise cs.error(
+            "K_r2",
+            f"Theorem 1 needs K_r2 - J(eta)*Lambda2 > 0 over |theta| <= {max_tilt:g} rad; fails at "
+            f"psi={psi_w:.2f}, theta={th_w:.2f} rad (smallest eigenvalue {margin2:.3g})",
+        )
+
+    law = LawParams(
+        mass_kg=mass, gravity_m_s2=gravity,
+        lambda1=gains["Lambda1"], lambda2=gains["Lambda2"], k_r1=gains["K_r1"], k_r2=gains["K_r2"],
+        k_i1=gains["K_i1"], k_i2=gains["K_i2"], gain1=F1, gain2=F2, kappa=kappa, v1=v1, v2=v2,
+        mode=MODES[mode], rate_source=RATE_SOURCES[rate_source], filter_bandwidth_rad_s=bandwidth,
+        filter_damping=damping, min_vertical_force_n=min_fz, weight_norm_max=wmax,
+    )
+
+    # reference
+    ts = root.section("trajectory", required=True)
+    ts.string("type", "minimum_jerk", choices=["minimum_jerk", "hover"])
+    start = ts.vector("start_m", 3)
+    end = ts.vector("end_m", 3, start) if ts.data.get("type", "minimum_jerk") == "minimum_jerk" else start
+    t0 = ts.number("t0_s", 0.0)
+    tf = ts.number("tf_s", t0)
+    if tf < t0:
+        raise ts.error("tf_s", f"must be >= t0_s ({t0:g} s), got {tf:g}")
+    reference = MinimumJerk(start, end, t0, tf, ts.number("yaw_rad", 0.0))
+    ts.close()
+
+    # simulation
+    ss = root.section("simulation", required=True)
+    duration = ss.number("duration_s", positive=True)
+    dt = ss.number("dt_s", positive=True)
+    _check_timing(source, dt, duration)
+    x0 = np.concatenate([
+        ss.vector("initial_position_m", 3, [0.0, 0.0, 0.0]),
+        ss.vector("initial_velocity_m_s", 3, [0.0, 0.0, 0.0]),
+        ss.vector("initial_eta_rad", 3, [0.0, 0.0, 0.0]),
+        ss.vector("initial_eta_rate_rad_s", 3, [0.0, 0.0, 0.0]),
+    ])
+    ss.close()
+    root.close()
+    return ScenarioConfig(source, plant, law, reference, duration, dt, x0, max_tilt)

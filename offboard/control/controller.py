@@ -1,0 +1,221 @@
+"""``NeuroAdaptiveBackstepping``: the paper's controller as a class a user calls from any simulation loop.
+
+Example
+-------
+>>> from offboard.config import load_config
+>>> from offboard.control.controller import NeuroAdaptiveBackstepping
+>>> from offboard.control.types import VehicleState
+>>> cfg = load_config("configs/paper.yaml")
+>>> ctrl = NeuroAdaptiveBackstepping.from_config(cfg)
+>>> cmd = ctrl.update(0.0, VehicleState.from_array(cfg.initial_state))
+>>> round(cmd.thrust_n, 2)   # hover thrust m g at rest
+9.81
+
+Each ``update(t_s, state)`` advances the controller's own states (∫r1, ∫r2, Ŵ1, Ŵ2 and, with the command filter,
+η_c) from the previous call's time with a zero-order hold, then evaluates the law (see
+``offboard.control.law.controller_step``). Times must not decrease; the first call only initializes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from offboard._jit import njit
+from offboard.control.law import (
+    MEM_T_OLD,
+    MEMORY_SIZE,
+    MODE_FAITHFUL,
+    MODE_PAPER,
+    MODES,
+    OUT_E1,
+    OUT_E2,
+    OUT_ETA_D,
+    OUT_FORCE,
+    OUT_R1,
+    OUT_R2,
+    OUT_TAU,
+    OUT_U,
+    OUT_W1_NORM,
+    OUT_W2_NORM,
+    OUTPUT_SIZE,
+    RATE_COMMAND_FILTER,
+    STATUS_NO_UPWARD_FORCE,
+    STATUS_OK,
+    LawParams,
+    _offsets,
+    controller_step,
+    initialize_filter,
+    state_size,
+)
+from offboard.control.trajectory import MinimumJerk, min_jerk_sample
+from offboard.control.types import Command, VehicleState
+from offboard.frames import body_torque_from_generalized, quat_from_paper_angles
+
+
+class DegenerateDemandError(ValueError):
+    """The desired force has no upward component: eq. (5) cannot produce it (inverse kinematics undefined)."""
+
+
+class NonFiniteError(ValueError):
+    """A NaN or Inf in the state given to the controller, or produced by it."""
+
+
+EXTRA_Q = 0  # 4
+EXTRA_TAU_BODY = 4  # 3
+EXTRA_SIZE = 7
+
+
+@njit(cache=True)
+def _step(
+    t: float, dt: float, x: np.ndarray, reference: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
+    memory: np.ndarray, p: LawParams, learn: bool, out: np.ndarray, extra: np.ndarray,
+) -> int:
+    ref = min_jerk_sample(reference, t)
+    status = controller_step(t, dt, x, ref, reference[8], z, z_dot, memory, p, learn, out)
+    if status != STATUS_OK:
+        return status
+    eta_d = out[OUT_ETA_D : OUT_ETA_D + 3]
+    extra[EXTRA_Q : EXTRA_Q + 4] = quat_from_paper_angles(eta_d)
+    extra[EXTRA_TAU_BODY : EXTRA_TAU_BODY + 3] = body_torque_from_generalized(x[6:9], out[OUT_TAU : OUT_TAU + 3])
+    return STATUS_OK
+
+
+class NeuroAdaptiveBackstepping:
+    """The neuro-adaptive backstepping law of the paper, with its two online-tuned networks.
+
+    Parameters
+    ----------
+    law : LawParams
+        Gains, network weights V and mode (see ``offboard.config.load_config``).
+    reference : MinimumJerk
+        Position reference (paper frame) and desired yaw.
+
+    Attributes
+    ----------
+    freeze_learning : bool
+        When true, Ŵ1 and Ŵ2 stop adapting (the integrals go on). The service sets it on stale or bad state.
+    """
+
+    def __init__(self, law: LawParams, reference: MinimumJerk) -> None:
+        self.law = law
+        self.freeze_learning = False
+        self._reference = reference
+        L = int(law.v1.shape[1])
+        self._z = np.zeros(state_size(L))
+        self._z_dot = np.zeros(state_size(L))
+        self._memory = np.zeros(MEMORY_SIZE)
+        self._out = np.zeros(OUTPUT_SIZE)
+        self._extra = np.zeros(EXTRA_SIZE)
+        self._t_prev: float | None = None
+
+    @classmethod
+    def from_config(cls, cfg: object, mode: str | None = None) -> NeuroAdaptiveBackstepping:
+        """From a ``ScenarioConfig`` (``offboard.config.load_config``), optionally overriding its mode."""
+        from offboard.config import ScenarioConfig
+
+        if not isinstance(cfg, ScenarioConfig):
+            raise TypeError("from_config expects an offboard.config.ScenarioConfig")
+        if mode is not None:
+            cfg = cfg.with_mode(mode)
+        return cls(cfg.law, cfg.reference)
+
+    @property
+    def mode(self) -> str:
+        return next(name for name, code in MODES.items() if code == self.law.mode)
+
+    @property
+    def reference(self) -> MinimumJerk:
+        return self._reference
+
+    def set_reference(self, reference: MinimumJerk) -> None:
+        """Follow ``reference`` from the next update on (the controller's learned state is kept)."""
+        self._reference = reference
+
+    def reset(self) -> None:
+        """Forget everything learned and integrated; the next update initializes again."""
+        self._z[:] = 0.0
+        self._z_dot[:] = 0.0
+        self._memory[:] = 0.0
+        self._t_prev = None
+
+    @property
+    def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of (Ŵ1, Ŵ2), each (L, 3)."""
+        L = int(self.law.v1.shape[1])
+        _, _, o_w1, o_w2, o_f = _offsets(L)
+        return (self._z[o_w1:o_w2].reshape(3, L).T.copy(), self._z[o_w2:o_f].reshape(3, L).T.copy())
+
+    @property
+    def integrals(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of (∫r1 dt, ∫r2 dt), each (3,)."""
+        return self._z[0:3].copy(), self._z[3:6].copy()
+
+    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command:
+        """Advance to ``t_s`` (s) and return the command for ``state`` (paper frame).
+
+        Raises
+        ------
+        NonFiniteError
+            NaN/Inf in the state or the time (the controller's own state is left untouched).
+        DegenerateDemandError
+            The desired force points nowhere up; the controller's state is left as it was before the call.
+        ValueError
+            Time went backwards.
+        """
+        x = state.as_array() if isinstance(state, VehicleState) else np.asarray(state, dtype=float)
+        t = float(t_s)
+        if x.shape != (12,):
+            raise ValueError(f"state must have 12 elements, got shape {x.shape}")
+        if not (math.isfinite(t) and np.isfinite(x).all()):
+            raise NonFiniteError(f"non-finite state at t={t_s}: controller state kept, no command")
+        if self._t_prev is None:
+            dt = 0.0
+            self._memory[MEM_T_OLD] = t
+            if self.law.mode == MODE_PAPER and self.law.rate_source == RATE_COMMAND_FILTER:
+                status = initialize_filter(t, x, min_jerk_sample(self._reference.packed, t),
+                                           self._reference.yaw_rad, self._z, self.law)
+                self._raise_for(status, t)
+        else:
+            dt = t - self._t_prev
+            if dt < 0.0:
+                raise ValueError(f"time went backwards: {t:.6f} s after {self._t_prev:.6f} s")
+        saved = (self._z.copy(), self._z_dot.copy(), self._memory.copy())
+        status = _step(t, dt, x, self._reference.packed, self._z, self._z_dot, self._memory, self.law,
+                       not self.freeze_learning, self._out, self._extra)
+        if status != STATUS_OK:
+            self._z[:], self._z_dot[:], self._memory[:] = saved
+            self._raise_for(status, t)
+        self._t_prev = t
+        o = self._out.copy()
+        e = self._extra.copy()
+        return Command(
+            t_s=t,
+            thrust_n=float(o[OUT_U]),
+            tau_generalized_nm=o[OUT_TAU : OUT_TAU + 3],
+            tau_body_frd_nm=e[4:7],
+            q_ned_frd=e[0:4],
+            eta_desired_rad=o[OUT_ETA_D : OUT_ETA_D + 3],
+            force_desired_n=o[OUT_FORCE : OUT_FORCE + 3],
+            position_error_m=o[OUT_E1 : OUT_E1 + 3],
+            r1=o[OUT_R1 : OUT_R1 + 3],
+            r2=o[OUT_R2 : OUT_R2 + 3],
+            attitude_error_rad=o[OUT_E2 : OUT_E2 + 3],
+            w1_norm=float(o[OUT_W1_NORM]),
+            w2_norm=float(o[OUT_W2_NORM]),
+        )
+
+    def _raise_for(self, status: int, t: float) -> None:
+        if status == STATUS_OK:
+            return
+        if status == STATUS_NO_UPWARD_FORCE:
+            f = self._out[OUT_FORCE : OUT_FORCE + 3]
+            raise DegenerateDemandError(
+                f"desired force ({f[0]:.3g}, {f[1]:.3g}, {f[2]:.3g}) N at t={t:.3f} s has no upward component "
+                f"(> {self.law.min_vertical_force_n:g} N): eq. (5) cannot produce it"
+            )
+        raise NonFiniteError(f"the law produced a non-finite command at t={t:.3f} s")
+
+
+__all__ = ["MODE_FAITHFUL", "MODE_PAPER", "DegenerateDemandError", "NeuroAdaptiveBackstepping", "NonFiniteError"]

@@ -1,0 +1,80 @@
+"""Input and output of the controller: the vehicle state it reads and the command it returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """Vehicle state in the paper frame (see ``offboard.frames``).
+
+    Attributes
+    ----------
+    position_m : ndarray (3,)
+        ζ = (north, east, up), m.
+    velocity_m_s : ndarray (3,)
+        ζ̇, m/s.
+    eta_rad : ndarray (3,)
+        η = (ψ, θ, φ), rad, in the Z-X-Y reading of ``offboard.frames``.
+    eta_rate_rad_s : ndarray (3,)
+        η̇, rad/s.
+    """
+
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    eta_rad: np.ndarray
+    eta_rate_rad_s: np.ndarray
+
+    @staticmethod
+    def from_array(x: np.ndarray) -> VehicleState:
+        """From the plant's packed (12,) state ``(ζ, ζ̇, η, η̇)``."""
+        x = np.asarray(x, dtype=float)
+        return VehicleState(x[0:3], x[3:6], x[6:9], x[9:12])
+
+    def as_array(self) -> np.ndarray:
+        """The packed (12,) state ``(ζ, ζ̇, η, η̇)``."""
+        return np.concatenate([self.position_m, self.velocity_m_s, self.eta_rad, self.eta_rate_rad_s]).astype(float)
+
+
+@dataclass(frozen=True)
+class Command:
+    """One output of the law.
+
+    Attributes
+    ----------
+    t_s : float
+        Time of the state it answers, s.
+    thrust_n : float
+        Total thrust ``u_d``, N.
+    tau_generalized_nm : ndarray (3,)
+        τ of eq. (31), the generalized torque on η = (ψ, θ, φ), N·m (what the paper's plant takes).
+    tau_body_frd_nm : ndarray (3,)
+        The same torque on the body axes (roll, pitch, yaw = FRD x, y, z), ``T^{-T} τ``, N·m.
+    q_ned_frd : ndarray (4,)
+        Attitude setpoint (w, x, y, z): thrust axis along ``force_desired_n`` at heading ψ_d.
+    eta_desired_rad : ndarray (3,)
+        (ψ_d, θ_d, φ_d) from the inverse kinematics, rad.
+    force_desired_n : ndarray (3,)
+        F̂_d, paper frame, N.
+    position_error_m, r1, r2, attitude_error_rad : ndarray (3,)
+        e1 = ζ_d − ζ, the sliding errors (7) and (25), e2.
+    w1_norm, w2_norm : float
+        ‖Ŵ1‖_F, ‖Ŵ2‖_F.
+    """
+
+    t_s: float
+    thrust_n: float
+    tau_generalized_nm: np.ndarray
+    tau_body_frd_nm: np.ndarray
+    q_ned_frd: np.ndarray
+    eta_desired_rad: np.ndarray
+    force_desired_n: np.ndarray
+    position_error_m: np.ndarray
+    r1: np.ndarray
+    r2: np.ndarray
+    attitude_error_rad: np.ndarray
+    w1_norm: float
+    w2_norm: float

@@ -1,0 +1,170 @@
+"""Offline replication of the paper's Section V: ``offboard replicate``.
+
+``run_replication(cfg)`` integrates the law on the paper's plant with RK4 on the configured grid and re-evaluates
+the control on that grid (as the listing's main script does); ``write_outputs`` writes ``trajectory.csv``
+(the Octave reference's columns), ``metrics.json`` and the paper's Figures 1-6.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from offboard.config import DEFAULT_CONFIG, ScenarioConfig, load_config, load_input_weights, random_input_weights
+from offboard.control.law import NN1_INPUTS, NN2_INPUTS, OUT_TAU, OUT_U, STATUS_OK, state_size
+from offboard.control.trajectory import min_jerk_sample
+from offboard.dynamics.paper_plant import STATE_SIZE
+from offboard.simulation import controls_on_grid, simulate
+
+TRAJECTORY_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "psi", "theta", "phi", "xd", "yd", "zd",
+                      "u", "tau1", "tau2", "tau3")
+STATUS_TEXT = {1: "desired force with no upward component (inverse kinematics degenerate)",
+               2: "state or command became non-finite (diverged)"}
+
+
+@dataclass(frozen=True)
+class ReplicationResult:
+    """Histories on the output grid (rows past a failure are NaN).
+
+    Attributes
+    ----------
+    t_s : ndarray (N,)
+    state : ndarray (N, 12 + state_size(L))
+        Plant state then controller state (``offboard.simulation``).
+    outputs : ndarray (N, OUTPUT_SIZE)
+        The law re-evaluated on the grid (``offboard.control.law`` ``OUT_*`` columns).
+    desired_m : ndarray (N, 3)
+    steps_done : int
+    failure : str | None
+        Why the run stopped early, with the time, or None.
+    wall_s : float
+        Wall time of the simulation proper (integration + control recomputation), s.
+    """
+
+    t_s: np.ndarray
+    state: np.ndarray
+    outputs: np.ndarray
+    desired_m: np.ndarray
+    steps_done: int
+    failure: str | None
+    failure_t_s: float | None
+    wall_s: float
+
+    def table(self) -> np.ndarray:
+        """(N, 17) array in ``TRAJECTORY_COLUMNS`` order."""
+        return np.column_stack([
+            self.t_s, self.state[:, 0:9], self.desired_m, self.outputs[:, OUT_U], self.outputs[:, OUT_TAU:OUT_TAU + 3]
+        ])
+
+
+def run_replication(cfg: ScenarioConfig) -> ReplicationResult:
+    """Simulate ``cfg`` (plant, law and reference) over its grid; compiled, a fraction of a second for 60 s."""
+    t_grid = cfg.time_grid()
+    xz0 = np.zeros(STATE_SIZE + state_size(cfg.hidden_units))
+    xz0[:STATE_SIZE] = cfg.initial_state
+    status = np.zeros(2)
+    ref = cfg.reference.packed
+    # compile (or load from Numba's cache) outside the timed section
+    simulate(t_grid[:2], xz0, cfg.plant, cfg.law, ref, np.zeros(2))
+    start = time.perf_counter()
+    XZ, n_done = simulate(t_grid, xz0, cfg.plant, cfg.law, ref, status)
+    outputs = controls_on_grid(t_grid, XZ, n_done, cfg.law, ref)
+    wall = time.perf_counter() - start
+    desired = np.array([min_jerk_sample(ref, t)[0:3] for t in t_grid])
+    code = int(status[0])
+    failure = None if code == STATUS_OK else f"{STATUS_TEXT.get(code, 'failed')} at t = {status[1]:.3f} s"
+    return ReplicationResult(t_grid, XZ, outputs, desired, n_done, failure,
+                             None if code == STATUS_OK else float(status[1]), wall)
+
+
+def metrics(result: ReplicationResult) -> dict[str, Any]:
+    """Tracking and effort metrics over the valid rows (error = actual − desired, as the reference's metrics.csv)."""
+    n = result.steps_done + 1
+    err = result.state[:n, 0:3] - result.desired_m[:n]
+    u = result.outputs[:n, OUT_U]
+    tau = result.outputs[:n, OUT_TAU:OUT_TAU + 3]
+    axes = ("x", "y", "z")
+    ok = np.isfinite(u)
+    return {
+        "rms_error_m": {a: float(np.sqrt(np.mean(err[:, i] ** 2))) for i, a in enumerate(axes)},
+        "max_abs_error_m": {a: float(np.max(np.abs(err[:, i]))) for i, a in enumerate(axes)},
+        "final_error_m": {a: float(err[-1, i]) for i, a in enumerate(axes)},
+        "thrust_n": {"min": float(np.min(u[ok])), "max": float(np.max(u[ok])), "mean": float(np.mean(u[ok]))},
+        "max_abs_tau_nm": {f"tau{i + 1}": float(np.max(np.abs(tau[ok, i]))) for i in range(3)},
+        "simulated_s": float(result.t_s[n - 1] - result.t_s[0]),
+        "steps": int(result.steps_done),
+        "failure": result.failure,
+        "simulation_wall_s": result.wall_s,
+    }
+
+
+def write_trajectory_csv(result: ReplicationResult, path: Path) -> None:
+    """``trajectory.csv`` with exactly ``TRAJECTORY_COLUMNS``, one row per output step, %.17g."""
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(TRAJECTORY_COLUMNS)
+        for row in result.table()[: result.steps_done + 1]:
+            writer.writerow([f"{v:.17g}" for v in row])
+
+
+def write_outputs(result: ReplicationResult, cfg: ScenarioConfig, out_dir: Path, figures: bool = True) -> dict:
+    """Write ``trajectory.csv``, ``metrics.json`` and (optionally) Figures 1-6 into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_trajectory_csv(result, out_dir / "trajectory.csv")
+    m = metrics(result)
+    m["mode"] = cfg.mode
+    m["config"] = cfg.source
+    m["dt_s"] = cfg.dt_s
+    (out_dir / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
+    if figures:
+        from offboard.plots import paper_figures
+
+        m["figures"] = [str(p) for p in paper_figures(result.table()[: result.steps_done + 1], out_dir)]
+    return m
+
+
+def _handle(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    if args.mode:
+        cfg = cfg.with_mode(args.mode)
+    if args.seed is not None:
+        cfg = cfg.with_input_weights(*random_input_weights(args.seed, cfg.hidden_units))
+    elif args.v1 or args.v2:
+        if not (args.v1 and args.v2):
+            raise FileNotFoundError("--v1 and --v2 go together")
+        L = cfg.hidden_units
+        cfg = cfg.with_input_weights(load_input_weights(Path(args.v1), NN1_INPUTS, L, args.v1, "--v1"),
+                                     load_input_weights(Path(args.v2), NN2_INPUTS, L, args.v2, "--v2"))
+    cfg = cfg.with_timing(dt_s=args.dt, duration_s=args.duration)
+    result = run_replication(cfg)
+    out = Path(args.out)
+    m = write_outputs(result, cfg, out, figures=not args.no_figures)
+    rms = m["rms_error_m"]
+    print(f"{cfg.mode} mode, dt = {cfg.dt_s:g} s, {m['simulated_s']:.2f} s simulated in {result.wall_s:.3f} s")
+    print(f"RMS tracking error (m): x {rms['x']:.3e}  y {rms['y']:.3e}  z {rms['z']:.3e}")
+    print(f"thrust (N): {m['thrust_n']['min']:.4f} .. {m['thrust_n']['max']:.4f}")
+    if result.failure:
+        print(f"stopped early: {result.failure}")
+    print(f"wrote {out / 'trajectory.csv'}, {out / 'metrics.json'}" + ("" if args.no_figures else ", fig1-6 PNG"))
+    return 1 if result.failure else 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replicate", help="offline replication of the paper's Section V (figures, metrics, CSV)")
+    p.add_argument("--config", default=str(DEFAULT_CONFIG), help="scenario YAML (default configs/paper.yaml)")
+    p.add_argument("--mode", choices=["faithful", "paper"], help="override controller.mode")
+    p.add_argument("--v1", help="fixed input weights V1 (12*L values, column-major)")
+    p.add_argument("--v2", help="fixed input weights V2 (9*L values, column-major)")
+    p.add_argument("--seed", type=int, help="draw V1, V2 uniformly in [-1, 1] from this seed instead")
+    p.add_argument("--dt", type=float, help="override simulation.dt_s")
+    p.add_argument("--duration", type=float, help="override simulation.duration_s")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(handler=_handle)

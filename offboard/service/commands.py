@@ -1,0 +1,62 @@
+"""COMMAND_LONG with acknowledgement: retries with an incremented confirmation, IN_PROGRESS honoured."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.link import Link
+from offboard.service.autopilot import command_name
+
+
+class CommandTimeoutError(TimeoutError):
+    """No COMMAND_ACK after every retry."""
+
+
+class CommandClient:
+    """Sends commands to one target and matches their COMMAND_ACK (one outstanding command per id)."""
+
+    def __init__(self, link: Link, target_system: int, target_component: int) -> None:
+        self.link = link
+        self.target_system = target_system
+        self.target_component = target_component
+        self._pending: dict[int, asyncio.Future[int]] = {}
+        self.acks = 0
+        self.unexpected_acks = 0
+
+    def on_ack(self, msg: mavlink2.MAVLink_command_ack_message) -> None:
+        """Feed a COMMAND_ACK from the target."""
+        fut = self._pending.get(msg.command)
+        if fut is None or fut.done():
+            self.unexpected_acks += 1
+            return
+        self.acks += 1
+        if msg.result == mavlink2.MAV_RESULT_IN_PROGRESS:
+            return
+        fut.set_result(int(msg.result))
+
+    async def send(self, command: int, *params: float, timeout_s: float = 1.5, retries: int = 3) -> int:
+        """Send COMMAND_LONG ``command`` with up to 7 params (NaN-free: unused are 0); return its MAV_RESULT.
+
+        Raises :class:`CommandTimeoutError` after ``retries`` unanswered attempts.
+        """
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        if any(not math.isfinite(x) for x in p):
+            raise ValueError(f"{command_name(command)}: parameters must be finite")
+        loop = asyncio.get_running_loop()
+        for attempt in range(retries):
+            fut: asyncio.Future[int] = loop.create_future()
+            self._pending[command] = fut
+            self.link.send(mavlink2.MAVLink_command_long_message(
+                self.target_system, self.target_component, command, min(attempt, 255), *p))
+            try:
+                return await asyncio.wait_for(asyncio.shield(fut), timeout_s)
+            except asyncio.TimeoutError:
+                continue
+            finally:
+                if self._pending.get(command) is fut:
+                    del self._pending[command]
+        raise CommandTimeoutError(f"{command_name(command)}: no COMMAND_ACK from {self.target_system}/"
+                             f"{self.target_component} after {retries} tries of {timeout_s:g} s")

@@ -1,0 +1,109 @@
+"""Loop timing statistics and the CSV log of the controller's internals (flushed as it goes)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# One row per control step. Paper frame (north, east, up; ψ, θ, φ) unless the name says frd / ned.
+CSV_COLUMNS: tuple[str, ...] = (
+    "t_s", "phase", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s",
+    "psi_rad", "theta_rad", "phi_rad", "psi_dot_rad_s", "theta_dot_rad_s", "phi_dot_rad_s",
+    "x_ref_m", "y_ref_m", "z_ref_m", "e_x_m", "e_y_m", "e_z_m",
+    "r1_x", "r1_y", "r1_z", "r2_psi", "r2_theta", "r2_phi", "w1_norm", "w2_norm",
+    "u_n", "tau_psi_nm", "tau_theta_nm", "tau_phi_nm", "tau_x_frd_nm", "tau_y_frd_nm", "tau_z_frd_nm",
+    "psi_d_rad", "theta_d_rad", "phi_d_rad", "f_x_n", "f_y_n", "f_z_n",
+    "sp_qw", "sp_qx", "sp_qy", "sp_qz", "sp_thrust", "sp_torque_x", "sp_torque_y", "sp_torque_z",
+    "state_age_ms", "latency_us", "jitter_us", "overrun", "stale", "learning_frozen", "saturated",
+)
+
+
+@dataclass
+class LoopStats:
+    """Timing of the control loop (wall clock) and its event counters."""
+
+    period_s: float
+    steps: int = 0
+    skipped_rate: int = 0        # samples above max_rate_hz (not stepped)
+    out_of_order: int = 0        # samples not newer than the last step
+    invalid_samples: int = 0     # NaN/Inf or degenerate state
+    invalid_commands: int = 0    # non-finite controller output (replaced by the failsafe setpoint)
+    overruns: int = 0            # steps whose latency exceeded the period
+    stale_events: int = 0
+    failsafe_setpoints: int = 0
+    saturated_steps: int = 0
+    latency_us: list[float] = field(default_factory=list)
+    jitter_us: list[float] = field(default_factory=list)
+    _max_samples: int = 2_000_000
+
+    def record(self, latency_us: float, jitter_us: float | None) -> bool:
+        """Record one step; return True when it overran its period."""
+        self.steps += 1
+        if len(self.latency_us) < self._max_samples:
+            self.latency_us.append(latency_us)
+            if jitter_us is not None:
+                self.jitter_us.append(jitter_us)
+        overrun = latency_us > self.period_s * 1e6
+        if overrun:
+            self.overruns += 1
+        return overrun
+
+    def summary(self) -> dict[str, float | int]:
+        """Counters and p50/p99/max of latency and jitter (µs)."""
+        out: dict[str, float | int] = {k: v for k, v in self.__dict__.items()
+                                       if isinstance(v, int) and not k.startswith("_")}
+        for name, values in (("latency_us", self.latency_us), ("jitter_us", self.jitter_us)):
+            if values:
+                a = np.asarray(values)
+                out[f"{name}_p50"] = float(np.percentile(a, 50))
+                out[f"{name}_p99"] = float(np.percentile(a, 99))
+                out[f"{name}_max"] = float(a.max())
+        return out
+
+
+class CsvLog:
+    """CSV writer of :data:`CSV_COLUMNS`, flushed to the OS at least every ``flush_period_s``."""
+
+    def __init__(self, path: str | Path, flush_period_s: float = 0.5) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "w", encoding="utf-8", buffering=1 << 16)  # closed in close()
+        self._file.write(",".join(CSV_COLUMNS) + "\n")
+        self._file.flush()
+        self._period_s = flush_period_s
+        self._last_flush = time.monotonic()
+        self.rows = 0
+
+    def write(self, values: list[float | int | str]) -> None:
+        """Append one row (same order as CSV_COLUMNS)."""
+        if self._file.closed:
+            return
+        self._file.write(",".join(_fmt(v) for v in values) + "\n")
+        self.rows += 1
+        if time.monotonic() - self._last_flush > self._period_s:
+            self.flush()
+
+    def flush(self) -> None:
+        if not self._file.closed:
+            self._file.flush()
+            self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.flush()
+            self._file.close()
+
+
+def _fmt(v: float | int | str) -> str:
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    f = float(v)
+    return repr(f) if math.isfinite(f) else "nan"
