@@ -1,0 +1,364 @@
+"""The emulator's YAML configuration (``configs/sim/*.yaml``) → typed, validated dataclasses.
+
+Every key is optional (defaults: the 1.5 kg rigid body, PX4's parameter defaults, real-time clock); an
+unknown or misspelt key, a wrong type or a bad value raises ``ConfigError`` naming file and dotted key.
+See ``docs/emulator.md`` for every key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from offboard import frames
+from offboard.configtools import ConfigError, Section, load_yaml
+from offboard.dynamics import paper_plant, rigid_body
+from sim_bridge.params import default_specs
+from sim_bridge.plants import (
+    NoisySensors,
+    NominalModel,
+    PaperPlant,
+    Plant,
+    RigidBodyPlant,
+    SensorNoise,
+    VehicleLimits,
+    WindModel,
+)
+
+# Stream name → default rate (Hz); 0 = off until SET_MESSAGE_INTERVAL asks for it.
+DEFAULT_STREAMS_HZ: dict[str, float] = {
+    "HEARTBEAT": 1.0,
+    "SYS_STATUS": 1.0,
+    "EXTENDED_SYS_STATE": 2.0,
+    "ATTITUDE": 20.0,
+    "ATTITUDE_QUATERNION": 50.0,
+    "LOCAL_POSITION_NED": 30.0,
+    "ODOMETRY": 30.0,
+    "HIGHRES_IMU": 50.0,
+    "GLOBAL_POSITION_INT": 10.0,
+    "GPS_RAW_INT": 5.0,
+    "HOME_POSITION": 0.5,
+    "BATTERY_STATUS": 1.0,
+    "ATTITUDE_TARGET": 10.0,
+}
+
+
+@dataclass(frozen=True)
+class Home:
+    latitude_deg: float = 47.397742
+    longitude_deg: float = 8.545594
+    altitude_m: float = 488.0  # AMSL of the ground below the start position
+
+
+@dataclass(frozen=True)
+class Battery:
+    cells: int = 4
+    full_v_per_cell: float = 4.2
+    empty_v_per_cell: float = 3.5
+    capacity_mah: float = 5000.0
+    idle_current_a: float = 0.5
+    max_current_a: float = 40.0  # at full thrust
+
+
+@dataclass(frozen=True)
+class DirectionFaults:
+    """Faults on one direction of the link (all off by default)."""
+
+    drop_probability: float = 0.0
+    delay_s: float = 0.0
+    jitter_s: float = 0.0
+    duplicate_probability: float = 0.0
+    reorder_probability: float = 0.0
+    reorder_delay_s: float = 0.05
+    corrupt_probability: float = 0.0
+    corrupt_bytes: int = 1
+    outages_s: tuple[tuple[float, float], ...] = ()
+
+    @property
+    def active(self) -> bool:
+        return bool(self.drop_probability or self.delay_s or self.jitter_s or self.duplicate_probability
+                    or self.reorder_probability or self.corrupt_probability or self.outages_s)
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    seed: int = 0
+    uplink: DirectionFaults = field(default_factory=DirectionFaults)  # to the vehicle (rx_filter)
+    downlink: DirectionFaults = field(default_factory=DirectionFaults)  # from the vehicle (tx_filter)
+
+
+@dataclass(frozen=True)
+class ClockConfig:
+    mode: str = "realtime"  # or "lockstep"
+    speed: float = 1.0
+    lockstep_timeout_s: float = 0.02
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    model: str
+    dt_s: float
+    ground_contact: bool
+    initial_position_ned_m: np.ndarray
+    initial_yaw_rad: float
+    limits: VehicleLimits
+    nominal: NominalModel
+    rigid_body: rigid_body.RigidBodyParams
+    paper: paper_plant.PaperPlantParams
+    wind: WindModel
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    system_id: int = 1
+    component_id: int = 1
+    home: Home = field(default_factory=Home)
+    estimator_init_s: float = 1.0
+    params: dict[str, float] = field(default_factory=dict)
+    streams_hz: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_STREAMS_HZ))
+    battery: Battery = field(default_factory=Battery)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    source: str
+    plant: PlantConfig
+    sensors: SensorNoise
+    vehicle: VehicleConfig
+    clock: ClockConfig
+    faults: FaultConfig
+
+    def build_plant(self) -> Plant:
+        """A fresh plant at the configured initial state."""
+        return build_plant(self.plant)
+
+    def build_sensors(self) -> NoisySensors:
+        return NoisySensors(self.sensors)
+
+
+def load_sim_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SimConfig:
+    """Read ``path`` (None: all defaults) and apply ``overrides`` (nested dict merged over the file)."""
+    data: dict[str, Any] = {} if path is None else load_yaml(path)
+    if overrides:
+        data = _merge(data, overrides)
+    return parse_sim_config(data, str(path) if path is not None else "<defaults>")
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def parse_sim_config(data: dict[str, Any], source: str) -> SimConfig:
+    root = Section(data, source)
+    plant = _plant(root.section("plant"))
+    sensors = _sensors(root.section("sensors"))
+    vehicle = _vehicle(root.section("vehicle"), plant)
+    clock = _clock(root.section("clock"))
+    faults = _faults(root.section("faults"))
+    root.close()
+    return SimConfig(source, plant, sensors, vehicle, clock, faults)
+
+
+def _plant(s: Section) -> PlantConfig:
+    model = s.string("model", "rigid_body", choices=("rigid_body", "paper"))
+    dt = s.number("dt_s", 0.004 if model == "rigid_body" else 0.01, positive=True, max_value=0.1)
+    ground = s.boolean("ground_contact", True)
+    p0 = s.vector("initial_position_ned_m", 3, [0.0, 0.0, 0.0])
+    yaw0 = s.number("initial_yaw_rad", 0.0, min_value=-math.pi, max_value=math.pi)
+    rb = s.section("rigid_body")
+    d = rigid_body.default_params()
+    rb_params = rigid_body.RigidBodyParams(
+        mass_kg=rb.number("mass_kg", d.mass_kg, positive=True),
+        inertia_kg_m2=rb.matrix("inertia_kg_m2", 3, d.inertia_kg_m2.tolist(), positive_definite=True),
+        gravity_m_s2=rb.number("gravity_m_s2", d.gravity_m_s2, positive=True),
+        drag_linear_n_s_m=_nonneg(rb, "drag_linear_n_s_m", d.drag_linear_n_s_m),
+        drag_quadratic_n_s2_m2=_nonneg(rb, "drag_quadratic_n_s2_m2", d.drag_quadratic_n_s2_m2),
+        drag_angular_nm_s=_nonneg(rb, "drag_angular_nm_s", d.drag_angular_nm_s),
+        motor_time_constant_s=rb.number("motor_time_constant_s", d.motor_time_constant_s, min_value=0.0),
+    )
+    rb.close()
+    ps = s.section("paper")
+    pd = paper_plant.default_params()
+    coriolis = ps.string("coriolis", "listing", choices=("listing", "christoffel"))
+    pp = paper_plant.PaperPlantParams(
+        mass_kg=ps.number("mass_kg", pd.mass_kg, positive=True),
+        gravity_m_s2=ps.number("gravity_m_s2", pd.gravity_m_s2, positive=True),
+        sigma_kg_m2=ps.matrix("sigma_kg_m2", 3, pd.sigma_kg_m2.tolist(), positive_definite=True),
+        uncertainty_xyz_gain=ps.number("uncertainty_xyz_gain", pd.uncertainty_xyz_gain),
+        uncertainty_eta_gain=ps.number("uncertainty_eta_gain", pd.uncertainty_eta_gain),
+        coriolis=paper_plant.CORIOLIS_LISTING if coriolis == "listing" else paper_plant.CORIOLIS_CHRISTOFFEL,
+    )
+    ps.close()
+    if model == "rigid_body":
+        mass, inertia, g = rb_params.mass_kg, rb_params.inertia_kg_m2, rb_params.gravity_m_s2
+        thr_default, tau_default = 30.0, [1.0, 1.0, 0.3]
+    else:
+        mass, inertia, g = pp.mass_kg, pp.sigma_kg_m2, pp.gravity_m_s2
+        thr_default, tau_default = 30.0, [20.0, 20.0, 20.0]
+    max_thrust = s.number("max_thrust_n", thr_default, positive=True)
+    max_torque = s.vector("max_torque_nm", 3, tau_default)
+    if np.any(max_torque <= 0.0):
+        raise s.error("max_torque_nm", "must be > 0 on every axis")
+    if max_thrust <= mass * g:
+        raise s.error("max_thrust_n", f"must exceed the weight {mass * g:g} N to fly")
+    told = s.section("told")
+    nominal = NominalModel(
+        mass_kg=told.number("mass_kg", mass, positive=True),
+        inertia_kg_m2=told.matrix("inertia_kg_m2", 3, np.asarray(inertia).tolist(), positive_definite=True),
+        gravity_m_s2=g,
+    )
+    told.close()
+    w = s.section("wind")
+    wind = WindModel(
+        constant_ned_m_s=w.vector("constant_ned_m_s", 3, [0.0, 0.0, 0.0]),
+        gust_std_m_s=w.number("gust_std_m_s", 0.0, min_value=0.0),
+        gust_time_constant_s=w.number("gust_time_constant_s", 2.0, positive=True),
+        seed=w.integer("seed", 0, min_value=0),
+    )
+    w.close()
+    s.close()
+    return PlantConfig(model, dt, ground, p0, yaw0, VehicleLimits(max_thrust, max_torque), nominal, rb_params,
+                       pp, wind)
+
+
+def _nonneg(s: Section, name: str, default: np.ndarray) -> np.ndarray:
+    v = s.vector(name, 3, default.tolist())
+    if np.any(v < 0.0):
+        raise s.error(name, "must be >= 0 on every axis")
+    return v
+
+
+def _sensors(s: Section) -> SensorNoise:
+    out = SensorNoise(
+        position_m=s.number("position_m", 0.0, min_value=0.0),
+        velocity_m_s=s.number("velocity_m_s", 0.0, min_value=0.0),
+        attitude_rad=s.number("attitude_rad", 0.0, min_value=0.0),
+        gyro_rad_s=s.number("gyro_rad_s", 0.0, min_value=0.0),
+        accel_m_s2=s.number("accel_m_s2", 0.0, min_value=0.0),
+        seed=s.integer("seed", 0, min_value=0),
+    )
+    s.close()
+    return out
+
+
+def _vehicle(s: Section, plant: PlantConfig) -> VehicleConfig:
+    sysid = s.integer("system_id", 1, min_value=1)
+    compid = s.integer("component_id", 1, min_value=1)
+    if sysid > 250:
+        raise s.error("system_id", "must be <= 250")
+    if compid > 255:
+        raise s.error("component_id", "must be <= 255")
+    h = s.section("home")
+    home = Home(h.number("latitude_deg", Home.latitude_deg, min_value=-89.0, max_value=89.0),
+                h.number("longitude_deg", Home.longitude_deg, min_value=-180.0, max_value=180.0),
+                h.number("altitude_m", Home.altitude_m, min_value=-500.0, max_value=9000.0))
+    h.close()
+    est = s.number("estimator_init_s", 1.0, min_value=0.0)
+    specs = {p.name: p for p in default_specs()}
+    params: dict[str, float] = {}
+    ps = s.section("params")
+    for name in list(ps.data):
+        if name not in specs:
+            raise ps.error(str(name), "unknown parameter")
+        spec = specs[name]
+        value = ps.number(name, min_value=spec.min_value, max_value=spec.max_value)
+        if spec.is_int and value != int(value):
+            raise ps.error(name, "must be an integer")
+        params[name] = value
+    ps.close()
+    streams = dict(DEFAULT_STREAMS_HZ)
+    ss = s.section("streams_hz")
+    for name in list(ss.data):
+        if name not in DEFAULT_STREAMS_HZ:
+            raise ss.error(str(name), f"unknown stream (known: {', '.join(DEFAULT_STREAMS_HZ)})")
+        streams[name] = ss.number(name, min_value=0.0, max_value=1000.0)
+    ss.close()
+    b = s.section("battery")
+    bd = Battery()
+    battery = Battery(
+        cells=b.integer("cells", bd.cells, min_value=1),
+        full_v_per_cell=b.number("full_v_per_cell", bd.full_v_per_cell, positive=True),
+        empty_v_per_cell=b.number("empty_v_per_cell", bd.empty_v_per_cell, positive=True),
+        capacity_mah=b.number("capacity_mah", bd.capacity_mah, positive=True),
+        idle_current_a=b.number("idle_current_a", bd.idle_current_a, min_value=0.0),
+        max_current_a=b.number("max_current_a", bd.max_current_a, min_value=0.0),
+    )
+    b.close()
+    s.close()
+    # Parameters that describe the vehicle follow the plant section unless given explicitly.
+    told = plant.nominal
+    derived = {
+        "SIM_MASS_KG": told.mass_kg,
+        "SIM_THR_MAX_N": plant.limits.max_thrust_n,
+        "SIM_TAU_MAX_R": float(plant.limits.max_torque_nm[0]),
+        "SIM_TAU_MAX_P": float(plant.limits.max_torque_nm[1]),
+        "SIM_TAU_MAX_Y": float(plant.limits.max_torque_nm[2]),
+        "MPC_THR_HOVER": min(max(told.mass_kg * told.gravity_m_s2 / plant.limits.max_thrust_n, 0.1), 0.8),
+        "MAV_SYS_ID": float(sysid),
+        "MAV_COMP_ID": float(compid),
+    }
+    for k, v in derived.items():
+        params.setdefault(k, v)
+    return VehicleConfig(sysid, compid, home, est, params, streams, battery)
+
+
+def _clock(s: Section) -> ClockConfig:
+    out = ClockConfig(
+        mode=s.string("mode", "realtime", choices=("realtime", "lockstep")),
+        speed=s.number("speed", 1.0, positive=True, max_value=1000.0),
+        lockstep_timeout_s=s.number("lockstep_timeout_s", 0.02, positive=True, max_value=10.0),
+    )
+    s.close()
+    return out
+
+
+def _direction(s: Section) -> DirectionFaults:
+    outages = s.raw("outages_s", [])
+    windows: list[tuple[float, float]] = []
+    if not isinstance(outages, list):
+        raise s.error("outages_s", "must be a list of [start_s, end_s] pairs")
+    for i, w in enumerate(outages):
+        ok = (isinstance(w, list) and len(w) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                           and math.isfinite(v) for v in w))
+        if not ok or w[1] <= w[0]:
+            raise ConfigError(s.source, f"{s.key('outages_s')}[{i}]", "must be [start_s, end_s] with end > start")
+        windows.append((float(w[0]), float(w[1])))
+    prob = dict(min_value=0.0, max_value=1.0)
+    out = DirectionFaults(
+        drop_probability=s.number("drop_probability", 0.0, **prob),
+        delay_s=s.number("delay_s", 0.0, min_value=0.0, max_value=10.0),
+        jitter_s=s.number("jitter_s", 0.0, min_value=0.0, max_value=10.0),
+        duplicate_probability=s.number("duplicate_probability", 0.0, **prob),
+        reorder_probability=s.number("reorder_probability", 0.0, **prob),
+        reorder_delay_s=s.number("reorder_delay_s", 0.05, min_value=0.0, max_value=10.0),
+        corrupt_probability=s.number("corrupt_probability", 0.0, **prob),
+        corrupt_bytes=s.integer("corrupt_bytes", 1, min_value=1),
+        outages_s=tuple(windows),
+    )
+    s.close()
+    return out
+
+
+def _faults(s: Section) -> FaultConfig:
+    out = FaultConfig(seed=s.integer("seed", 0, min_value=0), uplink=_direction(s.section("uplink")),
+                      downlink=_direction(s.section("downlink")))
+    s.close()
+    return out
+
+
+def build_plant(pc: PlantConfig) -> Plant:
+    """The configured plant at its initial state (at rest, level, heading ``initial_yaw_rad``)."""
+    if pc.model == "paper":
+        x0 = np.zeros(paper_plant.STATE_SIZE)
+        x0[0:3] = frames.ned_to_paper(pc.initial_position_ned_m)
+        x0[6] = pc.initial_yaw_rad
+        return PaperPlant(pc.paper, pc.limits, pc.nominal, x0, ground_contact=pc.ground_contact)
+    x0 = rigid_body.initial_state(pc.initial_position_ned_m, frames.quat_from_euler_zyx(0.0, 0.0, pc.initial_yaw_rad))
+    return RigidBodyPlant(pc.rigid_body, pc.limits, pc.nominal, pc.wind, x0, ground_contact=pc.ground_contact)

@@ -1,0 +1,66 @@
+"""Seeded fault injection for one direction of the link, as an ``offboard.link`` tx/rx filter.
+
+A :class:`FaultInjector` is a callable ``(bytes) -> list[(delay_s, bytes)]``: each datagram (or stream
+chunk) becomes zero or more copies, each with its own delay. In this order:
+
+1. outage windows (simulated seconds, from the ``now_s`` callable): the datagram is dropped;
+2. drop with ``drop_probability``;
+3. corruption with ``corrupt_probability``: ``corrupt_bytes`` random bytes are XOR-ed with a non-zero value
+   (so the receiver sees a bad CRC or garbage, never the same frame);
+4. delay: ``delay_s`` plus uniform jitter in ``[0, jitter_s]``;
+5. reordering with ``reorder_probability``: ``reorder_delay_s`` more, so later datagrams overtake it;
+6. duplication with ``duplicate_probability``: a second copy with its own jitter.
+
+Randomness comes from one ``numpy.random.Generator`` seeded with ``(seed, direction)``; a given sequence of
+datagrams always meets the same faults. Delays are wall-clock (the link schedules them in the event loop).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+
+import numpy as np
+
+from sim_bridge.config import DirectionFaults
+
+UPLINK, DOWNLINK = 0, 1
+
+
+class FaultInjector:
+    """Faults for one direction. ``counters`` counts what was done (dropped, corrupted, ...)."""
+
+    def __init__(self, faults: DirectionFaults, seed: int, direction: int,
+                 now_s: Callable[[], float] = lambda: 0.0) -> None:
+        self.faults = faults
+        self.now_s = now_s
+        self.rng = np.random.default_rng([seed, direction])
+        self.counters: Counter[str] = Counter()
+
+    def __call__(self, data: bytes) -> list[tuple[float, bytes]]:
+        f = self.faults
+        self.counters["in"] += 1
+        now = self.now_s()
+        if any(a <= now < b for a, b in f.outages_s):
+            self.counters["outage_dropped"] += 1
+            return []
+        if f.drop_probability and self.rng.random() < f.drop_probability:
+            self.counters["dropped"] += 1
+            return []
+        if f.corrupt_probability and data and self.rng.random() < f.corrupt_probability:
+            buf = bytearray(data)
+            for i in self.rng.integers(0, len(buf), size=f.corrupt_bytes):
+                buf[int(i)] ^= int(self.rng.integers(1, 256))
+            data = bytes(buf)
+            self.counters["corrupted"] += 1
+        delay = f.delay_s + (self.rng.random() * f.jitter_s if f.jitter_s else 0.0)
+        if f.reorder_probability and self.rng.random() < f.reorder_probability:
+            delay += f.reorder_delay_s
+            self.counters["reordered"] += 1
+        out = [(delay, data)]
+        if f.duplicate_probability and self.rng.random() < f.duplicate_probability:
+            out.append((f.delay_s + (self.rng.random() * f.jitter_s if f.jitter_s else 0.0), data))
+            self.counters["duplicated"] += 1
+        if delay > 0.0:
+            self.counters["delayed"] += 1
+        return out
