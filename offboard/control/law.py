@@ -378,7 +378,8 @@ def controller_step(
     L = p.v1.shape[1]
     o_f = _offsets(L)[4]
     if dt > 0.0:
-        for i in range(o_f):
+        # frozen learning takes effect at once: the held weight derivative is not applied either
+        for i in range(o_f if learn else 6):
             z[i] += dt * z_dot[i]
         if p.mode == MODE_PAPER and p.rate_source == RATE_COMMAND_FILTER:
             prev = memory[MEM_ETA_D_PREV : MEM_ETA_D_PREV + 3].copy()

@@ -1,0 +1,95 @@
+"""The controller class as a user calls it from their own loop."""
+
+import numpy as np
+import pytest
+
+from offboard.control.controller import DegenerateDemandError, NeuroAdaptiveBackstepping, NonFiniteError
+from offboard.control.trajectory import MinimumJerk, hover
+from offboard.control.types import VehicleState
+from offboard.dynamics.paper_plant import plant_derivative_held_input
+from offboard.dynamics.rk4 import rk4_step
+from offboard.frames import ned_to_paper, thrust_axis_ned
+from offboard.replicate import run_replication
+
+
+def test_first_update_at_rest_commands_hover_thrust_and_level_attitude(paper_cfg):
+    ctrl = NeuroAdaptiveBackstepping.from_config(paper_cfg)
+    cmd = ctrl.update(0.0, VehicleState.from_array(np.zeros(12)))
+    assert cmd.thrust_n == pytest.approx(9.81)
+    np.testing.assert_allclose(cmd.q_ned_frd, [1, 0, 0, 0], atol=1e-12)
+    assert cmd.tau_body_frd_nm.shape == (3,) and cmd.r1.shape == (3,)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.5])
+def test_attitude_setpoint_thrust_axis_points_along_the_desired_force_for_any_yaw(paper_cfg, yaw):
+    ctrl = NeuroAdaptiveBackstepping(paper_cfg.law, hover([1.0, -2.0, 3.0], yaw_rad=yaw))
+    x = np.zeros(12)
+    x[3:6] = [0.5, -0.3, 0.2]
+    cmd = ctrl.update(0.0, x)
+    f_paper = cmd.force_desired_n
+    np.testing.assert_allclose(ned_to_paper(thrust_axis_ned(cmd.q_ned_frd)) * cmd.thrust_n, f_paper, atol=1e-9)
+    assert cmd.eta_desired_rad[0] == pytest.approx(yaw)
+
+
+def test_online_controller_flies_the_paper_plant_like_the_offline_paper_replication(paper_cfg):
+    """A user loop: sample at 100 Hz, hold the command over the step (ZOH), integrate the plant with RK4."""
+    cfg = paper_cfg.with_mode("paper").with_timing(duration_s=20.0)
+    offline = run_replication(cfg)
+    ctrl = NeuroAdaptiveBackstepping.from_config(cfg)
+    x = cfg.initial_state.copy()
+    dt = cfg.dt_s
+    worst = 0.0
+    for k in range(int(round(cfg.duration_s / dt))):
+        cmd = ctrl.update(k * dt, x)
+        x = rk4_step(plant_derivative_held_input, k * dt, x, dt, (cfg.plant, cmd.thrust_n, cmd.tau_generalized_nm))
+        worst = max(worst, np.abs(x[0:3] - offline.state[k + 1, 0:3]).max())
+    assert worst < 1e-3
+    assert ctrl.weights[0].shape == (10, 3) and np.abs(ctrl.weights[0]).max() > 0.0
+
+
+def test_frozen_learning_keeps_the_weights(paper_cfg):
+    ctrl = NeuroAdaptiveBackstepping.from_config(paper_cfg)
+    x = np.zeros(12)
+    x[0] = 0.3
+    ctrl.update(0.0, x)
+    ctrl.update(0.01, x)
+    w_before = ctrl.weights[0]
+    ctrl.freeze_learning = True
+    ctrl.update(0.02, x)
+    ctrl.update(0.03, x)
+    np.testing.assert_array_equal(ctrl.weights[0], w_before)
+
+
+def test_nan_state_raises_and_leaves_the_controller_untouched(paper_cfg):
+    ctrl = NeuroAdaptiveBackstepping.from_config(paper_cfg)
+    ctrl.update(0.0, np.zeros(12))
+    ctrl.update(0.01, np.zeros(12))
+    w = ctrl.weights
+    bad = np.zeros(12)
+    bad[7] = np.nan
+    with pytest.raises(NonFiniteError, match="non-finite state"):
+        ctrl.update(0.02, bad)
+    np.testing.assert_array_equal(ctrl.weights[1], w[1])
+    assert np.isfinite(ctrl.update(0.02, np.zeros(12)).thrust_n)
+
+
+def test_demand_without_upward_force_raises_a_clear_error(paper_cfg):
+    ctrl = NeuroAdaptiveBackstepping(paper_cfg.law, hover([0.0, 0.0, -100.0]))  # 100 m below: pull down hard
+    with pytest.raises(DegenerateDemandError, match="no upward component"):
+        ctrl.update(0.0, np.zeros(12))
+
+
+def test_time_going_backwards_is_an_error(paper_cfg):
+    ctrl = NeuroAdaptiveBackstepping.from_config(paper_cfg)
+    ctrl.update(1.0, np.zeros(12))
+    with pytest.raises(ValueError, match="time went backwards"):
+        ctrl.update(0.5, np.zeros(12))
+
+
+def test_weight_bound_projects_the_weights(paper_cfg):
+    law = paper_cfg.law._replace(weight_norm_max=1e-4, gain1=1000 * paper_cfg.law.gain1)
+    ctrl = NeuroAdaptiveBackstepping(law, MinimumJerk([0, 0, 0], [5, 0, 0], 0.0, 1.0))
+    x = np.zeros(12)
+    for k in range(50):
+        ctrl.update(k * 0.01, x)
+    assert np.linalg.norm(ctrl.weights[0]) <= 1e-4 * (1 + 1e-9)
