@@ -1,6 +1,7 @@
 """Config loading: every mistake is one line naming the file and the key."""
 
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,8 +9,6 @@ import yaml
 
 from offboard.config import load_config
 from offboard.configtools import ConfigError
-
-from pathlib import Path
 
 PAPER_YAML = Path(__file__).resolve().parents[2] / "configs" / "paper.yaml"
 

@@ -61,7 +61,8 @@ def test_rates_round_trip_and_match_rotation_derivative(psi, theta, phi, rates):
     np.testing.assert_allclose(frames.paper_rates_from_body_rates(eta, omega), rates, atol=1e-9)
     # omega_frd is the body angular velocity of R(eta(t)): skew(omega) = R^T dR/dt
     h = 1e-6
-    dR = (frames.rotation_from_paper_angles(eta + h * rates) - frames.rotation_from_paper_angles(eta - h * rates)) / (2 * h)
+    R_of = frames.rotation_from_paper_angles
+    dR = (R_of(eta + h * rates) - R_of(eta - h * rates)) / (2 * h)
     W = frames.rotation_from_paper_angles(eta).T @ dR
     np.testing.assert_allclose([W[2, 1], W[0, 2], W[1, 0]], omega, atol=1e-6)
 

@@ -59,7 +59,7 @@ def test_position_loop_is_eq13_term_by_term(paper_cfg):
     x = rng.normal(size=12) * 0.1
     ref = rng.normal(size=12)
     z = rng.normal(size=state_size(10)) * 0.1
-    F, e1, r1, mu1, y1 = position_loop(x, ref, z, p)
+    F, _, _, mu1, _ = position_loop(x, ref, z, p)
     e1_exp = ref[0:3] - x[0:3]
     r1_exp = ref[3:6] - x[3:6] + p.lambda1 @ e1_exp
     W1 = z[6:36].reshape(3, 10).T
