@@ -496,6 +496,11 @@ class Vehicle:
         if m.tc1 == 0:
             self._outbox.append(mav.MAVLink_timesync_message(round(float(self.time_s * 1e9)), m.ts1))
 
+    def _on_ping(self, m: Message, now: float) -> None:
+        if m.target_system == 0:  # a request (PX4 answers pings addressed to everyone)
+            self._outbox.append(mav.MAVLink_ping_message(m.time_usec, m.seq, m.get_srcSystem(),
+                                                         m.get_srcComponent()))
+
     def _on_heartbeat(self, m: Message, now: float) -> None:
         self._gcs = (m.get_srcSystem(), m.get_srcComponent())
         self.counters["rx_heartbeats"] += 1
@@ -763,6 +768,7 @@ _HANDLERS = {
     "PARAM_SET": Vehicle._on_param_set,
     "TIMESYNC": Vehicle._on_timesync,
     "HEARTBEAT": Vehicle._on_heartbeat,
+    "PING": Vehicle._on_ping,
 }
 
 _COMMANDS = {
