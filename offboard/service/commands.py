@@ -15,6 +15,24 @@ class CommandTimeoutError(TimeoutError):
     """No COMMAND_ACK after every retry."""
 
 
+async def wait_future(fut: asyncio.Future, timeout_s: float | None):  # type: ignore[type-arg]
+    """Await ``fut`` with a timeout (``asyncio.TimeoutError``), without ``wait_for``'s habit (Python < 3.12) of
+    swallowing a cancellation that races with the result: a cancelled caller always sees CancelledError."""
+    if timeout_s is None:
+        return await fut
+    loop = asyncio.get_running_loop()
+
+    def expire() -> None:
+        if not fut.done():
+            fut.set_exception(asyncio.TimeoutError())
+
+    handle = loop.call_later(timeout_s, expire)
+    try:
+        return await fut
+    finally:
+        handle.cancel()
+
+
 class CommandClient:
     """Sends commands to one target and matches their COMMAND_ACK (one outstanding command per id)."""
 
@@ -52,7 +70,7 @@ class CommandClient:
             self.link.send(mavlink2.MAVLink_command_long_message(
                 self.target_system, self.target_component, command, min(attempt, 255), *p))
             try:
-                return await asyncio.wait_for(asyncio.shield(fut), timeout_s)
+                return await wait_future(fut, timeout_s)
             except asyncio.TimeoutError:
                 continue
             finally:

@@ -125,3 +125,24 @@ class PairAssembler:
                            np.array((pos.vx, pos.vy, pos.vz), dtype=float),
                            np.array((att.q1, att.q2, att.q3, att.q4), dtype=float),
                            np.array((att.rollspeed, att.pitchspeed, att.yawspeed), dtype=float), "local_position")
+
+
+class RateGate:
+    """Admit samples at most ``max_rate_hz`` by their *vehicle* timestamps (deterministic in lockstep).
+
+    A sample is admitted when it is no earlier than a quarter period before the next due time; the due time
+    then advances by one period (never to less than half a period after the sample, so a burst after a gap
+    does not run back to back). A steady stream above the cap is thinned to the cap on average; one at or
+    below the cap passes whole even with timestamp jitter.
+    """
+
+    def __init__(self, max_rate_hz: float) -> None:
+        self.period_s = 1.0 / max_rate_hz
+        self._due_s = -math.inf
+
+    def admit(self, t_s: float) -> bool:
+        p = self.period_s
+        if t_s < self._due_s - 0.25 * p:
+            return False
+        self._due_s = max(self._due_s + p, t_s + 0.5 * p)
+        return True

@@ -1,0 +1,97 @@
+"""``offboard run`` (fly a vehicle over MAVLink) and ``offboard demo`` (emulator + service, end to end)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``run`` and ``demo`` to the ``offboard`` command."""
+    run = sub.add_parser("run", help="fly the neuro-adaptive backstepping law over a MAVLink link",
+                         description="Fly the paper's law on a PX4/ArduPilot vehicle (or the emulator) over MAVLink."
+                                     " Default link: --udp :14540 (PX4 SITL's offboard port).")
+    link = run.add_mutually_exclusive_group()
+    link.add_argument("--udp", metavar="[HOST]:PORT", help="listen on UDP (like MAVSDK udpin), default :14540")
+    link.add_argument("--udp-out", metavar="HOST:PORT", help="send to HOST:PORT over UDP")
+    link.add_argument("--tcp", metavar="HOST:PORT", help="connect over TCP (reconnects)")
+    link.add_argument("--serial", metavar="DEVICE[:BAUD]", help="serial port (raw termios)")
+    run.add_argument("--config", type=Path, default=None, help="service settings (default configs/service.yaml)")
+    run.add_argument("--controller-config", type=Path, default=None,
+                     help="the law's scenario file (default: controller_config of the service settings)")
+    run.add_argument("--mode", choices=("paper", "faithful"), default=None, help="the law's mode")
+    run.add_argument("--output", choices=("attitude", "torque"), default=None, help="setpoint type")
+    run.add_argument("--rate", type=float, default=None, metavar="HZ", help="maximum control rate")
+    run.add_argument("--arm", action="store_true", help="arm the vehicle from here")
+    run.add_argument("--end", choices=("hold", "land"), default=None, help="what to do after the hold")
+    run.add_argument("--target-system", type=int, default=None, help="system id of the vehicle to fly")
+    run.add_argument("--log-dir", type=Path, default=None, help="logs directory (default logs/run-<time>)")
+    run.set_defaults(handler=_run)
+
+    demo = sub.add_parser("demo", help="emulator + service over loopback UDP: the paper's flight, end to end",
+                          description="Start the PX4-like emulator and the service over loopback UDP in lockstep,"
+                                      " fly arm -> offboard -> trajectory -> hold -> land, write figures,"
+                                      " metrics.json and the logs.")
+    demo.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory (default out/demo)")
+    demo.add_argument("--output", choices=("attitude", "torque"), default="attitude",
+                      help="setpoint type (attitude: the rigid-body vehicle with its PX4-like inner loop;"
+                           " torque: the paper's plant)")
+    demo.add_argument("--realtime", action="store_true", help="pace by the wall clock instead of lockstep")
+    demo.add_argument("--no-figures", action="store_true", help="skip the figures")
+    demo.set_defaults(handler=_demo)
+
+
+def _service_config(args: argparse.Namespace):  # -> ServiceConfig
+    from offboard.service.config import load_service_config
+    from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+
+    cfg = load_service_config(args.config or DEFAULT_SERVICE_CONFIG)
+    changes: dict[str, object] = {}
+    if args.controller_config is not None:
+        changes["controller_config"] = args.controller_config
+    if args.output is not None:
+        changes["output"] = args.output
+    if args.rate is not None:
+        if not args.rate > 0:
+            from offboard.cli import UserError
+
+            raise UserError(f"--rate must be > 0, got {args.rate:g}")
+        changes["max_rate_hz"] = float(args.rate)
+    if args.arm:
+        changes["arm"] = True
+    if args.end is not None:
+        changes["end_action"] = args.end
+    if args.target_system is not None:
+        changes["target_system"] = args.target_system
+    return cfg.with_overrides(**changes)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from offboard.cli import UserError
+    from offboard.link import EndpointError, LinkError, endpoint_from_flags
+    from offboard.service.runner import build_service, run_flight
+
+    try:
+        endpoint = endpoint_from_flags(udp=args.udp if any((args.udp, args.udp_out, args.tcp, args.serial))
+                                       else ":14540", udp_out=args.udp_out, tcp=args.tcp, serial=args.serial)
+    except EndpointError as exc:
+        raise UserError(str(exc)) from None
+    cfg = _service_config(args)
+    log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
+    service = build_service(cfg, log_dir, mode=args.mode)
+    print(f"offboard run: {endpoint.url}, output {cfg.output}, up to {cfg.max_rate_hz:g} Hz, logs in {log_dir}")
+    try:
+        result = asyncio.run(run_flight(service, endpoint, handle_signals=True))
+    except LinkError as exc:
+        raise UserError(str(exc)) from None
+    print(f"offboard run: {result.message}; logs in {log_dir}")
+    return 0 if result.ok else 1
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from offboard.service.demo import run_demo
+
+    return run_demo(args.out, output=args.output, lockstep=not args.realtime, figures=not args.no_figures)

@@ -1,0 +1,63 @@
+"""Build a service from config files and run one flight in the current event loop (used by the CLI and tests)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import signal
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from offboard.config import ScenarioConfig, load_config
+from offboard.control.controller import NeuroAdaptiveBackstepping
+from offboard.control.trajectory import hover
+from offboard.control.types import VehicleState
+from offboard.link import Endpoint
+from offboard.service.config import ServiceConfig
+from offboard.service.service import Controller, FlightResult, OffboardService
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
+
+
+def controller_factory(scenario: ScenarioConfig, mode: str | None = None) -> Callable[[], Controller]:
+    """A factory of fresh controllers for ``scenario``; compiles (or loads) the law's kernels once, now."""
+    warm = NeuroAdaptiveBackstepping.from_config(scenario, mode)
+    warm.set_reference(hover(np.zeros(3)))
+    rest = VehicleState(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    warm.update(0.0, rest)
+    warm.update(0.01, rest)
+    return lambda: NeuroAdaptiveBackstepping.from_config(scenario, mode)
+
+
+def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str], None] = print,
+                  scenario: ScenarioConfig | None = None, mode: str | None = None) -> OffboardService:
+    """The service for ``cfg``, its controller from ``cfg.controller_config`` (or ``scenario``)."""
+    if scenario is None:
+        scenario = load_config(cfg.controller_config)
+    return OffboardService(cfg, scenario.reference, controller_factory(scenario, mode), log_dir, say)
+
+
+async def run_flight(service: OffboardService, endpoint: str | Endpoint, *,
+                     handle_signals: bool = False) -> FlightResult:
+    """Open the link, fly, close (logs flushed). With ``handle_signals``, SIGINT/SIGTERM end the flight
+    cleanly (vehicle left in the configured exit action, acknowledged)."""
+    await service.open(endpoint)
+    loop = asyncio.get_running_loop()
+    task = loop.create_task(service.fly())
+    installed: list[int] = []
+    if handle_signals:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                loop.add_signal_handler(sig, task.cancel)
+                installed.append(sig)
+    try:
+        return await task
+    except asyncio.CancelledError:
+        return service._result
+    finally:
+        for sig in installed:
+            loop.remove_signal_handler(sig)
+        await service.close()

@@ -1,0 +1,230 @@
+"""The service against a scripted PX4 peer over loopback UDP: discovery, filtering, handshake, failsafes."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.frames import euler_zyx_from_quat
+from offboard.service.logs import CSV_COLUMNS
+from offboard.service.service import Phase
+
+from .conftest import new_service, quick_config, run, until
+from .fake_vehicle import HOLD, OFFBOARD, FakePx4
+
+
+async def _started(service, *fakes: FakePx4):
+    await service.open("udpin://127.0.0.1:0")
+    port = service.link.local_address[1]
+    for f in fakes:
+        await f.start(port)
+    return port
+
+
+def _mode_commands(fake: FakePx4) -> list[int]:
+    return [(int(p[1]) << 16) | (int(p[2]) << 24) for c, p in fake.commands if c == mavlink2.MAV_CMD_DO_SET_MODE]
+
+
+def test_flight_discovers_px4_requests_odometry_and_ends_in_hold(make_controller, tmp_path: Path) -> None:
+    messages: list[str] = []
+    service = new_service(quick_config(), make_controller, tmp_path, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert result.ok, result.message
+    assert service.flavor.name == "PX4" and service.vehicle_component == 1
+    assert fake.intervals[mavlink2.MAVLINK_MSG_ID_ODOMETRY] == pytest.approx(1e4)
+    assert fake.armed and fake.mode == HOLD
+    assert _mode_commands(fake) == [OFFBOARD, HOLD]
+    hb = fake.heartbeats_from_service[0]
+    assert hb.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER and hb.get_srcComponent() == 191
+    assert all(sp.get_type() == "SET_ATTITUDE_TARGET" for sp in fake.setpoints)
+    # logs: the CSV has the documented columns and rows of every phase; the tlog reads back in pymavlink
+    rows = list(csv.DictReader((tmp_path / "controller.csv").open()))
+    assert tuple(rows[0].keys()) == CSV_COLUMNS
+    assert {"prestream", "trajectory", "hold"} <= {r["phase"] for r in rows}
+    traj = [r for r in rows if r["phase"] == "trajectory"]
+    assert float(traj[-1]["x_ref_m"]) > 0.4  # the reference moved toward the end point
+    log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
+    types = set()
+    while (m := log.recv_match()) is not None:
+        types.add(m.get_type())
+    assert {"HEARTBEAT", "ODOMETRY", "SET_ATTITUDE_TARGET", "COMMAND_LONG", "COMMAND_ACK"} <= types
+    assert result.metrics["rms_x_m"] > 0.0 and "latency_us_p50" in result.metrics["loop"]
+
+
+def test_setpoints_stream_before_offboard_is_requested(make_controller) -> None:
+    service = new_service(quick_config(), make_controller)
+    fake = FakePx4()
+    seen_at_request: list[int] = []
+    original = fake._on_message
+
+    def spy(msg, link):
+        if msg.get_msgId() == mavlink2.MAVLINK_MSG_ID_COMMAND_LONG and msg.command == mavlink2.MAV_CMD_DO_SET_MODE:
+            seen_at_request.append(len(fake.setpoints))
+        original(msg, link)
+
+    fake._on_message = spy
+
+    async def main():
+        await _started(service, fake)
+        fake.link.set_on_message(spy)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    assert run(main()).ok
+    assert seen_at_request[0] >= 15  # 0.2 s of vehicle time at 100 Hz, at least
+
+
+def test_offboard_switch_refused_is_retried_with_a_clear_message(make_controller) -> None:
+    messages: list[str] = []
+    service = new_service(quick_config(), make_controller, None, messages)
+    fake = FakePx4()
+    fake.refuse_offboard = 2
+
+    async def main():
+        await _started(service, fake)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    assert run(main()).ok
+    refusals = [m for m in messages if "OFFBOARD refused (TEMPORARILY_REJECTED" in m]
+    assert len(refusals) == 2 and "retrying" in refusals[0]
+    assert _mode_commands(fake)[:3] == [OFFBOARD, OFFBOARD, OFFBOARD]
+
+
+def test_offboard_refused_every_time_fails_cleanly(make_controller) -> None:
+    service = new_service(quick_config(offboard_retries=2), make_controller)
+    fake = FakePx4()
+    fake.refuse_offboard = 10
+
+    async def main():
+        await _started(service, fake)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert not result.ok and "OFFBOARD refused 2 times" in result.message
+
+
+def test_other_systems_are_ignored_and_counted(make_controller) -> None:
+    service = new_service(quick_config(), make_controller)
+    ours, other = FakePx4(system_id=1), FakePx4(system_id=2)
+    other.position_ned = np.array([50.0, 50.0, -50.0])
+
+    async def main():
+        await _started(service, ours, other)
+        assert await until(lambda: service.ignored_other_system > 20 and service.last_sample is not None)
+        await service.close()
+        await ours.stop()
+        await other.stop()
+
+    run(main())
+    assert service.flavor is not None
+    np.testing.assert_allclose(service.last_sample.position_m, [0.0, 0.0, 0.0])
+    assert other.setpoints == []
+
+
+def test_stale_state_holds_level_hover_then_commands_hold(make_controller) -> None:
+    messages: list[str] = []
+    cfg = quick_config(resume_after_loss=False)
+    service = new_service(cfg, make_controller, None, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        fake.publish = False
+        n = len(fake.setpoints)
+        assert await until(lambda: HOLD in _mode_commands(fake))
+        hover = fake.setpoints[n + 2:]
+        result = await task
+        await service.close()
+        await fake.stop()
+        return result, hover
+
+    result, hover = run(main())
+    assert len(hover) >= 3
+    for sp in hover:
+        roll, pitch, _ = euler_zyx_from_quat(np.array(sp.q))
+        assert abs(roll) < 1e-6 and abs(pitch) < 1e-6 and sp.thrust == pytest.approx(0.5)
+    assert service.stats.stale_events == 1 and service.stats.failsafe_setpoints >= 3
+    assert any("state lost" in m for m in messages) and any("commanding hold" in m for m in messages)
+    assert not result.ok and fake.mode == HOLD
+
+
+def test_nan_state_is_counted_and_answered_with_level_hover(make_controller) -> None:
+    service = new_service(quick_config(), make_controller)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        fake.nan_state = True
+        n = len(fake.setpoints)
+        assert await until(lambda: len(fake.setpoints) > n + 5)
+        frozen = service._learning_frozen
+        fake.nan_state = False
+        result = await task
+        await service.close()
+        await fake.stop()
+        return result, frozen, fake.setpoints[n + 1:n + 5]
+
+    result, frozen, during = run(main())
+    assert service.stats.invalid_samples > 0 and frozen
+    assert all(sp.thrust == pytest.approx(0.5) for sp in during)
+    assert result.ok  # state came back within failsafe_after_s... or the vehicle was resumed
+
+
+def test_cancel_leaves_vehicle_in_hold_acknowledged(make_controller) -> None:
+    messages: list[str] = []
+    service = new_service(quick_config(), make_controller, None, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        await service.close()
+        await fake.stop()
+
+    run(main())
+    assert fake.mode == HOLD and _mode_commands(fake)[-1] == HOLD
+    assert any("interrupted: vehicle left in AUTO.LOITER (acknowledged)" in m for m in messages)
+
+
+def test_no_autopilot_is_a_clear_timeout(make_controller) -> None:
+    service = new_service(quick_config(discovery_timeout_s=0.5), make_controller)
+
+    async def main():
+        await service.open("udpin://127.0.0.1:0")
+        result = await service.fly()
+        await service.close()
+        return result
+
+    result = run(main())
+    assert not result.ok and "PX4 or ArduPilot heartbeat from system 1" in result.message
