@@ -1,1 +1,45 @@
-"""sim_bridge: a PX4-like MAVLink vehicle emulator (work in progress; see docs/emulator.md)."""
+"""sim_bridge: a PX4-like MAVLink vehicle emulator (sysid 1, compid 1, MAVLink 2, common dialect).
+
+Command line::
+
+    offboard sim [--config configs/sim/default.yaml] [--udp-out HOST:PORT] [--udp-in [HOST]:PORT]
+                 [--lockstep | --realtime [--speed X]] [--duration S] [--tlog PATH]
+
+In-process API (tests, ``offboard demo``)::
+
+    from sim_bridge import Emulator, load_sim_config
+
+    cfg = load_sim_config("configs/sim/paper.yaml")            # or None for defaults; overrides={...} merges
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0", clock="lockstep") as emu:
+        host, port = emu.local_address                          # the ephemeral port it bound
+        # ... point the service at udpout://127.0.0.1:{port} (it must talk first: udpin answers the
+        #     last sender), or give the emulator link_url="udpout://127.0.0.1:{client_port}?follow=1"
+        state = emu.true_state()       # TrueState: position_ned_m, velocity_ned_m_s, q_ned_frd,
+                                       #   omega_frd_rad_s, specific_force_frd_m_s2, thrust_n, torque_frd_nm
+        emu.vehicle.plant.x            # the plant's own state (paper plant: (12,) in the paper frame)
+        emu.time_s                     # simulated seconds since boot (all time fields follow it)
+        emu.vehicle.mode, emu.vehicle.armed, emu.vehicle.landed
+        emu.counters()                 # link.*, vehicle (rx_bad_setpoint, rx_other_target, ...), faults
+        emu.on_step(lambda v: ...)     # called after every simulated step
+        await emu.wait_for(lambda v: v.armed, timeout_s=10)     # wall-clock bounded wait
+    # leaving the block stops the clock and closes the socket (also on exceptions)
+
+``Emulator(config=None, *, link_url=DEFAULT_LINK_URL, clock=None|"realtime"|"lockstep", speed=None,
+lockstep_timeout_s=None, tlog_path=None, faults=True)``: arguments left None come from the config's
+``clock`` section. ``DEFAULT_LINK_URL`` is PX4 SITL's offboard link
+(``udpout://127.0.0.1:14540?local=0.0.0.0:14580&follow=1``).
+
+Lockstep: one simulated step per accepted setpoint (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED,
+SET_ACTUATOR_CONTROL_TARGET), or one per ``lockstep_timeout_s`` of silence; ODOMETRY (``time_usec`` =
+simulated time) goes out after every step. The pure core (:class:`Vehicle`) can be driven without sockets:
+``replies = vehicle.handle(msg); vehicle.step(); out = vehicle.poll()``.
+
+See ``docs/emulator.md`` for the wire behaviour, the configuration keys and the actuator normalization.
+"""
+
+from sim_bridge.config import SimConfig, load_sim_config
+from sim_bridge.emulator import DEFAULT_LINK_URL, Emulator, run_emulator
+from sim_bridge.plants import TrueState
+from sim_bridge.vehicle import Vehicle
+
+__all__ = ["DEFAULT_LINK_URL", "Emulator", "SimConfig", "TrueState", "Vehicle", "load_sim_config", "run_emulator"]

@@ -79,3 +79,15 @@ def flying(vehicle: Vehicle) -> Vehicle:
     run(v, 8.0)
     v.poll()
     return v
+
+
+def async_test(fn):
+    """Run an ``async def`` test in a fresh event loop, bounded by 120 s (no pytest-asyncio in the tree)."""
+    import asyncio
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        return asyncio.run(asyncio.wait_for(fn(*args, **kwargs), 120.0))
+
+    return wrapper

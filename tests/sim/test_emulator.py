@@ -1,0 +1,150 @@
+"""The emulator over real loopback sockets: lockstep, the paper plant on the wire, bad input, the CLI."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from offboard import frames
+from sim_bridge import Emulator
+from sim_bridge.cli import link_url_from_flags
+
+from .conftest import async_test, free_udp_port, sim_config
+from .udp_client import UdpGcs
+
+pytestmark = pytest.mark.sitl
+
+
+def lockstep_config(**over):
+    base = {"clock": {"mode": "lockstep", "lockstep_timeout_s": 5.0}, "vehicle": {"estimator_init_s": 0.0}}
+    for k, v in over.items():
+        base[k] = {**base.get(k, {}), **v}
+    return sim_config(**base)
+
+
+async def _fly_lockstep(n_steps: int, cfg) -> list[tuple]:
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0", clock="lockstep") as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            gcs.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+            gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                                      0))
+            await gcs.recv("COMMAND_ACK")
+            odo = []
+            for k in range(n_steps):
+                gcs.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0,
+                                                                 0.5 + 0.2 * math.sin(0.05 * k)))
+                if k == 0:
+                    gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0,
+                                                              0, 0))
+                m = await gcs.recv("ODOMETRY", where=lambda m, k=k: m.time_usec == round((k + 1) * 4000))
+                odo.append((m.time_usec, m.x, m.y, m.z, m.vz, *m.q))
+            assert emu.vehicle.step_count == n_steps
+            return odo
+        finally:
+            gcs.close()
+
+
+@async_test
+async def test_lockstep_advances_one_step_per_setpoint_and_is_deterministic():
+    cfg = lockstep_config()
+    a = await _fly_lockstep(150, cfg)
+    b = await _fly_lockstep(150, cfg)
+    assert [r[0] for r in a] == [4000 * (k + 1) for k in range(150)]
+    assert a == b
+    assert a[-1][3] < -0.05  # it climbed
+
+
+@async_test
+async def test_lockstep_steps_after_timeout_without_setpoints():
+    cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 0.01})
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
+        assert await emu.wait_for(lambda v: v.step_count >= 20, timeout_s=30.0)
+        assert emu.time_s == pytest.approx(emu.vehicle.step_count * 0.004)
+
+
+@async_test
+async def test_paper_plant_odometry_round_trips_through_frames():
+    cfg = lockstep_config(plant={"model": "paper", "initial_position_ned_m": [1.0, 2.0, -3.0],
+                                 "initial_yaw_rad": 0.3, "ground_contact": False})
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                                      0))
+            await gcs.recv("COMMAND_ACK")
+            controls = [0.02, -0.01, 0.015, 0.36, 0, 0, 0, 0]
+            gcs.send(mav.MAVLink_set_actuator_control_target_message(0, 0, 1, 1, controls))
+            gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
+            for k in range(30):
+                gcs.send(mav.MAVLink_set_actuator_control_target_message(0, 0, 1, 1, controls))
+                m = await gcs.recv("ODOMETRY", where=lambda m, k=k: m.time_usec == round((k + 2) * 1e4))
+            x = emu.vehicle.plant.x
+            f32 = np.float32
+            assert (m.frame_id, m.child_frame_id) == (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED)
+            np.testing.assert_array_equal([m.x, m.y, m.z], frames.paper_to_ned(x[0:3]).astype(f32))
+            np.testing.assert_array_equal([m.vx, m.vy, m.vz], frames.paper_to_ned(x[3:6]).astype(f32))
+            np.testing.assert_array_equal(m.q, frames.quat_from_paper_angles(x[6:9]).astype(f32))
+            rates = frames.body_rates_from_paper_rates(x[6:9].copy(), x[9:12].copy()).astype(f32)
+            np.testing.assert_array_equal([m.rollspeed, m.pitchspeed, m.yawspeed], rates)
+            eta = frames.paper_angles_from_quat(np.array(m.q, float))
+            np.testing.assert_allclose(eta, x[6:9], atol=1e-6)
+            assert abs(x[9:12]).max() > 1e-3  # the torques did something
+        finally:
+            gcs.close()
+
+
+@async_test
+async def test_garbage_bad_crc_and_unknown_ids_are_counted_and_the_vehicle_keeps_answering():
+    async with Emulator(sim_config(), link_url="udpin://127.0.0.1:0") as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            gcs.send_bytes(b"\x00\x01garbage\xfe\xfd" * 20)
+            frame = bytearray(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(gcs.mav))
+            frame[-1] ^= 0xFF
+            gcs.send_bytes(bytes(frame))
+            unknown = bytearray(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(gcs.mav))
+            unknown[7:10] = (60000).to_bytes(3, "little")  # msgid nobody knows (CRC extra unknown)
+            gcs.send_bytes(bytes(unknown))
+            gcs.send(mav.MAVLink_command_long_message(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0))
+            ack = await gcs.recv("COMMAND_ACK")
+            assert ack.result == mav.MAV_RESULT_UNSUPPORTED
+            c = emu.counters()
+            assert c["link.rx_bad_crc"] >= 1
+            assert c["link.rx_garbage_bytes"] + c["link.rx_bad_frames"] > 0
+            assert c["link.rx_unknown_id"] + c["link.rx_bad_crc"] >= 2
+            await gcs.recv("HEARTBEAT", timeout_s=5.0)
+        finally:
+            gcs.close()
+
+
+def test_cli_flags_map_to_px4_sitl_link_by_default():
+    assert link_url_from_flags(None, None) == "udpout://127.0.0.1:14540?local=0.0.0.0:14580&follow=1"
+    assert link_url_from_flags(None, ":14600") == "udpin://0.0.0.0:14600"
+    assert link_url_from_flags("10.0.0.2:14550", "127.0.0.1:0") == (
+        "udpout://10.0.0.2:14550?local=127.0.0.1:0&follow=1")
+
+
+def test_cli_runs_for_a_duration_and_reports_bad_config(tmp_path, capsys):
+    from offboard.cli import main
+
+    port = free_udp_port()
+    assert main(["sim", "--udp-out", f"127.0.0.1:{port}", "--udp-in", "127.0.0.1:0", "--lockstep",
+                 "--duration", "0.1"]) == 0
+    assert "stopped" in capsys.readouterr().out
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant:\n  modle: paper\n")
+    assert main(["sim", "--config", str(bad), "--udp-in", "127.0.0.1:0"]) == 2
+    err = capsys.readouterr().err
+    assert "plant.modle" in err and "unknown key" in err
+    assert main(["sim", "--udp-in", "127.0.0.1:0", "--lockstep", "--speed", "2"]) == 2
+
+
+@async_test
+async def test_realtime_speed_factor_runs_simulated_time_faster():
+    async with Emulator(sim_config(), link_url="udpin://127.0.0.1:0", clock="realtime", speed=4.0) as emu:
+        assert await emu.wait_for(lambda v: v.time_s >= 2.0, timeout_s=60.0)
+        assert emu.clock == "realtime" and emu.speed == 4.0
