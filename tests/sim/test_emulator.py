@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 
 import numpy as np
@@ -148,3 +149,34 @@ async def test_realtime_speed_factor_runs_simulated_time_faster():
     async with Emulator(sim_config(), link_url="udpin://127.0.0.1:0", clock="realtime", speed=4.0) as emu:
         assert await emu.wait_for(lambda v: v.time_s >= 2.0, timeout_s=60.0)
         assert emu.clock == "realtime" and emu.speed == 4.0
+
+
+@async_test
+async def test_offboard_rules_on_the_wire_refusal_then_loss_to_land_with_statustext():
+    cfg = sim_config(vehicle={"params": {"COM_OBL_RC_ACT": 4, "COM_OF_LOSS_T": 0.5}})
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0", clock="realtime", speed=4.0) as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            set_offboard = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+            gcs.send(set_offboard)
+            ack = await gcs.recv("COMMAND_ACK")
+            assert ack.result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+            await gcs.recv("STATUSTEXT", where=lambda m: "Offboard" in m.text)
+            assert await emu.wait_for(lambda v: v.position_valid, 30.0)
+            gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                                      0))
+            for _ in range(10):
+                gcs.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.7))
+                await asyncio.sleep(0.02)
+            gcs.send(set_offboard)
+            await gcs.recv("COMMAND_ACK", where=lambda m: m.command == mav.MAV_CMD_DO_SET_MODE and m.result == 0)
+            for _ in range(25):  # ~1 s wall = 4 s simulated of climbing
+                gcs.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.7))
+                await asyncio.sleep(0.04)
+            gcs.drain()
+            text = await gcs.recv("STATUSTEXT", where=lambda m: "Offboard lost" in m.text)
+            assert "Land" in text.text
+            await gcs.recv("HEARTBEAT", where=lambda m: m.custom_mode == (4 << 16 | 6 << 24))
+            assert emu.vehicle.offboard_loss_events == 1
+        finally:
+            gcs.close()
