@@ -311,6 +311,7 @@ class Vehicle:
 
     def _command(self, m: Message, command: int, p: list[float]) -> None:
         handler = _COMMANDS.get(command)
+        mark = len(self._outbox)  # the ack goes before any status text the command produced
         if handler is None:
             self.counters["rx_unsupported_command"] += 1
             log.info("sim_bridge: command %d unsupported", command)
@@ -318,8 +319,8 @@ class Vehicle:
             extra: list[Message] = []
         else:
             result, extra = handler(self, p)
-        self._outbox.append(mav.MAVLink_command_ack_message(command, result, 0, 0, m.get_srcSystem(),
-                                                            m.get_srcComponent()))
+        self._outbox.insert(mark, mav.MAVLink_command_ack_message(command, result, 0, 0, m.get_srcSystem(),
+                                                                  m.get_srcComponent()))
         self._outbox.extend(extra)
 
     def _cmd_arm_disarm(self, p: list[float]) -> tuple[int, list[Message]]:
