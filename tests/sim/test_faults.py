@@ -22,7 +22,7 @@ def run(faults: DirectionFaults, seed: int = 1, direction: int = UPLINK, now=lam
 
 
 def test_no_faults_pass_everything_through_unchanged():
-    inj, out = run(DirectionFaults())
+    _, out = run(DirectionFaults())
     assert out == [[(0.0, p)] for p in PACKETS]
 
 
@@ -41,7 +41,7 @@ def test_faults_are_seeded_and_differ_per_direction():
 
 
 def test_delay_with_jitter_stays_in_its_window():
-    inj, out = run(DirectionFaults(delay_s=0.05, jitter_s=0.02))
+    _, out = run(DirectionFaults(delay_s=0.05, jitter_s=0.02))
     delays = np.array([o[0][0] for o in out])
     assert delays.min() >= 0.05 and delays.max() <= 0.07
     assert delays.std() > 0.004
@@ -64,7 +64,7 @@ def test_reordering_delays_a_datagram_so_later_ones_overtake_it():
 
 
 def test_corruption_changes_the_requested_number_of_bytes_at_most():
-    inj, out = run(DirectionFaults(corrupt_probability=1.0, corrupt_bytes=3))
+    _, out = run(DirectionFaults(corrupt_probability=1.0, corrupt_bytes=3))
     for p, o in zip(PACKETS, out, strict=True):
         diff = sum(a != b for a, b in zip(p, o[0][1], strict=True))
         assert 1 <= diff <= 3

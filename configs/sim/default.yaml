@@ -1,0 +1,32 @@
+# The emulator's default vehicle: a 1.5 kg quadrotor (x500-like) flown as PX4 SITL's offboard link.
+# Every key is optional; docs/emulator.md lists them all with units.
+plant:
+  model: rigid_body
+  dt_s: 0.004                     # 250 Hz physics and inner loops
+  ground_contact: true
+  initial_position_ned_m: [0.0, 0.0, 0.0]
+  initial_yaw_rad: 0.0
+  max_thrust_n: 30.0              # SET_ACTUATOR_CONTROL_TARGET controls[3] = thrust_n / max_thrust_n
+  max_torque_nm: [1.0, 1.0, 0.3]  # controls[0..2] = body torque (FRD) / max_torque_nm
+  rigid_body:
+    mass_kg: 1.5
+    inertia_kg_m2: [0.029, 0.029, 0.055]
+    drag_linear_n_s_m: [0.10, 0.10, 0.20]
+    drag_quadratic_n_s2_m2: [0.05, 0.05, 0.10]
+    drag_angular_nm_s: [0.003, 0.003, 0.003]
+    motor_time_constant_s: 0.02
+  wind:
+    constant_ned_m_s: [0.0, 0.0, 0.0]
+    gust_std_m_s: 0.0
+vehicle:
+  system_id: 1
+  component_id: 1
+  home: {latitude_deg: 47.397742, longitude_deg: 8.545594, altitude_m: 488.0}
+  estimator_init_s: 1.0
+  params:
+    COM_OF_LOSS_T: 1.0
+    COM_OBL_RC_ACT: 0             # PX4 default: Position
+clock:
+  mode: realtime
+  speed: 1.0
+  lockstep_timeout_s: 0.02

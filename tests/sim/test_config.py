@@ -1,0 +1,74 @@
+"""The emulator's configuration files and their one-line errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from offboard.configtools import ConfigError
+from sim_bridge.config import load_sim_config
+from sim_bridge.plants import PaperPlant, RigidBodyPlant
+from sim_bridge.px4 import Mode
+from sim_bridge.vehicle import Vehicle
+
+CONFIGS = sorted((Path(__file__).resolve().parents[2] / "configs" / "sim").glob("*.yaml"))
+
+
+def test_shipped_configs_exist():
+    assert {p.name for p in CONFIGS} >= {"default.yaml", "paper.yaml", "gusty.yaml"}
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_shipped_config_loads_and_hovers_after_takeoff(path):
+    cfg = load_sim_config(path)
+    v = Vehicle(cfg)
+    for _ in range(round(max(cfg.vehicle.estimator_init_s, 0.0) / v.dt_s) + 1):
+        v.step()
+    assert v.arm() == 0
+    assert v.set_mode(Mode.AUTO_TAKEOFF) == 0
+    for _ in range(round(12.0 / v.dt_s)):
+        v.step()
+    assert -v.true_state().position_ned_m[2] == pytest.approx(2.5, abs=0.4)
+
+
+def test_paper_config_builds_the_paper_plant_with_its_limits():
+    cfg = load_sim_config(CONFIGS[[p.name for p in CONFIGS].index("paper.yaml")])
+    plant = cfg.build_plant()
+    assert isinstance(plant, PaperPlant)
+    np.testing.assert_array_equal(plant.params.sigma_kg_m2, np.diag([5.0, 5.0, 5.0]))
+    assert cfg.plant.dt_s == 0.01 and cfg.clock.mode == "lockstep"
+    assert cfg.vehicle.params["SIM_THR_MAX_N"] == 40.0 and cfg.vehicle.params["SIM_TAU_MAX_R"] == 50.0
+
+
+def test_defaults_without_a_file_are_the_rigid_body():
+    cfg = load_sim_config(None)
+    assert isinstance(cfg.build_plant(), RigidBodyPlant)
+    assert cfg.vehicle.params["MPC_THR_HOVER"] == pytest.approx(1.5 * 9.81 / 30.0)
+
+
+@pytest.mark.parametrize(("text", "key", "problem"), [
+    ("plant:\n  modle: paper\n", "plant.modle", "unknown key"),
+    ("plant:\n  model: jet\n", "plant.model", "must be one of"),
+    ("plant:\n  max_thrust_n: 5\n", "plant.max_thrust_n", "must exceed the weight"),
+    ("vehicle:\n  params:\n    COM_OF_LOSS_T: -1\n", "vehicle.params.COM_OF_LOSS_T", "must be >="),
+    ("vehicle:\n  params:\n    NOT_A_PARAM: 1\n", "vehicle.params.NOT_A_PARAM", "unknown parameter"),
+    ("vehicle:\n  streams_hz:\n    FOO: 1\n", "vehicle.streams_hz.FOO", "unknown stream"),
+    ("faults:\n  uplink:\n    drop_probability: 2\n", "faults.uplink.drop_probability", "must be <="),
+    ("faults:\n  uplink:\n    outages_s: [[2, 1]]\n", "faults.uplink.outages_s[0]", "end > start"),
+    ("plant:\n  rigid_body:\n    inertia_kg_m2: [1, -1, 1]\n", "plant.rigid_body.inertia_kg_m2",
+     "positive definite"),
+])
+def test_bad_config_names_file_and_key(tmp_path, text, key, problem):
+    p = tmp_path / "sim.yaml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_sim_config(p)
+    msg = str(err.value)
+    assert msg.startswith(str(p)) and key in msg and problem in msg and "\n" not in msg
+
+
+def test_missing_config_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="file not found"):
+        load_sim_config(tmp_path / "nope.yaml")
