@@ -403,13 +403,13 @@ class OffboardService:
             r = sp.body_rates_frd_rad_s
             q = sp.q_ned_frd
             msg: mavlink2.MAVLink_message = mavlink2.MAVLink_set_attitude_target_message(
-                int(t_s * 1e3) & 0xFFFFFFFF, self.cfg.target_system, target_comp, sp.type_mask,
+                int(round(t_s * 1e3)) & 0xFFFFFFFF, self.cfg.target_system, target_comp, sp.type_mask,
                 [float(q[0]), float(q[1]), float(q[2]), float(q[3])], float(r[0]), float(r[1]), float(r[2]),
                 float(sp.thrust))
         else:
             tau = sp.torque
             msg = mavlink2.MAVLink_set_actuator_control_target_message(
-                int(t_s * 1e6), 0, self.cfg.target_system, target_comp,
+                int(round(t_s * 1e6)), 0, self.cfg.target_system, target_comp,
                 [float(tau[0]), float(tau[1]), float(tau[2]), float(sp.thrust), 0.0, 0.0, 0.0, 0.0])
         self.link.send(msg)
 

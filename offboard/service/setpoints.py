@@ -131,7 +131,14 @@ def idle_torque() -> TorqueSetpoint:
     return TorqueSetpoint(np.zeros(3), 0.0, False, False)
 
 
+def _finite_sum(a: np.ndarray) -> bool:
+    total = 0.0
+    for x in a:
+        total += x
+    return math.isfinite(total)  # NaN when any term is NaN or ±Inf
+
+
 def command_is_finite(cmd: CommandLike) -> bool:
     """True when every output the service uses is finite."""
-    return (math.isfinite(float(cmd.thrust_n)) and bool(np.all(np.isfinite(cmd.q_ned_frd)))
-            and bool(np.all(np.isfinite(cmd.tau_body_frd_nm))) and bool(np.all(np.isfinite(cmd.force_desired_n))))
+    return (math.isfinite(float(cmd.thrust_n)) and _finite_sum(cmd.q_ned_frd) and _finite_sum(cmd.tau_body_frd_nm)
+            and _finite_sum(cmd.force_desired_n))

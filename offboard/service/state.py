@@ -13,12 +13,15 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from offboard._jit import njit
 from offboard.frames import ned_to_paper, paper_angles_from_quat, paper_rates_from_body_rates, rotation_from_quat
+from offboard.mat3 import mv
 
 # Frames of ODOMETRY.child_frame_id in which the twist is expressed in body axes.
 _BODY_FRAMES = frozenset({mavlink2.MAV_FRAME_BODY_FRD, mavlink2.MAV_FRAME_BODY_NED,
                           getattr(mavlink2, "MAV_FRAME_BODY_OFFSET_NED", 9)})
-_MAX_COS_PHI_SINGULAR = 1e-3
+_LOCAL_FRAMES = frozenset({mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_FRD})
+_MIN_COS_PHI = 1e-3
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,40 +62,68 @@ class StateSample:
         return now_s - self.arrival_s
 
 
+@njit(cache=True)
+def paper_state_from_ned(raw: np.ndarray, velocity_in_body: bool) -> np.ndarray:
+    """Telemetry → paper frame in one compiled call, through ``offboard.frames``.
+
+    ``raw`` (13,) = position NED (3), velocity (3, NED or FRD), ``q_ned_frd`` (4), body rates FRD (3).
+    Returns (17,): ``valid`` (1.0 or 0.0), position, velocity (paper frame), η, η̇, then the normalized q (4).
+    Non-finite input, a quaternion far from unit norm, or an attitude at the Z-X-Y singularity (cos φ ≈ 0)
+    give ``valid = 0`` and NaN elsewhere.
+    """
+    out = np.full(17, np.nan)
+    out[0] = 0.0
+    for i in range(13):
+        if not math.isfinite(raw[i]):
+            return out
+    qn = math.sqrt(raw[6] ** 2 + raw[7] ** 2 + raw[8] ** 2 + raw[9] ** 2)
+    if not 0.5 < qn < 1.5:
+        return out
+    q = raw[6:10] / qn
+    eta = paper_angles_from_quat(q)
+    if abs(math.cos(eta[2])) <= _MIN_COS_PHI:
+        return out
+    v = raw[3:6].copy()
+    if velocity_in_body:
+        v = mv(rotation_from_quat(q), v)
+    out[0] = 1.0
+    out[1:4] = ned_to_paper(raw[0:3].copy())
+    out[4:7] = ned_to_paper(v)
+    out[7:10] = eta
+    out[10:13] = paper_rates_from_body_rates(eta, raw[10:13].copy())
+    out[13:17] = q
+    return out
+
+
+def _sample(t_s: float, arrival_s: float, raw: np.ndarray, velocity_in_body: bool, source: str) -> StateSample:
+    c = paper_state_from_ned(raw, velocity_in_body)
+    valid = c[0] == 1.0 and math.isfinite(t_s)
+    if not valid:
+        c = np.full(17, np.nan)
+    q = c[13:17] if valid else raw[6:10]
+    v_ned = raw[3:6] if not velocity_in_body or not valid else ned_to_paper(c[4:7].copy())
+    return StateSample(t_s, arrival_s, raw[0:3], v_ned, q, raw[10:13], c[1:4], c[4:7], c[7:10], c[10:13],
+                       bool(valid), source)
+
+
 def make_sample(t_s: float, arrival_s: float, position_ned_m: np.ndarray, velocity_ned_m_s: np.ndarray,
                 q_ned_frd: np.ndarray, omega_frd_rad_s: np.ndarray, source: str) -> StateSample:
     """Build a sample, converting to the paper frame; non-finite or degenerate input yields ``valid=False``."""
-    raw = (position_ned_m, velocity_ned_m_s, q_ned_frd, omega_frd_rad_s)
-    valid = math.isfinite(t_s) and all(bool(np.all(np.isfinite(a))) for a in raw)
-    if valid:
-        qn = math.sqrt(float(q_ned_frd @ q_ned_frd))
-        valid = 0.5 < qn < 1.5
-    if valid:
-        q = q_ned_frd / qn
-        eta = paper_angles_from_quat(q)
-        valid = abs(math.cos(eta[2])) > _MAX_COS_PHI_SINGULAR
-    if not valid:
-        nan3 = np.full(3, np.nan)
-        return StateSample(t_s, arrival_s, position_ned_m, velocity_ned_m_s, q_ned_frd, omega_frd_rad_s,
-                           nan3, nan3, nan3, nan3, False, source)
-    return StateSample(t_s, arrival_s, position_ned_m, velocity_ned_m_s, q, omega_frd_rad_s,
-                       ned_to_paper(position_ned_m), ned_to_paper(velocity_ned_m_s), eta,
-                       paper_rates_from_body_rates(eta, omega_frd_rad_s), True, source)
+    raw = np.concatenate([position_ned_m, velocity_ned_m_s, q_ned_frd, omega_frd_rad_s]).astype(float)
+    return _sample(float(t_s), arrival_s, raw, False, source)
 
 
 def sample_from_odometry(msg: mavlink2.MAVLink_odometry_message, arrival_s: float) -> StateSample | None:
-    """ODOMETRY → sample. Returns None for a pose frame the service does not fly in (only local NED).
+    """ODOMETRY → sample. Returns None for a pose frame the service does not fly in (only local NED/FRD).
 
     The twist is in ``child_frame_id``: body frames are rotated into NED with the message's own attitude.
     """
-    if msg.frame_id not in (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_FRD):
+    if msg.frame_id not in _LOCAL_FRAMES:
         return None
-    q = np.array(msg.q, dtype=float)
-    v = np.array((msg.vx, msg.vy, msg.vz), dtype=float)
-    if msg.child_frame_id in _BODY_FRAMES and np.all(np.isfinite(q)) and float(q @ q) > 0.25:
-        v = rotation_from_quat(q) @ v
-    return make_sample(msg.time_usec * 1e-6, arrival_s, np.array((msg.x, msg.y, msg.z), dtype=float), v, q,
-                       np.array((msg.rollspeed, msg.pitchspeed, msg.yawspeed), dtype=float), "odometry")
+    q = msg.q
+    raw = np.array((msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, q[0], q[1], q[2], q[3], msg.rollspeed,
+                    msg.pitchspeed, msg.yawspeed))
+    return _sample(msg.time_usec * 1e-6, arrival_s, raw, msg.child_frame_id in _BODY_FRAMES, "odometry")
 
 
 class PairAssembler:
@@ -121,10 +152,9 @@ class PairAssembler:
         pos, att = self._pos, self._att
         assert pos is not None and att is not None
         t_s = max(pos.time_boot_ms, att.time_boot_ms) * 1e-3
-        return make_sample(t_s, arrival_s, np.array((pos.x, pos.y, pos.z), dtype=float),
-                           np.array((pos.vx, pos.vy, pos.vz), dtype=float),
-                           np.array((att.q1, att.q2, att.q3, att.q4), dtype=float),
-                           np.array((att.rollspeed, att.pitchspeed, att.yawspeed), dtype=float), "local_position")
+        raw = np.array((pos.x, pos.y, pos.z, pos.vx, pos.vy, pos.vz, att.q1, att.q2, att.q3, att.q4,
+                        att.rollspeed, att.pitchspeed, att.yawspeed))
+        return _sample(t_s, arrival_s, raw, False, "local_position")
 
 
 class RateGate:
