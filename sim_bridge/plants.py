@@ -23,11 +23,9 @@ from offboard import frames
 from offboard.dynamics import paper_plant, rigid_body
 from offboard.dynamics.rk4 import rk4_step
 
-# The project's RK4, run as Python around the compiled derivatives. Calling the compiled ``rk4_step`` with a
-# function argument makes Numba's on-disk cache index hold a dispatcher type, and saving that index fails
-# ("ReferenceError: underlying object has vanished") once a second derivative is compiled. The arithmetic
-# is the same; only the four derivative calls are dispatched from Python (about 20 µs a step).
-_rk4 = getattr(rk4_step, "py_func", rk4_step)
+# The project's RK4 is called from Python around the compiled derivatives (about 20 µs a step); see
+# offboard/dynamics/rk4.py for why it is not compiled itself.
+_rk4 = rk4_step
 
 
 @dataclass(frozen=True)
