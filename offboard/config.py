@@ -146,6 +146,23 @@ def theorem1_margins(
     return margin1, margin2, where
 
 
+def read_paper_plant(section: Section, defaults: PaperPlantParams | None = None) -> PaperPlantParams:
+    """The paper plant's keys (``mass_kg, gravity_m_s2, sigma_kg_m2, uncertainty_*_gain, coriolis``) of a section.
+
+    Without ``defaults`` the physical parameters are required; the caller closes the section.
+    """
+    d = defaults
+    return PaperPlantParams(
+        mass_kg=section.number("mass_kg", ... if d is None else d.mass_kg, positive=True),
+        gravity_m_s2=section.number("gravity_m_s2", ... if d is None else d.gravity_m_s2, positive=True),
+        sigma_kg_m2=section.matrix("sigma_kg_m2", 3, ... if d is None else d.sigma_kg_m2.tolist(),
+                                   positive_definite=True),
+        uncertainty_xyz_gain=section.number("uncertainty_xyz_gain", 1.0 if d is None else d.uncertainty_xyz_gain),
+        uncertainty_eta_gain=section.number("uncertainty_eta_gain", 1.0 if d is None else d.uncertainty_eta_gain),
+        coriolis=CORIOLIS_FORMS[section.string("coriolis", "listing", choices=CORIOLIS_FORMS)],
+    )
+
+
 def load_config(path: str | Path | None = None) -> ScenarioConfig:
     """Load and validate a scenario file (default ``configs/paper.yaml``)."""
     p = Path(path) if path is not None else DEFAULT_CONFIG
@@ -156,14 +173,7 @@ def load_config(path: str | Path | None = None) -> ScenarioConfig:
     # plant
     ps = root.section("plant", required=True)
     ps.string("model", "paper", choices=["paper"])
-    plant = PaperPlantParams(
-        mass_kg=ps.number("mass_kg", positive=True),
-        gravity_m_s2=ps.number("gravity_m_s2", positive=True),
-        sigma_kg_m2=ps.matrix("sigma_kg_m2", 3, positive_definite=True),
-        uncertainty_xyz_gain=ps.number("uncertainty_xyz_gain", 1.0),
-        uncertainty_eta_gain=ps.number("uncertainty_eta_gain", 1.0),
-        coriolis=CORIOLIS_FORMS[ps.string("coriolis", "listing", choices=CORIOLIS_FORMS)],
-    )
+    plant = read_paper_plant(ps)
     ps.close()
 
     # controller

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from offboard import frames
+from offboard.config import read_paper_plant
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.dynamics import paper_plant, rigid_body
 from sim_bridge.params import default_specs
@@ -185,16 +186,7 @@ def _plant(s: Section) -> PlantConfig:
     )
     rb.close()
     ps = s.section("paper")
-    pd = paper_plant.default_params()
-    coriolis = ps.string("coriolis", "listing", choices=("listing", "christoffel"))
-    pp = paper_plant.PaperPlantParams(
-        mass_kg=ps.number("mass_kg", pd.mass_kg, positive=True),
-        gravity_m_s2=ps.number("gravity_m_s2", pd.gravity_m_s2, positive=True),
-        sigma_kg_m2=ps.matrix("sigma_kg_m2", 3, pd.sigma_kg_m2.tolist(), positive_definite=True),
-        uncertainty_xyz_gain=ps.number("uncertainty_xyz_gain", pd.uncertainty_xyz_gain),
-        uncertainty_eta_gain=ps.number("uncertainty_eta_gain", pd.uncertainty_eta_gain),
-        coriolis=paper_plant.CORIOLIS_LISTING if coriolis == "listing" else paper_plant.CORIOLIS_CHRISTOFFEL,
-    )
+    pp = read_paper_plant(ps, defaults=paper_plant.default_params())
     ps.close()
     if model == "rigid_body":
         mass, inertia, g = rb_params.mass_kg, rb_params.inertia_kg_m2, rb_params.gravity_m_s2

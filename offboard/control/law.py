@@ -39,7 +39,7 @@ import numpy as np
 
 from offboard._jit import njit
 from offboard.control.networks import hidden_layer, network_output, tuning_law
-from offboard.mat3 import mm, mv
+from offboard.mat3 import mm, mtv, mv
 
 MODE_FAITHFUL = 0
 MODE_PAPER = 1
@@ -199,12 +199,7 @@ def desired_angle_rates(
     X1_dot[3:6] = r1_dot
     X1_dot[6:9] = x[9:12]
     L = p.v1.shape[1]
-    mu1_dot = np.empty(L)
-    for j in range(L):
-        a = 0.0
-        for i in range(NN1_INPUTS):
-            a += p.v1[i, j] * X1_dot[i]
-        mu1_dot[j] = mu1[j] * (1.0 - mu1[j]) * a
+    mu1_dot = mu1 * (1.0 - mu1) * mtv(p.v1, X1_dot)
     y1_dot = network_output(z, _offsets(L)[2], L, NN_OUTPUTS, mu1_dot)
     F_dot = (
         m * ref[9:12]

@@ -16,18 +16,16 @@ import math
 import numpy as np
 
 from offboard._jit import njit
+from offboard.mat3 import mtv
 
 
 @njit(cache=True)
 def hidden_layer(V: np.ndarray, X: np.ndarray) -> np.ndarray:
     """``μ = σ(Vᵀ X)`` (L,) for input weights V (n_in, L) and input X (n_in,)."""
-    n_in, L = V.shape
-    mu = np.empty(L)
-    for j in range(L):
-        a = 0.0
-        for i in range(n_in):
-            a += V[i, j] * X[i]
-        mu[j] = 1.0 / (1.0 + math.exp(-a))
+    a = mtv(V, X)
+    mu = np.empty(a.shape[0])
+    for j in range(a.shape[0]):
+        mu[j] = 1.0 / (1.0 + math.exp(-a[j]))
     return mu
 
 

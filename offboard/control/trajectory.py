@@ -101,5 +101,3 @@ def hover(position_m: np.ndarray, yaw_rad: float = 0.0) -> MinimumJerk:
     p = np.asarray(position_m, dtype=float).reshape(3)
     return MinimumJerk(p, p, 0.0, 0.0, yaw_rad)
 
-
-Reference = MinimumJerk
