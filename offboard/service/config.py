@@ -64,6 +64,8 @@ class ServiceConfig:
     state_source: str = "auto"
     output: str = "attitude"
     feedforward_rates: bool = False
+    read_vehicle_params: bool = True
+    quiet_streams: bool = True
     # mission
     arm: bool = False
     prestream_s: float = 1.0
@@ -149,6 +151,8 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         state_source=loop.string("state_source", "auto", choices=STATE_SOURCES),
         output=loop.string("output", "attitude", choices=OUTPUTS),
         feedforward_rates=loop.boolean("feedforward_rates", False),
+        read_vehicle_params=loop.boolean("read_vehicle_params", True),
+        quiet_streams=loop.boolean("quiet_streams", True),
         arm=mission.boolean("arm", False),
         prestream_s=mission.number("prestream_s", 1.0, min_value=0.0),
         offboard_retries=mission.integer("offboard_retries", 5, min_value=1),

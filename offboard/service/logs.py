@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,23 +65,30 @@ class LoopStats:
 
 
 class CsvLog:
-    """CSV writer of :data:`CSV_COLUMNS`, flushed to the OS at least every ``flush_period_s``."""
+    """CSV writer (default columns :data:`CSV_COLUMNS`), flushed to the OS at least every ``flush_period_s``.
 
-    def __init__(self, path: str | Path, flush_period_s: float = 0.5) -> None:
+    Numbers are written with 10 significant digits (``nan`` for missing values, 1/0 for flags); the columns
+    named in ``text_columns`` as they are. One C-level ``%`` formatting per row keeps it cheap at 250 Hz.
+    """
+
+    def __init__(self, path: str | Path, flush_period_s: float = 0.5, columns: tuple[str, ...] = CSV_COLUMNS,
+                 text_columns: tuple[str, ...] = ("phase",)) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.columns = columns
+        self._row_format = ",".join("%s" if c in text_columns else "%.10g" for c in columns) + "\n"
         self._file = open(self.path, "w", encoding="utf-8", buffering=1 << 16)  # closed in close()
-        self._file.write(",".join(CSV_COLUMNS) + "\n")
+        self._file.write(",".join(columns) + "\n")
         self._file.flush()
         self._period_s = flush_period_s
         self._last_flush = time.monotonic()
         self.rows = 0
 
     def write(self, values: list[float | int | str]) -> None:
-        """Append one row (same order as CSV_COLUMNS)."""
+        """Append one row (same order as the columns)."""
         if self._file.closed:
             return
-        self._file.write(",".join(_fmt(v) for v in values) + "\n")
+        self._file.write(self._row_format % tuple(values))
         self.rows += 1
         if time.monotonic() - self._last_flush > self._period_s:
             self.flush()
@@ -96,14 +102,3 @@ class CsvLog:
         if not self._file.closed:
             self._file.flush()
             self._file.close()
-
-
-def _fmt(v: float | int | str) -> str:
-    if isinstance(v, str):
-        return v
-    if isinstance(v, (bool, np.bool_)):
-        return "1" if v else "0"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    f = float(v)
-    return repr(f) if math.isfinite(f) else "nan"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import signal
 from collections.abc import Callable
 from pathlib import Path
@@ -37,6 +38,8 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     """The service for ``cfg``, its controller from ``cfg.controller_config`` (or ``scenario``)."""
     if scenario is None:
         scenario = load_config(cfg.controller_config)
+    # The hover thrust model scales the law's thrust by the weight the law itself assumes.
+    cfg = cfg.with_overrides(vehicle=dataclasses.replace(cfg.vehicle, mass_kg=scenario.law.mass_kg))
     return OffboardService(cfg, scenario.reference, controller_factory(scenario, mode), log_dir, say)
 
 

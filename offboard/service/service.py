@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -27,6 +28,7 @@ from offboard.control.trajectory import MinimumJerk, hover
 from offboard.control.types import Command, VehicleState
 from offboard.frames import euler_zyx_from_quat
 from offboard.link import Endpoint, Link, open_link
+from offboard.replicate import TRAJECTORY_COLUMNS
 from offboard.service.autopilot import (
     ARDUPILOT,
     GUID_OPTIONS_THRUST_AS_THRUST,
@@ -62,6 +64,11 @@ _ID_EXT = mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 _ID_TEXT = mavlink2.MAVLINK_MSG_ID_STATUSTEXT
 _ID_PARAM = mavlink2.MAVLINK_MSG_ID_PARAM_VALUE
 _PROGRESS_PERIOD_S = 5.0
+_UNUSED_STREAMS = (
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS,
+)
 _STATE_TIMEOUT_S = 10.0
 _RESUME_FRESH_S = 0.5
 _RESUME_MIN_DURATION_S = 5.0
@@ -161,6 +168,7 @@ class OffboardService:
         self.engaged = False
         self._expected_mode: ModeRequest | None = None
         self.offboard_lost = False
+        self._ending = False
         self.stale = False
         self._stale_since = 0.0
         self.failsafe_commanded = False
@@ -176,6 +184,8 @@ class OffboardService:
         self._err_count = 0
         self._max_err = 0.0
         self.csv: CsvLog | None = None
+        self.trajectory_csv: CsvLog | None = None  # offboard plot's input (offboard.replicate's columns)
+        self.trajectory_t0 = math.nan
         self._loop: asyncio.AbstractEventLoop | None = None
 
     # ------------------------------------------------------------------------------------------ lifecycle
@@ -190,6 +200,7 @@ class OffboardService:
                 tlog = self.log_dir / "flight.tlog"
             if self.cfg.csv:
                 self.csv = CsvLog(self.log_dir / "controller.csv")
+                self.trajectory_csv = CsvLog(self.log_dir / "trajectory.csv", columns=TRAJECTORY_COLUMNS)
         self.link = await open_link(endpoint, system_id=self.cfg.system_id, component_id=self.cfg.component_id,
                                     on_message=self._on_message, tlog_path=tlog)
         self.commands = CommandClient(self.link, self.cfg.target_system, self.cfg.target_component)
@@ -209,8 +220,9 @@ class OffboardService:
                 await self._failsafe_task
         if self.link is not None:
             await self.link.close()
-        if self.csv is not None:
-            self.csv.close()
+        for log in (self.csv, self.trajectory_csv):
+            if log is not None:
+                log.close()
 
     def _send_heartbeat(self) -> None:
         assert self.link is not None and self._loop is not None
@@ -293,6 +305,9 @@ class OffboardService:
     def _on_mode_change(self) -> None:
         assert self.flavor is not None and self.custom_mode is not None
         in_offboard = self.flavor.is_mode(self.custom_mode, self.flavor.offboard)
+        if self._ending:
+            self.engaged = self.engaged and in_offboard
+            return
         if self.engaged and not in_offboard and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
             ours = self._expected_mode is not None and self.custom_mode == self._expected_mode.custom_mode
             self.engaged = False
@@ -335,6 +350,10 @@ class OffboardService:
         if self.phase in (Phase.CONNECTING, Phase.PRESTREAM) or self.controller is None:
             yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2])
             sp = idle_attitude(yaw) if cfg.output == "attitude" else idle_torque()
+        elif self.phase in (Phase.LEFT_OFFBOARD, Phase.ENDING, Phase.DONE):
+            # The vehicle flies itself (Hold, Land): the law is paused (no error integrates); the stream goes
+            # on (proof of life for a later re-engagement, and the lockstep clock), level at hover thrust.
+            sp = self._hover_setpoint(s)
         else:
             ctrl = self.controller
             ctrl.freeze_learning = self._learning_frozen or self._weights_frozen
@@ -377,7 +396,7 @@ class OffboardService:
     def _law_error(self, exc: ValueError) -> None:
         self.stats.invalid_commands += 1
         self._learning_frozen = True
-        if self.stats.invalid_commands == 1 or self.stats.invalid_commands % 100 == 0:
+        if self.engaged and (self.stats.invalid_commands == 1 or self.stats.invalid_commands % 100 == 0):
             self.say(f"controller: {exc} (level hover setpoint sent; {self.stats.invalid_commands} so far)")
 
     def _after_command(self, s: StateSample, cmd: Command) -> None:
@@ -385,6 +404,11 @@ class OffboardService:
             self._weights_frozen = True
             self.say(f"network weights reached ‖W‖ = {max(cmd.w1_norm, cmd.w2_norm):.3g} > "
                      f"{self.cfg.weight_norm_max:g} (safety.weight_norm_max): learning frozen for this flight")
+        if self.trajectory_csv is not None and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
+            p, e = s.position_m, cmd.position_error_m
+            tau = cmd.tau_generalized_nm
+            self.trajectory_csv.write([s.t_s - self.trajectory_t0, *p, *s.velocity_m_s, *s.eta_rad, p[0] + e[0],
+                                       p[1] + e[1], p[2] + e[2], cmd.thrust_n, tau[0], tau[1], tau[2]])
         if self.phase == Phase.TRAJECTORY and s.t_s <= self.trajectory_end_t:
             e = np.asarray(cmd.position_error_m, dtype=float)
             self._sq_err += e * e
@@ -415,6 +439,9 @@ class OffboardService:
 
     def _failsafe_setpoint(self, s: StateSample | None) -> AttitudeSetpoint | TorqueSetpoint:
         self.stats.failsafe_setpoints += 1
+        return self._hover_setpoint(s)
+
+    def _hover_setpoint(self, s: StateSample | None) -> AttitudeSetpoint | TorqueSetpoint:
         if self.cfg.output == "torque":
             return level_hover_torque(self.cfg)
         yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2]) if s is not None and s.valid else 0.0
@@ -450,6 +477,8 @@ class OffboardService:
         assert self.controller is not None
         self.controller.set_reference(ref)
         self._active_reference = ref
+        if self.phase == Phase.TRAJECTORY and math.isnan(self.trajectory_t0):
+            self.trajectory_t0 = s.t_s
         if self._reference_started is not None and not self._reference_started.done():
             self._reference_started.set_result(s.t_s)
 
@@ -457,7 +486,6 @@ class OffboardService:
         """The vehicle is not ours any more: hold where it is, learning frozen (the vehicle flies itself)."""
         self.phase = Phase.LEFT_OFFBOARD
         self._learning_frozen = True
-        self._pending_reference = lambda s: hover(s.position_m, float(s.eta_rad[0]))
 
     # ------------------------------------------------------------------------------------------ staleness
 
@@ -574,17 +602,38 @@ class OffboardService:
             raise ServiceError(f"{request.name} refused ({result_name(result)})"
                                + (f"; vehicle says: {self.last_text}" if self.last_text else ""))
 
-    async def read_param(self, name: str, timeout_s: float = 2.0) -> float:
-        """PARAM_REQUEST_READ → the value (retried three times)."""
+    async def read_param(self, name: str, timeout_s: float = 2.0, tries: int = 3) -> float:
+        """PARAM_REQUEST_READ → the value (retried ``tries`` times)."""
         assert self.link is not None and self._loop is not None
-        for _ in range(3):
+        for _ in range(tries):
             fut: asyncio.Future[float] = self._loop.create_future()
             self._param_waiters[name] = fut
             self.link.send(mavlink2.MAVLink_param_request_read_message(
                 self.cfg.target_system, self.vehicle_component or 1, name.encode(), -1))
             with contextlib.suppress(asyncio.TimeoutError):
                 return await wait_future(fut, timeout_s)
-        raise ServiceError(f"parameter {name}: no PARAM_VALUE after 3 requests")
+        raise ServiceError(f"parameter {name}: no PARAM_VALUE after {tries} requests")
+
+    async def _vehicle_params(self) -> None:
+        """Normalize outputs with the vehicle's own constants when it publishes them: PX4's MPC_THR_HOVER
+        (attitude output, hover thrust model) and the emulator's SIM_THR_MAX_N / SIM_TAU_MAX_R/P/Y (torque)."""
+        v = self.cfg.vehicle
+        try:
+            if self.cfg.output == "attitude" and v.thrust_model == "hover":
+                hover_thrust = await self.read_param("MPC_THR_HOVER", 1.0, 1)
+                if 0.05 <= hover_thrust <= 0.95:
+                    v = dataclasses.replace(v, hover_thrust=hover_thrust)
+                    self.say(f"hover thrust from the vehicle: MPC_THR_HOVER = {hover_thrust:.3f}")
+            elif self.cfg.output == "torque":
+                names = ("SIM_THR_MAX_N", "SIM_TAU_MAX_R", "SIM_TAU_MAX_P", "SIM_TAU_MAX_Y")
+                values = [await self.read_param(n, 1.0, 1) for n in names]
+                if all(x > 0.0 for x in values):
+                    v = dataclasses.replace(v, max_thrust_n=values[0], max_torque_nm=np.array(values[1:]))
+                    self.say(f"actuator limits from the vehicle: thrust {values[0]:g} N, torques "
+                             f"{values[1]:g}, {values[2]:g}, {values[3]:g} N·m")
+        except ServiceError:
+            self.say(f"vehicle does not publish its limits; using {v.name} from the configuration")
+        self.cfg = dataclasses.replace(self.cfg, vehicle=v)
 
     # ------------------------------------------------------------------------------------------ mission
 
@@ -640,6 +689,8 @@ class OffboardService:
             if not options & GUID_OPTIONS_THRUST_AS_THRUST:
                 raise ServiceError("ArduPilot GUID_OPTIONS bit 3 (8) is not set: SET_ATTITUDE_TARGET thrust would "
                                    "be read as a climb rate; set GUID_OPTIONS |= 8 and retry")
+        if self.cfg.read_vehicle_params:
+            await self._vehicle_params()
 
     async def _request_streams(self) -> None:
         interval_us = 1e6 / self.cfg.stream_rate
@@ -659,6 +710,20 @@ class OffboardService:
                     self.say(f"stream {mid} refused ({result_name(result)}); using what the vehicle sends")
         with contextlib.suppress(ServiceError):
             await self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, _ID_EXT, 2e5)
+        if self.cfg.quiet_streams:
+            # Streams the service does not read, off on this link only (PX4 keeps per-link streams): less to
+            # decode per control step, and room on slow links.
+            unused = list(_UNUSED_STREAMS)
+            if wanted == ids["odometry"] and self.cfg.state_source == "auto":
+                unused += ids["local_position"]
+            refused = 0
+            for mid in unused:
+                try:
+                    refused += await self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mid, -1.0) != _ACCEPTED
+                except ServiceError:
+                    refused += 1
+            if refused:
+                self.say(f"{refused} of {len(unused)} unused streams could not be turned off (harmless)")
 
     async def _arm(self) -> None:
         if self.armed:
@@ -735,6 +800,8 @@ class OffboardService:
         self.say("waiting for fresh state to resume")
         await self.until(self._fresh_for_resume, None, "fresh state")
         await self._engage_offboard()
+        # The law restarts (its integrals and weights would otherwise jump over the gap in one step).
+        self.controller = self.make_controller()
         remaining = max(self.trajectory_end_t - self._vehicle_time(), _RESUME_MIN_DURATION_S)
 
         def build(s: StateSample) -> MinimumJerk:
@@ -758,9 +825,11 @@ class OffboardService:
         await self.until(lambda: self._vehicle_time() >= t_hold + self.cfg.hold_s or self.offboard_lost, None,
                          "the end of the hold")
         action = self.cfg.end_action
-        self.phase = Phase.ENDING
         self._learning_frozen = True
+        self._ending = True
         await self.set_mode(action)
+        self.phase = Phase.ENDING
+        self.engaged = False
         self.say(f"{self.flavor.mode(action).name if self.flavor else action} acknowledged")
         if action == "land":
             await self.until(lambda: not self.armed or self.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND,

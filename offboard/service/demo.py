@@ -1,0 +1,98 @@
+"""``offboard demo``: the emulator and the service over loopback UDP, the paper's flight end to end.
+
+arm → OFFBOARD → the paper's minimum-jerk trajectory (from where the vehicle stands) → hold → land, in lockstep
+by default (seconds of wall time). Writes into ``--out``: ``metrics.json`` (RMS tracking error per axis under
+``rms_*`` keys, loop timing, link counters), ``logs/`` (the service's ``controller.csv``, ``trajectory.csv`` and
+``flight.tlog``, the emulator's ``emulator.tlog``) and the paper's Figures 1-6 from the flight.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from offboard.service.config import load_service_config
+from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_service
+
+SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "sim" / "default.yaml",
+               "torque": REPO_ROOT / "configs" / "sim" / "paper.yaml"}
+# The paper's position loop (K_r1 = 15, Λ1 = 1 for m = 1 kg: a pole near 14 rad/s) needs an attitude loop faster
+# than PX4's defaults (MC_*_P = 6.5/s over an 18 rad/s rate loop), or the vehicle swings ±30° in pitch while
+# it tracks. The demo's vehicle is tuned stiff, as a racing airframe would be.
+STIFF_ATTITUDE_LOOP = {"vehicle": {"params": {"MC_ROLL_P": 12.0, "MC_PITCH_P": 12.0, "SIM_RATE_P": 60.0}}}
+# In lockstep a busy machine may pause the vehicle's clock for a while: wall-clock staleness is judged loosely.
+LOCKSTEP_SAFETY = {"max_state_age_s": 1.0, "failsafe_after_s": 1.0}
+
+
+async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[str, Any] | None = None,
+               service_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    from sim_bridge import Emulator, load_sim_config
+
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    if sim_overrides is None:
+        sim_overrides = STIFF_ATTITUDE_LOOP if output == "attitude" else {}
+    sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=sim_overrides)
+    # In lockstep the vehicle steps once per setpoint: answer every one of its samples.
+    rate_hz = 1.0 / sim_cfg.plant.dt_s
+    changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=rate_hz)
+    if lockstep:
+        changes.update(LOCKSTEP_SAFETY)
+    changes.update(service_overrides or {})
+    cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(**changes)
+    service = build_service(cfg, logs, say)
+    clock = "lockstep" if lockstep else "realtime"
+    async with Emulator(sim_cfg, link_url="udpin://127.0.0.1:0", clock=clock,
+                        tlog_path=logs / "emulator.tlog") as emu:
+        _, port = emu.local_address
+        say(f"emulator: {SIM_CONFIGS[output].name} ({clock}) on udp 127.0.0.1:{port}; service output: {output}")
+        await service.open(f"udpout://127.0.0.1:{port}")
+        wall0 = time.perf_counter()
+        sim0 = emu.time_s
+        try:
+            result = await service.fly()
+        finally:
+            await service.close()
+        flight_wall = time.perf_counter() - wall0
+        report: dict[str, Any] = dict(result.metrics)
+        report.update(ok=result.ok, message=result.message, sim_time_s=emu.time_s - sim0,
+                      flight_wall_s=flight_wall, clock=clock, emulator=emu.counters(),
+                      final_mode=str(emu.vehicle.mode), armed_at_end=bool(emu.vehicle.armed))
+    return report
+
+
+def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
+             quiet: bool = False, sim_overrides: dict[str, Any] | None = None,
+             service_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Fly the demo into ``out``; returns the metrics written to ``out/metrics.json``."""
+    out.mkdir(parents=True, exist_ok=True)
+    say = (lambda _m: None) if quiet else (lambda m: print(f"  {m}", flush=True))
+    report = asyncio.run(_fly(out, output, lockstep, say, sim_overrides, service_overrides))
+    if figures:
+        try:
+            from offboard.plots import paper_figures, read_table
+        except ImportError:
+            report["figures"] = []
+        else:
+            table = read_table(out / "logs" / "trajectory.csv")
+            report["figures"] = [str(p) for p in paper_figures(table, out, " (flight over MAVLink)")]
+    (out / "metrics.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
+    return report
+
+
+def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True) -> int:
+    """The CLI's ``offboard demo``; prints where everything is. Exit status 0 when the flight completed."""
+    print(f"offboard demo: emulator + service over loopback UDP ({'lockstep' if lockstep else 'real time'}), "
+          f"{output} setpoints; writing {out}")
+    report = fly_demo(out, output=output, lockstep=lockstep, figures=figures)
+    rms = ", ".join(f"{a} {report[f'rms_{a}_m'] * 100:.1f} cm" for a in "xyz" if f"rms_{a}_m" in report)
+    print(f"offboard demo: {report['message']}: {report['sim_time_s']:.1f} s flown in {report['flight_wall_s']:.1f} s"
+          f" wall; RMS tracking error {rms or 'n/a'}")
+    print(f"  metrics: {out / 'metrics.json'}")
+    print(f"  logs:    {out / 'logs'} (controller.csv, trajectory.csv, flight.tlog, emulator.tlog)")
+    for p in report.get("figures", []):
+        print(f"  figure:  {p}")
+    return 0 if report["ok"] else 1
