@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -66,10 +67,15 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
 
 def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
              quiet: bool = False, sim_overrides: dict[str, Any] | None = None,
-             service_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Fly the demo into ``out``; returns the metrics written to ``out/metrics.json``."""
+             service_overrides: dict[str, Any] | None = None,
+             say: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Fly the demo into ``out``; returns the metrics written to ``out/metrics.json``.
+
+    ``say`` receives the service's progress lines (default: printed, or dropped when ``quiet``).
+    """
     out.mkdir(parents=True, exist_ok=True)
-    say = (lambda _m: None) if quiet else (lambda m: print(f"  {m}", flush=True))
+    if say is None:
+        say = (lambda _m: None) if quiet else (lambda m: print(f"  {m}", flush=True))
     report = asyncio.run(_fly(out, output, lockstep, say, sim_overrides, service_overrides))
     if figures:
         try:

@@ -171,6 +171,7 @@ class OffboardService:
         self._ending = False
         self.stale = False
         self._stale_since = 0.0
+        self._fresh_since = 0.0
         self.failsafe_commanded = False
         self._weights_frozen = False
         self._learning_frozen = True
@@ -534,6 +535,7 @@ class OffboardService:
 
     def _leave_stale(self, s: StateSample) -> None:
         self.stale = False
+        self._fresh_since = time.perf_counter()
         lost_for = time.perf_counter() - self._stale_since
         if self.phase in (Phase.TRAJECTORY, Phase.HOLD) and self.engaged:
             self._learning_frozen = False
@@ -814,7 +816,7 @@ class OffboardService:
     def _fresh_for_resume(self) -> bool:
         s = self.last_sample
         return (s is not None and not self.stale and self.custom_mode is not None
-                and time.perf_counter() - self._stale_since > _RESUME_FRESH_S)
+                and time.perf_counter() - self._fresh_since > _RESUME_FRESH_S)
 
     async def _hold_then_end(self) -> None:
         assert self._active_reference is not None
@@ -834,7 +836,9 @@ class OffboardService:
         if action == "land":
             await self.until(lambda: not self.armed or self.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND,
                              120.0, "landing")
-            self.say("landed" + ("" if self.armed else " and disarmed"))
+            with contextlib.suppress(ServiceError):
+                await self.until(lambda: not self.armed, 10.0, "auto-disarm")
+            self.say("landed and disarmed" if not self.armed else "landed (still armed: auto-disarm is off)")
 
     async def _leave_vehicle(self, action: str, why: str) -> None:
         """On failure or interruption: if the vehicle is (or may be) ours, command ``action`` and report."""

@@ -1,0 +1,72 @@
+"""Loopback SITL: the emulator (sim_bridge) and the service over real UDP sockets, in lockstep, bounded in time."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from offboard.config import load_config
+from offboard.replicate import run_replication
+from offboard.service.demo import STIFF_ATTITUDE_LOOP, fly_demo
+from offboard.service.runner import REPO_ROOT
+
+pytestmark = pytest.mark.sitl
+
+
+def _flight_positions(out: Path) -> tuple[np.ndarray, np.ndarray]:
+    with (out / "logs" / "trajectory.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["t"]) for r in rows])
+    p = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows])
+    return t, p
+
+
+def test_torque_mode_on_paper_plant_reproduces_the_offline_replication(tmp_path: Path) -> None:
+    report = fly_demo(tmp_path, output="torque", figures=False, quiet=True,
+                      service_overrides={"hold_s": 0.0, "end_action": "hold", "trajectory_start": "config"})
+    assert report["ok"], report["message"]
+    t_flight, p_flight = _flight_positions(tmp_path)
+    cfg = load_config(REPO_ROOT / "configs" / "paper.yaml").with_mode("paper")
+    rep = run_replication(cfg)
+    assert rep.failure is None
+    idx = np.rint(t_flight / cfg.dt_s).astype(int)
+    keep = (idx >= 0) & (idx < len(rep.t_s)) & (np.abs(t_flight - idx * cfg.dt_s) < 1e-6)
+    assert keep.sum() >= 5900  # the whole 60 s, sample by sample
+    diff = np.abs(p_flight[keep] - rep.state[idx[keep], 0:3])
+    worst_t = t_flight[keep][diff.max(axis=1).argmax()]
+    assert diff.max() <= 0.01, f"max position difference {diff.max():.4f} m at t = {worst_t:.2f} s"
+
+
+def test_attitude_mode_on_rigid_body_tracks_within_5_cm_rms(tmp_path: Path) -> None:
+    report = fly_demo(tmp_path, output="attitude", figures=False, quiet=True)
+    assert report["ok"], report["message"]
+    for axis in "xyz":
+        assert report[f"rms_{axis}_m"] <= 0.05, f"RMS {axis} = {report[f'rms_{axis}_m']:.3f} m"
+    assert report["trajectory_samples"] >= 14000  # 60 s at 250 Hz
+    assert not report["armed_at_end"]  # landed and auto-disarmed
+
+
+def test_link_loss_mid_flight_failsafes_and_resumes(tmp_path: Path) -> None:
+    messages: list[str] = []
+    outage = [[20.0, 21.5]]  # simulated seconds, both directions: longer than COM_OF_LOSS_T = 1 s
+    sim = {**STIFF_ATTITUDE_LOOP, "faults": {"seed": 3, "uplink": {"outages_s": outage},
+                                             "downlink": {"outages_s": outage}}}
+    report = fly_demo(tmp_path, output="attitude", figures=False, quiet=False, sim_overrides=sim,
+                      service_overrides={"hold_s": 1.0}, say=messages.append)
+    assert report["ok"], report["message"]
+    text = "\n".join(messages)
+    # the vehicle's own failsafe (COM_OBL_RC_ACT = 0: Position) took it out of OFFBOARD during the outage ...
+    assert "vehicle left OFFBOARD for POSCTL" in text
+    assert report["emulator"]["uplink.outage_dropped"] > 0 and report["emulator"]["downlink.outage_dropped"] > 0
+    # ... and the service's: state lost (learning frozen, level hover), its own Hold attempt, state back, then
+    # offboard re-engaged and the trajectory resumed from where the vehicle was, to the end point and a landing
+    assert "state lost" in text and "commanding hold" in text and "state back" in text
+    assert report["loop"]["stale_events"] >= 1 and report["loop"]["failsafe_setpoints"] > 0
+    assert text.count("OFFBOARD engaged") == 2 and "resumed at" in text
+    assert text.index("state back") < text.index("resumed at")
+    assert not report["armed_at_end"]
+    _, p = _flight_positions(tmp_path)
+    assert np.linalg.norm(p[-1] - [20.0, 5.0, 10.0]) < 0.5  # it got to the end point after all
