@@ -233,18 +233,23 @@ async def bench_mavsdk(duration_s: float = DURATION_S) -> dict[str, object]:
 
 
 def bench_lockstep() -> dict[str, float] | None:
-    """The demo's 60 s flight in lockstep: simulated seconds per wall second (None without the emulator)."""
+    """The demo's flight in lockstep (attitude on the rigid body, torque on the paper plant): simulated seconds
+    per wall second over the 60 s trajectory, and over the whole flight (discovery to landing)."""
     try:
         from offboard.service.demo import fly_demo
     except ImportError:
         return None
-    with tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        report = fly_demo(Path(d), output="attitude", lockstep=True, figures=False, quiet=True)
-        wall = time.perf_counter() - t0
-    sim = float(report["sim_time_s"])
-    return {"sim_s": sim, "wall_s": wall, "speed_x": sim / wall, "flight_wall_s": report["flight_wall_s"],
-            "flight_speed_x": sim / report["flight_wall_s"]}
+    out: dict[str, float] = {}
+    for output in ("attitude", "torque"):
+        with tempfile.TemporaryDirectory() as d:
+            report = fly_demo(Path(d), output=output, lockstep=True, figures=False, quiet=True)
+        sim_s, wall_s = report["trajectory_sim_s"], report["trajectory_wall_s"]
+        out[f"{output}_trajectory_x"] = sim_s / wall_s
+        out[f"{output}_trajectory_wall_s"] = wall_s
+        out[f"{output}_flight_x"] = report["sim_time_s"] / report["flight_wall_s"]
+        out[f"{output}_flight_sim_s"] = report["sim_time_s"]
+        out[f"{output}_rate_hz"] = report["loop"]["steps"] / report["sim_time_s"]
+    return out
 
 
 def _line(name: str, s: dict[str, float]) -> str:
@@ -281,10 +286,12 @@ def main(argv: list[str] | None = None) -> None:
         if lock is None:
             print("lockstep: emulator demo not available in this tree")
         else:
-            ok = "ok" if lock["speed_x"] >= TARGET_LOCKSTEP_X else "MISSED"
-            print(f"lockstep 60 s flight: {lock['sim_s']:.1f} s simulated in {lock['wall_s']:.2f} s wall = "
-                  f"{lock['speed_x']:.1f}x (flight alone {lock['flight_speed_x']:.1f}x)  "
-                  f"(target >= {TARGET_LOCKSTEP_X:g}x) [{ok}]")
+            for output, plant in (("attitude", "rigid body, 250 Hz"), ("torque", "paper plant, 100 Hz")):
+                speed = lock[f"{output}_trajectory_x"]
+                ok = "ok" if speed >= TARGET_LOCKSTEP_X else "MISSED"
+                print(f"lockstep, {output} ({plant}): 60 s trajectory in {lock[f'{output}_trajectory_wall_s']:.2f} s "
+                      f"wall = {speed:.1f}x (target >= {TARGET_LOCKSTEP_X:g}x) [{ok}]; whole flight "
+                      f"{lock[f'{output}_flight_sim_s']:.0f} s at {lock[f'{output}_flight_x']:.1f}x")
 
 
 def _verdict(s: dict[str, float]) -> str:

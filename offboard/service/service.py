@@ -182,6 +182,7 @@ class OffboardService:
         self._next_progress_t = -math.inf
         self._param_waiters: dict[str, asyncio.Future[float]] = {}
         self._sq_err = np.zeros(3)
+        self.trajectory_timing: tuple[float, float] | None = None  # (vehicle s, wall s) from start to end
         self._err_count = 0
         self._max_err = 0.0
         self.csv: CsvLog | None = None
@@ -789,10 +790,12 @@ class OffboardService:
         self.trajectory_end_t = t0 + duration
         self.say(f"trajectory started at t = {t0:.2f} s: {duration:g} s to N,E,Up = "
                  f"({end_m[0]:.2f}, {end_m[1]:.2f}, {end_m[2]:.2f}) m")
+        wall0 = time.perf_counter()
         while True:
             await self.until(lambda: self._vehicle_time() >= self.trajectory_end_t or self.offboard_lost, None,
                              "the end of the trajectory")
             if not self.offboard_lost:
+                self.trajectory_timing = (self._vehicle_time() - t0, time.perf_counter() - wall0)
                 return
             await self._resume(end_m)
 
@@ -862,6 +865,8 @@ class OffboardService:
             out.update(rms_x_m=float(rms[0]), rms_y_m=float(rms[1]), rms_z_m=float(rms[2]),
                        rms_norm_m=float(math.sqrt(float(np.sum(self._sq_err)) / self._err_count)),
                        max_error_m=self._max_err, trajectory_samples=self._err_count)
+        if self.trajectory_timing is not None:
+            out["trajectory_sim_s"], out["trajectory_wall_s"] = self.trajectory_timing
         out["loop"] = self.stats.summary()
         if self.link is not None:
             out["link"] = self.link.stats.as_dict()
