@@ -101,9 +101,9 @@ class Link:
             self._warn("encode", f"cannot encode {msg.get_type()}: {exc}")
             return
         self.stats.tx_messages += 1
-        if self._tlog is not None:
-            self._tlog.write(buf)
         self._transmit(buf)
+        if self._tlog is not None:  # after the socket: the log is not on the latency path
+            self._tlog.write(buf)
 
     def send_bytes(self, data: bytes) -> None:
         """Send raw bytes (fuzz tests, forwarding) through the tx filter to the peer (never raises)."""
