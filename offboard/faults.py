@@ -1,0 +1,425 @@
+"""``offboard faults``: loopback SITL flights of the service against the emulator under link faults.
+
+Each :class:`Scenario` flies the rigid-body emulator (PX4-like inner loops, attitude setpoints) along a
+minimum-jerk climb-and-move, with one fault: packet loss, delay with jitter, duplication, reordering, a 2 s
+outage, the emulator's link restarted mid-flight, or the service restarted mid-flight. The faults are switched
+on when the trajectory starts (the handshake runs on a clean link) and stay on to the end of the flight.
+
+Measured against the emulator's *true* state at every physics step:
+
+* maximum position error: ``|p_true - p_ref(t)|`` while the vehicle is in OFFBOARD and the service flies a
+  reference (after a loss, the resumed reference starts where the vehicle is);
+* lowest altitude margin: ``min(up_true - up_path)``, where the path altitude is the reference's while the
+  service flies the vehicle and, while the vehicle flies itself (its offboard-loss failsafe, Hold), the
+  altitude at which it left the path. Negative: below the path.
+
+The suite (``tests/reliability/test_link_faults.py``) runs each scenario with ``quick=True`` (a shorter
+trajectory); ``offboard faults`` runs them in full and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import dataclasses
+import math
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# Counters, on either side, of input that was refused (each is one message, frame or garbage run).
+SERVICE_REJECTIONS = ("rx_bad_crc", "rx_bad_frames", "rx_unknown_id", "rx_bad_signature")
+EMULATOR_REJECTIONS = ("link.rx_bad_crc", "link.rx_bad_frames", "link.rx_unknown_id", "link.rx_bad_signature",
+                       "rx_bad_setpoint", "rx_other_target", "rx_error")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One fault flight and its stated bounds."""
+
+    name: str
+    description: str
+    uplink: dict[str, Any] = field(default_factory=dict)    # sim_bridge DirectionFaults fields (to the vehicle)
+    downlink: dict[str, Any] = field(default_factory=dict)  # ... from the vehicle
+    clock: str = "lockstep"
+    event: str | None = None          # None | "outage" | "emulator_restart" | "service_restart"
+    event_after_s: float = 2.0        # simulated seconds after the trajectory starts
+    max_error_m: float = 1.0          # bound on the maximum position error
+    max_drop_m: float = 0.5           # bound on how far below its path the vehicle may go
+    slow: bool = False                # the suite runs a shortened version
+
+    @property
+    def rejects_expected(self) -> bool:
+        return False
+
+
+def _both(**faults: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    return dict(faults), dict(faults)
+
+
+def scenarios() -> list[Scenario]:
+    """Every scenario of issue 5, item 2 (and a clean reference flight)."""
+    out = [Scenario("clean", "no fault (reference)", max_error_m=0.3, max_drop_m=0.2)]
+    for p, err in ((0.05, 0.4), (0.20, 0.5), (0.50, 1.0)):
+        up, down = _both(drop_probability=p)
+        out.append(Scenario(f"loss {p:.0%} each way", f"{p:.0%} of datagrams dropped in each direction", up, down,
+                            max_error_m=err, max_drop_m=0.5))
+    for d, err, slow in ((0.020, 0.5, True), (0.100, 1.5, True)):
+        up, down = _both(delay_s=d, jitter_s=d / 2)
+        out.append(Scenario(f"delay {d * 1e3:.0f} ms + jitter", f"{d * 1e3:.0f} ms + U(0, {d * 5e2:.0f}) ms each way,"
+                            " real time", up, down, clock="realtime", max_error_m=err, max_drop_m=0.5, slow=slow))
+    up, down = _both(duplicate_probability=0.3)
+    out.append(Scenario("duplication 30 %", "30 % of datagrams sent twice, each way", up, down,
+                        max_error_m=0.4, max_drop_m=0.3))
+    up, down = _both(reorder_probability=0.2, reorder_delay_s=0.03)
+    out.append(Scenario("reordering 20 %", "20 % of datagrams held 30 ms so later ones overtake them, each way",
+                        up, down, max_error_m=0.5, max_drop_m=0.3))
+    out.append(Scenario("outage 2 s", "nothing passes either way for 2 s (simulated)", event="outage",
+                        max_error_m=1.5, max_drop_m=0.5))
+    out.append(Scenario("emulator restart", "the emulator's link and clock stop for 1 s (the airframe flies on in "
+                        "its failsafe) and restart on the same port", event="emulator_restart",
+                        max_error_m=1.5, max_drop_m=0.5))
+    out.append(Scenario("service restart", "the service dies without a goodbye; a new instance finds the vehicle "
+                        "and resumes from Hold", event="service_restart", max_error_m=1.5, max_drop_m=0.5))
+    return out
+
+
+@dataclass
+class Outcome:
+    """What one scenario flight measured."""
+
+    scenario: Scenario
+    ok: bool = False
+    message: str = ""
+    crashed: bool = False
+    max_error_m: float = math.nan
+    min_altitude_margin_m: float = math.nan
+    rejected_service: int = 0
+    rejected_emulator: int = 0
+    fault_counters: dict[str, int] = field(default_factory=dict)
+    logs_complete: bool = False
+    log_problems: list[str] = field(default_factory=list)
+    sim_time_s: float = 0.0
+    wall_s: float = 0.0
+    fault_t_s: float = math.nan       # simulated time the fault (or the event) began
+    results: list[Any] = field(default_factory=list)  # FlightResult of each service instance
+
+    @property
+    def passed(self) -> bool:
+        s = self.scenario
+        return (self.ok and not self.crashed and self.logs_complete and self.max_error_m <= s.max_error_m
+                and self.min_altitude_margin_m >= -s.max_drop_m)
+
+
+# ---------------------------------------------------------------------------------------------- the flight
+
+
+class _Track:
+    """Records, at every physics step, the true position against the path the service flies."""
+
+    def __init__(self) -> None:
+        self.service: Any = None
+        self.max_error_m = 0.0
+        self.min_margin_m = math.inf
+        self._hold_up_m: float | None = None
+        self.samples = 0
+
+    def __call__(self, vehicle: Any) -> None:
+        from sim_bridge.px4 import Mode
+
+        from offboard.frames import ned_to_paper
+        from offboard.service.service import Phase
+
+        svc = self.service
+        if svc is None or not vehicle.armed:
+            return
+        p = ned_to_paper(vehicle.true_state().position_ned_m)
+        flying = (vehicle.mode == Mode.OFFBOARD and svc.phase in (Phase.TRAJECTORY, Phase.HOLD)
+                  and svc._active_reference is not None)
+        if flying:
+            ref = svc._active_reference.sample(vehicle.time_s)[0]
+            self.max_error_m = max(self.max_error_m, float(np.linalg.norm(p - ref)))
+            self.min_margin_m = min(self.min_margin_m, float(p[2] - ref[2]))
+            self._hold_up_m = None
+            self.samples += 1
+        elif self._hold_up_m is not None or self.samples:
+            if self._hold_up_m is None:
+                self._hold_up_m = float(p[2])
+            self.min_margin_m = min(self.min_margin_m, float(p[2]) - self._hold_up_m)
+
+
+def _sim_config(sc: Scenario, quick: bool) -> Any:
+    from sim_bridge import load_sim_config
+
+    from offboard.service.demo import SIM_CONFIGS, STIFF_ATTITUDE_LOOP
+
+    # The demo's vehicle (rigid body, PX4-like inner loops stiffened as the demo does); a short lockstep
+    # timeout so that a lost setpoint costs 5 ms of wall time, not 20.
+    overrides: dict[str, Any] = {**STIFF_ATTITUDE_LOOP, "clock": {"lockstep_timeout_s": 0.005}}
+    return load_sim_config(SIM_CONFIGS["attitude"], overrides=overrides)
+
+
+def _service_config(sc: Scenario, signing_key_file: Path | None = None) -> Any:
+    from offboard.service.config import load_service_config
+    from offboard.service.demo import LOCKSTEP_SAFETY
+    from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+
+    cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
+        arm=True, output="attitude", end_action="hold", hold_s=1.0, max_rate_hz=250.0, prestream_s=0.5,
+        discovery_timeout_s=20.0, command_timeout_s=1.0, command_retries=5)
+    if sc.clock == "lockstep":
+        cfg = cfg.with_overrides(**LOCKSTEP_SAFETY)
+    return cfg
+
+
+def _reference(quick: bool) -> Any:
+    from offboard.control.trajectory import MinimumJerk
+
+    # The paper's move (20, 5, 10) m in 60 s, scaled: the same mean speed, a shorter flight.
+    scale = 0.15 if quick else 0.3
+    return MinimumJerk(np.zeros(3), np.array([20.0, 5.0, 10.0]) * scale, 0.0, 60.0 * scale, 0.0)
+
+
+def _set_faults(emu: Any, sc: Scenario) -> None:
+    from sim_bridge.config import DirectionFaults
+
+    for inj, spec in ((emu.uplink_faults, sc.uplink), (emu.downlink_faults, sc.downlink)):
+        if inj is not None and spec:
+            inj.faults = DirectionFaults(**spec)
+
+
+def _build_service(cfg: Any, reference: Any, log_dir: Path, say: Callable[[str], None]) -> Any:
+    from offboard.config import load_config
+    from offboard.service.runner import build_service
+
+    scenario = load_config(cfg.controller_config)
+    scenario = dataclasses.replace(scenario, reference=reference)
+    return build_service(cfg, log_dir, say, scenario=scenario)
+
+
+async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], None]) -> Outcome:
+    from sim_bridge import Emulator
+    from sim_bridge.config import DirectionFaults
+
+    from offboard.service.service import Phase
+
+    outcome = Outcome(sc)
+    sim_cfg = _sim_config(sc, quick)
+    # Injectors exist from the start (a placeholder fault), and get the scenario's faults at trajectory start.
+    placeholder = DirectionFaults(outages_s=((1e9, 1e9 + 1.0),))
+    sim_cfg = dataclasses.replace(sim_cfg, faults=dataclasses.replace(
+        sim_cfg.faults, uplink=placeholder, downlink=placeholder))
+    cfg = _service_config(sc)
+    reference = _reference(quick)
+    track = _Track()
+    wall0 = time.perf_counter()
+    emu = Emulator(sim_cfg, link_url="udpin://127.0.0.1:0", clock=sc.clock, tlog_path=out_dir / "emulator.tlog")
+    emu.on_step(track)
+    await emu.start()
+    port = emu.local_address[1]
+    services: list[Any] = []
+    fault_started = asyncio.Event()
+
+    def new_service(index: int) -> Any:
+        svc = _build_service(cfg, reference, out_dir / f"service{index}", lambda m: say(f"[service{index}] {m}"))
+        services.append(svc)
+        track.service = svc
+        return svc
+
+    async def start_faults_when_flying(svc: Any) -> float:
+        while not (svc.phase == Phase.TRAJECTORY and svc._active_reference is not None):
+            await asyncio.sleep(0.005)
+        t = emu.time_s
+        if sc.event is None:
+            _set_faults(emu, sc)
+        fault_started.set()
+        return t
+
+    try:
+        svc = new_service(1)
+        await svc.open(f"udpout://127.0.0.1:{port}")
+        task = asyncio.get_running_loop().create_task(svc.fly())
+        t_traj = await asyncio.wait_for(start_faults_when_flying(svc), 60.0)
+        outcome.fault_t_s = t_traj
+        if sc.event is not None:
+            t_event = t_traj + sc.event_after_s
+            while emu.time_s < t_event and not task.done():
+                await asyncio.sleep(0.002)
+            outcome.fault_t_s = emu.time_s
+            if sc.event == "outage":
+                for inj in (emu.uplink_faults, emu.downlink_faults):
+                    inj.faults = DirectionFaults(outages_s=((emu.time_s, emu.time_s + 2.0),))
+            elif sc.event == "emulator_restart":
+                emu = await _restart_emulator(emu, port, sim_cfg, sc, out_dir, track)
+            elif sc.event == "service_restart":
+                await _kill_service(svc, task)
+                outcome.results.append(task.result() if task.done() and not task.cancelled() else None)
+                svc = new_service(2)
+                await svc.open(f"udpout://127.0.0.1:{port}")
+                task = asyncio.get_running_loop().create_task(svc.fly())
+        result = await asyncio.wait_for(task, 300.0)
+        outcome.results.append(result)
+        outcome.ok, outcome.message = result.ok, result.message
+    except Exception as exc:  # any exception out of the service is a crash: the table says so
+        outcome.crashed = True
+        outcome.message = f"{type(exc).__name__}: {exc}"
+    finally:
+        for s in services:
+            with contextlib.suppress(Exception):
+                await s.close()
+        counters = emu.counters()
+        await emu.stop()
+    outcome.wall_s = time.perf_counter() - wall0
+    outcome.sim_time_s = emu.time_s
+    outcome.max_error_m = track.max_error_m if track.samples else math.nan
+    outcome.min_altitude_margin_m = track.min_margin_m if math.isfinite(track.min_margin_m) else math.nan
+    for s in services:
+        link = s.metrics().get("link", {})
+        outcome.rejected_service += sum(int(link.get(k, 0)) for k in SERVICE_REJECTIONS)
+        outcome.rejected_service += s.stats.invalid_samples + s.stats.out_of_order
+    outcome.rejected_emulator = sum(int(counters.get(k, 0)) for k in EMULATOR_REJECTIONS)
+    outcome.fault_counters = {k: int(v) for k, v in counters.items()
+                              if k.startswith(("uplink.", "downlink.")) and k.split(".")[1] != "in" and v}
+    outcome.logs_complete, outcome.log_problems = check_logs(out_dir, services, outcome.fault_t_s)
+    return outcome
+
+
+async def _restart_emulator(emu: Any, port: int, sim_cfg: Any, sc: Scenario, out_dir: Path, track: _Track) -> Any:
+    """Stop the emulator's link and clock; fly the airframe on, alone, for 1 s; restart it on the same port."""
+    from sim_bridge import Emulator
+
+    vehicle = emu.vehicle
+    await emu.stop()
+    for _ in range(round(1.0 / vehicle.dt_s)):
+        vehicle.step()
+        track(vehicle)
+    vehicle.poll()
+    await asyncio.sleep(0.2)
+    new = Emulator(sim_cfg, link_url=f"udpin://127.0.0.1:{port}", clock=sc.clock,
+                   tlog_path=out_dir / "emulator-2.tlog")
+    new.vehicle = vehicle
+    new.on_step(track)
+    await new.start()
+    return new
+
+
+async def _kill_service(svc: Any, task: asyncio.Task[Any]) -> None:
+    """The service dies: its socket closes first (nothing more goes out), then its task ends."""
+    assert svc.link is not None
+    await svc.link.close()
+    for timer in (svc._heartbeat_timer, svc._watchdog):
+        if timer is not None:
+            timer.cancel()
+    task.cancel()
+    with contextlib.suppress(asyncio.CancelledError, Exception):
+        await asyncio.wait_for(task, 30.0)
+    await svc.close()
+
+
+def check_logs(out_dir: Path, services: list[Any], fault_t_s: float) -> tuple[bool, list[str]]:
+    """Every service's controller.csv and flight.tlog parse to the end; the first one's reach the fault."""
+    from pymavlink import mavutil
+
+    problems: list[str] = []
+    for i, svc in enumerate(services, start=1):
+        d = out_dir / f"service{i}"
+        csv = d / "controller.csv"
+        try:
+            lines = csv.read_text().splitlines()
+            header = lines[0].split(",")
+            rows = [ln.split(",") for ln in lines[1:]]
+            bad = [n for n, r in enumerate(rows) if len(r) != len(header)]
+            if bad:
+                problems.append(f"{csv}: {len(bad)} malformed rows")
+            t_last = float(rows[-1][0]) if rows else -math.inf
+            if i == 1 and t_last < fault_t_s:
+                problems.append(f"{csv}: ends at t = {t_last:.2f} s, before the fault at {fault_t_s:.2f} s")
+        except (OSError, IndexError, ValueError) as exc:
+            problems.append(f"{csv}: {exc}")
+        tlog = d / "flight.tlog"
+        try:
+            mlog = mavutil.mavlink_connection(str(tlog), robust_parsing=False)
+            n, last_t = 0, -math.inf
+            while (m := mlog.recv_match()) is not None:
+                n += 1
+                if m.get_type() == "ODOMETRY":
+                    last_t = m.time_usec * 1e-6
+            mlog.close()
+            if n == 0:
+                problems.append(f"{tlog}: empty")
+            elif i == 1 and last_t < fault_t_s:
+                problems.append(f"{tlog}: last ODOMETRY at {last_t:.2f} s, before the fault at {fault_t_s:.2f} s")
+        except Exception as exc:  # a truncated or corrupt log
+            problems.append(f"{tlog}: {type(exc).__name__}: {exc}")
+    return not problems, problems
+
+
+def run_scenario(sc: Scenario, out_dir: Path | None = None, *, quick: bool = False,
+                 say: Callable[[str], None] = lambda _m: None) -> Outcome:
+    """Fly one scenario (a fresh event loop) and measure it; logs into ``out_dir`` (a temp dir if None)."""
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        return asyncio.run(_fly(sc, out_dir, quick, say))
+    with tempfile.TemporaryDirectory(prefix="offboard-faults-") as tmp:
+        return asyncio.run(_fly(sc, Path(tmp), quick, say))
+
+
+# ---------------------------------------------------------------------------------------------- the table
+
+
+def table(outcomes: list[Outcome]) -> str:
+    """The results as a Markdown table."""
+    head = ("| scenario | outcome | max position error (m) | lowest altitude margin (m) | messages rejected "
+            "(service / emulator) | bounds (error / drop, m) |\n|---|---|---|---|---|---|")
+    rows = []
+    for o in outcomes:
+        s = o.scenario
+        verdict = "PASS" if o.passed else "FAIL"
+        why = o.message if o.ok or o.crashed else o.message
+        if o.crashed:
+            why = f"crash: {o.message}"
+        elif not o.logs_complete:
+            why = "; ".join(o.log_problems[:2])
+        rows.append(f"| {s.name} | {verdict}: {why} | {o.max_error_m:.3f} | {o.min_altitude_margin_m:+.3f} | "
+                    f"{o.rejected_service} / {o.rejected_emulator} | {s.max_error_m:g} / {s.max_drop_m:g} |")
+    return "\n".join([head, *rows])
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``offboard faults``."""
+    p = sub.add_parser("faults", help="fly the link-fault scenarios against the emulator and print the table",
+                       description="Loopback SITL flights of the service under link faults (issue 5): loss, "
+                                   "delay, duplication, reordering, outage, emulator and service restarts.")
+    p.add_argument("--quick", action="store_true", help="the shortened flights the test suite runs")
+    p.add_argument("--only", metavar="TEXT", default=None, help="only scenarios whose name contains TEXT")
+    p.add_argument("--out", type=Path, default=Path("out/faults"), help="logs directory (default out/faults)")
+    p.add_argument("-v", "--verbose", action="store_true", help="print the service's messages")
+    p.set_defaults(handler=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    chosen = [s for s in scenarios() if args.only is None or args.only.lower() in s.name.lower()]
+    if not chosen:
+        from offboard.cli import UserError
+
+        raise UserError(f"--only {args.only!r}: no scenario matches ({', '.join(s.name for s in scenarios())})")
+    outcomes = []
+    for sc in chosen:
+        slug = "".join(c if c.isalnum() else "-" for c in sc.name).strip("-")
+        print(f"offboard faults: {sc.name}: {sc.description} ...", flush=True)
+        o = run_scenario(sc, args.out / slug, quick=args.quick,
+                         say=(lambda m: print(f"    {m}", flush=True)) if args.verbose else (lambda _m: None))
+        print(f"    {'PASS' if o.passed else 'FAIL'}: {o.message}; max error {o.max_error_m:.3f} m, lowest "
+              f"altitude margin {o.min_altitude_margin_m:+.3f} m, {o.sim_time_s:.1f} s simulated in "
+              f"{o.wall_s:.1f} s; faults {o.fault_counters}", flush=True)
+        outcomes.append(o)
+    print()
+    print(table(outcomes))
+    print(f"\nlogs in {args.out}")
+    return 0 if all(o.passed for o in outcomes) else 1
