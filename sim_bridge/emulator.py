@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -64,6 +65,7 @@ class Emulator:
         self._timer: asyncio.TimerHandle | None = None
         self._stopped = asyncio.Event()
         self._step_listeners: list[Callable[[Vehicle], None]] = []
+        self._recent_setpoints: deque[bytes] = deque(maxlen=64)
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -162,6 +164,14 @@ class Emulator:
         before = v.counters["rx_setpoints"]
         self._send(v.handle(msg))
         if self.clock == "lockstep" and v.counters["rx_setpoints"] != before:
+            # A duplicated datagram (same bytes, sequence number included) is still a setpoint for the vehicle,
+            # but not a new step: otherwise every duplicate adds a setpoint in flight for good, and the loop's
+            # delay grows by one step per duplicate.
+            frame = bytes(msg.get_msgbuf())
+            if frame in self._recent_setpoints:
+                self.vehicle.counters["rx_duplicate_setpoints"] += 1
+                return
+            self._recent_setpoints.append(frame)
             self._lockstep_step()
 
     def _after_step(self) -> None:
