@@ -33,6 +33,7 @@ class LoopStats:
     invalid_commands: int = 0    # non-finite controller output (replaced by the failsafe setpoint)
     overruns: int = 0            # steps whose latency exceeded the period
     stale_events: int = 0
+    time_gaps: int = 0           # vehicle-time jumps over max_state_age_s between steps (the law restarted)
     failsafe_setpoints: int = 0
     saturated_steps: int = 0
     latency_us: list[float] = field(default_factory=list)

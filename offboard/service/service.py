@@ -340,7 +340,21 @@ class OffboardService:
         if not self._gate.admit(s.t_s):
             self.stats.skipped_rate += 1
             return
+        gap_s = s.t_s - self._last_step_t
+        if gap_s > self.cfg.max_state_age_s and self._active_reference is not None and self.phase in (
+                Phase.TRAJECTORY, Phase.HOLD):
+            self._restart_law(gap_s)
         self._step(s)
+
+    def _restart_law(self, gap_s: float) -> None:
+        """The vehicle's clock moved ``gap_s`` since the last step (a link outage it flew through, a vehicle
+        restart): a fresh law on the same reference, since its integrals and weights would otherwise take the
+        whole gap in one step."""
+        assert self._active_reference is not None
+        self.stats.time_gaps += 1
+        self.controller = self.make_controller()
+        self.controller.set_reference(self._active_reference)
+        self.say(f"vehicle time jumped {gap_s:.2f} s since the last step: the law restarts on the same reference")
 
     def _step(self, s: StateSample) -> None:
         cfg = self.cfg
