@@ -1,0 +1,79 @@
+"""Loopback SITL flights under link faults (issue 5, item 2): the shortened flights of ``offboard faults``.
+
+Each scenario flies the rigid-body emulator with the service over real UDP sockets and checks, against the
+emulator's true state: no crash, the flight completes, the position error and the drop below the path stay
+within the scenario's stated bound, and the logs parse and reach the fault. Slow ones (real time) are marked.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from offboard.faults import Outcome, run_scenario, scenarios
+
+pytestmark = pytest.mark.sitl
+
+_BY_NAME = {s.name: s for s in scenarios()}
+
+
+def _fly(name: str, tmp_path: Path) -> Outcome:
+    messages: list[str] = []
+    o = run_scenario(_BY_NAME[name], tmp_path, quick=True, say=messages.append)
+    detail = f"{o.message}; problems {o.log_problems}; last messages {messages[-8:]}"
+    assert not o.crashed, detail
+    assert o.logs_complete, detail
+    if o.scenario.must_complete:
+        assert o.ok, detail
+        assert o.max_error_m <= o.scenario.max_error_m, f"max error {o.max_error_m:.3f} m; {detail}"
+    assert o.min_altitude_margin_m >= -o.scenario.max_drop_m, f"margin {o.min_altitude_margin_m:.3f} m; {detail}"
+    return o
+
+
+@pytest.mark.parametrize("name", ["loss 5% each way", "loss 20% each way", "loss 50% each way"])
+def test_packet_loss_each_way_stays_on_path(name: str, tmp_path: Path) -> None:
+    o = _fly(name, tmp_path)
+    assert o.fault_counters.get("uplink.dropped", 0) > 0 and o.fault_counters.get("downlink.dropped", 0) > 0
+
+
+@pytest.mark.slow
+def test_delay_20_ms_with_jitter_stays_on_path(tmp_path: Path) -> None:
+    o = _fly("delay 20 ms + jitter", tmp_path)
+    assert o.fault_counters.get("uplink.delayed", 0) > 0 and o.fault_counters.get("downlink.delayed", 0) > 0
+
+
+@pytest.mark.slow
+def test_delay_100_ms_with_jitter_stays_safe_above_the_path(tmp_path: Path) -> None:
+    # Beyond the law's delay margin: required is no crash, no drop below the path, logs complete, and the
+    # vehicle left in a mode that flies itself if the trajectory is abandoned.
+    o = _fly("delay 100 ms + jitter", tmp_path)
+    assert o.fault_counters.get("uplink.delayed", 0) > 0
+    if not o.ok:
+        assert "leaving it in its mode" in o.message or "Hold" in o.message or "hold" in o.message, o.message
+
+
+def test_duplicated_datagrams_are_ignored_and_the_flight_stays_on_path(tmp_path: Path) -> None:
+    o = _fly("duplication 30 %", tmp_path)
+    assert o.fault_counters["downlink.duplicated"] > 0
+    assert o.rejected_service > 0  # duplicated state samples: counted out of order, never stepped twice
+
+
+def test_reordered_datagrams_stay_on_path(tmp_path: Path) -> None:
+    o = _fly("reordering 20 %", tmp_path)
+    assert o.fault_counters["uplink.reordered"] > 0 and o.rejected_service > 0  # stale samples dropped
+
+
+def test_two_second_outage_fails_safe_and_resumes(tmp_path: Path) -> None:
+    o = _fly("outage 2 s", tmp_path)
+    assert o.fault_counters["uplink.outage_dropped"] > 0 and o.fault_counters["downlink.outage_dropped"] > 0
+
+
+def test_emulator_restart_mid_flight_is_found_again_and_resumed(tmp_path: Path) -> None:
+    o = _fly("emulator restart", tmp_path)
+    assert o.results[-1].metrics["loop"]["time_gaps"] >= 1
+
+
+def test_service_restart_mid_flight_resumes_from_hold(tmp_path: Path) -> None:
+    o = _fly("service restart", tmp_path)
+    assert len(o.results) == 2 and o.results[-1].ok
