@@ -28,11 +28,12 @@ mission:
   end_action: land        # hold | land, after hold_s at the end point
   hold_s: 5.0
   resume_after_loss: true # after an offboard loss, re-engage from where the vehicle is when state returns
+  max_resumes: 2          # ... at most this many times per flight
   discovery_timeout_s: 30.0
 
 safety:
-  max_state_age_s: 0.2    # older state (or NaN) freezes learning and holds a level hover setpoint
-  failsafe_after_s: 1.0   # ... and after this long commands failsafe_action
+  max_state_age_s: 0.2    # older state (or NaN), or no usable command from the law, holds a level hover setpoint
+  failsafe_after_s: 1.0   # ... and after this long commands failsafe_action (learning frozen meanwhile)
   failsafe_action: hold
   exit_action: hold       # Ctrl-C / SIGTERM leaves the vehicle in this mode (acknowledged)
   max_tilt_deg: 35.0

@@ -27,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--end", choices=("hold", "land"), default=None, help="what to do after the hold")
     run.add_argument("--target-system", type=int, default=None, help="system id of the vehicle to fly")
     run.add_argument("--log-dir", type=Path, default=None, help="logs directory (default logs/run-<time>)")
+    run.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                     help="MAVLink 2 signing key (32 bytes, chmod 600): sign, and reject unsigned frames")
     run.set_defaults(handler=_run)
 
     demo = sub.add_parser("demo", help="emulator + service over loopback UDP: the paper's flight, end to end",
@@ -82,6 +84,13 @@ def _run(args: argparse.Namespace) -> int:
     cfg = _service_config(args)
     log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
     service = build_service(cfg, log_dir, mode=args.mode)
+    if args.signing_key is not None:
+        from offboard.link.signing import load_signing_key
+
+        try:
+            service.signing_key = load_signing_key(args.signing_key)  # never logged
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
     print(f"offboard run: {endpoint.url}, output {cfg.output}, up to {cfg.max_rate_hz:g} Hz, logs in {log_dir}")
     try:
         result = asyncio.run(run_flight(service, endpoint, handle_signals=True))

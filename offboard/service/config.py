@@ -76,6 +76,7 @@ class ServiceConfig:
     end_action: str = "land"
     hold_s: float = 5.0
     resume_after_loss: bool = True
+    max_resumes: int = 2
     discovery_timeout_s: float = 30.0
     # safety
     max_state_age_s: float = 0.2
@@ -162,6 +163,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         end_action=mission.string("end_action", "land", choices=ACTIONS),
         hold_s=mission.number("hold_s", 5.0, min_value=0.0),
         resume_after_loss=mission.boolean("resume_after_loss", True),
+        max_resumes=mission.integer("max_resumes", 2, min_value=0),
         discovery_timeout_s=mission.number("discovery_timeout_s", 30.0, positive=True),
         max_state_age_s=safety.number("max_state_age_s", 0.2, positive=True),
         failsafe_after_s=safety.number("failsafe_after_s", 1.0, min_value=0.0),

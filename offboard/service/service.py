@@ -72,6 +72,7 @@ _UNUSED_STREAMS = (
 _STATE_TIMEOUT_S = 10.0
 _RESUME_FRESH_S = 0.5
 _RESUME_MIN_DURATION_S = 5.0
+_RESUME_MAX_SPEED_M_S = 0.3  # the new move starts at rest: wait for the vehicle's Hold to brake
 
 
 class ServiceError(RuntimeError):
@@ -139,6 +140,7 @@ class OffboardService:
         self.log_dir = log_dir
         self.say = say
         self.link: Link | None = None
+        self.signing_key: bytes | None = None  # MAVLink 2 signing (32 bytes, set before open(); never logged)
         self.commands: CommandClient | None = None
         self.stats = LoopStats(1.0 / cfg.max_rate_hz)
         self.phase = Phase.CONNECTING
@@ -172,6 +174,8 @@ class OffboardService:
         self.stale = False
         self._stale_since = 0.0
         self._fresh_since = 0.0
+        self._law_failing_since = math.nan
+        self.resumes = 0
         self.failsafe_commanded = False
         self._weights_frozen = False
         self._learning_frozen = True
@@ -204,7 +208,7 @@ class OffboardService:
                 self.csv = CsvLog(self.log_dir / "controller.csv")
                 self.trajectory_csv = CsvLog(self.log_dir / "trajectory.csv", columns=TRAJECTORY_COLUMNS)
         self.link = await open_link(endpoint, system_id=self.cfg.system_id, component_id=self.cfg.component_id,
-                                    on_message=self._on_message, tlog_path=tlog)
+                                    on_message=self._on_message, tlog_path=tlog, signing_key=self.signing_key)
         self.commands = CommandClient(self.link, self.cfg.target_system, self.cfg.target_component)
         self.controller = self.make_controller()
         self.controller.freeze_learning = True
@@ -378,14 +382,12 @@ class OffboardService:
                                                       s.eta_rate_rad_s))
             except ValueError as exc:  # degenerate force demand, non-finite output
                 cmd = None
-                self._law_error(exc)
+                self._law_error(exc, s.t_s)
+            if cmd is not None and not command_is_finite(cmd):
+                cmd = None
+                self._law_error(ValueError("non-finite command"), s.t_s)
             if cmd is None:
                 sp = self._failsafe_setpoint(s)
-            elif not command_is_finite(cmd):
-                self.stats.invalid_commands += 1
-                sp = self._failsafe_setpoint(s)
-                self._learning_frozen = True
-                cmd = None
             elif cfg.output == "attitude":
                 sp = attitude_setpoint(cmd, cfg)
                 saturated = sp.tilt_saturated or sp.thrust_saturated
@@ -409,13 +411,26 @@ class OffboardService:
         if self._waiters:
             self._check_waiters()
 
-    def _law_error(self, exc: ValueError) -> None:
+    def _law_error(self, exc: ValueError, t_s: float) -> None:
+        """The law gave no usable command: hover setpoint now; failsafe when it lasts (in vehicle time)."""
         self.stats.invalid_commands += 1
         self._learning_frozen = True
-        if self.engaged and (self.stats.invalid_commands == 1 or self.stats.invalid_commands % 100 == 0):
-            self.say(f"controller: {exc} (level hover setpoint sent; {self.stats.invalid_commands} so far)")
+        if math.isnan(self._law_failing_since):
+            self._law_failing_since = t_s
+            if self.engaged:
+                self.say(f"controller: {exc}; level hover setpoint until it recovers, {self.cfg.failsafe_action} "
+                         f"after {self.cfg.failsafe_after_s:g} s")
+        if (self.engaged and not self.failsafe_commanded
+                and t_s - self._law_failing_since >= self.cfg.failsafe_after_s):
+            self.failsafe_commanded = True
+            self._failsafe_task = asyncio.get_running_loop().create_task(
+                self._command_failsafe(f"no usable command from the law for {self.cfg.failsafe_after_s:g} s"))
 
     def _after_command(self, s: StateSample, cmd: Command) -> None:
+        if not math.isnan(self._law_failing_since):
+            self.say(f"controller: usable again after {s.t_s - self._law_failing_since:.2f} s")
+            self._law_failing_since = math.nan
+            self._learning_frozen = self.stale or self.phase not in (Phase.TRAJECTORY, Phase.HOLD)
         if not self._weights_frozen and max(cmd.w1_norm, cmd.w2_norm) > self.cfg.weight_norm_max:
             self._weights_frozen = True
             self.say(f"network weights reached ‖W‖ = {max(cmd.w1_norm, cmd.w2_norm):.3g} > "
@@ -546,7 +561,8 @@ class OffboardService:
         if (self.engaged and not self.failsafe_commanded
                 and now - self._stale_since >= self.cfg.failsafe_after_s):
             self.failsafe_commanded = True
-            self._failsafe_task = asyncio.get_running_loop().create_task(self._command_failsafe())
+            self._failsafe_task = asyncio.get_running_loop().create_task(
+                self._command_failsafe(f"state stale for {self.cfg.failsafe_after_s:g} s"))
 
     def _leave_stale(self, s: StateSample) -> None:
         self.stale = False
@@ -559,9 +575,9 @@ class OffboardService:
         if self._watchdog is None:
             self._arm_watchdog(s.arrival_s + self.cfg.max_state_age_s)
 
-    async def _command_failsafe(self) -> None:
+    async def _command_failsafe(self, why: str) -> None:
         action = self.cfg.failsafe_action
-        self.say(f"state stale for {self.cfg.failsafe_after_s:g} s: commanding {action}")
+        self.say(f"{why}: commanding {action}")
         try:
             await self.set_mode(action)
             self.say(f"failsafe: {action} acknowledged")
@@ -816,11 +832,16 @@ class OffboardService:
     async def _resume(self, end_m: np.ndarray) -> None:
         if not self.cfg.resume_after_loss:
             raise ServiceError("vehicle left offboard; not resuming (mission.resume_after_loss: false)")
-        self.say("waiting for fresh state to resume")
+        if self.resumes >= self.cfg.max_resumes:
+            raise ServiceError(f"vehicle left offboard again after {self.resumes} resumptions "
+                               f"(mission.max_resumes = {self.cfg.max_resumes}); leaving it in its mode")
+        self.resumes += 1
+        self.say(f"waiting for fresh state and the vehicle below {_RESUME_MAX_SPEED_M_S:g} m/s to resume")
         await self.until(self._fresh_for_resume, None, "fresh state")
         await self._engage_offboard()
         # The law restarts (its integrals and weights would otherwise jump over the gap in one step).
         self.controller = self.make_controller()
+        self._law_failing_since = math.nan
         remaining = max(self.trajectory_end_t - self._vehicle_time(), _RESUME_MIN_DURATION_S)
 
         def build(s: StateSample) -> MinimumJerk:
@@ -833,7 +854,8 @@ class OffboardService:
     def _fresh_for_resume(self) -> bool:
         s = self.last_sample
         return (s is not None and not self.stale and self.custom_mode is not None
-                and time.perf_counter() - self._fresh_since > _RESUME_FRESH_S)
+                and time.perf_counter() - self._fresh_since > _RESUME_FRESH_S
+                and float(np.linalg.norm(s.velocity_m_s)) < _RESUME_MAX_SPEED_M_S)
 
     async def _hold_then_end(self) -> None:
         assert self._active_reference is not None

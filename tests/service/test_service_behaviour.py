@@ -228,3 +228,41 @@ def test_no_autopilot_is_a_clear_timeout(make_controller) -> None:
 
     result = run(main())
     assert not result.ok and "PX4 or ArduPilot heartbeat from system 1" in result.message
+
+
+class _FailingLaw:
+    """The real law, until ``fail_after_s`` of trajectory time: then a degenerate demand on every update."""
+
+    def __init__(self, inner, fail_after_s: float) -> None:
+        self.inner, self.fail_after_s, self.t0 = inner, fail_after_s, None
+        self.freeze_learning = False
+
+    def set_reference(self, ref) -> None:
+        self.inner.set_reference(ref)
+
+    def update(self, t_s, state):
+        self.t0 = t_s if self.t0 is None else self.t0
+        self.inner.freeze_learning = self.freeze_learning
+        if t_s - self.t0 > self.fail_after_s:
+            raise ValueError("desired force has no upward component")
+        return self.inner.update(t_s, state)
+
+
+def test_lasting_law_failure_holds_level_then_commands_hold(make_controller) -> None:
+    messages: list[str] = []
+    cfg = quick_config(max_resumes=0, failsafe_after_s=0.3)
+    service = new_service(cfg, lambda: _FailingLaw(make_controller(), 0.2), None, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert not result.ok and "after 0 resumptions" in result.message
+    assert fake.mode == HOLD and _mode_commands(fake) == [OFFBOARD, HOLD]
+    assert any("no usable command from the law for 0.3 s: commanding hold" in m for m in messages)
+    assert service.stats.invalid_commands > 10 and service.stats.failsafe_setpoints > 10
