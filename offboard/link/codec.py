@@ -8,7 +8,10 @@ garbage does not swallow the genuine frame that follows it.
 
 from __future__ import annotations
 
+import hashlib
+import struct
 import time
+import types
 from dataclasses import asdict, dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -49,8 +52,37 @@ def new_codec(system_id: int, component_id: int, signing_key: bytes | None = Non
             raise ValueError(f"signing key must be 32 bytes, got {len(signing_key)}")
         mav.signing.secret_key = bytes(signing_key)
         mav.signing.sign_outgoing = True
-        mav.signing.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 1e5)
+        mav.signing.timestamp = signing_timestamp()
+        mav.check_signature = types.MethodType(_check_signature, mav)  # type: ignore[method-assign]
     return mav
+
+
+def signing_timestamp() -> int:
+    """Now in MAVLink signing units (10 µs since 2015-01-01)."""
+    return int((time.time() - _SIGNING_EPOCH_S) * 1e5)
+
+
+def _check_signature(mav: mavlink2.MAVLink, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+    """pymavlink's check, with the signature verified *before* the stream's timestamp moves: pymavlink stores
+    the timestamp of any signed-looking frame first, so one forged frame with a far-future timestamp made every
+    genuine frame after it an "old timestamp" replay (a denial of service by anyone on the link)."""
+    signing = mav.signing
+    h = hashlib.sha256()
+    h.update(signing.secret_key)
+    h.update(msgbuf[:-6])
+    if h.digest()[:6] != bytes(msgbuf[-6:]):
+        return False
+    tlow, thigh = struct.unpack("<IH", bytes(msgbuf[-12:-6]))
+    timestamp = tlow + (thigh << 32)
+    key = (msgbuf[-13], src_system, src_component)
+    last = signing.stream_timestamps.get(key)
+    if last is not None and timestamp <= last:
+        return False  # replayed (or reordered past a newer frame of the same stream)
+    if last is None and timestamp + 6_000_000 < signing.timestamp:
+        return False  # a new stream more than a minute in the past
+    signing.stream_timestamps[key] = timestamp
+    signing.timestamp = max(signing.timestamp, timestamp)
+    return True
 
 
 class FrameParser:
@@ -129,6 +161,10 @@ class FrameParser:
 
 def encode(mav: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> bytes:
     """Pack ``msg`` with the codec's ids and next sequence number (and signature when signing)."""
+    if mav.signing.sign_outgoing:
+        # Follow the clock (pymavlink only adds 1 per frame): a peer that restarts judges new streams against
+        # its own clock, and would refuse ours as a minute-old replay after a long flight.
+        mav.signing.timestamp = max(mav.signing.timestamp, signing_timestamp())
     buf = msg.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return bytes(buf)
