@@ -1,0 +1,51 @@
+"""MAVLink 2 signing keys: read from a file that only its owner may read; never printed.
+
+The key file holds the 32-byte secret, raw (32 bytes) or as 64 hexadecimal digits (one line). Like an ssh
+private key, it is refused when its group or others have any access to it. No message of this module (or of
+the link) ever includes the key or any part of it.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+
+KEY_BYTES = 32
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """The 32-byte key in ``path``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    PermissionError
+        The file is readable or writable by its group or others (``chmod 600 FILE``).
+    ValueError
+        Not 32 raw bytes nor 64 hex digits (the message gives the length, never the content).
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{p}: signing key file not found") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{p}: signing key must be a regular file")
+    if st.st_mode & 0o077:
+        raise PermissionError(f"{p}: signing key file is accessible by group or others (mode "
+                              f"{stat.S_IMODE(st.st_mode):03o}); run: chmod 600 {p}")
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise PermissionError(f"{p}: signing key file belongs to another user (uid {st.st_uid})")
+    data = p.read_bytes()
+    if len(data) == KEY_BYTES:
+        return data
+    text = data.strip()
+    if len(text) == 2 * KEY_BYTES:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    raise ValueError(f"{p}: signing key must be {KEY_BYTES} raw bytes or {2 * KEY_BYTES} hex digits "
+                     f"(the file has {len(data)} bytes)")
