@@ -41,7 +41,7 @@ class Emulator:
 
     def __init__(self, config: SimConfig | str | Path | None = None, *, link_url: str = DEFAULT_LINK_URL,
                  clock: str | None = None, speed: float | None = None, lockstep_timeout_s: float | None = None,
-                 tlog_path: str | Path | None = None, faults: bool = True) -> None:
+                 tlog_path: str | Path | None = None, faults: bool = True, signing_key: bytes | None = None) -> None:
         self.config = config if isinstance(config, SimConfig) else load_sim_config(config)
         c = self.config.clock
         self.clock = clock or c.mode
@@ -54,6 +54,7 @@ class Emulator:
                                         else c.lockstep_timeout_s)
         self.link_url = link_url
         self.tlog_path = tlog_path
+        self._signing_key = signing_key  # MAVLink 2 signing: unsigned / badly signed / replayed frames rejected
         self.vehicle = Vehicle(self.config)
         fc = self.config.faults
         self.uplink_faults = (FaultInjector(fc.uplink, fc.seed, UPLINK, self._sim_time)
@@ -74,7 +75,7 @@ class Emulator:
         self.link = await open_link(
             self.link_url, system_id=self.vehicle.system_id, component_id=self.vehicle.component_id,
             on_message=self._on_message, tlog_path=self.tlog_path, tx_filter=self.downlink_faults,
-            rx_filter=self.uplink_faults)
+            rx_filter=self.uplink_faults, signing_key=self._signing_key)
         loop = asyncio.get_running_loop()
         if self.clock == "lockstep":
             self._send(self.vehicle.poll(force=("ODOMETRY",)))
