@@ -29,6 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, help="real-time speed factor (default 1.0; only with --realtime)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--tlog", type=Path, help="write every sent and received message to this .tlog")
+    p.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing key (32 bytes, chmod 600): sign, and reject unsigned frames")
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     p.set_defaults(handler=run)
 
@@ -63,9 +65,17 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_sim_config(args.config)
     clock = "lockstep" if args.lockstep else ("realtime" if args.realtime else None)
     url = link_url_from_flags(args.udp_out, args.udp_in)
+    key = None
+    if args.signing_key is not None:
+        from offboard.link.signing import load_signing_key
+
+        try:
+            key = load_signing_key(args.signing_key)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
 
     async def main() -> dict[str, object]:
-        emu = Emulator(cfg, link_url=url, clock=clock, speed=args.speed, tlog_path=args.tlog)
+        emu = Emulator(cfg, link_url=url, clock=clock, speed=args.speed, tlog_path=args.tlog, signing_key=key)
         await emu.start()
         loop = asyncio.get_running_loop()
         stop = asyncio.Event()
