@@ -55,10 +55,6 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
     if args.output is not None:
         changes["output"] = args.output
     if args.rate is not None:
-        if not args.rate > 0:
-            from offboard.cli import UserError
-
-            raise UserError(f"--rate must be > 0, got {args.rate:g}")
         changes["max_rate_hz"] = float(args.rate)
     if args.arm:
         changes["arm"] = True
@@ -71,31 +67,31 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
 
 def _run(args: argparse.Namespace) -> int:
     import asyncio
+    import sys
 
-    from offboard.cli import UserError
     from offboard.link import EndpointError, LinkError, endpoint_from_flags
     from offboard.service.runner import build_service, run_flight
+
+    def user_error(exc: Exception) -> int:
+        # Printed here rather than raised: the link's errors are one line already, exit status 2 like the CLI's.
+        print(f"offboard run: error: {exc}", file=sys.stderr)
+        return 2
 
     try:
         endpoint = endpoint_from_flags(udp=args.udp if any((args.udp, args.udp_out, args.tcp, args.serial))
                                        else ":14540", udp_out=args.udp_out, tcp=args.tcp, serial=args.serial)
     except EndpointError as exc:
-        raise UserError(str(exc)) from None
+        return user_error(exc)
+    if args.rate is not None and not args.rate > 0:
+        return user_error(ValueError(f"--rate must be > 0, got {args.rate:g}"))
     cfg = _service_config(args)
     log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
     service = build_service(cfg, log_dir, mode=args.mode)
-    if args.signing_key is not None:
-        from offboard.link.signing import load_signing_key
-
-        try:
-            service.signing_key = load_signing_key(args.signing_key)  # never logged
-        except ValueError as exc:
-            raise UserError(str(exc)) from None
     print(f"offboard run: {endpoint.url}, output {cfg.output}, up to {cfg.max_rate_hz:g} Hz, logs in {log_dir}")
     try:
         result = asyncio.run(run_flight(service, endpoint, handle_signals=True))
     except LinkError as exc:
-        raise UserError(str(exc)) from None
+        return user_error(exc)
     print(f"offboard run: {result.message}; logs in {log_dir}")
     return 0 if result.ok else 1
 
