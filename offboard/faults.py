@@ -325,6 +325,10 @@ async def _kill_service(svc: Any, task: asyncio.Task[Any]) -> None:
     await svc.close()
 
 
+# What may be missing from a log at the fault: the samples in flight when it struck (a few physics steps).
+_LOG_SLACK_S = 0.05
+
+
 def check_logs(out_dir: Path, services: list[Any], fault_t_s: float) -> tuple[bool, list[str]]:
     """Every service's controller.csv and flight.tlog parse to the end; the first one's reach the fault."""
     from pymavlink import mavutil
@@ -341,7 +345,7 @@ def check_logs(out_dir: Path, services: list[Any], fault_t_s: float) -> tuple[bo
             if bad:
                 problems.append(f"{csv}: {len(bad)} malformed rows")
             t_last = float(rows[-1][0]) if rows else -math.inf
-            if i == 1 and t_last < fault_t_s:
+            if i == 1 and t_last < fault_t_s - _LOG_SLACK_S:
                 problems.append(f"{csv}: ends at t = {t_last:.2f} s, before the fault at {fault_t_s:.2f} s")
         except (OSError, IndexError, ValueError) as exc:
             problems.append(f"{csv}: {exc}")
@@ -356,7 +360,7 @@ def check_logs(out_dir: Path, services: list[Any], fault_t_s: float) -> tuple[bo
             mlog.close()
             if n == 0:
                 problems.append(f"{tlog}: empty")
-            elif i == 1 and last_t < fault_t_s:
+            elif i == 1 and last_t < fault_t_s - _LOG_SLACK_S:
                 problems.append(f"{tlog}: last ODOMETRY at {last_t:.2f} s, before the fault at {fault_t_s:.2f} s")
         except Exception as exc:  # a truncated or corrupt log
             problems.append(f"{tlog}: {type(exc).__name__}: {exc}")
