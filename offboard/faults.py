@@ -145,7 +145,7 @@ class _Track:
             return
         p = ned_to_paper(vehicle.true_state().position_ned_m)
         flying = (vehicle.mode == Mode.OFFBOARD and svc.phase in (Phase.TRAJECTORY, Phase.HOLD)
-                  and svc._active_reference is not None)
+                  and svc._active_reference is not None and svc._pending_reference is None)
         if flying:
             ref = svc._active_reference.sample(vehicle.time_s)[0]
             self.max_error_m = max(self.max_error_m, float(np.linalg.norm(p - ref)))
