@@ -63,6 +63,8 @@ class Stimulus(asyncio.DatagramProtocol):
         self.measuring = False
         self.replies = 0
         self.first_reply_wall: float | None = None
+        self.k = 0
+        self.offboard_k: int | None = None
         self.offboard_wall: float | None = None
         from offboard.config import load_config
 
@@ -83,8 +85,11 @@ class Stimulus(asyncio.DatagramProtocol):
                                                       self.mode, mavlink2.MAV_STATE_ACTIVE, 3))
 
     def odometry(self, k: int) -> None:
-        t_s = k / RATE_HZ
-        p, v, _, _ = self.reference.sample(min(t_s, 60.0))
+        # The vehicle flies the service's reference exactly (from where it stood, from the moment it went into
+        # OFFBOARD), so the law runs in its normal regime for the whole measurement.
+        self.k = k
+        t_s = (k - self.offboard_k) / RATE_HZ if self.offboard_k is not None else 0.0
+        p, v, _, _ = self.reference.sample(min(max(t_s, 0.0), 60.0))
         x = (k % 1000) * 1e-3 if self.encode_id_in_x else float(p[0])
         msg = mavlink2.MAVLink_odometry_message(
             k * 4000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, x, float(p[1]), -float(p[2]),
@@ -119,6 +124,7 @@ class Stimulus(asyncio.DatagramProtocol):
                     self.mode = (int(m.param2) << 16) | (int(m.param3) << 24)
                     if self.mode == OFFBOARD_MODE and self.offboard_wall is None:
                         self.offboard_wall = t
+                        self.offboard_k = self.k + 1
                 self._send(mavlink2.MAVLink_command_ack_message(m.command, mavlink2.MAV_RESULT_ACCEPTED, 0, 0,
                                                                 m.get_srcSystem(), m.get_srcComponent()))
                 self.heartbeat()
@@ -190,12 +196,15 @@ async def bench_service(duration_s: float = DURATION_S) -> dict[str, object]:
     finally:
         _stop(proc)
     internal: list[float] = []
+    phases: list[str] = []
     csv_path = log_dir / "controller.csv"
     if csv_path.is_file():
         with csv_path.open() as f:
-            internal = [float(r["latency_us"]) for r in csv.DictReader(f) if r["phase"] == "trajectory"]
+            rows = list(csv.DictReader(f))
+        internal = [float(r["latency_us"]) for r in rows if r["phase"] == "trajectory"]
+        phases = sorted({r["phase"] for r in rows})
     return {"round_trip_us": _stats(stim.latency_us), "internal_us": _stats(internal),
-            "sent": len(stim.latency_us) + len(stim.sent), "log_dir": str(log_dir)}
+            "sent": len(stim.latency_us) + len(stim.sent), "log_dir": str(log_dir), "phases": phases}
 
 
 async def mavsdk_client(port: int, duration_s: float) -> None:
@@ -272,7 +281,8 @@ def main(argv: list[str] | None = None) -> None:
         rt, inner = ours["round_trip_us"], ours["internal_us"]
         print(_line("offboard run, round trip", rt) + f"  [{_verdict(rt)}]")
         print(_line("offboard run, arrival->send (CSV)", inner) + f"  [{_verdict(inner)}]")
-        print(f"  ({ours['sent']} states measured; replies missing: {ours['sent'] - rt['n']})")
+        print(f"  ({ours['sent']} states measured; replies missing: {ours['sent'] - rt['n']}; service phases: "
+              f"{', '.join(ours['phases'])}; logs in {ours['log_dir']})")
     if "mavsdk" not in args.skip:
         try:
             theirs = asyncio.run(bench_mavsdk(args.duration))
