@@ -32,6 +32,7 @@ from offboard.control.law import (
     OUT_E1,
     OUT_E2,
     OUT_ETA_D,
+    OUT_ETA_D_RATE,
     OUT_FORCE,
     OUT_R1,
     OUT_R2,
@@ -51,7 +52,7 @@ from offboard.control.law import (
 )
 from offboard.control.trajectory import MinimumJerk, min_jerk_sample
 from offboard.control.types import Command, VehicleState
-from offboard.frames import body_torque_from_generalized, quat_from_paper_angles
+from offboard.frames import body_rates_from_paper_rates, body_torque_from_generalized, quat_from_paper_angles
 
 
 class DegenerateDemandError(ValueError):
@@ -64,7 +65,8 @@ class NonFiniteError(ValueError):
 
 EXTRA_Q = 0  # 4
 EXTRA_TAU_BODY = 4  # 3
-EXTRA_SIZE = 7
+EXTRA_RATES = 7  # 3
+EXTRA_SIZE = 10
 
 
 @njit(cache=True)
@@ -79,6 +81,7 @@ def _step(
     eta_d = out[OUT_ETA_D : OUT_ETA_D + 3]
     extra[EXTRA_Q : EXTRA_Q + 4] = quat_from_paper_angles(eta_d)
     extra[EXTRA_TAU_BODY : EXTRA_TAU_BODY + 3] = body_torque_from_generalized(x[6:9], out[OUT_TAU : OUT_TAU + 3])
+    extra[EXTRA_RATES : EXTRA_RATES + 3] = body_rates_from_paper_rates(eta_d, out[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3])
     return STATUS_OK
 
 
@@ -136,6 +139,19 @@ class NeuroAdaptiveBackstepping:
     def reset(self) -> None:
         """Forget everything learned and integrated; the next update initializes again."""
         self._z[:] = 0.0
+        self.restart()
+
+    def restart(self) -> None:
+        """Start again from the next update, keeping the learned weights Ŵ1, Ŵ2.
+
+        The clock, the integrals ∫r1, ∫r2 (they belong to the interrupted flight), the held derivative, the
+        backward-difference memory and the command filter start afresh. For resuming after a link loss or a
+        time gap, where integrating across the gap would be wrong but what the networks learned still holds.
+        """
+        L = int(self.law.v1.shape[1])
+        o_w1, o_f = _offsets(L)[2], _offsets(L)[4]
+        self._z[:o_w1] = 0.0
+        self._z[o_f:] = 0.0
         self._z_dot[:] = 0.0
         self._memory[:] = 0.0
         self._t_prev = None
@@ -194,8 +210,8 @@ class NeuroAdaptiveBackstepping:
             t_s=t,
             thrust_n=float(o[OUT_U]),
             tau_generalized_nm=o[OUT_TAU : OUT_TAU + 3],
-            tau_body_frd_nm=e[4:7],
-            q_ned_frd=e[0:4],
+            tau_body_frd_nm=e[EXTRA_TAU_BODY : EXTRA_TAU_BODY + 3],
+            q_ned_frd=e[EXTRA_Q : EXTRA_Q + 4],
             eta_desired_rad=o[OUT_ETA_D : OUT_ETA_D + 3],
             force_desired_n=o[OUT_FORCE : OUT_FORCE + 3],
             position_error_m=o[OUT_E1 : OUT_E1 + 3],
@@ -204,6 +220,8 @@ class NeuroAdaptiveBackstepping:
             attitude_error_rad=o[OUT_E2 : OUT_E2 + 3],
             w1_norm=float(o[OUT_W1_NORM]),
             w2_norm=float(o[OUT_W2_NORM]),
+            eta_rate_desired_rad_s=o[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3],
+            body_rates_desired_frd_rad_s=e[EXTRA_RATES : EXTRA_RATES + 3],
         )
 
     def _raise_for(self, status: int, t: float) -> None:

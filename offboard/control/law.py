@@ -75,7 +75,8 @@ OUT_E1 = 16  # 3
 OUT_E2 = 19  # 3
 OUT_W1_NORM = 22
 OUT_W2_NORM = 23
-OUTPUT_SIZE = 24
+OUT_ETA_D_RATE = 24  # 3: η̇_d as the attitude loop sees it (e2 = η_d − η  ⇒  η̇_d = ė2 + η̇)
+OUTPUT_SIZE = 27
 
 
 class LawParams(NamedTuple):
@@ -306,6 +307,7 @@ def evaluate(
     out[OUT_E2 : OUT_E2 + 3] = e2
     out[OUT_W1_NORM] = math.sqrt(np.sum(z[o_w1:o_w2] ** 2))
     out[OUT_W2_NORM] = math.sqrt(np.sum(z[o_w2:o_f] ** 2))
+    out[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3] = e2_dot + eta_rate
     if not (math.isfinite(u) and math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
         return STATUS_NOT_FINITE
     return STATUS_OK

@@ -63,6 +63,10 @@ class Command:
         e1 = ζ_d − ζ, the sliding errors (7) and (25), e2.
     w1_norm, w2_norm : float
         ‖Ŵ1‖_F, ‖Ŵ2‖_F.
+    eta_rate_desired_rad_s : ndarray (3,)
+        η̇_d as the attitude loop uses it (analytic in paper mode, the backward difference in faithful mode).
+    body_rates_desired_frd_rad_s : ndarray (3,)
+        The same as body rates (p, q, r) at the desired attitude, ``T(η_d) η̇_d``: a feed-forward for rate loops.
     """
 
     t_s: float
@@ -78,3 +82,5 @@ class Command:
     attitude_error_rad: np.ndarray
     w1_norm: float
     w2_norm: float
+    eta_rate_desired_rad_s: np.ndarray
+    body_rates_desired_frd_rad_s: np.ndarray

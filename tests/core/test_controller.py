@@ -93,3 +93,34 @@ def test_weight_bound_projects_the_weights(paper_cfg):
     for k in range(50):
         ctrl.update(k * 0.01, x)
     assert np.linalg.norm(ctrl.weights[0]) <= 1e-4 * (1 + 1e-9)
+
+
+def test_restart_keeps_the_weights_and_forgets_clock_and_integrals(paper_cfg):
+    ctrl = NeuroAdaptiveBackstepping.from_config(paper_cfg)
+    x = np.zeros(12)
+    x[0] = 0.2
+    for k in range(5):
+        ctrl.update(10.0 + 0.01 * k, x)
+    w = ctrl.weights
+    assert np.abs(w[0]).max() > 0.0 and np.abs(ctrl.integrals[0]).max() > 0.0
+    ctrl.restart()
+    np.testing.assert_array_equal(ctrl.weights[0], w[0])
+    assert not ctrl.integrals[0].any()
+    ctrl.update(3.0, x)  # an earlier time is fine after a restart: the clock starts again
+    ctrl.reset()
+    assert not ctrl.weights[0].any()
+
+
+def test_desired_body_rates_are_the_desired_angle_rates_mapped_at_the_desired_attitude(paper_cfg):
+    from offboard.frames import body_rates_from_paper_rates
+
+    ctrl = NeuroAdaptiveBackstepping.from_config(paper_cfg)
+    x = np.zeros(12)
+    x[3:6] = [0.4, -0.2, 0.1]
+    x[9:12] = [0.0, 0.05, -0.02]
+    cmd = ctrl.update(0.0, x)
+    assert np.abs(cmd.eta_rate_desired_rad_s[1:]).max() > 1e-3  # the move makes theta_d, phi_d change
+    np.testing.assert_allclose(cmd.body_rates_desired_frd_rad_s,
+                               body_rates_from_paper_rates(cmd.eta_desired_rad, cmd.eta_rate_desired_rad_s))
+    np.testing.assert_allclose(cmd.r2, cmd.eta_rate_desired_rad_s - x[9:12] + paper_cfg.law.lambda2 @
+                               cmd.attitude_error_rad, atol=1e-12)
