@@ -159,12 +159,12 @@ class _Track:
 
 
 def _sim_config(sc: Scenario, quick: bool) -> Any:
-    from offboard.service.demo import SIM_CONFIGS, STIFF_ATTITUDE_LOOP
+    from offboard.service.demo import SIM_CONFIGS
     from sim_bridge import load_sim_config
 
-    # The demo's vehicle (rigid body, PX4-like inner loops stiffened as the demo does); a short lockstep
-    # timeout so that a lost setpoint costs 5 ms of wall time, not 20.
-    overrides: dict[str, Any] = {**STIFF_ATTITUDE_LOOP, "clock": {"lockstep_timeout_s": 0.005}}
+    # The demo's vehicle (rigid body, PX4's default inner-loop gains); a short lockstep timeout so that a lost
+    # setpoint costs 5 ms of wall time, not 20.
+    overrides: dict[str, Any] = {"clock": {"lockstep_timeout_s": 0.005}}
     return load_sim_config(SIM_CONFIGS["attitude"], overrides=overrides)
 
 

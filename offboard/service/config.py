@@ -128,7 +128,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
     src = str(path)
     base = Path(path).parent
     root = Section(load_yaml(path), src)
-    controller = root.string("controller_config", "paper.yaml")
+    controller = root.string("controller_config", "airframe.yaml")
     vehicle_file = root.string("vehicle", "vehicles/paper_quad.yaml")
     vehicle_path = base / vehicle_file
     if not vehicle_path.is_file():

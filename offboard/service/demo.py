@@ -20,10 +20,10 @@ from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_ser
 
 SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "sim" / "default.yaml",
                "torque": REPO_ROOT / "configs" / "sim" / "paper.yaml"}
-# The paper's position loop (K_r1 = 15, Λ1 = 1 for m = 1 kg: a pole near 14 rad/s) needs an attitude loop faster
-# than PX4's defaults (MC_*_P = 6.5/s over an 18 rad/s rate loop), or the vehicle swings ±30° in pitch while
-# it tracks. The demo's vehicle is tuned stiff, as a racing airframe would be.
-STIFF_ATTITUDE_LOOP = {"vehicle": {"params": {"MC_ROLL_P": 12.0, "MC_PITCH_P": 12.0, "SIM_RATE_P": 60.0}}}
+# The law's gains per demo vehicle: the rigid body flies PX4's default attitude loop (MC_*_P = 6.5/s), so it gets
+# the service's default, the airframe gains (configs/airframe.yaml: position loop below a third of the attitude
+# bandwidth); the paper's plant takes torques, and flies the paper's own gains (configs/paper.yaml).
+CONTROLLER_CONFIGS = {"attitude": None, "torque": REPO_ROOT / "configs" / "paper.yaml"}
 # In lockstep a busy machine may pause the vehicle's clock for a while: wall-clock staleness is judged loosely.
 LOCKSTEP_SAFETY = {"max_state_age_s": 1.0, "failsafe_after_s": 1.0}
 
@@ -34,12 +34,12 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
 
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    if sim_overrides is None:
-        sim_overrides = STIFF_ATTITUDE_LOOP if output == "attitude" else {}
-    sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=sim_overrides)
+    sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=sim_overrides or {})
     # In lockstep the vehicle steps once per setpoint: answer every one of its samples.
     rate_hz = 1.0 / sim_cfg.plant.dt_s
     changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=rate_hz)
+    if CONTROLLER_CONFIGS[output] is not None:
+        changes["controller_config"] = CONTROLLER_CONFIGS[output]
     if lockstep:
         changes.update(LOCKSTEP_SAFETY)
     changes.update(service_overrides or {})

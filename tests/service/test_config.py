@@ -2,11 +2,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from offboard.config import load_config
 from offboard.configtools import ConfigError
 from offboard.service.config import load_service_config
-from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT
 
 
 def test_shipped_service_config_loads() -> None:
@@ -30,3 +32,36 @@ def test_vehicle_that_cannot_hover_is_rejected(tmp_path: Path) -> None:
     (tmp_path / "s.yaml").write_text("vehicle: v.yaml\n")
     with pytest.raises(ConfigError, match="max_thrust_n: must exceed the weight"):
         load_service_config(tmp_path / "s.yaml")
+
+
+def _position_poles_rad_s(path: Path) -> np.ndarray:
+    """Poles of the law's position loop on a double integrator: −Λ1 and the roots of
+    m s² + (K_r1 − mΛ1) s + K_i1 (diagonal gains, north axis)."""
+    law = load_config(path).law
+    m = law.mass_kg
+    lam, k_r, k_i = law.lambda1[0, 0], law.k_r1[0, 0], law.k_i1[0, 0]
+    return np.concatenate([[-lam], np.roots([m, k_r - m * lam, k_i])])
+
+
+def test_default_controller_gains_keep_the_position_loop_below_a_third_of_px4_attitude_bandwidth() -> None:
+    cfg = load_service_config(DEFAULT_SERVICE_CONFIG)
+    assert cfg.controller_config is not None and cfg.controller_config.name == "airframe.yaml"
+    px4_attitude_bandwidth_rad_s = 6.5  # MC_ROLL_P = MC_PITCH_P default
+    fast = float(np.max(np.abs(_position_poles_rad_s(cfg.controller_config))))
+    assert fast <= px4_attitude_bandwidth_rad_s / 3.0, f"fastest position pole {fast:.2f} rad/s"
+    # the paper's gains would not be: a pole near 14 rad/s
+    paper_fast = float(np.max(np.abs(_position_poles_rad_s(REPO_ROOT / "configs" / "paper.yaml"))))
+    assert paper_fast > px4_attitude_bandwidth_rad_s
+
+
+def test_airframe_gains_differ_from_the_paper_only_in_the_position_loop() -> None:
+    paper = load_config(REPO_ROOT / "configs" / "paper.yaml")
+    airframe = load_config(REPO_ROOT / "configs" / "airframe.yaml")
+    assert np.allclose(airframe.law.k_r1, 3.0 * np.eye(3)) and np.allclose(airframe.law.k_i1, 0.5 * np.eye(3))
+    assert np.allclose(paper.law.k_r1, 15.0 * np.eye(3)) and np.allclose(paper.law.k_i1, 5.0 * np.eye(3))
+    same = paper.law._replace(k_r1=airframe.law.k_r1, k_i1=airframe.law.k_i1)
+    for name, a, b in zip(same._fields, same, airframe.law, strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b)), name
+    assert np.array_equal(paper.reference.end_m, airframe.reference.end_m)
+    for name, a, b in zip(paper.plant._fields, paper.plant, airframe.plant, strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b)), name

@@ -10,7 +10,7 @@ import pytest
 
 from offboard.config import load_config
 from offboard.replicate import run_replication
-from offboard.service.demo import STIFF_ATTITUDE_LOOP, fly_demo
+from offboard.service.demo import fly_demo
 from offboard.service.runner import REPO_ROOT
 
 pytestmark = pytest.mark.sitl
@@ -52,8 +52,7 @@ def test_attitude_mode_on_rigid_body_tracks_within_5_cm_rms(tmp_path: Path) -> N
 def test_link_loss_mid_flight_failsafes_and_resumes(tmp_path: Path) -> None:
     messages: list[str] = []
     outage = [[20.0, 21.5]]  # simulated seconds, both directions: longer than COM_OF_LOSS_T = 1 s
-    sim = {**STIFF_ATTITUDE_LOOP, "faults": {"seed": 3, "uplink": {"outages_s": outage},
-                                             "downlink": {"outages_s": outage}}}
+    sim = {"faults": {"seed": 3, "uplink": {"outages_s": outage}, "downlink": {"outages_s": outage}}}
     report = fly_demo(tmp_path, output="attitude", figures=False, quiet=False, sim_overrides=sim,
                       service_overrides={"hold_s": 1.0}, say=messages.append)
     assert report["ok"], report["message"]
@@ -70,3 +69,62 @@ def test_link_loss_mid_flight_failsafes_and_resumes(tmp_path: Path) -> None:
     assert not report["armed_at_end"]
     _, p = _flight_positions(tmp_path)
     assert np.linalg.norm(p[-1] - [20.0, 5.0, 10.0]) < 0.5  # it got to the end point after all
+
+
+def _free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_offboard_run_flies_offboard_sim_with_px4_default_gains_through_the_whole_trajectory(tmp_path: Path) -> None:
+    """The two console commands as a user runs them, in two processes: ``offboard sim`` (its default vehicle,
+    PX4's default attitude gains, nothing stiffened) and ``offboard run --udp`` with the shipped settings
+    (airframe gains), lockstep so that the 60 s trajectory takes seconds."""
+    import os
+    import subprocess
+    import sys
+
+    from sim_bridge import load_sim_config
+
+    sim_yaml = REPO_ROOT / "configs" / "sim" / "default.yaml"
+    params = load_sim_config(sim_yaml).vehicle.params
+    assert params.get("MC_ROLL_P", 6.5) == 6.5 and params.get("MC_PITCH_P", 6.5) == 6.5  # PX4's defaults
+    assert "SIM_RATE_P" not in params
+    # The shipped settings with a loose wall-clock state age (lockstep on a busy machine) and a short hold.
+    shipped = (REPO_ROOT / "configs" / "service.yaml").read_text()
+    configs = REPO_ROOT / "configs"
+    cfg_text = (shipped.replace("controller_config: airframe.yaml", f"controller_config: {configs / 'airframe.yaml'}")
+                .replace("vehicle: vehicles/paper_quad.yaml", f"vehicle: {configs / 'vehicles' / 'paper_quad.yaml'}")
+                .replace("max_state_age_s: 0.2", "max_state_age_s: 1.0").replace("hold_s: 5.0", "hold_s: 1.0"))
+    assert cfg_text.count(str(REPO_ROOT)) == 2 and "max_state_age_s: 1.0" in cfg_text
+    (tmp_path / "service.yaml").write_text(cfg_text)
+    port = _free_udp_port()
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    cli = [sys.executable, "-m", "offboard.cli"]
+    sim = subprocess.Popen([*cli, "sim", "--config", str(sim_yaml), "--lockstep", "--udp-out", f"127.0.0.1:{port}",
+                            "--udp-in", "127.0.0.1:0"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    try:
+        run = subprocess.run([*cli, "run", "--udp", f"127.0.0.1:{port}", "--config", str(tmp_path / "service.yaml"),
+                              "--arm", "--rate", "250", "--end", "hold", "--log-dir", str(tmp_path / "logs")],
+                             capture_output=True, text=True, timeout=300, env=env)
+    finally:
+        sim.terminate()
+        try:
+            sim.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            sim.kill()
+            sim.wait()
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "flight complete" in run.stdout and "AUTO.LOITER acknowledged" in run.stdout
+    with (tmp_path / "logs" / "trajectory.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["t"]) for r in rows])
+    p = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows])
+    ref = np.array([[float(r["xd"]), float(r["yd"]), float(r["zd"])] for r in rows])
+    assert t[-1] >= 60.0 and len(t) >= 60 * 240  # the whole trajectory, at the vehicle's 250 Hz
+    err = np.linalg.norm(p - ref, axis=1)
+    assert err.max() <= 0.1, f"max tracking error {err.max():.3f} m at t = {t[err.argmax()]:.2f} s"
+    assert np.linalg.norm(p[-1] - (p[0] + [20.0, 5.0, 10.0])) < 0.1  # at the end point (start: where it stood)
