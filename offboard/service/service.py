@@ -88,6 +88,8 @@ class Controller(Protocol):
 
     def set_reference(self, ref: MinimumJerk) -> None: ...
 
+    def restart(self) -> None: ...
+
 
 class Phase(str, Enum):
     CONNECTING = "connecting"
@@ -352,11 +354,11 @@ class OffboardService:
 
     def _restart_law(self, gap_s: float) -> None:
         """The vehicle's clock moved ``gap_s`` since the last step (a link outage it flew through, a vehicle
-        restart): a fresh law on the same reference, since its integrals and weights would otherwise take the
-        whole gap in one step."""
-        assert self._active_reference is not None
+        restart): the law restarts on the same reference (clock and integrals afresh, since they would otherwise
+        take the whole gap in one step; the learned weights kept)."""
+        assert self._active_reference is not None and self.controller is not None
         self.stats.time_gaps += 1
-        self.controller = self.make_controller()
+        self.controller.restart()
         self.controller.set_reference(self._active_reference)
         self.say(f"vehicle time jumped {gap_s:.2f} s since the last step: the law restarts on the same reference")
 
@@ -839,8 +841,10 @@ class OffboardService:
         self.say(f"waiting for fresh state and the vehicle below {_RESUME_MAX_SPEED_M_S:g} m/s to resume")
         await self.until(self._fresh_for_resume, None, "fresh state")
         await self._engage_offboard()
-        # The law restarts (its integrals and weights would otherwise jump over the gap in one step).
-        self.controller = self.make_controller()
+        # The law restarts: its clock and integrals would otherwise jump over the gap in one step; what the
+        # networks learned still holds for this vehicle, so the weights are kept.
+        assert self.controller is not None
+        self.controller.restart()
         self._law_failing_since = math.nan
         remaining = max(self.trajectory_end_t - self._vehicle_time(), _RESUME_MIN_DURATION_S)
 

@@ -27,9 +27,12 @@ class CommandLike(Protocol):
     force_desired_n: np.ndarray
     eta_desired_rad: np.ndarray
     tau_body_frd_nm: np.ndarray
+    body_rates_desired_frd_rad_s: np.ndarray
 
 # SET_ATTITUDE_TARGET type_mask bits: ignore roll, pitch, yaw body rates.
 IGNORE_BODY_RATES = 0b0000_0111
+_ZERO_RATES = np.zeros(3)
+_ZERO_RATES.setflags(write=False)
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,9 +81,14 @@ def saturate_tilt(force_ned_n: np.ndarray, max_tilt_rad: float) -> tuple[np.ndar
     return np.array([force_ned_n[0] / horizontal * h_new, force_ned_n[1] / horizontal * h_new, -up_new]), True
 
 
-def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig,
-                      body_rates_frd_rad_s: np.ndarray | None = None) -> AttitudeSetpoint:
-    """SET_ATTITUDE_TARGET fields from a controller command (paper frame → NED/FRD through offboard.frames)."""
+def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> AttitudeSetpoint:
+    """SET_ATTITUDE_TARGET fields from a controller command (paper frame → NED/FRD through offboard.frames).
+
+    With ``cfg.feedforward_rates`` the body rates are the law's feed-forward ``T(η_d) η̇_d``
+    (``cmd.body_rates_desired_frd_rad_s``) and the type mask lets the autopilot use them; without it, or when
+    the tilt was saturated (the rates belong to the unsaturated attitude) or the rates are not finite, the
+    rates are zero and ignored.
+    """
     q = np.asarray(cmd.q_ned_frd, dtype=float)
     tilt_sat = False
     if tilt_of(q) > cfg.max_tilt_rad:
@@ -89,10 +97,11 @@ def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig,
         q = attitude_from_thrust_direction(force_ned, float(cmd.eta_desired_rad[0]))
     raw = cfg.vehicle.normalized_thrust(float(cmd.thrust_n))
     thrust = min(cfg.thrust_max, max(cfg.thrust_min, raw))
-    if body_rates_frd_rad_s is None or not cfg.feedforward_rates:
-        rates, mask = np.zeros(3), IGNORE_BODY_RATES
-    else:
-        rates, mask = np.asarray(body_rates_frd_rad_s, dtype=float), 0
+    rates, mask = _ZERO_RATES, IGNORE_BODY_RATES
+    if cfg.feedforward_rates and not tilt_sat:
+        ff = np.asarray(cmd.body_rates_desired_frd_rad_s, dtype=float)
+        if _finite_sum(ff):
+            rates, mask = ff, 0
     return AttitudeSetpoint(q, thrust, rates, mask, tilt_sat, thrust != raw)
 
 

@@ -150,6 +150,9 @@ class CheckingController:
     def set_reference(self, ref: Any) -> None:
         self._inner.set_reference(ref)
 
+    def restart(self) -> None:
+        self._inner.restart()
+
     def update(self, t_s: float, state: Any) -> Any:
         self.calls += 1
         x = np.concatenate([state.position_m, state.velocity_m_s, state.eta_rad, state.eta_rate_rad_s, [t_s]])

@@ -240,6 +240,9 @@ class _FailingLaw:
     def set_reference(self, ref) -> None:
         self.inner.set_reference(ref)
 
+    def restart(self) -> None:
+        self.inner.restart()
+
     def update(self, t_s, state):
         self.t0 = t_s if self.t0 is None else self.t0
         self.inner.freeze_learning = self.freeze_learning
@@ -266,3 +269,94 @@ def test_lasting_law_failure_holds_level_then_commands_hold(make_controller) -> 
     assert fake.mode == HOLD and _mode_commands(fake) == [OFFBOARD, HOLD]
     assert any("no usable command from the law for 0.3 s: commanding hold" in m for m in messages)
     assert service.stats.invalid_commands > 10 and service.stats.failsafe_setpoints > 10
+
+
+class _RecordingLaw:
+    """The real law; records restarts and the body-rate feed-forward of every command."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.freeze_learning = False
+        self.restarts = 0
+        self.rates: list[np.ndarray] = []
+
+    def set_reference(self, ref) -> None:
+        self.inner.set_reference(ref)
+
+    def restart(self) -> None:
+        self.restarts += 1
+        self.inner.restart()
+
+    def update(self, t_s, state):
+        self.inner.freeze_learning = self.freeze_learning
+        cmd = self.inner.update(t_s, state)
+        self.rates.append(np.array(cmd.body_rates_desired_frd_rad_s, dtype=np.float32))
+        return cmd
+
+
+def test_time_gap_restarts_the_same_law_keeping_it_instead_of_a_fresh_one(make_controller) -> None:
+    made: list[_RecordingLaw] = []
+
+    def make():
+        made.append(_RecordingLaw(make_controller()))
+        return made[-1]
+
+    messages: list[str] = []
+    cfg = quick_config(hold_s=0.5, max_state_age_s=0.15, failsafe_after_s=2.0)
+    service = new_service(cfg, make, None, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        await asyncio.sleep(0.2)
+        flying, n_made = service.controller, len(made)
+        fake.publish = False  # the vehicle's clock runs on while no state arrives: a gap in vehicle time
+        await asyncio.sleep(0.4)
+        fake.publish = True
+        assert await until(lambda: service.stats.time_gaps >= 1)
+        result = await task
+        await service.close()
+        await fake.stop()
+        return result, flying, n_made
+
+    result, flying, n_made = run(main())
+    assert result.ok, result.message
+    assert service.stats.time_gaps >= 1 and any("law restarts on the same reference" in m for m in messages)
+    assert service.controller is flying and len(made) == n_made  # restarted, not replaced
+    assert flying.restarts == service.stats.time_gaps
+
+
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_feedforward_switch_sends_the_laws_body_rates_without_the_rate_ignore_bits(make_controller,
+                                                                                  feedforward: bool) -> None:
+    laws: list[_RecordingLaw] = []
+
+    def make():
+        laws.append(_RecordingLaw(make_controller()))
+        return laws[-1]
+
+    service = new_service(quick_config(feedforward_rates=feedforward, hold_s=0.5), make)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert result.ok, result.message
+    law_rates = {tuple(r) for law in laws for r in law.rates}
+    moving = [r for r in law_rates if max(abs(x) for x in r) > 1e-6]
+    assert moving  # the law asked for some rotation along the move
+    with_rates = [sp for sp in fake.setpoints if sp.type_mask & 0b111 == 0]
+    if not feedforward:
+        assert with_rates == [] and all(sp.type_mask == 0b111 for sp in fake.setpoints)
+        return
+    assert len(with_rates) > 20
+    sent = [tuple(np.float32([sp.body_roll_rate, sp.body_pitch_rate, sp.body_yaw_rate])) for sp in with_rates]
+    assert all(s in law_rates for s in sent)  # exactly the law's feed-forward, in FRD
+    assert any(max(abs(x) for x in s) > 1e-6 for s in sent)

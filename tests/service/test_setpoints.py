@@ -20,12 +20,13 @@ from offboard.service.setpoints import (
 )
 
 
-def _cmd(force_paper, yaw, thrust_n=None, tau_body=(0.0, 0.0, 0.0)):
+def _cmd(force_paper, yaw, thrust_n=None, tau_body=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0)):
     f = np.asarray(force_paper, dtype=float)
     q = attitude_from_thrust_direction(paper_to_ned(f), yaw)
     return SimpleNamespace(thrust_n=float(np.linalg.norm(f)) if thrust_n is None else thrust_n, q_ned_frd=q,
                            force_desired_n=f, eta_desired_rad=np.array([yaw, 0.0, 0.0]),
-                           tau_body_frd_nm=np.asarray(tau_body, dtype=float))
+                           tau_body_frd_nm=np.asarray(tau_body, dtype=float),
+                           body_rates_desired_frd_rad_s=np.asarray(rates, dtype=float))
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.9, -2.5])
@@ -79,3 +80,19 @@ def test_failsafe_setpoint_is_level_at_current_heading_with_hover_thrust() -> No
     roll, pitch, yaw = euler_zyx_from_quat(sp.q_ned_frd)
     assert (roll, pitch) == pytest.approx((0.0, 0.0), abs=1e-12) and yaw == pytest.approx(1.2)
     assert sp.thrust == pytest.approx(0.5)
+
+
+def test_feedforward_rates_are_sent_only_when_switched_on_and_the_tilt_is_not_saturated() -> None:
+    rates = (0.1, -0.2, 0.05)
+    cmd = _cmd([1.0, 0.5, 9.0], 0.3, rates=rates)
+    off = attitude_setpoint(cmd, ServiceConfig())
+    assert off.type_mask == IGNORE_BODY_RATES and not np.any(off.body_rates_frd_rad_s)
+    on = attitude_setpoint(cmd, ServiceConfig(feedforward_rates=True))
+    assert on.type_mask == 0 and np.array_equal(on.body_rates_frd_rad_s, rates)
+    np.testing.assert_array_equal(on.q_ned_frd, off.q_ned_frd)
+    saturated = attitude_setpoint(_cmd([10.0, 10.0, 5.0], 0.3, rates=rates),
+                                  ServiceConfig(feedforward_rates=True, max_tilt_rad=math.radians(30.0)))
+    assert saturated.tilt_saturated and saturated.type_mask == IGNORE_BODY_RATES
+    bad = attitude_setpoint(_cmd([1.0, 0.5, 9.0], 0.3, rates=(math.nan, 0.0, 0.0)),
+                            ServiceConfig(feedforward_rates=True))
+    assert bad.type_mask == IGNORE_BODY_RATES and not np.any(bad.body_rates_frd_rad_s)
