@@ -23,8 +23,9 @@ mission:
   arm: false              # --arm sets it: arm from here (otherwise wait for the pilot to arm)
   prestream_s: 1.0        # seconds of setpoints streamed before asking for OFFBOARD
   offboard_retries: 5
-  command_timeout_s: 1.5
-  command_retries: 3
+  command_timeout_s: 1.5   # one try of a command waits this long for its COMMAND_ACK
+  command_retries: 3      # tries of a stream or parameter command
+  command_deadline_s: 15.0  # mode and arm commands: retried until acknowledged or the heartbeat shows them, this long at most
   trajectory_start: current   # current: the trajectory's displacement from where the vehicle is; config: as written
   end_action: land        # hold | land, after hold_s at the end point
   hold_s: 5.0

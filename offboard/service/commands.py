@@ -55,26 +55,35 @@ class CommandClient:
             return
         fut.set_result(int(msg.result))
 
+    def send_once(self, command: int, *params: float, confirmation: int = 0) -> asyncio.Future[int]:
+        """Send COMMAND_LONG ``command`` once (up to 7 finite params; unused are 0); the future gets its
+        MAV_RESULT when the ACK comes. Call :meth:`discard` with it when no longer waiting."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        if any(not math.isfinite(x) for x in p):
+            raise ValueError(f"{command_name(command)}: parameters must be finite")
+        fut: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+        self._pending[command] = fut
+        self.link.send(mavlink2.MAVLink_command_long_message(
+            self.target_system, self.target_component, command, min(confirmation, 255), *p))
+        return fut
+
+    def discard(self, command: int, fut: asyncio.Future[int]) -> None:
+        """Stop matching ACKs of ``command`` to ``fut`` (a later ACK counts as unexpected)."""
+        if self._pending.get(command) is fut:
+            del self._pending[command]
+
     async def send(self, command: int, *params: float, timeout_s: float = 1.5, retries: int = 3) -> int:
         """Send COMMAND_LONG ``command`` with up to 7 params (NaN-free: unused are 0); return its MAV_RESULT.
 
         Raises :class:`CommandTimeoutError` after ``retries`` unanswered attempts.
         """
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        if any(not math.isfinite(x) for x in p):
-            raise ValueError(f"{command_name(command)}: parameters must be finite")
-        loop = asyncio.get_running_loop()
         for attempt in range(retries):
-            fut: asyncio.Future[int] = loop.create_future()
-            self._pending[command] = fut
-            self.link.send(mavlink2.MAVLink_command_long_message(
-                self.target_system, self.target_component, command, min(attempt, 255), *p))
+            fut = self.send_once(command, *params, confirmation=attempt)
             try:
                 return await wait_future(fut, timeout_s)
             except asyncio.TimeoutError:
                 continue
             finally:
-                if self._pending.get(command) is fut:
-                    del self._pending[command]
+                self.discard(command, fut)
         raise CommandTimeoutError(f"{command_name(command)}: no COMMAND_ACK from {self.target_system}/"
                              f"{self.target_component} after {retries} tries of {timeout_s:g} s")

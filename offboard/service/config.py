@@ -72,6 +72,7 @@ class ServiceConfig:
     offboard_retries: int = 5
     command_timeout_s: float = 1.5
     command_retries: int = 3
+    command_deadline_s: float = 15.0
     trajectory_start: str = "current"  # current | config
     end_action: str = "land"
     hold_s: float = 5.0
@@ -159,6 +160,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         offboard_retries=mission.integer("offboard_retries", 5, min_value=1),
         command_timeout_s=mission.number("command_timeout_s", 1.5, positive=True),
         command_retries=mission.integer("command_retries", 3, min_value=1),
+        command_deadline_s=mission.number("command_deadline_s", 15.0, positive=True),
         trajectory_start=mission.string("trajectory_start", "current", choices=("current", "config")),
         end_action=mission.string("end_action", "land", choices=ACTIONS),
         hold_s=mission.number("hold_s", 5.0, min_value=0.0),

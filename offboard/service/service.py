@@ -34,6 +34,7 @@ from offboard.service.autopilot import (
     GUID_OPTIONS_THRUST_AS_THRUST,
     Flavor,
     ModeRequest,
+    command_name,
     flavor_of,
     result_name,
 )
@@ -627,12 +628,44 @@ class OffboardService:
         except CommandTimeoutError as exc:
             raise ServiceError(str(exc)) from None
 
+    async def _command_until(self, command: int, params: tuple[float, ...], shown: Callable[[], bool],
+                             what: str) -> int:
+        """Send ``command`` every ``command_timeout_s`` until it is acknowledged or the heartbeat shows its
+        effect (``shown()``: the vehicle's mode or armed flag; an ACK lost on the way back is no failure),
+        for at most ``mission.command_deadline_s``. Returns the MAV_RESULT (ACCEPTED when only shown)."""
+        assert self.commands is not None and self._loop is not None
+        loop = self._loop
+        deadline = loop.time() + self.cfg.command_deadline_s
+        seen = _Waiter(shown, loop.create_future())
+        self._waiters.append(seen)
+        tries = 0
+        try:
+            while not shown():
+                remaining = deadline - loop.time()
+                if remaining <= 0.0:
+                    raise ServiceError(f"{command_name(command)}: no COMMAND_ACK from {self.cfg.target_system}/"
+                                       f"{self.vehicle_component} and the heartbeat does not show {what} after "
+                                       f"{tries} tries in {self.cfg.command_deadline_s:g} s")
+                ack = self.commands.send_once(command, *params, confirmation=tries)
+                tries += 1
+                try:
+                    await asyncio.wait((ack, seen.future), timeout=min(self.cfg.command_timeout_s, remaining))
+                finally:
+                    self.commands.discard(command, ack)
+                if ack.done() and not seen.future.done():
+                    return ack.result()
+            return _ACCEPTED
+        finally:
+            if seen in self._waiters:
+                self._waiters.remove(seen)
+
     async def set_mode(self, action: str) -> None:
-        """Command ``"hold"`` or ``"land"`` and wait for its acknowledgement."""
+        """Command ``"hold"`` or ``"land"``; done when acknowledged or when the heartbeat shows the mode."""
         assert self.flavor is not None
         request = self.flavor.mode(action)
         self._expected_mode = request
-        result = await self._command(mavlink2.MAV_CMD_DO_SET_MODE, *request.params)
+        result = await self._command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
+                                           lambda: self.in_mode(request), request.name)
         if result != _ACCEPTED:
             raise ServiceError(f"{request.name} refused ({result_name(result)})"
                                + (f"; vehicle says: {self.last_text}" if self.last_text else ""))
@@ -764,7 +797,8 @@ class OffboardService:
         if self.armed:
             return
         for attempt in range(1, self.cfg.command_retries + 1):
-            result = await self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+            result = await self._command_until(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda: self.armed,
+                                               "the vehicle armed")
             if result == _ACCEPTED:
                 await self.until(lambda: self.armed, 10.0, "the heartbeat to show the vehicle armed")
                 self.say("armed")
@@ -779,7 +813,8 @@ class OffboardService:
         assert self.flavor is not None
         request = self.flavor.offboard
         for attempt in range(1, self.cfg.offboard_retries + 1):
-            result = await self._command(mavlink2.MAV_CMD_DO_SET_MODE, *request.params)
+            result = await self._command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
+                                               lambda: self.in_mode(request), request.name)
             if result == _ACCEPTED:
                 self.engaged = True
                 self.offboard_lost = False

@@ -31,6 +31,8 @@ class FakePx4:
         self.mode = POSCTL
         self.armed = False
         self.refuse_offboard = 0
+        self.drop_mode_acks = False     # switch modes but never acknowledge DO_SET_MODE (ACKs lost)
+        self.ignore_modes: set[int] = set()  # DO_SET_MODE to these: neither switched nor acknowledged (lost)
         self.publish = True
         self.nan_state = False
         self.position_ned = np.zeros(3)
@@ -98,6 +100,8 @@ class FakePx4:
                 self._ack(msg.command, mavlink2.MAV_RESULT_ACCEPTED)
             elif msg.command == mavlink2.MAV_CMD_DO_SET_MODE:
                 custom = (int(msg.param2) << 16) | (int(msg.param3) << 24)
+                if custom in self.ignore_modes:
+                    return
                 if custom == OFFBOARD:
                     fresh = time.monotonic() - self.last_setpoint_wall < 0.5
                     if self.refuse_offboard > 0 or not fresh:
@@ -105,6 +109,7 @@ class FakePx4:
                         self._ack(msg.command, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED)
                         return
                 self.mode = custom
-                self._ack(msg.command, mavlink2.MAV_RESULT_ACCEPTED)
+                if not self.drop_mode_acks:
+                    self._ack(msg.command, mavlink2.MAV_RESULT_ACCEPTED)
             else:
                 self._ack(msg.command, mavlink2.MAV_RESULT_UNSUPPORTED)

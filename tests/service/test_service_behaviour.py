@@ -360,3 +360,41 @@ def test_feedforward_switch_sends_the_laws_body_rates_without_the_rate_ignore_bi
     sent = [tuple(np.float32([sp.body_roll_rate, sp.body_pitch_rate, sp.body_yaw_rate])) for sp in with_rates]
     assert all(s in law_rates for s in sent)  # exactly the law's feed-forward, in FRD
     assert any(max(abs(x) for x in s) > 1e-6 for s in sent)
+
+
+def test_mode_switch_without_ack_succeeds_when_the_heartbeat_shows_the_mode(make_controller) -> None:
+    service = new_service(quick_config(command_timeout_s=0.5, command_deadline_s=10.0), make_controller)
+    fake = FakePx4()
+    fake.drop_mode_acks = True
+
+    async def main():
+        await _started(service, fake)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert result.ok, result.message
+    assert fake.mode == HOLD and _mode_commands(fake)[0] == OFFBOARD and _mode_commands(fake)[-1] == HOLD
+
+
+def test_mode_command_is_retried_until_its_total_deadline_then_fails_with_a_clear_message(make_controller) -> None:
+    service = new_service(quick_config(command_timeout_s=0.25, command_deadline_s=1.5), make_controller)
+    fake = FakePx4()
+    fake.ignore_modes = {HOLD}
+
+    async def main():
+        await _started(service, fake)
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert not result.ok
+    assert "no COMMAND_ACK" in result.message and "heartbeat does not show AUTO.LOITER" in result.message
+    assert "in 1.5 s" in result.message
+    hold_tries = _mode_commands(fake).count(HOLD)
+    assert hold_tries >= 2 * 4  # the end action and the exit action, each retried every 0.25 s for 1.5 s
+    assert fake.mode == OFFBOARD
