@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
 
 # One row per control step. Paper frame (north, east, up; ψ, θ, φ) unless the name says frd / ned.
 CSV_COLUMNS: tuple[str, ...] = (
@@ -19,6 +18,61 @@ CSV_COLUMNS: tuple[str, ...] = (
     "sp_qw", "sp_qx", "sp_qy", "sp_qz", "sp_thrust", "sp_torque_x", "sp_torque_y", "sp_torque_z",
     "state_age_ms", "latency_us", "jitter_us", "overrun", "stale", "learning_frozen", "saturated",
 )
+
+
+class StreamingQuantiles:
+    """Quantiles of a stream of non-negative values in constant memory: a histogram with log-spaced bins.
+
+    Bin 0 holds values below ``low``; bin k ≥ 1 holds ``[low·g^(k−1), low·g^k)`` with ``g = 1 + resolution``,
+    up to ``high`` (larger values go in the last bin). A quantile is its bin's geometric middle, clamped to the
+    exact minimum and maximum seen: within ``resolution / 2`` (relative) of the exact order statistic for values
+    in ``[low, high]``; the minimum for values below ``low``, the maximum above ``high``. Memory: one list of
+    ``ln(high/low) / ln(g) + 2`` counts (1 854 for the defaults), whatever the number of samples.
+    """
+
+    __slots__ = ("_counts", "_g", "_inv_log_g", "_log_low", "count", "low", "max", "min")
+
+    def __init__(self, low: float = 1.0, high: float = 1e8, resolution: float = 0.01) -> None:
+        self.low = low
+        self._g = 1.0 + resolution
+        self._log_low = math.log(low)
+        self._inv_log_g = 1.0 / math.log(self._g)
+        self._counts = [0] * (int(math.ceil(math.log(high / low) * self._inv_log_g)) + 2)
+        self.count = 0
+        self.min = math.inf
+        self.max = -math.inf
+
+    def add(self, value: float) -> None:
+        """Count one value (NaN ignored)."""
+        if not value >= 0.0:
+            return
+        self.count += 1
+        if value < self.min:
+            self.min = value
+        if value > self.max:
+            self.max = value
+        if value < self.low:
+            self._counts[0] += 1
+            return
+        k = 1 + int((math.log(value) - self._log_low) * self._inv_log_g)
+        self._counts[min(k, len(self._counts) - 1)] += 1
+
+    def quantile(self, q: float) -> float:
+        """The ``q``-quantile (0..1) of the values counted; NaN when none."""
+        if self.count == 0:
+            return math.nan
+        rank = q * (self.count - 1) + 1.0  # 1-based rank of the order statistic
+        seen = 0
+        for k, n in enumerate(self._counts):
+            seen += n
+            if seen >= rank:
+                if k == 0:
+                    return self.min
+                if k == len(self._counts) - 1:  # above ``high``: only the maximum is known
+                    return self.max
+                middle = self.low * self._g ** (k - 0.5)
+                return min(self.max, max(self.min, middle))
+        return self.max
 
 
 @dataclass
@@ -36,32 +90,30 @@ class LoopStats:
     time_gaps: int = 0           # vehicle-time jumps over max_state_age_s between steps (the law restarted)
     failsafe_setpoints: int = 0
     saturated_steps: int = 0
-    latency_us: list[float] = field(default_factory=list)
-    jitter_us: list[float] = field(default_factory=list)
-    _max_samples: int = 2_000_000
+    # Streaming histograms (µs): constant memory however long the flight (1 % resolution).
+    latency_us: StreamingQuantiles = field(default_factory=StreamingQuantiles)
+    jitter_us: StreamingQuantiles = field(default_factory=StreamingQuantiles)
 
     def record(self, latency_us: float, jitter_us: float | None) -> bool:
         """Record one step; return True when it overran its period."""
         self.steps += 1
-        if len(self.latency_us) < self._max_samples:
-            self.latency_us.append(latency_us)
-            if jitter_us is not None:
-                self.jitter_us.append(jitter_us)
+        self.latency_us.add(latency_us)
+        if jitter_us is not None:
+            self.jitter_us.add(jitter_us)
         overrun = latency_us > self.period_s * 1e6
         if overrun:
             self.overruns += 1
         return overrun
 
     def summary(self) -> dict[str, float | int]:
-        """Counters and p50/p99/max of latency and jitter (µs)."""
+        """Counters and p50/p99/max of latency and jitter (µs; quantiles within 0.5 %, max exact)."""
         out: dict[str, float | int] = {k: v for k, v in self.__dict__.items()
                                        if isinstance(v, int) and not k.startswith("_")}
-        for name, values in (("latency_us", self.latency_us), ("jitter_us", self.jitter_us)):
-            if values:
-                a = np.asarray(values)
-                out[f"{name}_p50"] = float(np.percentile(a, 50))
-                out[f"{name}_p99"] = float(np.percentile(a, 99))
-                out[f"{name}_max"] = float(a.max())
+        for name, hist in (("latency_us", self.latency_us), ("jitter_us", self.jitter_us)):
+            if hist.count:
+                out[f"{name}_p50"] = hist.quantile(0.50)
+                out[f"{name}_p99"] = hist.quantile(0.99)
+                out[f"{name}_max"] = hist.max
         return out
 
 
