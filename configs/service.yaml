@@ -46,3 +46,4 @@ safety:
 log:
   tlog: true
   csv: true
+  status_period_s: 10.0   # a status line (log) and a STATUSTEXT (to the vehicle / GCS) with the rejection counters; 0 = off

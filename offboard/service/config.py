@@ -91,6 +91,7 @@ class ServiceConfig:
     # logging
     tlog: bool = True
     csv: bool = True
+    status_period_s: float = 10.0  # status line and STATUSTEXT with the rejection counters; 0: off
 
     @property
     def stream_rate(self) -> float:
@@ -177,6 +178,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         weight_norm_max=safety.number("weight_norm_max", 100.0, positive=True),
         tlog=logs.boolean("tlog", True),
         csv=logs.boolean("csv", True),
+        status_period_s=logs.number("status_period_s", 10.0, min_value=0.0),
     )
     if cfg.thrust_min >= cfg.thrust_max:
         raise safety.error("thrust_min", f"must be below thrust_max ({cfg.thrust_max:g})")

@@ -185,6 +185,7 @@ class OffboardService:
         self._waiters: list[_Waiter] = []
         self._watchdog: asyncio.TimerHandle | None = None
         self._heartbeat_timer: asyncio.TimerHandle | None = None
+        self._status_timer: asyncio.TimerHandle | None = None
         self._failsafe_task: asyncio.Task[None] | None = None
         self._next_progress_t = -math.inf
         self._param_waiters: dict[str, asyncio.Future[float]] = {}
@@ -216,13 +217,17 @@ class OffboardService:
         self.controller = self.make_controller()
         self.controller.freeze_learning = True
         self._send_heartbeat()
+        if self.cfg.status_period_s > 0.0:
+            self._status_timer = self._loop.call_later(self.cfg.status_period_s, self._send_status)
 
     async def close(self) -> None:
         """Stop timers, close the link and the logs (flushed)."""
-        for timer in (self._heartbeat_timer, self._watchdog):
+        for timer in (self._heartbeat_timer, self._watchdog, self._status_timer):
             if timer is not None:
                 timer.cancel()
-        self._heartbeat_timer = self._watchdog = None
+        self._heartbeat_timer = self._watchdog = self._status_timer = None
+        if self.link is not None and self.cfg.status_period_s > 0.0:
+            self.say(self.status_line())
         if self._failsafe_task is not None and not self._failsafe_task.done():
             self._failsafe_task.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
@@ -232,6 +237,41 @@ class OffboardService:
         for log in (self.csv, self.trajectory_csv):
             if log is not None:
                 log.close()
+
+    def rejections(self) -> dict[str, int]:
+        """Every input refused so far, by cause: the link's (framing, CRC, unknown id, signature), other
+        systems and components, invalid and out-of-order state samples."""
+        out = {"bad_crc": 0, "bad_frames": 0, "unknown_id": 0, "bad_signature": 0}
+        if self.link is not None:
+            ls = self.link.stats
+            out.update(bad_crc=ls.rx_bad_crc, bad_frames=ls.rx_bad_frames, unknown_id=ls.rx_unknown_id,
+                       bad_signature=ls.rx_bad_signature)
+        out.update(other_system=self.ignored_other_system, other_component=self.ignored_other_component,
+                   invalid_samples=self.stats.invalid_samples, out_of_order=self.stats.out_of_order)
+        return out
+
+    def status_line(self) -> str:
+        """One line: phase, steps, and the rejection counters (the periodic status)."""
+        r = self.rejections()
+        t = self._vehicle_time()
+        when = f"t={t:.1f} s" if math.isfinite(t) else "no state yet"
+        return (f"status: {when} {self.phase.value}, {self.stats.steps} steps; rejected {sum(r.values())}: "
+                + " ".join(f"{k}={v}" for k, v in r.items()))
+
+    def status_text(self) -> str:
+        """The same counters in a STATUSTEXT's 50 characters (for the vehicle's GCS)."""
+        r = self.rejections()
+        text = (f"offb rej {sum(r.values())} crc{r['bad_crc']} frm{r['bad_frames']} id{r['unknown_id']} "
+                f"sig{r['bad_signature']} sys{r['other_system']} cmp{r['other_component']} "
+                f"st{r['invalid_samples'] + r['out_of_order']}")
+        return text[:50]
+
+    def _send_status(self) -> None:
+        """Every ``log.status_period_s``: the status line to the log (``say``) and a STATUSTEXT on the link."""
+        assert self.link is not None and self._loop is not None
+        self.say(self.status_line())
+        self.link.send(mavlink2.MAVLink_statustext_message(mavlink2.MAV_SEVERITY_INFO, self.status_text().encode()))
+        self._status_timer = self._loop.call_later(self.cfg.status_period_s, self._send_status)
 
     def _send_heartbeat(self) -> None:
         assert self.link is not None and self._loop is not None

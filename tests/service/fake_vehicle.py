@@ -40,6 +40,7 @@ class FakePx4:
         self.commands: list[tuple[int, tuple[float, ...]]] = []
         self.setpoints: list[mavlink2.MAVLink_message] = []
         self.heartbeats_from_service: list[mavlink2.MAVLink_heartbeat_message] = []
+        self.texts_from_service: list[str] = []
         self.last_setpoint_wall = -math.inf
         self._t0 = time.monotonic()
         self._timers: list[asyncio.TimerHandle] = []
@@ -85,6 +86,8 @@ class FakePx4:
         mid = msg.get_msgId()
         if mid == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
             self.heartbeats_from_service.append(msg)
+        elif mid == mavlink2.MAVLINK_MSG_ID_STATUSTEXT:
+            self.texts_from_service.append(msg.text if isinstance(msg.text, str) else msg.text.decode())
         elif mid in (mavlink2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET, mavlink2.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET):
             self.setpoints.append(msg)
             self.last_setpoint_wall = time.monotonic()

@@ -398,3 +398,38 @@ def test_mode_command_is_retried_until_its_total_deadline_then_fails_with_a_clea
     hold_tries = _mode_commands(fake).count(HOLD)
     assert hold_tries >= 2 * 4  # the end action and the exit action, each retried every 0.25 s for 1.5 s
     assert fake.mode == OFFBOARD
+
+
+def test_rejection_counters_are_reported_in_a_status_line_and_a_statustext(make_controller) -> None:
+    import socket
+
+    messages: list[str] = []
+    service = new_service(quick_config(status_period_s=0.2, hold_s=1.0), make_controller, None, messages)
+    fake = FakePx4()
+
+    async def main():
+        port = await _started(service, fake)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(3):  # a frame with a bad CRC each, and a heartbeat of another system
+                frame = bytearray(mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(
+                    mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)))
+                frame[-1] ^= 0xFF
+                s.sendto(bytes(frame), ("127.0.0.1", port))
+                s.sendto(mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(
+                    mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)), ("127.0.0.1", port))
+        result = await service.fly()
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert result.ok, result.message
+    r = service.rejections()
+    assert r["bad_crc"] == 3 and r["other_system"] == 3
+    status = [m for m in messages if m.startswith("status: ")]
+    assert len(status) >= 3
+    assert "bad_crc=3 " in status[-1] and f"other_system={r['other_system']} " in status[-1]
+    assert f"rejected {sum(r.values())}:" in status[-1]  # the last line is written at close, with the totals
+    texts = [t for t in fake.texts_from_service if t.startswith("offb rej ")]
+    assert texts and all(len(t) <= 50 for t in texts)
+    assert " crc3 " in texts[-1] and " sys3 " in texts[-1] and int(texts[-1].split()[2]) >= 6
