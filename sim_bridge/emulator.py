@@ -67,6 +67,8 @@ class Emulator:
         self._stopped = asyncio.Event()
         self._step_listeners: list[Callable[[Vehicle], None]] = []
         self._recent_setpoints: deque[bytes] = deque(maxlen=64)
+        self._peer: Any = None  # the sender of the last message
+        self._greeted: deque[Any] = deque(maxlen=16)  # peers that have had a HEARTBEAT (bounded: hostile senders)
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -77,6 +79,9 @@ class Emulator:
             on_message=self._on_message, tlog_path=self.tlog_path, tx_filter=self.downlink_faults,
             rx_filter=self.uplink_faults, signing_key=self._signing_key)
         loop = asyncio.get_running_loop()
+        if self.link.peer is not None:  # udpout: the boot HEARTBEAT below goes to it
+            self._peer = self.link.peer
+            self._greeted.append(self.link.peer)
         if self.clock == "lockstep":
             self._send(self.vehicle.poll(force=("ODOMETRY",)))
             self._arm_timer()
@@ -162,6 +167,14 @@ class Emulator:
 
     def _on_message(self, msg: Message, link: Link) -> None:
         v = self.vehicle
+        peer = link.peer
+        if peer != self._peer:
+            self._peer = peer
+            if peer is not None and peer not in self._greeted:
+                # The boot HEARTBEAT had nobody to go to (udpin) or went elsewhere (follow): greet the new peer at
+                # once rather than on the next 1 Hz slot, which an idle lockstep clock reaches only after seconds.
+                self._greeted.append(peer)
+                self._send([v.heartbeat()])
         before = v.counters["rx_setpoints"]
         self._send(v.handle(msg))
         if self.clock == "lockstep" and v.counters["rx_setpoints"] != before:

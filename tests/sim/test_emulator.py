@@ -60,6 +60,44 @@ async def test_lockstep_advances_one_step_per_setpoint_and_is_deterministic():
 
 
 @async_test
+async def test_lockstep_greets_a_new_peer_with_a_heartbeat_before_any_step():
+    # udpin: the boot HEARTBEAT had nobody to go to; the first client must not wait for the 1 Hz slot, which an
+    # idle lockstep clock (one step per lockstep_timeout_s) would reach only after many seconds.
+    cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 10.0})
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            gcs.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+            hb = await gcs.recv("HEARTBEAT", timeout_s=30.0)
+            assert (hb.type, hb.autopilot) == (mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4)
+            assert hb.custom_mode == (4 << 16 | 3 << 24)  # Hold, the boot mode
+            assert emu.vehicle.step_count == 0
+            gcs.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))  # the same peer again: no second greeting
+            gcs.send(mav.MAVLink_command_long_message(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0))
+            await gcs.recv("COMMAND_ACK", timeout_s=30.0)
+            assert [m.get_type() for m in gcs.drain()].count("HEARTBEAT") == 0
+            assert emu.vehicle.step_count == 0
+        finally:
+            gcs.close()
+
+
+@async_test
+async def test_lockstep_sends_the_boot_heartbeat_as_soon_as_the_link_opens():
+    cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 10.0})
+    gcs = await UdpGcs.open(local_port=0)
+    try:
+        async with Emulator(cfg, link_url=f"udpout://127.0.0.1:{gcs.port}?follow=1") as emu:
+            hb = await gcs.recv("HEARTBEAT", timeout_s=30.0)
+            assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
+            assert emu.vehicle.step_count == 0
+            gcs.send(mav.MAVLink_command_long_message(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0))
+            await gcs.recv("COMMAND_ACK", timeout_s=30.0)
+            assert [m.get_type() for m in gcs.drain()].count("HEARTBEAT") == 0  # already greeted at boot
+    finally:
+        gcs.close()
+
+
+@async_test
 async def test_lockstep_steps_after_timeout_without_setpoints():
     cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 0.01})
     async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:

@@ -40,7 +40,10 @@ class UdpGcs(asyncio.DatagramProtocol):
                 self.inbox.put_nowait(m)
 
     def send(self, msg: mav.MAVLink_message) -> None:
+        # pack() does not advance the sequence number (pymavlink's send() does): without it two equal setpoints
+        # would be byte-identical frames, which the lockstep clock takes for one duplicated datagram.
         self.transport.sendto(msg.pack(self.mav), self.remote)
+        self.mav.seq = (self.mav.seq + 1) % 256
 
     def send_bytes(self, data: bytes) -> None:
         self.transport.sendto(data, self.remote)
