@@ -85,7 +85,7 @@ class Controller(Protocol):
 
     freeze_learning: bool
 
-    def update(self, t_s: float, state: VehicleState) -> Command: ...
+    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
 
     def set_reference(self, ref: MinimumJerk) -> None: ...
 
@@ -421,8 +421,7 @@ class OffboardService:
             ctrl = self.controller
             ctrl.freeze_learning = self._learning_frozen or self._weights_frozen
             try:
-                cmd = ctrl.update(s.t_s, VehicleState(s.position_m, s.velocity_m_s, s.eta_rad,
-                                                      s.eta_rate_rad_s))
+                cmd = ctrl.update(s.t_s, s.paper_state)  # packed (12,): no VehicleState to build and unpack
             except ValueError as exc:  # degenerate force demand, non-finite output
                 cmd = None
                 self._law_error(exc, s.t_s)
@@ -484,10 +483,15 @@ class OffboardService:
             self.trajectory_csv.write([s.t_s - self.trajectory_t0, *p, *s.velocity_m_s, *s.eta_rad, p[0] + e[0],
                                        p[1] + e[1], p[2] + e[2], cmd.thrust_n, tau[0], tau[1], tau[2]])
         if self.phase == Phase.TRAJECTORY and s.t_s <= self.trajectory_end_t:
-            e = np.asarray(cmd.position_error_m, dtype=float)
-            self._sq_err += e * e
+            ex, ey, ez = (float(v) for v in cmd.position_error_m)
+            sq = self._sq_err
+            sq[0] += ex * ex
+            sq[1] += ey * ey
+            sq[2] += ez * ez
             self._err_count += 1
-            self._max_err = max(self._max_err, float(np.linalg.norm(e)))
+            norm = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if norm > self._max_err:
+                self._max_err = norm
         if s.t_s >= self._next_progress_t and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
             self._next_progress_t = s.t_s + _PROGRESS_PERIOD_S
             p = s.position_m

@@ -42,6 +42,9 @@ class StateSample:
         False for a NaN/Inf sample or a degenerate quaternion (then the paper-frame fields are NaN).
     source
         ``"odometry"`` or ``"local_position"``.
+    paper_state
+        (12,) ``(position, velocity, η, η̇)`` in the paper frame, packed as the controller takes it (the four
+        paper-frame fields above are views of it).
     """
 
     t_s: float
@@ -56,6 +59,7 @@ class StateSample:
     eta_rate_rad_s: np.ndarray
     valid: bool
     source: str
+    paper_state: np.ndarray
 
     def age_s(self, now_s: float) -> float:
         """Seconds since arrival."""
@@ -103,7 +107,7 @@ def _sample(t_s: float, arrival_s: float, raw: np.ndarray, velocity_in_body: boo
     q = c[13:17] if valid else raw[6:10]
     v_ned = raw[3:6] if not velocity_in_body or not valid else ned_to_paper(c[4:7].copy())
     return StateSample(t_s, arrival_s, raw[0:3], v_ned, q, raw[10:13], c[1:4], c[4:7], c[7:10], c[10:13],
-                       bool(valid), source)
+                       bool(valid), source, c[1:13])
 
 
 def make_sample(t_s: float, arrival_s: float, position_ned_m: np.ndarray, velocity_ned_m_s: np.ndarray,

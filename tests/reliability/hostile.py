@@ -155,7 +155,8 @@ class CheckingController:
 
     def update(self, t_s: float, state: Any) -> Any:
         self.calls += 1
-        x = np.concatenate([state.position_m, state.velocity_m_s, state.eta_rad, state.eta_rate_rad_s, [t_s]])
+        packed = state.as_array() if hasattr(state, "as_array") else np.asarray(state, dtype=float)
+        x = np.concatenate([packed, [t_s]])
         if not np.all(np.isfinite(x)):
             self.bad.append(f"non-finite state reached the controller: {x}")
         return self._inner.update(t_s, state)

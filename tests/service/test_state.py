@@ -87,3 +87,14 @@ def test_rate_gate_passes_a_jittery_100_hz_stream_whole() -> None:
 def test_rate_gate_passes_250_hz_when_allowed() -> None:
     gate = RateGate(250.0)
     assert all(gate.admit(k * 0.004) for k in range(1000))
+
+
+def test_sample_packs_the_paper_state_the_controller_takes() -> None:
+    eta = np.array([0.3, -0.1, 0.2])
+    omega = body_rates_from_paper_rates(eta, np.array([0.05, -0.1, 0.2]))
+    s = make_sample(2.0, 0.0, np.array([1.0, 2.0, -3.0]), np.array([0.5, -0.5, 1.0]), quat_from_paper_angles(eta),
+                    omega, "odometry")
+    assert s.valid and s.paper_state.shape == (12,)
+    np.testing.assert_array_equal(s.paper_state, np.concatenate([s.position_m, s.velocity_m_s, s.eta_rad,
+                                                                 s.eta_rate_rad_s]))
+    np.testing.assert_allclose(s.paper_state[[0, 1, 2, 5]], [1.0, 2.0, 3.0, -1.0], atol=1e-12)
