@@ -5,7 +5,9 @@ simplified: the attitude error is the full quaternion error (PX4 additionally pr
 the rate loop outputs an angular acceleration that the vehicle's *nominal* inertia turns into a torque
 (so the gains do not depend on the airframe), and the position controller is P on position, PI on
 velocity, then PX4's thrust-vector-to-attitude step (``frames.attitude_from_thrust_direction``).
-All classes are pure state machines over numpy arrays; ``dt_s`` is explicit.
+All classes are pure state machines over numpy arrays; ``dt_s`` is explicit. The attitude and rate loops run
+every simulated step (250 Hz), so their arithmetic is compiled (``_attitude_rate``, ``_rate_pid``): one call
+each instead of a dozen small numpy calls.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from offboard import frames
+from offboard._jit import njit
+from offboard.mat3 import cross, mv
 
 
 @dataclass
@@ -32,13 +36,70 @@ def attitude_rate_setpoint(q_ned_frd: np.ndarray, q_sp_ned_frd: np.ndarray, gain
 
     ``q_err = q⁻¹ ⊗ q_sp`` (shortest way, ``w >= 0``); ``ω_sp = 2 K q_err.xyz (+ feed-forward)``, clipped.
     """
-    q_err = frames.quat_multiply(frames.quat_conjugate(q_ned_frd), q_sp_ned_frd)
+    ff = _NO_FEED_FORWARD if rate_ff_frd is None else np.asarray(rate_ff_frd, dtype=float)
+    return _attitude_rate(np.asarray(q_ned_frd, dtype=float), np.asarray(q_sp_ned_frd, dtype=float),
+                          gains.p, gains.max_rate_rad_s, ff, rate_ff_frd is not None)
+
+
+_NO_FEED_FORWARD = np.zeros(3)
+
+
+@njit(cache=True)
+def _clip(v: float, lo: float, hi: float) -> float:
+    """``np.clip`` of a scalar (NaN stays NaN)."""
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+@njit(cache=True)
+def _sign(v: float) -> float:
+    """``np.sign`` of a scalar (NaN stays NaN)."""
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return v
+
+
+@njit(cache=True)
+def _attitude_rate(q: np.ndarray, q_sp: np.ndarray, p: np.ndarray, max_rate: np.ndarray, ff: np.ndarray,
+                   use_ff: bool) -> np.ndarray:
+    q_err = frames.quat_multiply(frames.quat_conjugate(q), q_sp)
     if q_err[0] < 0.0:
         q_err = -q_err
-    rate = 2.0 * gains.p * q_err[1:4]
-    if rate_ff_frd is not None:
-        rate = rate + rate_ff_frd
-    return np.clip(rate, -gains.max_rate_rad_s, gains.max_rate_rad_s)
+    out = np.empty(3)
+    for k in range(3):
+        r = 2.0 * p[k] * q_err[k + 1]
+        if use_ff:
+            r = r + ff[k]
+        out[k] = _clip(r, -max_rate[k], max_rate[k])
+    return out
+
+
+@njit(cache=True)
+def _rate_pid(rate_sp: np.ndarray, rate: np.ndarray, prev_rate: np.ndarray, has_prev: bool, integral: np.ndarray,
+              inertia: np.ndarray, max_torque: np.ndarray, p: float, i: float, d: float, integral_limit: float,
+              dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(torque, new integral)`` of :meth:`RateController.update`."""
+    err = np.empty(3)
+    acc = np.empty(3)
+    for k in range(3):
+        err[k] = rate_sp[k] - rate[k]
+        rate_dot = (rate[k] - prev_rate[k]) / dt_s if has_prev else 0.0
+        acc[k] = p * err[k] + i * integral[k] - d * rate_dot
+    torque = mv(inertia, acc) + cross(rate, mv(inertia, rate))
+    new_integral = np.empty(3)
+    for k in range(3):
+        saturated = abs(torque[k]) >= max_torque[k]
+        if not saturated or _sign(err[k]) != _sign(integral[k]):
+            new_integral[k] = _clip(integral[k] + err[k] * dt_s, -integral_limit, integral_limit)
+        else:
+            new_integral[k] = integral[k]
+        torque[k] = _clip(torque[k], -max_torque[k], max_torque[k])
+    return torque, new_integral
 
 
 class RateController:
@@ -60,16 +121,14 @@ class RateController:
         self._prev_rate: np.ndarray | None = None
 
     def update(self, rate_sp_frd: np.ndarray, rate_frd: np.ndarray, dt_s: float) -> np.ndarray:
-        err = rate_sp_frd - rate_frd
-        rate_dot = np.zeros(3) if self._prev_rate is None else (rate_frd - self._prev_rate) / dt_s
-        self._prev_rate = rate_frd.copy()
-        acc = self.p * err + self.i * self.integral - self.d * rate_dot
-        torque = self.inertia @ acc + np.cross(rate_frd, self.inertia @ rate_frd)
-        saturated = np.abs(torque) >= self.max_torque
-        grow = ~saturated | (np.sign(err) != np.sign(self.integral))
-        self.integral = np.where(grow, np.clip(self.integral + err * dt_s, -self.integral_limit,
-                                               self.integral_limit), self.integral)
-        return np.clip(torque, -self.max_torque, self.max_torque)
+        rate = np.array(rate_frd, dtype=float)
+        prev = self._prev_rate
+        torque, self.integral = _rate_pid(
+            np.asarray(rate_sp_frd, dtype=float), rate, rate if prev is None else prev, prev is not None,
+            self.integral, self.inertia, self.max_torque, float(self.p), float(self.i), float(self.d),
+            float(self.integral_limit), float(dt_s))
+        self._prev_rate = rate
+        return torque
 
 
 @dataclass

@@ -20,12 +20,65 @@ from typing import Protocol
 import numpy as np
 
 from offboard import frames
+from offboard._jit import njit
 from offboard.dynamics import paper_plant, rigid_body
-from offboard.dynamics.rk4 import rk4_step
+from offboard.dynamics.rk4 import rk4_combine
 
-# The project's RK4 is called from Python around the compiled derivatives (about 20 µs a step); see
-# offboard/dynamics/rk4.py for why it is not compiled itself.
-_rk4 = rk4_step
+# Each plant step is one compiled call (clip, RK4 with the four stages written out in ``rk4_step``'s order,
+# ground, the derivative at the new state): calling the compiled derivative from Python four times costs
+# ~4 µs of argument dispatch per call (the parameter NamedTuple) on top of the arithmetic.
+
+
+@njit(cache=True)
+def _clip_torque(torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray) -> np.ndarray:
+    """``np.clip(torque, -max, max)`` (NaN stays NaN)."""
+    out = np.empty(3)
+    for i in range(3):
+        v = torque_frd_nm[i]
+        if v < -max_torque_nm[i]:
+            v = -max_torque_nm[i]
+        elif v > max_torque_nm[i]:
+            v = max_torque_nm[i]
+        out[i] = v
+    return out
+
+
+@njit(cache=True)
+def _rigid_body_step(
+    x: np.ndarray, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
+    wind_ned_m_s: np.ndarray, p: rigid_body.RigidBodyParams, ground_contact: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x_next, xdot at x_next, clipped torque)`` of :meth:`RigidBodyPlant.step` (thrust already clipped)."""
+    torque = _clip_torque(torque_frd_nm, max_torque_nm)
+    x = rigid_body.rk4_step_held_input(x, h_s, thrust_n, torque, wind_ned_m_s, p)
+    if ground_contact and x[2] >= 0.0:
+        x[2] = 0.0
+        x[3:6] = 0.0
+        x[10:13] = 0.0
+        yaw = frames.euler_zyx_from_quat(x[6:10].copy())[2]
+        x[6:10] = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
+    return x, rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p), torque
+
+
+@njit(cache=True)
+def _paper_step(
+    x: np.ndarray, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
+    p: paper_plant.PaperPlantParams, ground_contact: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(x_next, xdot at x_next, clipped body torque)`` of :meth:`PaperPlant.step` (thrust already clipped)."""
+    tau_frd = _clip_torque(torque_frd_nm, max_torque_nm)
+    tau = frames.generalized_from_body_torque(x[6:9].copy(), tau_frd)
+    k1 = paper_plant.plant_derivative(x, thrust_n, tau, p)
+    k2 = paper_plant.plant_derivative(x + 0.5 * h_s * k1, thrust_n, tau, p)
+    k3 = paper_plant.plant_derivative(x + 0.5 * h_s * k2, thrust_n, tau, p)
+    k4 = paper_plant.plant_derivative(x + h_s * k3, thrust_n, tau, p)
+    x = rk4_combine(x, h_s, k1, k2, k3, k4)
+    if ground_contact and x[2] <= 0.0:
+        x[2] = 0.0
+        x[3:6] = 0.0
+        x[7:9] = 0.0
+        x[9:12] = 0.0
+    return x, paper_plant.plant_derivative(x, thrust_n, tau, p), tau_frd
 
 
 @dataclass(frozen=True)
@@ -110,19 +163,13 @@ class PaperPlant:
 
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
         """Integrate one RK4 step of ``h_s`` seconds with thrust (N) and body torque (N·m) held."""
-        thrust, tau_frd = self.limits.clip(thrust_n, torque_frd_nm)
-        tau_gen = frames.generalized_from_body_torque(self.x[6:9].copy(), tau_frd)
-        self.x = _rk4(
-            paper_plant.plant_derivative_held_input, self.time_s, self.x, h_s, (self.params, thrust, tau_gen)
+        thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
+        self.x, self._last_xdot, tau_frd = _paper_step(
+            self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm, self.params,
+            self.ground_contact,
         )
         self.time_s += h_s
         self._thrust_n, self._tau_frd = thrust, tau_frd
-        if self.ground_contact and self.x[2] <= 0.0:
-            self.x[2] = 0.0
-            self.x[3:6] = 0.0
-            self.x[7:9] = 0.0
-            self.x[9:12] = 0.0
-        self._last_xdot = paper_plant.plant_derivative(self.x, thrust, tau_gen, self.params)
 
     def step_generalized(self, h_s: float, thrust_n: float, tau_generalized_nm: np.ndarray) -> None:
         """Like :meth:`step` but with the generalized torque on ``η`` given directly (offline comparisons)."""
@@ -201,22 +248,14 @@ class RigidBodyPlant:
 
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
         """Integrate one RK4 step of ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held."""
-        thrust, torque = self.limits.clip(thrust_n, torque_frd_nm)
+        thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
         self._advance_gust(h_s)
-        wind = self.wind_ned_m_s()
-        x = _rk4(
-            rigid_body.derivative_held_input, self.time_s, self.x, h_s, (self.params, thrust, torque, wind)
+        self.x, self._last_xdot, torque = _rigid_body_step(
+            self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm,
+            self.wind_ned_m_s(), self.params, self.ground_contact,
         )
-        self.x = rigid_body.normalize_state(x, thrust, torque, self.params)
         self.time_s += h_s
         self._thrust_cmd, self._torque_cmd = thrust, torque
-        if self.ground_contact and self.x[2] >= 0.0:
-            self.x[2] = 0.0
-            self.x[3:6] = 0.0
-            self.x[10:13] = 0.0
-            yaw = float(frames.euler_zyx_from_quat(self.x[6:10].copy())[2])
-            self.x[6:10] = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
-        self._last_xdot = rigid_body.derivative(self.x, thrust, torque, wind, self.params)
 
     def on_ground(self) -> bool:
         return self.ground_contact and self.x[2] >= -1e-9

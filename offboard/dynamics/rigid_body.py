@@ -15,7 +15,9 @@ in body axes, ``F_frd = -(c_lin ∘ v_rel + c_quad ∘ |v_rel| ∘ v_rel)`` per 
 
 The input (commanded thrust, commanded torque, wind) is held over an integration step; integrate with
 ``rk4_step(derivative_held_input, t, x, h, (params, thrust_cmd_n, torque_cmd_nm, wind_ned))``
-and renormalize the quaternion afterwards (``normalize_state``).
+and renormalize the quaternion afterwards (``normalize_state``). ``rk4_step_held_input`` is the same step
+compiled in one function (the four stages written out, as ``rk4_step`` orders them), bit for bit, for loops
+that call it once per step (the emulator): one call from Python instead of four plus the combination.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from offboard._jit import njit
+from offboard.dynamics.rk4 import rk4_combine
 from offboard.frames import rotation_from_quat
 from offboard.mat3 import cross, mtv, mv, solve3
 
@@ -180,3 +183,24 @@ def specific_force_frd(x: np.ndarray, xdot: np.ndarray, gravity_m_s2: float) -> 
     a = xdot[3:6].copy()
     a[2] -= gravity_m_s2
     return mtv(rotation_from_quat(x[6:10]), a)
+
+
+@njit(cache=True)
+def rk4_step_held_input(
+    x: np.ndarray,
+    h_s: float,
+    thrust_cmd_n: float,
+    torque_cmd_nm: np.ndarray,
+    wind_ned_m_s: np.ndarray,
+    p: RigidBodyParams,
+) -> np.ndarray:
+    """One RK4 step of ``h_s`` seconds with the input held, then ``normalize_state``.
+
+    The same arithmetic as ``normalize_state(rk4_step(derivative_held_input, t, x, h_s, (p, thrust_cmd_n,
+    torque_cmd_nm, wind_ned_m_s)), ...)`` (the derivative does not depend on ``t``), in one compiled call.
+    """
+    k1 = derivative(x, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
+    k2 = derivative(x + 0.5 * h_s * k1, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
+    k3 = derivative(x + 0.5 * h_s * k2, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
+    k4 = derivative(x + h_s * k3, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
+    return normalize_state(rk4_combine(x, h_s, k1, k2, k3, k4), thrust_cmd_n, torque_cmd_nm, p)

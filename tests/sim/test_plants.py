@@ -7,6 +7,7 @@ import pytest
 
 from offboard import frames
 from offboard.dynamics import paper_plant, rigid_body
+from offboard.dynamics.rk4 import rk4_step
 from sim_bridge.plants import (
     NoisySensors,
     NominalModel,
@@ -16,7 +17,6 @@ from sim_bridge.plants import (
     TrueState,
     VehicleLimits,
     WindModel,
-    _rk4,
 )
 
 G = 9.81
@@ -100,6 +100,32 @@ def test_rigid_body_quadratic_and_linear_drag_set_terminal_velocity():
     run(plant, 60.0, 0.0, h=0.01)
     v_term = (-0.5 + np.sqrt(0.25 + 4 * 0.2 * G)) / (2 * 0.2)  # m g = c_lin v + c_quad v²
     assert plant.true_state().velocity_ned_m_s[2] == pytest.approx(v_term, rel=1e-6)
+
+
+def test_rigid_body_compiled_step_is_rk4_step_then_normalize_bit_for_bit():
+    p = rigid_body.default_params()
+    x = rigid_body.initial_state(np.array([1.0, -2.0, -30.0]), frames.quat_from_euler_zyx(0.3, -0.2, 1.1))
+    x[3:6] = [2.0, -1.0, 0.5]
+    x[10:13] = [0.4, -0.7, 0.2]
+    x[13:17] = [12.0, 0.05, -0.03, 0.01]
+    torque, wind = np.array([0.2, -0.1, 0.05]), np.array([3.0, -1.0, 0.2])
+    for p_case in (p, p._replace(motor_time_constant_s=0.0)):
+        expected = rigid_body.normalize_state(
+            rk4_step(rigid_body.derivative_held_input, 0.0, x, 0.004, (p_case, 14.0, torque, wind)), 14.0, torque,
+            p_case)
+        got = rigid_body.rk4_step_held_input(x, 0.004, 14.0, torque, wind, p_case)
+        np.testing.assert_array_equal(got, expected)
+        assert not np.array_equal(got, x)
+
+
+def test_rigid_body_plant_step_clips_commands_to_the_limits():
+    p = no_drag_params(tau_s=0.0)
+    plant = make_rigid(p, altitude_m=50.0)
+    plant.step(0.004, 1e6, np.array([7.0, -7.0, np.inf]))
+    s = plant.true_state()
+    assert s.thrust_n == pytest.approx(plant.limits.max_thrust_n)
+    np.testing.assert_array_equal(s.torque_frd_nm, [plant.limits.max_torque_nm[0], -plant.limits.max_torque_nm[1],
+                                                    plant.limits.max_torque_nm[2]])
 
 
 def test_rigid_body_drifts_with_constant_wind():
@@ -190,7 +216,7 @@ def test_paper_plant_step_matches_rk4_with_generalized_torque():
     tau_frd = np.array([0.3, -0.1, 0.2])
     plant.step(0.01, 9.9, tau_frd)
     tau_gen = frames.generalized_from_body_torque(x0[6:9].copy(), tau_frd)
-    expected = _rk4(
+    expected = rk4_step(
         paper_plant.plant_derivative_held_input, 0.0, x0, 0.01, (paper_plant.default_params(), 9.9, tau_gen)
     )
     np.testing.assert_array_equal(plant.x, expected)
@@ -201,7 +227,7 @@ def test_paper_plant_step_generalized_reproduces_the_offline_input():
     plant = make_paper(x0)
     tau_gen = np.array([0.2, -0.3, 0.1])
     plant.step_generalized(0.01, 9.81, tau_gen)
-    expected = _rk4(
+    expected = rk4_step(
         paper_plant.plant_derivative_held_input, 0.0, x0, 0.01, (paper_plant.default_params(), 9.81, tau_gen)
     )
     np.testing.assert_allclose(plant.x, expected, rtol=1e-12, atol=1e-14)

@@ -387,7 +387,7 @@ def test_nan_and_out_of_range_setpoints_are_rejected_counted_and_never_reach_the
 
 def test_actuator_controls_on_paper_plant_are_body_torques_normalized_by_limits():
     from offboard.dynamics import paper_plant
-    from sim_bridge.plants import _rk4
+    from offboard.dynamics.rk4 import rk4_step
     cfg = sim_config(plant={"model": "paper", "ground_contact": False, "initial_position_ned_m": [0, 0, -5]},
                      vehicle={"estimator_init_s": 0.0})
     v = Vehicle(cfg)
@@ -399,7 +399,7 @@ def test_actuator_controls_on_paper_plant_are_body_torques_normalized_by_limits(
     v.step()
     tau_frd = controls[:3].astype(float) * np.array([20.0, 20.0, 20.0])  # max_torque_nm of the paper plant
     tau_gen = frames.generalized_from_body_torque(x0[6:9].copy(), tau_frd)
-    expected = _rk4(paper_plant.plant_derivative_held_input, 0.0, x0, 0.01,
+    expected = rk4_step(paper_plant.plant_derivative_held_input, 0.0, x0, 0.01,
                     (cfg.plant.paper, float(controls[3]) * 30.0, tau_gen))
     np.testing.assert_allclose(v.plant.x, expected, rtol=0, atol=1e-14)
     assert v.params["SIM_TAU_MAX_R"] == 20.0 and v.params["SIM_THR_MAX_N"] == 30.0
