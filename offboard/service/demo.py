@@ -61,7 +61,8 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
         report: dict[str, Any] = dict(result.metrics)
         report.update(ok=result.ok, message=result.message, sim_time_s=emu.time_s - sim0,
                       flight_wall_s=flight_wall, clock=clock, emulator=emu.counters(),
-                      final_mode=str(emu.vehicle.mode), armed_at_end=bool(emu.vehicle.armed))
+                      final_mode=str(emu.vehicle.mode), armed_at_end=bool(emu.vehicle.armed),
+                      vehicle_offboard_losses=int(emu.vehicle.offboard_loss_events))
     return report
 
 

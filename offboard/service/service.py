@@ -856,6 +856,14 @@ class OffboardService:
     async def _engage_offboard(self) -> None:
         assert self.flavor is not None
         request = self.flavor.offboard
+        # A failsafe Hold/Land still being retried (its ACK and heartbeat lost in the outage) must not land
+        # after this switch and take the vehicle out of OFFBOARD again.
+        task = self._failsafe_task
+        if task is not None and not task.done() and task is not asyncio.current_task():
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+            self.say("failsafe command abandoned: state is back and the flight resumes")
         for attempt in range(1, self.cfg.offboard_retries + 1):
             result = await self._command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
                                                lambda: self.in_mode(request), request.name)
@@ -989,6 +997,7 @@ class OffboardService:
         out["loop"] = self.stats.summary()
         if self.link is not None:
             out["link"] = self.link.stats.as_dict()
+        out["resumes"] = self.resumes
         out["ignored_other_system"] = self.ignored_other_system
         out["ignored_other_component"] = self.ignored_other_component
         out["autopilot"] = self.flavor.name if self.flavor else None

@@ -71,7 +71,10 @@ def test_two_second_outage_fails_safe_and_resumes(tmp_path: Path) -> None:
 
 def test_emulator_restart_mid_flight_is_found_again_and_resumed(tmp_path: Path) -> None:
     o = _fly("emulator restart", tmp_path)
-    assert o.results[-1].metrics["loop"]["time_gaps"] >= 1
+    # the law restarted over the gap: on the same reference (the first new sample came before the heartbeat
+    # showing the vehicle's failsafe mode) or on a resumed one (the heartbeat came first)
+    m = o.results[-1].metrics
+    assert m["loop"]["time_gaps"] + m["resumes"] >= 1
 
 
 def test_service_restart_mid_flight_resumes_from_hold(tmp_path: Path) -> None:

@@ -57,8 +57,10 @@ def test_link_loss_mid_flight_failsafes_and_resumes(tmp_path: Path) -> None:
                       service_overrides={"hold_s": 1.0}, say=messages.append)
     assert report["ok"], report["message"]
     text = "\n".join(messages)
-    # the vehicle's own failsafe (COM_OBL_RC_ACT = 0: Position) took it out of OFFBOARD during the outage ...
-    assert "vehicle left OFFBOARD for POSCTL" in text
+    # the vehicle's own failsafe (COM_OBL_RC_ACT = 0: Position) took it out of OFFBOARD during the outage (the
+    # service sees POSCTL, or, when its retried Hold lands before the next heartbeat, AUTO.LOITER) ...
+    assert report["vehicle_offboard_losses"] >= 1
+    assert "vehicle left OFFBOARD for POSCTL" in text or "vehicle left OFFBOARD for AUTO.LOITER (our failsafe)" in text
     assert report["emulator"]["uplink.outage_dropped"] > 0 and report["emulator"]["downlink.outage_dropped"] > 0
     # ... and the service's: state lost (learning frozen, level hover), its own Hold attempt, state back, then
     # offboard re-engaged and the trajectory resumed from where the vehicle was, to the end point and a landing
