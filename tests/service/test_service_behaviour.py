@@ -433,3 +433,40 @@ def test_rejection_counters_are_reported_in_a_status_line_and_a_statustext(make_
     texts = [t for t in fake.texts_from_service if t.startswith("offb rej ")]
     assert texts and all(len(t) <= 50 for t in texts)
     assert " crc3 " in texts[-1] and " sys3 " in texts[-1] and int(texts[-1].split()[2]) >= 6
+
+
+def test_reengaging_offboard_abandons_a_failsafe_command_still_being_retried(make_controller) -> None:
+    from .fake_vehicle import POSCTL
+
+    messages: list[str] = []
+    cfg = quick_config(command_timeout_s=0.2, command_deadline_s=30.0, failsafe_after_s=0.2, hold_s=0.3)
+    service = new_service(cfg, make_controller, None, messages)
+    fake = FakePx4()
+
+    def offboard_requests() -> int:
+        return _mode_commands(fake).count(OFFBOARD)
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        fake.ignore_modes = {HOLD}  # the failsafe's Hold is lost, again and again
+        fake.publish = False
+        assert await until(lambda: HOLD in _mode_commands(fake))
+        fake.mode = POSCTL  # the vehicle's own offboard-loss failsafe
+        assert await until(lambda: service.phase == Phase.LEFT_OFFBOARD)
+        fake.publish = True
+        assert await until(lambda: offboard_requests() >= 2 and fake.mode == OFFBOARD)
+        holds_at_resume = _mode_commands(fake).count(HOLD)
+        fake.ignore_modes = set()  # a Hold sent from now on would be obeyed
+        result = await task
+        await service.close()
+        await fake.stop()
+        return result, holds_at_resume
+
+    result, holds_at_resume = run(main())
+    assert result.ok, result.message
+    assert any("failsafe command abandoned" in m for m in messages)
+    assert service.resumes == 1 and offboard_requests() == 2
+    assert _mode_commands(fake).count(HOLD) == holds_at_resume + 1  # only the end action after the resumption
+    assert fake.mode == HOLD
