@@ -34,6 +34,8 @@ log = logging.getLogger("sim_bridge")
 # PX4 SITL's offboard link: send to 127.0.0.1:14540 from local port 14580, answer whoever talks to it.
 DEFAULT_LINK_URL = "udpout://127.0.0.1:14540?local=0.0.0.0:14580&follow=1"
 _MAX_CATCH_UP_S = 1.0
+_RECENT_SETPOINTS = 64  # lockstep: a setpoint frame equal to one of these is a duplicated datagram
+_TIMER_SLACK_S = 1e-4  # a lockstep timeout may fire this early (the loop runs timers within its resolution)
 
 
 class Emulator:
@@ -64,9 +66,12 @@ class Emulator:
         self.link: Link | None = None
         self._task: asyncio.Task[None] | None = None
         self._timer: asyncio.TimerHandle | None = None
+        self._deadline = 0.0  # lockstep: loop time of the step the silence forces
+        self._loop: asyncio.AbstractEventLoop | None = None
         self._stopped = asyncio.Event()
         self._step_listeners: list[Callable[[Vehicle], None]] = []
-        self._recent_setpoints: deque[bytes] = deque(maxlen=64)
+        self._recent_setpoints: deque[bytes] = deque()  # the last _RECENT_SETPOINTS frames, oldest first
+        self._recent_set: set[bytes] = set()
         self._peer: Any = None  # the sender of the last message
         self._greeted: deque[Any] = deque(maxlen=16)  # peers that have had a HEARTBEAT (bounded: hostile senders)
 
@@ -78,7 +83,7 @@ class Emulator:
             self.link_url, system_id=self.vehicle.system_id, component_id=self.vehicle.component_id,
             on_message=self._on_message, tlog_path=self.tlog_path, tx_filter=self.downlink_faults,
             rx_filter=self.uplink_faults, signing_key=self._signing_key)
-        loop = asyncio.get_running_loop()
+        loop = self._loop = asyncio.get_running_loop()
         if self.link.peer is not None:  # udpout: the boot HEARTBEAT below goes to it
             self._peer = self.link.peer
             self._greeted.append(self.link.peer)
@@ -182,10 +187,13 @@ class Emulator:
             # but not a new step: otherwise every duplicate adds a setpoint in flight for good, and the loop's
             # delay grows by one step per duplicate.
             frame = bytes(msg.get_msgbuf())
-            if frame in self._recent_setpoints:
+            if frame in self._recent_set:
                 self.vehicle.counters["rx_duplicate_setpoints"] += 1
                 return
+            self._recent_set.add(frame)
             self._recent_setpoints.append(frame)
+            if len(self._recent_setpoints) > _RECENT_SETPOINTS:
+                self._recent_set.discard(self._recent_setpoints.popleft())
             self._lockstep_step()
 
     def _after_step(self) -> None:
@@ -199,15 +207,24 @@ class Emulator:
         self._arm_timer()
 
     def _arm_timer(self) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
-        loop = asyncio.get_running_loop()
-        self._timer = loop.call_later(self.lockstep_timeout_s, self._on_lockstep_timeout)
+        # Moving a deadline instead of cancelling and scheduling a timer on every step (a heap push and a
+        # cancelled handle per step); the one pending timer checks the deadline when it fires.
+        loop = self._loop
+        assert loop is not None
+        self._deadline = loop.time() + self.lockstep_timeout_s
+        if self._timer is None:
+            self._timer = loop.call_at(self._deadline, self._on_lockstep_timeout)
 
     def _on_lockstep_timeout(self) -> None:
         self._timer = None
-        if self.link is not None and not self.link.closed:
-            self._lockstep_step()
+        if self.link is None or self.link.closed:
+            return
+        loop = self._loop
+        assert loop is not None
+        if loop.time() < self._deadline - _TIMER_SLACK_S:  # stepped since this timer was set: wait on
+            self._timer = loop.call_at(self._deadline, self._on_lockstep_timeout)
+            return
+        self._lockstep_step()
 
     async def _run_realtime(self) -> None:
         loop = asyncio.get_running_loop()

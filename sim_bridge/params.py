@@ -75,6 +75,7 @@ class ParamStore:
 
     def __init__(self, specs: list[ParamSpec]) -> None:
         self._specs = {s.name: s for s in specs}
+        self.version = 0  # incremented by every successful set (lets users cache values derived from them)
         self._order = [s.name for s in specs]
 
     def __contains__(self, name: str) -> bool:
@@ -110,6 +111,7 @@ class ParamStore:
         if not s.min_value <= value <= s.max_value:
             return f"{name}: {value:g} outside [{s.min_value:g}, {s.max_value:g}]"
         s.value = float(int(value)) if s.is_int else float(value)
+        self.version += 1
         return None
 
 

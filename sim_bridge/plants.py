@@ -43,12 +43,37 @@ def _clip_torque(torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray) -> np.nda
     return out
 
 
+def _pack_rigid_body(p: rigid_body.RigidBodyParams) -> np.ndarray:
+    """The parameters in one float array: a NamedTuple argument costs microseconds of dispatch per call."""
+    return np.concatenate(([p.mass_kg], np.asarray(p.inertia_kg_m2, float).ravel(), [p.gravity_m_s2],
+                           p.drag_linear_n_s_m, p.drag_quadratic_n_s2_m2, p.drag_angular_nm_s,
+                           [p.motor_time_constant_s])).astype(float)
+
+
+@njit(cache=True)
+def _unpack_rigid_body(a: np.ndarray) -> rigid_body.RigidBodyParams:
+    return rigid_body.RigidBodyParams(a[0], a[1:10].copy().reshape((3, 3)), a[10], a[11:14].copy(), a[14:17].copy(),
+                                      a[17:20].copy(), a[20])
+
+
+def _pack_paper(p: paper_plant.PaperPlantParams) -> np.ndarray:
+    return np.concatenate(([p.mass_kg, p.gravity_m_s2], np.asarray(p.sigma_kg_m2, float).ravel(),
+                           [p.uncertainty_xyz_gain, p.uncertainty_eta_gain, p.coriolis])).astype(float)
+
+
+@njit(cache=True)
+def _unpack_paper(a: np.ndarray) -> paper_plant.PaperPlantParams:
+    return paper_plant.PaperPlantParams(a[0], a[1], a[2:11].copy().reshape((3, 3)), a[11], a[12], int(a[13]))
+
+
 @njit(cache=True)
 def _rigid_body_step(
     x: np.ndarray, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
-    wind_ned_m_s: np.ndarray, p: rigid_body.RigidBodyParams, ground_contact: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(x_next, xdot at x_next, clipped torque)`` of :meth:`RigidBodyPlant.step` (thrust already clipped)."""
+    wind_ned_m_s: np.ndarray, packed_params: np.ndarray, ground_contact: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(x_next, xdot at x_next, clipped torque, specific force at x_next)`` of :meth:`RigidBodyPlant.step`
+    (thrust already clipped)."""
+    p = _unpack_rigid_body(packed_params)
     torque = _clip_torque(torque_frd_nm, max_torque_nm)
     x = rigid_body.rk4_step_held_input(x, h_s, thrust_n, torque, wind_ned_m_s, p)
     if ground_contact and x[2] >= 0.0:
@@ -57,15 +82,17 @@ def _rigid_body_step(
         x[10:13] = 0.0
         yaw = frames.euler_zyx_from_quat(x[6:10].copy())[2]
         x[6:10] = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
-    return x, rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p), torque
+    xdot = rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p)
+    return x, xdot, torque, rigid_body.specific_force_frd(x, xdot, p.gravity_m_s2)
 
 
 @njit(cache=True)
 def _paper_step(
     x: np.ndarray, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
-    p: paper_plant.PaperPlantParams, ground_contact: bool,
+    packed_params: np.ndarray, ground_contact: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(x_next, xdot at x_next, clipped body torque)`` of :meth:`PaperPlant.step` (thrust already clipped)."""
+    p = _unpack_paper(packed_params)
     tau_frd = _clip_torque(torque_frd_nm, max_torque_nm)
     tau = frames.generalized_from_body_torque(x[6:9].copy(), tau_frd)
     k1 = paper_plant.plant_derivative(x, thrust_n, tau, p)
@@ -160,12 +187,16 @@ class PaperPlant:
         self._thrust_n = 0.0
         self._tau_frd = np.zeros(3)
         self._last_xdot = paper_plant.plant_derivative(self.x, 0.0, np.zeros(3), params)
+        self._packed_for: paper_plant.PaperPlantParams | None = None
+        self._packed = np.zeros(0)
 
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
         """Integrate one RK4 step of ``h_s`` seconds with thrust (N) and body torque (N·m) held."""
         thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
+        if self._packed_for is not self.params:
+            self._packed, self._packed_for = _pack_paper(self.params), self.params
         self.x, self._last_xdot, tau_frd = _paper_step(
-            self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm, self.params,
+            self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm, self._packed,
             self.ground_contact,
         )
         self.time_s += h_s
@@ -233,6 +264,10 @@ class RigidBodyPlant:
         self._thrust_cmd = 0.0
         self._torque_cmd = np.zeros(3)
         self._last_xdot = rigid_body.derivative(self.x, 0.0, np.zeros(3), self.wind_ned_m_s(), params)
+        self._packed_for: rigid_body.RigidBodyParams | None = None
+        self._packed = np.zeros(0)
+        self._f_frd = np.zeros(3)
+        self._f_of: np.ndarray | None = None  # the state _f_frd belongs to
 
     def wind_ned_m_s(self) -> np.ndarray:
         """Current wind (constant + gust), NED, m/s."""
@@ -250,10 +285,13 @@ class RigidBodyPlant:
         """Integrate one RK4 step of ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held."""
         thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
         self._advance_gust(h_s)
-        self.x, self._last_xdot, torque = _rigid_body_step(
+        if self._packed_for is not self.params:
+            self._packed, self._packed_for = _pack_rigid_body(self.params), self.params
+        self.x, self._last_xdot, torque, self._f_frd = _rigid_body_step(
             self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm,
-            self.wind_ned_m_s(), self.params, self.ground_contact,
+            self.wind_ned_m_s(), self._packed, self.ground_contact,
         )
+        self._f_of = self.x
         self.time_s += h_s
         self._thrust_cmd, self._torque_cmd = thrust, torque
 
@@ -261,7 +299,10 @@ class RigidBodyPlant:
         return self.ground_contact and self.x[2] >= -1e-9
 
     def true_state(self) -> TrueState:
-        f = rigid_body.specific_force_frd(self.x, self._last_xdot, self.params.gravity_m_s2)
+        if self._f_of is self.x:
+            f = self._f_frd.copy()
+        else:  # the state was set from outside since the last step
+            f = rigid_body.specific_force_frd(self.x, self._last_xdot, self.params.gravity_m_s2)
         if self.on_ground():  # at rest on the ground: a = 0, the accelerometer reads -g along the vertical
             f = frames.rotation_from_quat(self.x[6:10].copy()).T @ np.array(
                 [0.0, 0.0, -self.params.gravity_m_s2]

@@ -10,6 +10,7 @@ What follows PX4 (>= 1.14) and what is simplified is listed in ``docs/emulator.m
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import Counter
@@ -93,6 +94,11 @@ class Vehicle:
             problem = self.params.set(name, value)
             if problem:
                 raise ValueError(f"{cfg.source}: vehicle.params.{name}: {problem}")
+        # values derived from the parameters, rebuilt when ParamStore.version moves
+        self._gains_version = -1
+        self._att_gains: AttitudeGains | None = None
+        self._pos_gains: PositionGains | None = None
+        self._rate_gains = (0.0, 0.0, 0.0, 0.0)
         self.dt_s = cfg.plant.dt_s
         self.time_s = 0.0
         self.step_count = 0
@@ -129,6 +135,9 @@ class Vehicle:
         self.truth = self.plant.true_state()
         self.estimate = self.sensors.measure(self.truth)
         self._gcs: tuple[int, int] | None = None
+        # poll(): the earliest time a stream not in the last ``force`` is due (-inf: recompute)
+        self._poll_force: tuple[str, ...] = ()
+        self._next_due_s = -math.inf
 
     # ------------------------------------------------------------------------------------------ status
 
@@ -216,16 +225,20 @@ class Vehicle:
         mask = m.type_mask
         q = rates = thrust = None
         if not mask & 128:
-            q = np.array(m.q, float)
-            n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else math.nan
+            q0, q1, q2, q3 = m.q
+            n = math.nan
+            if math.isfinite(q0) and math.isfinite(q1) and math.isfinite(q2) and math.isfinite(q3):
+                q = np.array((q0, q1, q2, q3), float)
+                n = math.sqrt(q.dot(q))  # what np.linalg.norm computes, without its overhead
             if not 0.5 < n < 1.5:
                 return self._reject("rx_bad_setpoint", f"SET_ATTITUDE_TARGET: invalid quaternion {list(m.q)}")
             q = q / n
         if (mask & 7) != 7:
-            rates = np.array([m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate], float)
-            rates = np.where([mask & 1, mask & 2, mask & 4], 0.0, rates)
-            if not np.all(np.isfinite(rates)) or np.any(np.abs(rates) > MAX_RATE_SETPOINT_RAD_S):
+            r = (0.0 if mask & 1 else float(m.body_roll_rate), 0.0 if mask & 2 else float(m.body_pitch_rate),
+                 0.0 if mask & 4 else float(m.body_yaw_rate))
+            if not all(math.isfinite(v) and abs(v) <= MAX_RATE_SETPOINT_RAD_S for v in r):
                 return self._reject("rx_bad_setpoint", "SET_ATTITUDE_TARGET: invalid body rates")
+            rates = np.array(r)
         if not mask & 64:
             thrust = float(m.thrust)
             body = getattr(m, "thrust_body", None)
@@ -428,6 +441,7 @@ class Vehicle:
             return mav.MAV_RESULT_DENIED, []
         s.interval_s = 0.0 if us == -1 else (s.default_interval_s if us == 0 else us * 1e-6)
         s.next_due_s = self.time_s
+        self._next_due_s = -math.inf  # poll() walks every stream again
         return mav.MAV_RESULT_ACCEPTED, []
 
     def _cmd_get_message_interval(self, p: list[float]) -> tuple[int, list[Message]]:
@@ -596,7 +610,23 @@ class Vehicle:
 
     # ------------------------------------------------------------------------------------------ control
 
+    def _refresh_gains(self) -> None:
+        p = self.params
+        self._gains_version = p.version
+        self._att_gains = AttitudeGains(np.array([p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]]),
+                                        np.radians([p["MC_ROLLRATE_MAX"], p["MC_PITCHRATE_MAX"],
+                                                    p["MC_YAWRATE_MAX"]]))
+        self._pos_gains = self._build_position_gains()
+        self._rate_gains = (p["SIM_RATE_P"], p["SIM_RATE_I"], p["SIM_RATE_D"], p["SIM_THR_MAX_N"])
+
     def _position_gains(self) -> PositionGains:
+        """The position controller's gains (a fresh copy: callers may adjust it)."""
+        if self._gains_version != self.params.version:
+            self._refresh_gains()
+        assert self._pos_gains is not None
+        return dataclasses.replace(self._pos_gains)
+
+    def _build_position_gains(self) -> PositionGains:
         p = self.params
         return PositionGains(p["MPC_XY_P"], p["MPC_Z_P"], p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_I_ACC"],
                              p["MPC_Z_VEL_P_ACC"], p["MPC_Z_VEL_I_ACC"], p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"],
@@ -673,17 +703,21 @@ class Vehicle:
         return 0.0, np.zeros(3)
 
     def _attitude_gains(self) -> AttitudeGains:
-        p = self.params
-        return AttitudeGains(np.array([p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]]),
-                             np.radians([p["MC_ROLLRATE_MAX"], p["MC_PITCHRATE_MAX"], p["MC_YAWRATE_MAX"]]))
+        """The attitude loop's gains (shared, not to be modified)."""
+        if self._gains_version != self.params.version:
+            self._refresh_gains()
+        assert self._att_gains is not None
+        return self._att_gains
 
     def _rates(self, rate_sp: np.ndarray, thrust: float, dt: float) -> tuple[float, np.ndarray]:
         self.rate_sp = rate_sp
         self.thrust_sp = float(thrust)
+        if self._gains_version != self.params.version:
+            self._refresh_gains()
         rc = self.rate_ctrl
-        rc.p, rc.i, rc.d = self.params["SIM_RATE_P"], self.params["SIM_RATE_I"], self.params["SIM_RATE_D"]
+        rc.p, rc.i, rc.d, thr_max_n = self._rate_gains
         torque = rc.update(rate_sp, self.estimate.omega_frd_rad_s, dt)
-        return self.thrust_sp * self.params["SIM_THR_MAX_N"], torque
+        return self.thrust_sp * thr_max_n, torque
 
     # ------------------------------------------------------------------------------------------ output
 
@@ -715,6 +749,18 @@ class Vehicle:
         """Queued messages plus every stream due at ``time_s`` (and the ``force``d ones, e.g. ODOMETRY)."""
         out = self._drain()
         now = self.time_s
+        if force == self._poll_force and now < self._next_due_s - 1e-9:
+            # Nothing but the forced messages (lockstep's per-step ODOMETRY): no walk over every stream.
+            for name in force:
+                s = self.streams.get(name)
+                if s is not None and s.interval_s > 0.0 and now >= s.next_due_s - 1e-9:
+                    s.next_due_s += s.interval_s
+                    if s.next_due_s <= now:
+                        s.next_due_s = now + s.interval_s
+                msg = self._build(name)
+                if msg is not None:
+                    out.append(msg)
+            return out
         for name, s in self.streams.items():
             due = s.interval_s > 0.0 and now >= s.next_due_s - 1e-9
             if due or name in force:
@@ -730,6 +776,9 @@ class Vehicle:
                 msg = self._build(name)
                 if msg is not None:
                     out.append(msg)
+        self._poll_force = force
+        self._next_due_s = min((s.next_due_s for name, s in self.streams.items()
+                                if s.interval_s > 0.0 and name not in force), default=math.inf)
         return out
 
     def true_state(self) -> TrueState:

@@ -98,6 +98,38 @@ async def test_lockstep_sends_the_boot_heartbeat_as_soon_as_the_link_opens():
 
 
 @async_test
+async def test_lockstep_duplicated_setpoint_datagram_does_not_step_again():
+    async with Emulator(lockstep_config(clock={"lockstep_timeout_s": 10.0}), link_url="udpin://127.0.0.1:0") as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            frame = mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3).pack(gcs.mav)
+            gcs.mav.seq += 1
+            for _ in range(3):
+                gcs.send_bytes(frame)
+            gcs.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3))  # new seq
+            await gcs.recv("ODOMETRY", timeout_s=30.0, where=lambda m: m.time_usec == 8000)
+            assert emu.vehicle.step_count == 2
+            assert emu.counters()["rx_duplicate_setpoints"] == 2
+        finally:
+            gcs.close()
+
+
+@async_test
+async def test_lockstep_keeps_stepping_on_timeouts_after_setpoints_stop():
+    cfg = lockstep_config(clock={"lockstep_timeout_s": 0.01})
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            for k in range(5):
+                gcs.send(mav.MAVLink_set_attitude_target_message(k, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3))
+            await gcs.recv("ODOMETRY", timeout_s=30.0, where=lambda m: m.time_usec >= 20000)
+            assert await emu.wait_for(lambda v: v.step_count >= 40, timeout_s=60.0)
+            assert emu.vehicle.counters["rx_setpoints"] == 5
+        finally:
+            gcs.close()
+
+
+@async_test
 async def test_lockstep_steps_after_timeout_without_setpoints():
     cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 0.01})
     async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
