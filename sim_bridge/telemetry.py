@@ -90,13 +90,19 @@ def local_position_ned(p: Published) -> mav.MAVLink_local_position_ned_message:
     return mav.MAVLink_local_position_ned_message(_ms(p.time_s), x[0], x[1], x[2], v[0], v[1], v[2])
 
 
+# Covariances unknown: NaN first (MAVLink's convention), the rest 0. Immutable, so every message can share it.
+_UNKNOWN_COVARIANCE = (math.nan,) + (0.0,) * 20
+
+
 def odometry(p: Published) -> mav.MAVLink_odometry_message:
     """ODOMETRY as PX4 ≥ 1.14 sends its NED estimate: pose in LOCAL_NED, velocity in LOCAL_NED (NED axes)."""
-    x, v, q, w = p.est.position_ned_m, p.est.velocity_ned_m_s, p.est.q_ned_frd, p.est.omega_frd_rad_s
-    nan21 = [math.nan] + [0.0] * 20
+    e = p.est
+    # Python floats (tolist) pack faster than numpy scalars; the same values on the wire.
+    x, v, w = e.position_ned_m.tolist(), e.velocity_ned_m_s.tolist(), e.omega_frd_rad_s.tolist()
     return mav.MAVLink_odometry_message(
-        _us(p.time_s), mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED, x[0], x[1], x[2], list(q), v[0], v[1],
-        v[2], w[0], w[1], w[2], nan21, nan21, 0, mav.MAV_ESTIMATOR_TYPE_NAIVE)
+        _us(p.time_s), mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED, x[0], x[1], x[2], e.q_ned_frd.tolist(),
+        v[0], v[1], v[2], w[0], w[1], w[2], _UNKNOWN_COVARIANCE, _UNKNOWN_COVARIANCE, 0,
+        mav.MAV_ESTIMATOR_TYPE_NAIVE)
 
 
 def highres_imu(p: Published) -> mav.MAVLink_highres_imu_message:

@@ -645,12 +645,11 @@ class Vehicle:
 
     def _control(self, dt: float) -> tuple[float, np.ndarray]:
         """Thrust (N) and body torque (N·m) for this step."""
-        zero = (0.0, np.zeros(3))
         if not self.armed:
             self.rate_ctrl.reset()
             self.pos_ctrl.reset()
             self.thrust_sp = 0.0
-            return zero
+            return 0.0, np.zeros(3)
         e = self.estimate
         mode = self.mode
         sp = self.setpoint
@@ -727,6 +726,8 @@ class Vehicle:
 
     def _build(self, name: str) -> Message | None:
         """One message of stream ``name`` now, or None when there is nothing valid to say yet."""
+        if name == "ODOMETRY":  # every lockstep step: the short way
+            return tm.odometry(self.published()) if self.position_valid else None
         if name in POSITION_STREAMS and not self.position_valid:
             return None
         if name == "HOME_POSITION" and self.home_ned_m is None:
