@@ -263,6 +263,7 @@ class RigidBodyPlant:
         self._gust = np.zeros(3)
         self._thrust_cmd = 0.0
         self._torque_cmd = np.zeros(3)
+        self._calm_wind = self.wind_ned_m_s()  # the wind while there are no gusts (constant + zero gust)
         self._last_xdot = rigid_body.derivative(self.x, 0.0, np.zeros(3), self.wind_ned_m_s(), params)
         self._packed_for: rigid_body.RigidBodyParams | None = None
         self._packed = np.zeros(0)
@@ -284,12 +285,16 @@ class RigidBodyPlant:
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
         """Integrate one RK4 step of ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held."""
         thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
-        self._advance_gust(h_s)
+        if self.wind.gust_std_m_s > 0.0:
+            self._advance_gust(h_s)
+            wind = self.wind_ned_m_s()
+        else:
+            wind = self._calm_wind
         if self._packed_for is not self.params:
             self._packed, self._packed_for = _pack_rigid_body(self.params), self.params
         self.x, self._last_xdot, torque, self._f_frd = _rigid_body_step(
-            self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm,
-            self.wind_ned_m_s(), self._packed, self.ground_contact,
+            self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm, wind,
+            self._packed, self.ground_contact,
         )
         self._f_of = self.x
         self.time_s += h_s
