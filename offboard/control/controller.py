@@ -69,14 +69,25 @@ EXTRA_RATES = 7  # 3
 EXTRA_SIZE = 10
 
 
+STATUS_STATE_NOT_FINITE = -1
+
+
 @njit(cache=True)
 def _step(
     t: float, dt: float, x: np.ndarray, reference: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
     memory: np.ndarray, p: LawParams, learn: bool, out: np.ndarray, extra: np.ndarray,
 ) -> int:
+    """One update: check the state, advance and evaluate; on any failure the controller state is restored."""
+    for v in x:
+        if not math.isfinite(v):
+            return STATUS_STATE_NOT_FINITE
+    saved_z, saved_z_dot, saved_memory = z.copy(), z_dot.copy(), memory.copy()
     ref = min_jerk_sample(reference, t)
     status = controller_step(t, dt, x, ref, reference[8], z, z_dot, memory, p, learn, out)
     if status != STATUS_OK:
+        z[:] = saved_z
+        z_dot[:] = saved_z_dot
+        memory[:] = saved_memory
         return status
     eta_d = out[OUT_ETA_D : OUT_ETA_D + 3]
     extra[EXTRA_Q : EXTRA_Q + 4] = quat_from_paper_angles(eta_d)
@@ -184,8 +195,8 @@ class NeuroAdaptiveBackstepping:
         t = float(t_s)
         if x.shape != (12,):
             raise ValueError(f"state must have 12 elements, got shape {x.shape}")
-        if not (math.isfinite(t) and np.isfinite(x).all()):
-            raise NonFiniteError(f"non-finite state at t={t_s}: controller state kept, no command")
+        if not math.isfinite(t):
+            raise NonFiniteError(f"non-finite time {t_s}: controller state kept, no command")
         if self._t_prev is None:
             dt = 0.0
             self._memory[MEM_T_OLD] = t
@@ -197,11 +208,9 @@ class NeuroAdaptiveBackstepping:
             dt = t - self._t_prev
             if dt < 0.0:
                 raise ValueError(f"time went backwards: {t:.6f} s after {self._t_prev:.6f} s")
-        saved = (self._z.copy(), self._z_dot.copy(), self._memory.copy())
         status = _step(t, dt, x, self._reference.packed, self._z, self._z_dot, self._memory, self.law,
                        not self.freeze_learning, self._out, self._extra)
         if status != STATUS_OK:
-            self._z[:], self._z_dot[:], self._memory[:] = saved
             self._raise_for(status, t)
         self._t_prev = t
         o = self._out.copy()
@@ -227,6 +236,8 @@ class NeuroAdaptiveBackstepping:
     def _raise_for(self, status: int, t: float) -> None:
         if status == STATUS_OK:
             return
+        if status == STATUS_STATE_NOT_FINITE:
+            raise NonFiniteError(f"non-finite state at t={t:.3f} s: controller state kept, no command")
         if status == STATUS_NO_UPWARD_FORCE:
             f = self._out[OUT_FORCE : OUT_FORCE + 3]
             raise DegenerateDemandError(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,9 +40,8 @@ class VehicleState:
         return np.concatenate([self.position_m, self.velocity_m_s, self.eta_rad, self.eta_rate_rad_s]).astype(float)
 
 
-@dataclass(frozen=True)
-class Command:
-    """One output of the law.
+class Command(NamedTuple):
+    """One output of the law (immutable; a named tuple because one is built per control step).
 
     Attributes
     ----------
