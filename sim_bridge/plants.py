@@ -312,15 +312,16 @@ class RigidBodyPlant:
             f = frames.rotation_from_quat(self.x[6:10].copy()).T @ np.array(
                 [0.0, 0.0, -self.params.gravity_m_s2]
             )
+        x = self.x.copy()  # one copy; the fields are disjoint views of it
         return TrueState(
             time_s=self.time_s,
-            position_ned_m=self.x[0:3].copy(),
-            velocity_ned_m_s=self.x[3:6].copy(),
-            q_ned_frd=self.x[6:10].copy(),
-            omega_frd_rad_s=self.x[10:13].copy(),
+            position_ned_m=x[0:3],
+            velocity_ned_m_s=x[3:6],
+            q_ned_frd=x[6:10],
+            omega_frd_rad_s=x[10:13],
             specific_force_frd_m_s2=f,
-            thrust_n=float(self.x[13]),
-            torque_frd_nm=self.x[14:17].copy(),
+            thrust_n=float(x[13]),
+            torque_frd_nm=x[14:17],
         )
 
 
