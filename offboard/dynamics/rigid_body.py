@@ -30,7 +30,7 @@ import numpy as np
 from offboard._jit import njit
 from offboard.dynamics.rk4 import rk4_combine
 from offboard.frames import rotation_from_quat
-from offboard.mat3 import cross, mtv, mv, solve3
+from offboard.mat3 import mtv, solve3
 
 STATE_SIZE = 17
 STATE_NAMES = (
@@ -116,38 +116,59 @@ def derivative(
     p: RigidBodyParams,
 ) -> np.ndarray:
     """``ẋ`` (17,) for commanded thrust (N), commanded body torque (3,) (N·m) and wind (3,) NED (m/s)."""
-    v = x[3:6]
-    q = x[6:10]
-    w = x[10:13]
-    if p.motor_time_constant_s > 0.0:
+    # Written with scalars (the products and sums of mtv, mv and cross, in their order) to avoid a dozen small
+    # array allocations per call: the emulator evaluates it five times per 4 ms step.
+    lag = p.motor_time_constant_s > 0.0
+    if lag:
         thrust = x[13]
-        torque = x[14:17].copy()
+        t0, t1, t2 = x[14], x[15], x[16]
     else:
         thrust = thrust_cmd_n
-        torque = torque_cmd_nm
-    R = rotation_from_quat(q)
-    v_rel_frd = mtv(R, v - wind_ned_m_s)
-    f_frd = np.empty(3)
-    for i in range(3):
-        f_frd[i] = -(
-            p.drag_linear_n_s_m[i] * v_rel_frd[i]
-            + p.drag_quadratic_n_s2_m2[i] * abs(v_rel_frd[i]) * v_rel_frd[i]
-        )
-    f_frd[2] -= thrust
+        t0, t1, t2 = torque_cmd_nm[0], torque_cmd_nm[1], torque_cmd_nm[2]
+    R = rotation_from_quat(x[6:10])
+    d0 = x[3] - wind_ned_m_s[0]
+    d1 = x[4] - wind_ned_m_s[1]
+    d2 = x[5] - wind_ned_m_s[2]
+    cl = p.drag_linear_n_s_m
+    cq = p.drag_quadratic_n_s2_m2
+    r0 = 0.0 + R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2  # v_rel_frd = Rᵀ (v - wind)
+    r1 = 0.0 + R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
+    r2 = 0.0 + R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
+    f0 = -(cl[0] * r0 + cq[0] * abs(r0) * r0)
+    f1 = -(cl[1] * r1 + cq[1] * abs(r1) * r1)
+    f2 = -(cl[2] * r2 + cq[2] * abs(r2) * r2)
+    f2 -= thrust
     xd = np.empty(STATE_SIZE)
-    xd[0:3] = v
-    xd[3:6] = mv(R, f_frd) / p.mass_kg
+    xd[0] = x[3]
+    xd[1] = x[4]
+    xd[2] = x[5]
+    m = p.mass_kg
+    xd[3] = (0.0 + R[0, 0] * f0 + R[0, 1] * f1 + R[0, 2] * f2) / m
+    xd[4] = (0.0 + R[1, 0] * f0 + R[1, 1] * f1 + R[1, 2] * f2) / m
+    xd[5] = (0.0 + R[2, 0] * f0 + R[2, 1] * f1 + R[2, 2] * f2) / m
     xd[5] += p.gravity_m_s2
-    xd[6] = 0.5 * (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2])
-    xd[7] = 0.5 * (q[0] * w[0] + q[2] * w[2] - q[3] * w[1])
-    xd[8] = 0.5 * (q[0] * w[1] - q[1] * w[2] + q[3] * w[0])
-    xd[9] = 0.5 * (q[0] * w[2] + q[1] * w[1] - q[2] * w[0])
-    Jw = mv(p.inertia_kg_m2, w)
-    m_frd = torque - cross(w, Jw) - p.drag_angular_nm_s * w
-    xd[10:13] = solve3(p.inertia_kg_m2, m_frd)
-    if p.motor_time_constant_s > 0.0:
-        xd[13] = (thrust_cmd_n - thrust) / p.motor_time_constant_s
-        xd[14:17] = (torque_cmd_nm - torque) / p.motor_time_constant_s
+    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
+    w0, w1, w2 = x[10], x[11], x[12]
+    xd[6] = 0.5 * (-q1 * w0 - q2 * w1 - q3 * w2)
+    xd[7] = 0.5 * (q0 * w0 + q2 * w2 - q3 * w1)
+    xd[8] = 0.5 * (q0 * w1 - q1 * w2 + q3 * w0)
+    xd[9] = 0.5 * (q0 * w2 + q1 * w1 - q2 * w0)
+    J = p.inertia_kg_m2
+    j0 = 0.0 + J[0, 0] * w0 + J[0, 1] * w1 + J[0, 2] * w2
+    j1 = 0.0 + J[1, 0] * w0 + J[1, 1] * w1 + J[1, 2] * w2
+    j2 = 0.0 + J[2, 0] * w0 + J[2, 1] * w1 + J[2, 2] * w2
+    ca = p.drag_angular_nm_s
+    m_frd = np.empty(3)
+    m_frd[0] = t0 - (w1 * j2 - w2 * j1) - ca[0] * w0
+    m_frd[1] = t1 - (w2 * j0 - w0 * j2) - ca[1] * w1
+    m_frd[2] = t2 - (w0 * j1 - w1 * j0) - ca[2] * w2
+    xd[10:13] = solve3(J, m_frd)
+    if lag:
+        tau = p.motor_time_constant_s
+        xd[13] = (thrust_cmd_n - thrust) / tau
+        xd[14] = (torque_cmd_nm[0] - t0) / tau
+        xd[15] = (torque_cmd_nm[1] - t1) / tau
+        xd[16] = (torque_cmd_nm[2] - t2) / tau
     else:
         xd[13] = 0.0
         xd[14:17] = 0.0
