@@ -34,7 +34,13 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
 
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=sim_overrides or {})
+    overrides: dict[str, Any] = {}
+    if lockstep:
+        # An idle lockstep clock runs at a fraction of real time (one step per timeout): skip the emulated
+        # estimator's start-up wait, which would otherwise cost seconds of wall time before the first position.
+        overrides["vehicle"] = {"estimator_init_s": 0.0}
+    overrides.update(sim_overrides or {})
+    sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=overrides)
     # In lockstep the vehicle steps once per setpoint: answer every one of its samples.
     rate_hz = 1.0 / sim_cfg.plant.dt_s
     changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=rate_hz)
