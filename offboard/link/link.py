@@ -316,7 +316,7 @@ class _UdpIo(_Io, asyncio.DatagramProtocol):
 class _StreamProtocol(asyncio.Protocol):
     """One TCP connection feeding a link."""
 
-    def __init__(self, owner: _TcpClientIo | _TcpServerIo) -> None:
+    def __init__(self, owner: _StreamIo) -> None:
         self.owner = owner
         self.transport: asyncio.Transport | None = None
         self.lost: asyncio.Future[None] = asyncio.get_running_loop().create_future()
@@ -335,13 +335,28 @@ class _StreamProtocol(asyncio.Protocol):
         self.owner.disconnected(self, exc)
 
 
-class _TcpClientIo(_Io):
-    """tcp://HOST:PORT — connect, and reconnect with exponential backoff when the connection drops."""
+class _StreamIo(_Io):
+    """A TCP end: at most one active connection at a time, which all writes go to."""
 
     def __init__(self, link: Link, endpoint: Endpoint) -> None:
         super().__init__(link)
         self.endpoint = endpoint
         self.active: _StreamProtocol | None = None
+
+    def write(self, data: bytes) -> bool:
+        proto = self.active
+        if proto is None or proto.transport is None or proto.transport.is_closing():
+            return False
+        proto.transport.write(data)
+        return True
+
+
+
+class _TcpClientIo(_StreamIo):
+    """tcp://HOST:PORT — connect, and reconnect with exponential backoff when the connection drops."""
+
+    def __init__(self, link: Link, endpoint: Endpoint) -> None:
+        super().__init__(link, endpoint)
         self._task: asyncio.Task[None] | None = None
 
     async def open(self) -> None:
@@ -378,13 +393,6 @@ class _TcpClientIo(_Io):
             if not self.link.closed:
                 self.link._warn("disconnect", f"connection lost ({exc or 'closed by peer'}); reconnecting")
 
-    def write(self, data: bytes) -> bool:
-        proto = self.active
-        if proto is None or proto.transport is None or proto.transport.is_closing():
-            return False
-        proto.transport.write(data)
-        return True
-
     async def close(self) -> None:
         if self._task is not None:
             self._task.cancel()
@@ -395,13 +403,11 @@ class _TcpClientIo(_Io):
             await asyncio.sleep(0)
 
 
-class _TcpServerIo(_Io):
+class _TcpServerIo(_StreamIo):
     """tcpin://HOST:PORT — listen; one client at a time (a second one is closed at once)."""
 
     def __init__(self, link: Link, endpoint: Endpoint) -> None:
-        super().__init__(link)
-        self.endpoint = endpoint
-        self.active: _StreamProtocol | None = None
+        super().__init__(link, endpoint)
         self.server: asyncio.AbstractServer | None = None
         self.refused_clients = 0
 
@@ -429,13 +435,6 @@ class _TcpServerIo(_Io):
         if self.active is proto:
             self.active = None
             self._set_peer(None)
-
-    def write(self, data: bytes) -> bool:
-        proto = self.active
-        if proto is None or proto.transport is None or proto.transport.is_closing():
-            return False
-        proto.transport.write(data)
-        return True
 
     async def close(self) -> None:
         if self.active is not None and self.active.transport is not None:
