@@ -49,8 +49,9 @@ def main() -> None:
     print(f"controller step            median {step['median_us']:7.2f} us   p99 {step['p99_us']:7.2f} us   "
           f"(target <= {STEP_TARGET_US:g} us median)  {'OK' if step['median_us'] <= STEP_TARGET_US else 'MISS'}")
     rep = bench_replication()
+    verdict = "OK" if rep["median_s"] <= REPLICATION_TARGET_S else "MISS"
     print(f"60 s faithful replication  median {rep['median_s']:7.3f} s    min {rep['min_s']:7.3f} s    "
-          f"(target <= {REPLICATION_TARGET_S:g} s)        {'OK' if rep['median_s'] <= REPLICATION_TARGET_S else 'MISS'}")
+          f"(target <= {REPLICATION_TARGET_S:g} s)        {verdict}")
 
 
 if __name__ == "__main__":

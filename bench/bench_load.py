@@ -23,7 +23,6 @@ import contextlib
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -33,21 +32,15 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from bench._common import NAN21, OFFBOARD_MODE, REPO, free_udp_port
+
 RATE_HZ = 1000.0
 DURATION_S = 60.0
 TARGET_RATE_HZ = 950.0
 TARGET_LAG_P99 = 5
 TARGET_RSS_GROWTH_MIB = 2.0
-REPO = Path(__file__).resolve().parents[1]
-NAN21 = [math.nan] * 21
-OFFBOARD_MODE = 6 << 16
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def proc_cpu_s(pid: int) -> float:
@@ -149,7 +142,7 @@ class Peer(asyncio.DatagramProtocol):
 
 
 async def run_load(duration_s: float = DURATION_S, flood: bool = True) -> dict[str, object]:
-    port = _free_udp_port()
+    port = free_udp_port()
     log_dir = Path(tempfile.mkdtemp(prefix="bench_load_"))
     proc = subprocess.Popen([sys.executable, "-m", "offboard.cli", "run", "--udp", f"127.0.0.1:{port}", "--arm",
                              "--rate", str(RATE_HZ), "--end", "hold", "--log-dir", str(log_dir)],

@@ -20,7 +20,6 @@ import contextlib
 import csv
 import math
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -30,20 +29,14 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from bench._common import NAN21, OFFBOARD_MODE, REPO, free_udp_port
+
 TARGET_P50_US = 120.0
 TARGET_P99_US = 1000.0
 TARGET_LOCKSTEP_X = 20.0
 RATE_HZ = 250.0
 DURATION_S = 30.0
-REPO = Path(__file__).resolve().parents[1]
-NAN21 = [math.nan] * 21
-OFFBOARD_MODE = 6 << 16
 
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Stimulus(asyncio.DatagramProtocol):
@@ -176,7 +169,7 @@ def _stop(proc: subprocess.Popen, grace_s: float = 15.0) -> None:
 
 async def bench_service(duration_s: float = DURATION_S) -> dict[str, object]:
     """``offboard run`` at 250 Hz in its own process against the stimulus."""
-    port = _free_udp_port()
+    port = free_udp_port()
     log_dir = Path(tempfile.mkdtemp(prefix="bench_service_"))
     proc = subprocess.Popen([sys.executable, "-m", "offboard.cli", "run", "--udp", f"127.0.0.1:{port}", "--arm",
                              "--rate", str(RATE_HZ), "--end", "hold", "--log-dir", str(log_dir)],
@@ -227,7 +220,7 @@ async def mavsdk_client(port: int, duration_s: float) -> None:
 
 
 async def bench_mavsdk(duration_s: float = DURATION_S) -> dict[str, object]:
-    port = _free_udp_port()
+    port = free_udp_port()
     proc = subprocess.Popen([sys.executable, "-m", "bench.bench_service", "--mavsdk-client", str(port),
                              str(duration_s + 90.0)], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     loop = asyncio.get_running_loop()
