@@ -18,15 +18,24 @@ from typing import Any
 import numpy as np
 
 from offboard.config import DEFAULT_CONFIG, ScenarioConfig, load_config, load_input_weights, random_input_weights
-from offboard.control.law import NN1_INPUTS, NN2_INPUTS, OUT_TAU, OUT_U, STATUS_OK, state_size
+from offboard.control.law import (
+    NN1_INPUTS,
+    NN2_INPUTS,
+    OUT_TAU,
+    OUT_U,
+    STATUS_NO_UPWARD_FORCE,
+    STATUS_NOT_FINITE,
+    STATUS_OK,
+    state_size,
+)
 from offboard.control.trajectory import min_jerk_sample
 from offboard.dynamics.paper_plant import STATE_SIZE
 from offboard.simulation import controls_on_grid, simulate
 
 TRAJECTORY_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "psi", "theta", "phi", "xd", "yd", "zd",
                       "u", "tau1", "tau2", "tau3")
-STATUS_TEXT = {1: "desired force with no upward component (inverse kinematics degenerate)",
-               2: "state or command became non-finite (diverged)"}
+STATUS_TEXT = {STATUS_NO_UPWARD_FORCE: "desired force with no upward component (inverse kinematics degenerate)",
+               STATUS_NOT_FINITE: "state or command became non-finite (diverged)"}
 
 
 @dataclass(frozen=True)

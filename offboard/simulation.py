@@ -17,6 +17,7 @@ from offboard.control.law import (
     OUT_TAU,
     OUT_U,
     OUTPUT_SIZE,
+    STATUS_NOT_FINITE,
     STATUS_OK,
     LawParams,
     evaluate,
@@ -96,7 +97,7 @@ def simulate(
                 finite = False
                 break
         if not finite and status[0] == STATUS_OK:
-            status[0] = 2
+            status[0] = STATUS_NOT_FINITE
             status[1] = t_grid[i]
         if status[0] != STATUS_OK:
             return XZ, i
