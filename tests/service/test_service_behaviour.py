@@ -27,6 +27,15 @@ async def _started(service, *fakes: FakePx4):
     return port
 
 
+async def _fly_to_the_end(service, fake: FakePx4):
+    """Open the service on the fake vehicle, fly the whole mission, close both; the mission's result."""
+    await _started(service, fake)
+    result = await service.fly()
+    await service.close()
+    await fake.stop()
+    return result
+
+
 def _mode_commands(fake: FakePx4) -> list[int]:
     return [(int(p[1]) << 16) | (int(p[2]) << 24) for c, p in fake.commands if c == mavlink2.MAV_CMD_DO_SET_MODE]
 
@@ -36,14 +45,7 @@ def test_flight_discovers_px4_requests_odometry_and_ends_in_hold(make_controller
     service = new_service(quick_config(), make_controller, tmp_path, messages)
     fake = FakePx4()
 
-    async def main():
-        await _started(service, fake)
-        result = await service.fly()
-        await service.close()
-        await fake.stop()
-        return result
-
-    result = run(main())
+    result = run(_fly_to_the_end(service, fake))
     assert result.ok, result.message
     assert service.flavor.name == "PX4" and service.vehicle_component == 1
     assert fake.intervals[mavlink2.MAVLINK_MSG_ID_ODOMETRY] == pytest.approx(1e4)
@@ -115,14 +117,7 @@ def test_offboard_refused_every_time_fails_cleanly(make_controller) -> None:
     fake = FakePx4()
     fake.refuse_offboard = 10
 
-    async def main():
-        await _started(service, fake)
-        result = await service.fly()
-        await service.close()
-        await fake.stop()
-        return result
-
-    result = run(main())
+    result = run(_fly_to_the_end(service, fake))
     assert not result.ok and "OFFBOARD refused 2 times" in result.message
 
 
@@ -257,14 +252,7 @@ def test_lasting_law_failure_holds_level_then_commands_hold(make_controller) -> 
     service = new_service(cfg, lambda: _FailingLaw(make_controller(), 0.2), None, messages)
     fake = FakePx4()
 
-    async def main():
-        await _started(service, fake)
-        result = await service.fly()
-        await service.close()
-        await fake.stop()
-        return result
-
-    result = run(main())
+    result = run(_fly_to_the_end(service, fake))
     assert not result.ok and "after 0 resumptions" in result.message
     assert fake.mode == HOLD and _mode_commands(fake) == [OFFBOARD, HOLD]
     assert any("no usable command from the law for 0.3 s: commanding hold" in m for m in messages)
@@ -340,14 +328,7 @@ def test_feedforward_switch_sends_the_laws_body_rates_without_the_rate_ignore_bi
     service = new_service(quick_config(feedforward_rates=feedforward, hold_s=0.5), make)
     fake = FakePx4()
 
-    async def main():
-        await _started(service, fake)
-        result = await service.fly()
-        await service.close()
-        await fake.stop()
-        return result
-
-    result = run(main())
+    result = run(_fly_to_the_end(service, fake))
     assert result.ok, result.message
     law_rates = {tuple(r) for law in laws for r in law.rates}
     moving = [r for r in law_rates if max(abs(x) for x in r) > 1e-6]
@@ -367,14 +348,7 @@ def test_mode_switch_without_ack_succeeds_when_the_heartbeat_shows_the_mode(make
     fake = FakePx4()
     fake.drop_mode_acks = True
 
-    async def main():
-        await _started(service, fake)
-        result = await service.fly()
-        await service.close()
-        await fake.stop()
-        return result
-
-    result = run(main())
+    result = run(_fly_to_the_end(service, fake))
     assert result.ok, result.message
     assert fake.mode == HOLD and _mode_commands(fake)[0] == OFFBOARD and _mode_commands(fake)[-1] == HOLD
 
@@ -384,14 +358,7 @@ def test_mode_command_is_retried_until_its_total_deadline_then_fails_with_a_clea
     fake = FakePx4()
     fake.ignore_modes = {HOLD}
 
-    async def main():
-        await _started(service, fake)
-        result = await service.fly()
-        await service.close()
-        await fake.stop()
-        return result
-
-    result = run(main())
+    result = run(_fly_to_the_end(service, fake))
     assert not result.ok
     assert "no COMMAND_ACK" in result.message and "heartbeat does not show AUTO.LOITER" in result.message
     assert "in 1.5 s" in result.message
