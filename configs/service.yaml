@@ -39,6 +39,7 @@ safety:
   failsafe_action: hold
   exit_action: hold       # Ctrl-C / SIGTERM leaves the vehicle in this mode (acknowledged)
   max_tilt_deg: 35.0
+  min_vertical_force_frac: 0.25  # a force beyond the tilt limit keeps its upward part, at least this share of m·g
   thrust_min: 0.0
   thrust_max: 0.95
   weight_norm_max: 100.0  # a network weight norm above this freezes learning

@@ -85,6 +85,7 @@ class ServiceConfig:
     failsafe_action: str = "hold"
     exit_action: str = "hold"
     max_tilt_rad: float = math.radians(35.0)
+    min_vertical_force_frac: float = 0.25  # a saturated setpoint asks at least this fraction of m·g upward
     thrust_min: float = 0.0
     thrust_max: float = 0.95
     weight_norm_max: float = 100.0
@@ -173,6 +174,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         failsafe_action=safety.string("failsafe_action", "hold", choices=ACTIONS),
         exit_action=safety.string("exit_action", "hold", choices=ACTIONS),
         max_tilt_rad=math.radians(safety.number("max_tilt_deg", 35.0, positive=True, max_value=89.0)),
+        min_vertical_force_frac=safety.number("min_vertical_force_frac", 0.25, positive=True, max_value=1.0),
         thrust_min=safety.number("thrust_min", 0.0, min_value=0.0, max_value=1.0),
         thrust_max=safety.number("thrust_max", 0.95, min_value=0.0, max_value=1.0),
         weight_norm_max=safety.number("weight_norm_max", 100.0, positive=True),

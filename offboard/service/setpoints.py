@@ -1,10 +1,19 @@
 """Setpoints from the controller's command, pure: normalization, saturation, and the MAVLink fields.
 
 ``attitude`` output: SET_ATTITUDE_TARGET with ``q_ned_frd`` whose thrust axis (−z_FRD) points along the desired
-force (built by ``offboard.frames.attitude_from_thrust_direction`` from the force and ψ_d when the tilt must be
-saturated), thrust normalized by the vehicle's thrust model. ``torque`` output: collective thrust and body
-torques (τ_FRD = T_η^{-T} τ, already computed by the controller) normalized by the vehicle's limits, for
-SET_ACTUATOR_CONTROL_TARGET (group 0: roll, pitch, yaw, thrust — legacy PX4 and the emulator).
+force, thrust normalized by the vehicle's thrust model. A desired force the vehicle must not fly is saturated as
+PX4's position controller saturates its thrust vector (:func:`saturate_tilt`): the vertical component is kept
+(raised to a minimum when it is smaller), only the horizontal part is shortened to ``tan(max_tilt)`` times the
+vertical one, the attitude is built from the saturated force and ψ_d
+(``offboard.frames.attitude_from_thrust_direction``) and the thrust sent is the saturated force's magnitude,
+clipped to the configured limits after that. ``torque``
+output: collective thrust and body torques (τ_FRD = T_η^{-T} τ, already computed by the controller) normalized by
+the vehicle's limits, for SET_ACTUATOR_CONTROL_TARGET (group 0: roll, pitch, yaw, thrust — legacy PX4 and the
+emulator).
+
+Both setpoints say which directions did not get what the law asked for, so that the law can stop integrating
+there: ``force_axes_saturated`` in the paper frame's order (north, east, up) and, for torques,
+``torque_axes_saturated`` in the law's angle order (ψ, θ, φ).
 """
 
 from __future__ import annotations
@@ -15,7 +24,13 @@ from typing import Protocol
 
 import numpy as np
 
-from offboard.frames import attitude_from_thrust_direction, paper_to_ned, quat_from_paper_angles, thrust_axis_ned
+from offboard.frames import (
+    attitude_from_thrust_direction,
+    ned_to_paper,
+    paper_to_ned,
+    quat_from_paper_angles,
+    thrust_axis_ned,
+)
 from offboard.service.config import GRAVITY_M_S2, ServiceConfig
 
 
@@ -33,11 +48,20 @@ class CommandLike(Protocol):
 IGNORE_BODY_RATES = 0b0000_0111
 _ZERO_RATES = np.zeros(3)
 _ZERO_RATES.setflags(write=False)
+_NOT_SATURATED = (False, False, False)
+_ALL_SATURATED = (True, True, True)
 
 
 @dataclass(frozen=True, slots=True)
 class AttitudeSetpoint:
-    """Fields of SET_ATTITUDE_TARGET: ``q_ned_frd`` (4,), thrust 0..1, body rates (rad/s) and the type mask."""
+    """Fields of SET_ATTITUDE_TARGET: ``q_ned_frd`` (4,), thrust 0..1, body rates (rad/s) and the type mask.
+
+    ``tilt_saturated``: the desired force was changed to respect the tilt limit or the minimum vertical force;
+    ``thrust_saturated``: the normalized thrust was clipped to ``thrust_min``/``thrust_max``.
+    ``force_axes_saturated``: per paper-frame axis (north, east, up), the force the vehicle is asked for differs
+    from the law's desired force (tilt saturation: north/east, or up when the vertical force was raised; a thrust
+    clip scales the whole force along the thrust axis: every non-zero axis).
+    """
 
     q_ned_frd: np.ndarray
     thrust: float
@@ -45,16 +69,25 @@ class AttitudeSetpoint:
     type_mask: int
     tilt_saturated: bool
     thrust_saturated: bool
+    force_axes_saturated: tuple[bool, bool, bool] = _NOT_SATURATED
 
 
 @dataclass(frozen=True, slots=True)
 class TorqueSetpoint:
-    """Normalized controls: ``torque`` (3,) in [-1, 1] about FRD axes, ``thrust`` in [0, 1]."""
+    """Normalized controls: ``torque`` (3,) in [-1, 1] about FRD axes, ``thrust`` in [0, 1].
+
+    ``force_axes_saturated`` (north, east, up): all three when the thrust was clipped (the collective force along
+    the body's thrust axis is limited, whatever its direction). ``torque_axes_saturated`` in the law's angle order
+    (ψ, θ, φ): the clipped FRD torque axes mapped z → ψ, y → θ, x → φ. That map is exact at level attitude and
+    approximate otherwise (``τ = T_ηᵀ τ_FRD`` couples the axes when tilted).
+    """
 
     torque: np.ndarray
     thrust: float
     torque_saturated: bool
     thrust_saturated: bool
+    force_axes_saturated: tuple[bool, bool, bool] = _NOT_SATURATED
+    torque_axes_saturated: tuple[bool, bool, bool] = _NOT_SATURATED
 
 
 def tilt_of(q_ned_frd: np.ndarray) -> float:
@@ -63,26 +96,52 @@ def tilt_of(q_ned_frd: np.ndarray) -> float:
     return math.acos(max(-1.0, min(1.0, -float(axis[2]))))
 
 
-def saturate_tilt(force_ned_n: np.ndarray, max_tilt_rad: float) -> tuple[np.ndarray, bool]:
-    """Scale the horizontal part of a force so its tilt from up is at most ``max_tilt_rad``.
+def min_vertical_force_n(cfg: ServiceConfig) -> float:
+    """The smallest upward force (N) a saturated setpoint asks for: ``min_vertical_force_frac · m · g``."""
+    return cfg.min_vertical_force_frac * cfg.vehicle.mass_kg * GRAVITY_M_S2
 
-    A force that does not point up at all is replaced by the max-tilt force with the same heading and the
-    same magnitude's vertical share (the vehicle never gets a downward thrust axis).
+
+def saturate_tilt(force_ned_n: np.ndarray, max_tilt_rad: float, min_up_n: float) -> tuple[np.ndarray, bool, bool]:
+    """A force (NED, N) the vehicle may fly: tilt at most ``max_tilt_rad``, upward part at least ``min_up_n``.
+
+    As PX4's multicopter position controller limits its thrust vector: the vertical component is kept (raised to
+    ``min_up_n`` > 0 when it is smaller, e.g. for a demand pointing down), and only the horizontal part is
+    shortened, keeping its direction, to ``tan(max_tilt_rad)`` times the vertical one. The magnitude is not
+    preserved: a saturated force is shorter than the demand, so its thrust neither lifts nor sinks the vehicle
+    more than the law asked for vertically.
+
+    Returns ``(force_ned_n, horizontal_shortened, vertical_raised)``; the input is returned unchanged (same
+    object) when neither applies.
     """
     up = -float(force_ned_n[2])
-    horizontal = math.hypot(float(force_ned_n[0]), float(force_ned_n[1]))
-    if up > 0.0 and horizontal <= up * math.tan(max_tilt_rad):
-        return force_ned_n, False
-    norm = float(np.linalg.norm(force_ned_n))
-    if horizontal < 1e-12:
-        return np.array([0.0, 0.0, -max(norm, 1e-6)]), True
-    up_new = norm * math.cos(max_tilt_rad)
-    h_new = norm * math.sin(max_tilt_rad)
-    return np.array([force_ned_n[0] / horizontal * h_new, force_ned_n[1] / horizontal * h_new, -up_new]), True
+    north, east = float(force_ned_n[0]), float(force_ned_n[1])
+    raised = up < min_up_n
+    if raised:
+        up = min_up_n
+    horizontal = math.hypot(north, east)
+    h_max = up * math.tan(max_tilt_rad)
+    shortened = horizontal > h_max
+    if not (raised or shortened):
+        return force_ned_n, False, False
+    scale = h_max / horizontal if shortened else 1.0
+    return np.array([north * scale, east * scale, -up]), shortened, raised
+
+
+def _axes_differ(achieved_paper_n: np.ndarray, desired_paper_n: np.ndarray) -> tuple[bool, bool, bool]:
+    """Per axis: the achieved force differs from the desired one by more than rounding."""
+    tol = 1e-9 * max(1.0, float(np.linalg.norm(desired_paper_n)))
+    d = np.abs(achieved_paper_n - desired_paper_n)
+    return bool(d[0] > tol), bool(d[1] > tol), bool(d[2] > tol)
 
 
 def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> AttitudeSetpoint:
     """SET_ATTITUDE_TARGET fields from a controller command (paper frame → NED/FRD through offboard.frames).
+
+    A desired force within the limits (tilt at most ``cfg.max_tilt_rad``, upward part at least
+    :func:`min_vertical_force_n`) is sent as the law built it: ``cmd.q_ned_frd`` and ``cmd.thrust_n``. Otherwise
+    it is saturated by :func:`saturate_tilt`; the attitude is built from the saturated force and ψ_d, and the thrust
+    is the saturated force's magnitude. Either thrust is normalized by the vehicle's thrust model, then clipped to
+    ``[cfg.thrust_min, cfg.thrust_max]``.
 
     With ``cfg.feedforward_rates`` the body rates are the law's feed-forward ``T(η_d) η̇_d``
     (``cmd.body_rates_desired_frd_rad_s``) and the type mask lets the autopilot use them; without it, or when
@@ -90,19 +149,29 @@ def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> AttitudeSetpoint:
     rates are zero and ignored.
     """
     q = np.asarray(cmd.q_ned_frd, dtype=float)
-    tilt_sat = False
-    if tilt_of(q) > cfg.max_tilt_rad:
-        force_ned = paper_to_ned(np.asarray(cmd.force_desired_n, dtype=float))
-        force_ned, tilt_sat = saturate_tilt(force_ned, cfg.max_tilt_rad)
+    desired_paper = np.asarray(cmd.force_desired_n, dtype=float)
+    desired_ned = paper_to_ned(desired_paper)
+    force_ned, shortened, raised = saturate_tilt(desired_ned, cfg.max_tilt_rad, min_vertical_force_n(cfg))
+    tilt_sat = shortened or raised or tilt_of(q) > cfg.max_tilt_rad + 1e-9
+    thrust_n = float(cmd.thrust_n)
+    if tilt_sat:
         q = attitude_from_thrust_direction(force_ned, float(cmd.eta_desired_rad[0]))
-    raw = cfg.vehicle.normalized_thrust(float(cmd.thrust_n))
+        thrust_n = float(np.linalg.norm(force_ned))
+    raw = cfg.vehicle.normalized_thrust(thrust_n)
     thrust = min(cfg.thrust_max, max(cfg.thrust_min, raw))
+    thrust_sat = thrust != raw
+    if tilt_sat or thrust_sat:
+        sent_n = thrust / cfg.vehicle.normalized_thrust(1.0)  # the thrust model is linear in newtons
+        achieved_paper = ned_to_paper(thrust_axis_ned(q) * sent_n)
+        axes = _axes_differ(achieved_paper, desired_paper)
+    else:
+        axes = _NOT_SATURATED
     rates, mask = _ZERO_RATES, IGNORE_BODY_RATES
     if cfg.feedforward_rates and not tilt_sat:
         ff = np.asarray(cmd.body_rates_desired_frd_rad_s, dtype=float)
         if _finite_sum(ff):
             rates, mask = ff, 0
-    return AttitudeSetpoint(q, thrust, rates, mask, tilt_sat, thrust != raw)
+    return AttitudeSetpoint(q, thrust, rates, mask, tilt_sat, thrust_sat, axes)
 
 
 def torque_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> TorqueSetpoint:
@@ -112,15 +181,36 @@ def torque_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> TorqueSetpoint:
     tau = np.clip(raw_tau, -1.0, 1.0)
     raw_thrust = float(cmd.thrust_n) / cfg.vehicle.max_thrust_n
     thrust = min(cfg.thrust_max, max(cfg.thrust_min, raw_thrust))
-    return TorqueSetpoint(tau, thrust, bool(np.any(tau != raw_tau)), thrust != raw_thrust)
+    clipped = tau != raw_tau  # FRD x, y, z
+    thrust_sat = thrust != raw_thrust
+    return TorqueSetpoint(tau, thrust, bool(np.any(clipped)), thrust_sat,
+                          _ALL_SATURATED if thrust_sat else _NOT_SATURATED,
+                          (bool(clipped[2]), bool(clipped[1]), bool(clipped[0])))
 
 
 def level_hover_attitude(yaw_rad: float, cfg: ServiceConfig) -> AttitudeSetpoint:
     """The failsafe setpoint: level at ``yaw_rad``, hover thrust of the vehicle model."""
     q = quat_from_paper_angles(np.array([yaw_rad, 0.0, 0.0]))
-    thrust = min(cfg.thrust_max, max(cfg.thrust_min, cfg.vehicle.normalized_thrust(
-        cfg.vehicle.mass_kg * GRAVITY_M_S2)))
-    return AttitudeSetpoint(q, thrust, np.zeros(3), IGNORE_BODY_RATES, False, False)
+    return AttitudeSetpoint(q, _hover_thrust(cfg), np.zeros(3), IGNORE_BODY_RATES, False, False)
+
+
+def current_attitude_hover(q_ned_frd: np.ndarray, cfg: ServiceConfig) -> AttitudeSetpoint:
+    """What to stream to a vehicle that is already flying before it is ours: its attitude, hover thrust.
+
+    ``q_ned_frd`` is the vehicle's current attitude (normalized here); the thrust is the hover thrust of the
+    vehicle model (weight ``m · g`` through the thrust model, clipped to the thrust limits), body rates are
+    zero and ignored. Unlike the zero-thrust idle setpoint, the autopilot can switch to it in flight.
+    """
+    q = np.asarray(q_ned_frd, dtype=float)
+    n = float(np.linalg.norm(q))
+    if not (math.isfinite(n) and n > 0.5):
+        raise ValueError(f"current attitude is not a unit quaternion: {q.tolist()}")
+    return AttitudeSetpoint(q / n, _hover_thrust(cfg), np.zeros(3), IGNORE_BODY_RATES, False, False)
+
+
+def _hover_thrust(cfg: ServiceConfig) -> float:
+    raw = cfg.vehicle.normalized_thrust(cfg.vehicle.mass_kg * GRAVITY_M_S2)
+    return min(cfg.thrust_max, max(cfg.thrust_min, raw))
 
 
 def level_hover_torque(cfg: ServiceConfig) -> TorqueSetpoint:
@@ -130,7 +220,7 @@ def level_hover_torque(cfg: ServiceConfig) -> TorqueSetpoint:
 
 
 def idle_attitude(yaw_rad: float) -> AttitudeSetpoint:
-    """Streamed before OFFBOARD is engaged (proof of life for PX4): level, zero thrust."""
+    """Streamed before OFFBOARD is engaged to a vehicle on the ground (proof of life for PX4): level, zero thrust."""
     q = quat_from_paper_angles(np.array([yaw_rad, 0.0, 0.0]))
     return AttitudeSetpoint(q, 0.0, np.zeros(3), IGNORE_BODY_RATES, False, False)
 
