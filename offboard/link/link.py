@@ -2,6 +2,21 @@
 
 Everything runs in the event loop through callbacks of asyncio transports (or ``loop.add_reader`` for serial):
 no blocking call, no polling loop. A send never raises into the caller: errors are counted and logged once.
+
+Peer lock (UDP)
+---------------
+Until :meth:`Link.lock_peer` is called, a ``udpin`` link (and ``udpout`` with ``follow=1``) replies to whoever
+sent the last valid frame: that is how a vehicle is discovered. ``lock_peer``, called from ``on_message`` for
+the frame being dispatched (the vehicle's heartbeat), pins the link to that frame's source address and system
+id: from then on replies go only there, and frames that claim that system id from any other address are
+dropped (not delivered, not logged, counted in ``rx_foreign_address``). Frames of other systems from other
+addresses (a ground station on the same port) are still delivered, so the receiver's own filter sees and
+counts them, but they never move the destination. The lock moves to a new address only when a HEARTBEAT of the
+locked system and component arrives from it after the locked address has been silent (no frame of the locked
+system) for longer than the lock's ``silence_s`` (the vehicle restarted); the move is reported in one line.
+This is not authentication: unsigned MAVLink cannot tell a genuine frame from a forged one, and a sender that
+talks first or on the vehicle's own address is believed. MAVLink 2 signing is the protection against that.
+On stream transports (tcp, tcpin, serial) there is a single peer already and ``lock_peer`` does nothing.
 """
 
 from __future__ import annotations
@@ -14,12 +29,14 @@ import os
 import termios
 import time
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.link.codec import FrameParser, LinkStats, encode, new_codec
+from offboard.link.codec import FrameParser, encode, new_codec
+from offboard.link.codec import LinkStats as CodecStats
 from offboard.link.endpoint import Endpoint, parse_endpoint
 from offboard.link.tlog import TlogWriter
 
@@ -29,6 +46,7 @@ Message = mavlink2.MAVLink_message
 OnMessage = Callable[[Message, "Link"], None]
 Filter = Callable[[bytes], Iterable[tuple[float, bytes]]]
 Address = Any  # (host, port) for sockets, device path for serial
+Say = Callable[[str], None]
 
 _WARN_PERIOD_S = 5.0
 _TCP_BACKOFF_MIN_S = 0.1
@@ -38,6 +56,27 @@ _SERIAL_TX_LIMIT_BYTES = 1 << 16
 
 class LinkError(OSError):
     """The link could not be opened (bad endpoint, port in use, missing device); ``str()`` is one line."""
+
+
+@dataclass
+class LinkStats(CodecStats):
+    """The codec's counters (:class:`offboard.link.codec.LinkStats`) and those of the peer lock. Every frame
+    the link rejects lands in exactly one ``rx_*`` counter."""
+
+    rx_foreign_address: int = 0   # frames claiming the locked vehicle's system id from another address (dropped)
+    peer_moves: int = 0           # times the lock moved to a new address after the locked one fell silent
+
+
+@dataclass
+class _PeerLock:
+    """The vehicle a UDP link is pinned to (see the module docstring)."""
+
+    address: Address
+    system_id: int
+    component_id: int
+    silence_s: float
+    heard_at_s: float  # loop time of the last frame of ``system_id`` from ``address``
+    say: Say | None
 
 
 class Link:
@@ -68,6 +107,9 @@ class Link:
         self._closed = False
         self._warned_at: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
+        self._source: Address | None = None  # sender of the message being dispatched (UDP), else None
+        self._dispatching: Message | None = None
+        self._lock: _PeerLock | None = None
         self._io: _Io = _make_io(endpoint, self)
 
     # ------------------------------------------------------------------------------------------ public API
@@ -85,6 +127,58 @@ class Link:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    @property
+    def source(self) -> Address | None:
+        """The sender's address of the message being dispatched to ``on_message`` (UDP), None otherwise."""
+        return self._source
+
+    @property
+    def locked_peer(self) -> Address | None:
+        """The address the link is locked to (:meth:`lock_peer`), None before the lock or on stream links."""
+        return None if self._lock is None else self._lock.address
+
+    def lock_peer(self, silence_s: float, say: Say | None = None) -> None:
+        """Talk only to the sender of the message being dispatched, and ignore its system id from elsewhere.
+
+        Call it from ``on_message`` for the target vehicle's heartbeat. On UDP, the link locks to that frame's
+        source address, system and component id: replies go only to that address (on ``udpin`` and
+        ``udpout`` with ``follow=1``; a fixed ``udpout`` remote stays as it is), and frames claiming that
+        system id from any other address are dropped and counted in ``stats.rx_foreign_address``. Calling it
+        again for the locked vehicle only updates ``silence_s`` and ``say``. On tcp, tcpin and serial links
+        (a single peer) it does nothing.
+
+        Parameters
+        ----------
+        silence_s
+            The vehicle may move to a new address (its HEARTBEAT from there is accepted, and the lock follows)
+            only after the locked address has sent nothing of its system for longer than this (a restart).
+        say
+            Receives the one-line report of such a move (default: a warning on the ``offboard.link`` logger).
+
+        Raises
+        ------
+        RuntimeError
+            Called on a UDP link outside ``on_message``.
+        ValueError
+            ``silence_s`` is negative or not finite.
+        """
+        if not (0.0 <= silence_s < float("inf")):
+            raise ValueError(f"silence_s must be a finite number >= 0, got {silence_s!r}")
+        if not isinstance(self._io, _UdpIo):
+            return
+        msg, addr = self._dispatching, self._source
+        if msg is None or addr is None:
+            raise RuntimeError("lock_peer() locks to the sender of a message: call it from on_message")
+        now = self._loop.time()
+        lock = self._lock
+        system_id, component_id = msg.get_srcSystem(), msg.get_srcComponent()
+        if lock is not None and (lock.address, lock.system_id, lock.component_id) == (addr, system_id,
+                                                                                     component_id):
+            lock.silence_s, lock.say, lock.heard_at_s = silence_s, say, now
+            return
+        self._lock = _PeerLock(addr, system_id, component_id, silence_s, now, say)
+        self._io.follow_lock(addr)
 
     def set_on_message(self, on_message: OnMessage | None) -> None:
         """Replace the receive callback."""
@@ -188,24 +282,54 @@ class Link:
             msgs.extend(self._parser.end_datagram())
         if not msgs:
             return
-        if addr is not None:
+        if addr is not None and self._lock is None:
             self._io.saw_peer(addr)
         now = time.time()
         stats = self.stats
         tlog = self._tlog
         for m in msgs:
+            lock = self._lock  # may be set by the callback of an earlier message of this datagram
+            if lock is not None and addr is not None and m.get_srcSystem() == lock.system_id:
+                if addr == lock.address:
+                    lock.heard_at_s = self._loop.time()
+                elif not self._moved(lock, m, addr):
+                    stats.rx_foreign_address += 1
+                    continue
             m._timestamp = now
             stats.rx_messages += 1
             if tlog is not None:
                 tlog.write(m.get_msgbuf(), now)
             callback = self._on_message
             if callback is not None:
+                self._source, self._dispatching = addr, m
                 try:
                     callback(m, self)
                 except Exception:
                     stats.rx_callback_errors += 1
                     if self._may_warn("callback"):
                         _log.exception("%s: on_message raised on %s", self.endpoint.url, m.get_type())
+                finally:
+                    self._source = self._dispatching = None
+
+    def _moved(self, lock: _PeerLock, msg: Message, addr: Address) -> bool:
+        """``msg`` claims the locked system from ``addr``, another address: move the lock there when it is the
+        locked vehicle's HEARTBEAT and the locked address has been silent long enough (True), else False."""
+        now = self._loop.time()
+        silent_s = now - lock.heard_at_s
+        if (msg.get_msgId() != mavlink2.MAVLINK_MSG_ID_HEARTBEAT or msg.get_srcComponent() != lock.component_id
+                or silent_s <= lock.silence_s):
+            return False
+        old = lock.address
+        lock.address, lock.heard_at_s = addr, now
+        self.stats.peer_moves += 1
+        self._io.follow_lock(addr)
+        text = (f"{self.endpoint.url}: vehicle {lock.system_id}:{lock.component_id} moved from {_show(old)} to "
+                f"{_show(addr)} after {silent_s:.1f} s of silence (more than {lock.silence_s:g} s)")
+        if lock.say is not None:
+            lock.say(text)
+        else:
+            _log.warning("%s", text)
+        return True
 
     def _reset_stream(self) -> None:
         self._parser.reset()
@@ -249,7 +373,10 @@ class _Io:
         raise NotImplementedError
 
     def saw_peer(self, addr: Address) -> None:
-        """A valid message arrived from ``addr``."""
+        """A valid message arrived from ``addr`` (the link is not locked)."""
+
+    def follow_lock(self, addr: Address) -> None:
+        """The link locked (or moved its lock) to ``addr``."""
 
     def _set_peer(self, addr: Address | None) -> None:
         if addr != self.peer:
@@ -268,7 +395,8 @@ class _Io:
 
 
 class _UdpIo(_Io, asyncio.DatagramProtocol):
-    """udpin (reply to whoever sent last) and udpout (fixed remote, or follow the talker)."""
+    """udpin (reply to whoever sent last, or to the locked peer) and udpout (fixed remote, or follow the talker
+    or the locked peer)."""
 
     def __init__(self, link: Link, endpoint: Endpoint) -> None:
         _Io.__init__(self, link)
@@ -300,6 +428,9 @@ class _UdpIo(_Io, asyncio.DatagramProtocol):
     def saw_peer(self, addr: Address) -> None:
         if self.endpoint.scheme == "udpin" or self.endpoint.follow:
             self._set_peer(addr)
+
+    def follow_lock(self, addr: Address) -> None:
+        self.saw_peer(addr)
 
     def write(self, data: bytes) -> bool:
         if self.peer is None or self.transport is None or self.transport.is_closing():
@@ -532,6 +663,13 @@ class _SerialIo(_Io):
             self._set_peer(None)
 
 
+def _show(addr: Address) -> str:
+    """``host:port`` of a socket address."""
+    if isinstance(addr, tuple) and len(addr) >= 2:
+        return f"{addr[0]}:{addr[1]}"
+    return str(addr)
+
+
 def _configure_raw(fd: int, speed: int) -> None:
     """8N1, raw, no flow control, at ``speed`` (a termios B* constant)."""
     iflag, oflag, cflag, lflag, _, _, cc = termios.tcgetattr(fd)
@@ -573,7 +711,7 @@ async def open_link(url: str | Endpoint, *, system_id: int = 1, component_id: in
     signing_key
         32-byte MAVLink 2 signing key: sign what we send and reject unsigned or badly signed frames.
     tlog_path
-        Write every sent and received message to this .tlog.
+        Write every sent and received message to this .tlog; an existing file is replaced (one file per run).
     tx_filter, rx_filter
         ``f(data) -> iterable of (delay_s, bytes)`` applied to each outgoing / incoming datagram or chunk.
 

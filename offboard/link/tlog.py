@@ -16,16 +16,20 @@ _STAMP = struct.Struct(">Q")
 
 
 class TlogWriter:
-    """Append frames to a .tlog file, flushed to the OS at least every ``flush_period_s``.
+    """Write frames to a .tlog file, flushed to the OS at least every ``flush_period_s``.
+
+    One file per run: an existing file at ``path`` is replaced when the writer opens (a log that mixed runs
+    would show one flight's frames after another's, with time going backwards). ``append=True`` keeps and
+    extends it instead.
 
     Writes go to an in-process buffer (no system call per frame); a loop timer (when a loop runs) and every
     write older than the period flush it, so a crash loses at most the last ``flush_period_s``.
     """
 
-    def __init__(self, path: str | Path, flush_period_s: float = 0.5) -> None:
+    def __init__(self, path: str | Path, flush_period_s: float = 0.5, *, append: bool = False) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "ab", buffering=1 << 16)  # closed in close()
+        self._file = open(self.path, "ab" if append else "wb", buffering=1 << 16)  # closed in close()
         self._period_s = flush_period_s
         self._last_flush = time.monotonic()
         self._timer: asyncio.TimerHandle | None = None

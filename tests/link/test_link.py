@@ -13,7 +13,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.link import Link, LinkError, open_link
+from offboard.link import Link, LinkError, TlogWriter, open_link
 
 from .conftest import frame, heartbeat, run, until
 
@@ -260,6 +260,45 @@ def test_tlog_is_readable_by_mavutil(tmp_path: Path) -> None:
     assert [m.custom_mode for m in msgs[:5]] == [0, 1, 2, 3, 4]
     assert msgs[5].roll == pytest.approx(0.5)
     assert all(abs(m._timestamp - time.time()) < 600 for m in msgs)
+
+
+def _tlog_messages(path: Path) -> list[mavlink2.MAVLink_message]:
+    log = mavutil.mavlink_connection(str(path))
+    msgs = []
+    while (m := log.recv_match()) is not None:
+        msgs.append(m)
+    log.close()
+    return msgs
+
+
+def test_tlog_of_a_second_run_into_the_same_path_replaces_the_first(tmp_path: Path) -> None:
+    path = tmp_path / "flight.tlog"
+
+    async def one_run(modes: range) -> None:
+        server, client, srv_got, _ = await _pair(tlog_path=path)
+        for mode in modes:
+            client.send(heartbeat(mode))
+        assert await until(lambda: len(srv_got) == len(modes))
+        await client.close()
+        await server.close()
+
+    run(one_run(range(0, 5)))
+    assert [m.custom_mode for m in _tlog_messages(path)] == [0, 1, 2, 3, 4]
+    run(one_run(range(10, 13)))
+    assert [m.custom_mode for m in _tlog_messages(path)] == [10, 11, 12]
+
+
+def test_tlog_writer_appends_only_when_asked(tmp_path: Path) -> None:
+    path = tmp_path / "kept.tlog"
+    for mode in (1, 2):
+        writer = TlogWriter(path, append=True)
+        writer.write(frame(heartbeat(mode)))
+        writer.close()
+    assert [m.custom_mode for m in _tlog_messages(path)] == [1, 2]
+    writer = TlogWriter(path)
+    writer.write(frame(heartbeat(3)))
+    writer.close()
+    assert [m.custom_mode for m in _tlog_messages(path)] == [3]
 
 
 def test_tlog_is_flushed_while_the_link_is_open(tmp_path: Path) -> None:
