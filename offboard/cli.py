@@ -11,6 +11,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from offboard.configtools import ConfigError
 
@@ -26,6 +27,27 @@ _REGISTRARS: tuple[str, ...] = (
 
 class UserError(Exception):
     """An error with a one-line message for the user (exit status 2)."""
+
+
+def signing_key_option(path: Path | None, flag: str = "--signing-key") -> bytes | None:
+    """The 32-byte MAVLink 2 signing key of a ``--signing-key FILE`` option (None without the option).
+
+    The one check of a key file for every subcommand (``offboard.link.signing.load_signing_key``: a regular
+    file of the user's own, mode 600 or stricter, 32 raw bytes or 64 hex digits).
+
+    Raises
+    ------
+    UserError
+        One line naming the flag and what is wrong with the file (never its content).
+    """
+    if path is None:
+        return None
+    from offboard.link.signing import load_signing_key
+
+    try:
+        return load_signing_key(path)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{flag}: {exc}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:

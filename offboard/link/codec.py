@@ -12,12 +12,32 @@ import hashlib
 import struct
 import time
 import types
-from dataclasses import asdict, dataclass
+from collections import Counter
+from dataclasses import dataclass, field, fields
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 # Seconds between the Unix epoch and the MAVLink signing epoch (2015-01-01T00:00:00Z).
 _SIGNING_EPOCH_S = 1420070400
+
+
+@dataclass
+class SignatureCounts:
+    """Frames of each source system (by system id) as the signature check saw them.
+
+    Attributes
+    ----------
+    unsigned : Counter[int]
+        Unsigned frames refused because this link signs (counted in ``LinkStats.rx_bad_signature`` too).
+    other_key : Counter[int]
+        Signed frames refused: the signature does not verify with our key (another key), or a replay.
+    unchecked : Counter[int]
+        Signed frames accepted without a check because this link has no key (the sender signs, we do not).
+    """
+
+    unsigned: Counter[int] = field(default_factory=Counter)
+    other_key: Counter[int] = field(default_factory=Counter)
+    unchecked: Counter[int] = field(default_factory=Counter)
 
 
 @dataclass
@@ -37,10 +57,12 @@ class LinkStats:
     tx_errors: int = 0            # send errors of the transport (OSError, ICMP unreachable, ...)
     tx_no_peer: int = 0           # messages not sent because no peer is known or connected yet
     connections: int = 0          # transport (re)connections (tcp, tcpin) or peer changes (udp)
+    # Not a counter: the signature check's view per source system (diagnostics, see offboard.link.signing).
+    signatures: SignatureCounts = field(default_factory=SignatureCounts, repr=False, compare=False)
 
     def as_dict(self) -> dict[str, int]:
         """The counters as a plain dict (for logs and metrics)."""
-        return asdict(self)
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "signatures"}
 
 
 def new_codec(system_id: int, component_id: int, signing_key: bytes | None = None) -> mavlink2.MAVLink:
@@ -126,11 +148,14 @@ class FrameParser:
         stats = self._stats
         mav = self._mav
         out: list[mavlink2.MAVLink_message] = []
+        unchecked = mav.signing.secret_key is None
         m = mav.parse_char(data)
         while m is not None:
             mid = m.get_msgId()
             if mid >= 0:
                 out.append(m)
+                if unchecked and m._header.incompat_flags & mavlink2.MAVLINK_IFLAG_SIGNED:
+                    stats.signatures.unchecked[m._header.srcSystem] += 1
             elif mid == mavlink2.MAVLINK_MSG_ID_UNKNOWN:
                 stats.rx_unknown_id += 1
             else:
@@ -147,6 +172,12 @@ class FrameParser:
             return
         if "signature" in reason.lower():
             stats.rx_bad_signature += 1
+            frame = bytes(bad.data)
+            if len(frame) > 5 and frame[0] == mavlink2.PROTOCOL_MARKER_V2:
+                signed = bool(frame[2] & mavlink2.MAVLINK_IFLAG_SIGNED)
+                (stats.signatures.other_key if signed else stats.signatures.unsigned)[frame[5]] += 1
+            elif len(frame) > 3:  # MAVLink 1: never signed
+                stats.signatures.unsigned[frame[3]] += 1
             return  # the frame itself was sound: nothing to resynchronize
         if "CRC" in reason:
             stats.rx_bad_crc += 1

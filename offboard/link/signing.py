@@ -1,4 +1,5 @@
-"""MAVLink 2 signing keys: read from a file that only its owner may read; never printed.
+"""MAVLink 2 signing keys: read from a file that only its owner may read; never printed. And the one-line
+diagnosis of a link whose peer signs differently (``signature_problem``).
 
 The key file holds the 32-byte secret, raw (32 bytes) or as 64 hexadecimal digits (one line). Like an ssh
 private key, it is refused when its group or others have any access to it. No message of this module (or of
@@ -10,6 +11,10 @@ from __future__ import annotations
 import os
 import stat
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from offboard.link.codec import LinkStats
 
 KEY_BYTES = 32
 
@@ -49,3 +54,37 @@ def load_signing_key(path: str | Path) -> bytes:
             pass
     raise ValueError(f"{p}: signing key must be {KEY_BYTES} raw bytes or {2 * KEY_BYTES} hex digits "
                      f"(the file has {len(data)} bytes)")
+
+
+def signature_problem(stats: LinkStats, system_id: int, signing: bool) -> str | None:
+    """Why nothing (or nothing useful) of ``system_id`` got through, when signing explains it; else None.
+
+    Parameters
+    ----------
+    stats
+        The link's counters (``Link.stats``); their ``signatures`` record what the check saw per system.
+    system_id
+        The system the caller waited for (the vehicle).
+    signing
+        Whether this link signs (was opened with a key).
+
+    Returns
+    -------
+    str | None
+        One line: with a key, how many frames of ``system_id`` failed the check (unsigned, or signed with
+        another key or replayed); without one, that ``system_id`` signs its frames, so it refuses our unsigned
+        commands. The caller adds what it waited for ("no heartbeat ...: <this>").
+    """
+    sig = stats.signatures
+    if signing:
+        unsigned, other = sig.unsigned[system_id], sig.other_key[system_id]
+        if not unsigned and not other:
+            return None
+        parts = [f"{n} {what}" for n, what in ((unsigned, "unsigned"),
+                                                (other, "signed with another key or replayed")) if n]
+        return (f"{unsigned + other} frames from system {system_id} failed the signature check "
+                f"({', '.join(parts)}); the vehicle must sign with the key of --signing-key")
+    if sig.unchecked[system_id]:
+        return (f"system {system_id} signs its frames and this link does not: it refuses our unsigned "
+                f"commands; give its key with --signing-key")
+    return None

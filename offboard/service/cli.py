@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--output", choices=("attitude", "torque"), default=None, help="setpoint type")
     run.add_argument("--rate", type=float, default=None, metavar="HZ", help="maximum control rate")
     run.add_argument("--arm", action="store_true", help="arm the vehicle from here")
+    run.add_argument("--takeover", action="store_true",
+                     help="take over a vehicle that is already armed (flying in Position or Hold): the law flies it"
+                          " from where it is; without this flag (or --arm) an armed vehicle is left alone")
     run.add_argument("--end", choices=("hold", "land"), default=None, help="what to do after the hold")
     run.add_argument("--target-system", type=int, default=None, help="system id of the vehicle to fly")
     run.add_argument("--log-dir", type=Path, default=None, help="logs directory (default logs/run-<time>)")
@@ -58,6 +61,8 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
         changes["max_rate_hz"] = float(args.rate)
     if args.arm:
         changes["arm"] = True
+    if args.takeover:
+        changes["takeover"] = True
     if args.end is not None:
         changes["end_action"] = args.end
     if args.target_system is not None:
@@ -84,9 +89,13 @@ def _run(args: argparse.Namespace) -> int:
         return user_error(exc)
     if args.rate is not None and not args.rate > 0:
         return user_error(ValueError(f"--rate must be > 0, got {args.rate:g}"))
+    from offboard.cli import signing_key_option
+
+    key = signing_key_option(args.signing_key)
     cfg = _service_config(args)
     log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
     service = build_service(cfg, log_dir, mode=args.mode)
+    service.signing_key = key
     print(f"offboard run: {endpoint.url}, output {cfg.output}, up to {cfg.max_rate_hz:g} Hz, logs in {log_dir}")
     try:
         result = asyncio.run(run_flight(service, endpoint, handle_signals=True))
