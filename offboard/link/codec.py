@@ -13,7 +13,7 @@ import struct
 import time
 import types
 from collections import Counter
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -28,7 +28,7 @@ class SignatureCounts:
     Attributes
     ----------
     unsigned : Counter[int]
-        Unsigned frames refused because this link signs (counted in ``LinkStats.rx_bad_signature`` too).
+        Unsigned frames refused because this link signs (each also counted in ``LinkStats.rx_bad_signature``).
     other_key : Counter[int]
         Signed frames refused: the signature does not verify with our key (another key), or a replay.
     unchecked : Counter[int]
@@ -57,17 +57,23 @@ class LinkStats:
     tx_errors: int = 0            # send errors of the transport (OSError, ICMP unreachable, ...)
     tx_no_peer: int = 0           # messages not sent because no peer is known or connected yet
     connections: int = 0          # transport (re)connections (tcp, tcpin) or peer changes (udp)
-    # Not a counter: the signature check's view per source system (diagnostics, see offboard.link.signing).
-    signatures: SignatureCounts = field(default_factory=SignatureCounts, repr=False, compare=False)
 
     def as_dict(self) -> dict[str, int]:
         """The counters as a plain dict (for logs and metrics)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "signatures"}
+        return asdict(self)
 
 
-def new_codec(system_id: int, component_id: int, signing_key: bytes | None = None) -> mavlink2.MAVLink:
+class Codec(mavlink2.MAVLink):
+    """pymavlink's MAVLink 2 codec, and what its signature check saw per source system (``signatures``)."""
+
+    def __init__(self, system_id: int, component_id: int) -> None:
+        super().__init__(None, srcSystem=system_id, srcComponent=component_id)
+        self.signatures = SignatureCounts()
+
+
+def new_codec(system_id: int, component_id: int, signing_key: bytes | None = None) -> Codec:
     """A pymavlink MAVLink 2 codec with our ids, in robust parsing mode, optionally signing."""
-    mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+    mav = Codec(system_id, component_id)
     mav.robust_parsing = True
     if signing_key is not None:
         if len(signing_key) != 32:
@@ -113,6 +119,8 @@ class FrameParser:
     def __init__(self, mav: mavlink2.MAVLink, stats: LinkStats) -> None:
         self._mav = mav
         self._stats = stats
+        # per-system signature counts: the codec's (new_codec), else a record of this parser's own
+        self._signatures: SignatureCounts = getattr(mav, "signatures", None) or SignatureCounts()
 
     def _clear(self) -> None:
         mav = self._mav
@@ -155,7 +163,7 @@ class FrameParser:
             if mid >= 0:
                 out.append(m)
                 if unchecked and m._header.incompat_flags & mavlink2.MAVLINK_IFLAG_SIGNED:
-                    stats.signatures.unchecked[m._header.srcSystem] += 1
+                    self._signatures.unchecked[m._header.srcSystem] += 1
             elif mid == mavlink2.MAVLINK_MSG_ID_UNKNOWN:
                 stats.rx_unknown_id += 1
             else:
@@ -175,9 +183,9 @@ class FrameParser:
             frame = bytes(bad.data)
             if len(frame) > 5 and frame[0] == mavlink2.PROTOCOL_MARKER_V2:
                 signed = bool(frame[2] & mavlink2.MAVLINK_IFLAG_SIGNED)
-                (stats.signatures.other_key if signed else stats.signatures.unsigned)[frame[5]] += 1
+                (self._signatures.other_key if signed else self._signatures.unsigned)[frame[5]] += 1
             elif len(frame) > 3:  # MAVLink 1: never signed
-                stats.signatures.unsigned[frame[3]] += 1
+                self._signatures.unsigned[frame[3]] += 1
             return  # the frame itself was sound: nothing to resynchronize
         if "CRC" in reason:
             stats.rx_bad_crc += 1

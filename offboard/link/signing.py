@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from offboard.link.codec import LinkStats
+    from offboard.link.codec import Codec
 
 KEY_BYTES = 32
 
@@ -56,17 +56,15 @@ def load_signing_key(path: str | Path) -> bytes:
                      f"(the file has {len(data)} bytes)")
 
 
-def signature_problem(stats: LinkStats, system_id: int, signing: bool) -> str | None:
+def signature_problem(codec: Codec, system_id: int) -> str | None:
     """Why nothing (or nothing useful) of ``system_id`` got through, when signing explains it; else None.
 
     Parameters
     ----------
-    stats
-        The link's counters (``Link.stats``); their ``signatures`` record what the check saw per system.
+    codec
+        The link's codec (``Link.mav``): whether it signs, and what its signature check saw per system.
     system_id
         The system the caller waited for (the vehicle).
-    signing
-        Whether this link signs (was opened with a key).
 
     Returns
     -------
@@ -75,8 +73,8 @@ def signature_problem(stats: LinkStats, system_id: int, signing: bool) -> str | 
         another key or replayed); without one, that ``system_id`` signs its frames, so it refuses our unsigned
         commands. The caller adds what it waited for ("no heartbeat ...: <this>").
     """
-    sig = stats.signatures
-    if signing:
+    sig = codec.signatures
+    if codec.signing.secret_key is not None:
         unsigned, other = sig.unsigned[system_id], sig.other_key[system_id]
         if not unsigned and not other:
             return None
