@@ -14,11 +14,22 @@ Example
 Each ``update(t_s, state)`` advances the controller's own states (∫r1, ∫r2, Ŵ1, Ŵ2 and, with the command filter,
 η_c) from the previous call's time with a zero-order hold, then evaluates the law (see
 ``offboard.control.law.controller_step``). Times must not decrease; the first call only initializes.
+
+Clock after an error: an update that raises leaves every controller state as it was, and the next successful
+update advances by zero (dt = 0: no integration, no learning) and restarts the zero-order hold from its own
+time. The controller never integrates across an interval whose command it did not produce.
+
+Anti-windup: ``set_output_saturation`` tells the controller that the command of its last update could not be
+applied in full; the integrals along the saturated axes and both networks then hold over the next interval.
+
+Before flying a law on a vehicle, ``check_flyable(law, reference)`` refuses combinations that only make sense
+offline (the listing's ``faithful`` mode with a desired yaw).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -71,19 +82,33 @@ EXTRA_SIZE = 10
 
 STATUS_STATE_NOT_FINITE = -1
 
+SATURATION_SIZE = 6  # force axes (north, east, up), then torque axes (ψ, θ, φ)
+
 
 @njit(cache=True)
 def _step(
     t: float, dt: float, x: np.ndarray, reference: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
-    memory: np.ndarray, p: LawParams, learn: bool, out: np.ndarray, extra: np.ndarray,
+    memory: np.ndarray, p: LawParams, learn: bool, saturated: np.ndarray, out: np.ndarray, extra: np.ndarray,
 ) -> int:
-    """One update: check the state, advance and evaluate; on any failure the controller state is restored."""
+    """One update (see ``_advance_and_evaluate``); the saturation flags are cleared whatever the outcome."""
+    status = _advance_and_evaluate(t, dt, x, reference, z, z_dot, memory, p, learn, saturated, out, extra)
+    for i in range(saturated.shape[0]):
+        saturated[i] = 0.0
+    return status
+
+
+@njit(cache=True)
+def _advance_and_evaluate(
+    t: float, dt: float, x: np.ndarray, reference: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
+    memory: np.ndarray, p: LawParams, learn: bool, saturated: np.ndarray, out: np.ndarray, extra: np.ndarray,
+) -> int:
+    """Check the state, advance and evaluate; on any failure the controller state is restored."""
     for v in x:
         if not math.isfinite(v):
             return STATUS_STATE_NOT_FINITE
     saved_z, saved_z_dot, saved_memory = z.copy(), z_dot.copy(), memory.copy()
     ref = min_jerk_sample(reference, t)
-    status = controller_step(t, dt, x, ref, reference[8], z, z_dot, memory, p, learn, out)
+    status = controller_step(t, dt, x, ref, reference[8], z, z_dot, memory, p, learn, saturated, out)
     if status != STATUS_OK:
         z[:] = saved_z
         z_dot[:] = saved_z_dot
@@ -94,6 +119,31 @@ def _step(
     extra[EXTRA_TAU_BODY : EXTRA_TAU_BODY + 3] = body_torque_from_generalized(x[6:9], out[OUT_TAU : OUT_TAU + 3])
     extra[EXTRA_RATES : EXTRA_RATES + 3] = body_rates_from_paper_rates(eta_d, out[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3])
     return STATUS_OK
+
+
+def check_flyable(law: LawParams, reference: MinimumJerk) -> None:
+    """Refuse a law and reference that are meant for offline replication only, not for a vehicle.
+
+    ``faithful`` mode keeps the listing's inverse kinematics, which ignores the desired yaw: with ψ_d ≠ 0 its
+    attitude setpoint points the thrust axis away from the desired force (about 29° at ψ_d = 1.2 rad).
+
+    Parameters
+    ----------
+    law : LawParams
+        The law as it would fly (``ScenarioConfig.law``).
+    reference : MinimumJerk
+        The reference it would follow; ``yaw_rad`` is ψ_d.
+
+    Raises
+    ------
+    ValueError
+        With a one-line message naming the problem and what to fly instead.
+    """
+    if law.mode == MODE_FAITHFUL and reference.yaw_rad != 0.0:
+        raise ValueError(
+            f"faithful mode ignores the desired yaw (trajectory yaw_rad = {reference.yaw_rad:g}; the listing's "
+            "inverse kinematics): fly with mode paper or yaw_rad: 0"
+        )
 
 
 class NeuroAdaptiveBackstepping:
@@ -122,18 +172,27 @@ class NeuroAdaptiveBackstepping:
         self._memory = np.zeros(MEMORY_SIZE)
         self._out = np.zeros(OUTPUT_SIZE)
         self._extra = np.zeros(EXTRA_SIZE)
+        self._saturated = np.zeros(SATURATION_SIZE)
         self._t_prev: float | None = None
+        self._after_failure = False
 
     @classmethod
     def from_config(cls, cfg: object, mode: str | None = None) -> NeuroAdaptiveBackstepping:
-        """From a ``ScenarioConfig`` (``offboard.config.load_config``), optionally overriding its mode."""
-        from offboard.config import ScenarioConfig
+        """From a ``ScenarioConfig`` (``offboard.config.load_config``), optionally overriding its mode.
 
-        if not isinstance(cfg, ScenarioConfig):
-            raise TypeError("from_config expects an offboard.config.ScenarioConfig")
+        Any object with ``law`` (``LawParams``), ``reference`` (``MinimumJerk``) and, when ``mode`` is given,
+        ``with_mode(mode)`` returning such an object will do (this package does not import ``offboard.config``).
+        """
         if mode is not None:
-            cfg = cfg.with_mode(mode)
-        return cls(cfg.law, cfg.reference)
+            with_mode = getattr(cfg, "with_mode", None)
+            if with_mode is None:
+                raise TypeError(f"from_config expects a ScenarioConfig; {type(cfg).__name__} has no with_mode")
+            cfg = with_mode(mode)
+        law, reference = getattr(cfg, "law", None), getattr(cfg, "reference", None)
+        if not isinstance(law, LawParams) or not isinstance(reference, MinimumJerk):
+            raise TypeError(f"from_config expects a ScenarioConfig (law: LawParams, reference: MinimumJerk); "
+                            f"got {type(cfg).__name__}")
+        return cls(law, reference)
 
     @property
     def mode(self) -> str:
@@ -165,7 +224,43 @@ class NeuroAdaptiveBackstepping:
         self._z[o_f:] = 0.0
         self._z_dot[:] = 0.0
         self._memory[:] = 0.0
+        self._saturated[:] = 0.0
         self._t_prev = None
+        self._after_failure = False
+
+    def set_output_saturation(
+        self, force_axes: Sequence[bool] | None = None, torque_axes: Sequence[bool] | None = None
+    ) -> None:
+        """Report that the command of the last update could not be applied in full (anti-windup).
+
+        Over the interval that follows that command (integrated at the next ``update``), ∫r1 does not integrate
+        along the flagged force axes, ∫r2 not along the flagged torque axes, and Ŵ1, Ŵ2 do not learn if any axis
+        is flagged. A flagged integral component is held, neither winding up nor unwinding (with the diagonal
+        K_i1, K_i2 of the configs, component i of ∫r acts on output axis i only). Each ``update`` clears the
+        flags; each call sets all six (``None`` = none saturated on that output).
+
+        Parameters
+        ----------
+        force_axes : sequence of 3 bool, optional
+            Saturated components of the desired force F̂_d, paper frame order (north, east, up): a tilt limit
+            flags north and east, a thrust limit the up axis (or all three).
+        torque_axes : sequence of 3 bool, optional
+            Saturated components of τ, in the law's angle order (ψ, θ, φ).
+
+        Raises
+        ------
+        ValueError
+            An argument that is not ``None`` or three flags.
+        """
+        sat = self._saturated
+        for offset, axes, name in ((0, force_axes, "force_axes"), (3, torque_axes, "torque_axes")):
+            if axes is None:
+                sat[offset] = sat[offset + 1] = sat[offset + 2] = 0.0
+                continue
+            if len(axes) != 3:
+                raise ValueError(f"{name} must have 3 flags, got {len(axes)}")
+            for i in range(3):
+                sat[offset + i] = 1.0 if axes[i] else 0.0
 
     @property
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
@@ -189,8 +284,20 @@ class NeuroAdaptiveBackstepping:
         DegenerateDemandError
             The desired force points nowhere up; the controller's state is left as it was before the call.
         ValueError
-            Time went backwards.
+            Time went backwards, or a state of the wrong shape.
+
+        After any of these, the controller's state is as before the call and the next successful update
+        advances by zero (see the module docstring).
         """
+        try:
+            return self._update(t_s, state)
+        except ValueError:
+            self._saturated[:] = 0.0
+            if self._t_prev is not None:
+                self._after_failure = True
+            raise
+
+    def _update(self, t_s: float, state: VehicleState | np.ndarray) -> Command:
         x = state.as_array() if isinstance(state, VehicleState) else np.asarray(state, dtype=float)
         t = float(t_s)
         if x.shape != (12,):
@@ -208,11 +315,14 @@ class NeuroAdaptiveBackstepping:
             dt = t - self._t_prev
             if dt < 0.0:
                 raise ValueError(f"time went backwards: {t:.6f} s after {self._t_prev:.6f} s")
+            if self._after_failure:
+                dt = 0.0  # the interval since the last good update had no command of ours: integrate nothing
         status = _step(t, dt, x, self._reference.packed, self._z, self._z_dot, self._memory, self.law,
-                       not self.freeze_learning, self._out, self._extra)
+                       not self.freeze_learning, self._saturated, self._out, self._extra)
         if status != STATUS_OK:
             self._raise_for(status, t)
         self._t_prev = t
+        self._after_failure = False
         o = self._out.copy()
         e = self._extra.copy()
         return Command(
@@ -247,4 +357,11 @@ class NeuroAdaptiveBackstepping:
         raise NonFiniteError(f"the law produced a non-finite command at t={t:.3f} s")
 
 
-__all__ = ["MODE_FAITHFUL", "MODE_PAPER", "DegenerateDemandError", "NeuroAdaptiveBackstepping", "NonFiniteError"]
+__all__ = [
+    "MODE_FAITHFUL",
+    "MODE_PAPER",
+    "DegenerateDemandError",
+    "NeuroAdaptiveBackstepping",
+    "NonFiniteError",
+    "check_flyable",
+]

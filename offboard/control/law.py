@@ -120,6 +120,9 @@ def _offsets(L: int) -> tuple[int, int, int, int, int]:
 
 @njit(cache=True)
 def _wrap(a: float) -> float:
+    """Angle ``a`` (rad) wrapped into [−π, π); returned unchanged (bit for bit) when it is already there."""
+    if -math.pi <= a < math.pi:
+        return a
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -187,10 +190,19 @@ def desired_angle_rates(
     x: np.ndarray, ref: np.ndarray, z: np.ndarray, p: LawParams, F: np.ndarray, u: float, yaw_d: float,
     r1: np.ndarray, mu1: np.ndarray, y1: np.ndarray,
 ) -> np.ndarray:
-    """``η̇_d = (0, θ̇_d, φ̇_d)`` (rad/s): the inverse kinematics differentiated along ``dF̂_d/dt`` (see module doc)."""
+    """``η̇_d = (0, θ̇_d, φ̇_d)`` (rad/s): the inverse kinematics differentiated along ``dF̂_d/dt`` (see module doc).
+
+    The model acceleration ``ζ̈ ≈ (u e(η) − Ŵ1ᵀμ1)/m − g e_z`` is taken in the paper frame (north, east, up):
+    ``e(η)`` is eq. (5)'s thrust direction of the measured θ, φ in the heading frame, rotated by the measured
+    ψ about the vertical (``R = Rz(ψ) Rx(φ) Ry(θ)``, ``offboard.frames``). ``dF̂_d/dt`` is then taken into the
+    desired heading frame (``yaw_d``, constant along the reference) as the inverse kinematics takes ``F̂_d``.
+    """
     m = p.mass_kg
-    th, phi = x[7], x[8]
-    thrust_dir = np.array([-math.sin(th), math.cos(th) * math.sin(phi), math.cos(th) * math.cos(phi)])
+    psi, th, phi = x[6], x[7], x[8]
+    hx = -math.sin(th)  # eq. (5) in the heading frame
+    hy = math.cos(th) * math.sin(phi)
+    cp, sp = math.cos(psi), math.sin(psi)
+    thrust_dir = np.array([cp * hx - sp * hy, sp * hx + cp * hy, math.cos(th) * math.cos(phi)])
     acc = (u * thrust_dir - y1) / m
     acc[2] -= p.gravity_m_s2
     e1_dot = ref[3:6] - x[3:6]
@@ -243,7 +255,7 @@ def evaluate(
     e2 = np.empty(3)
     e2_dot = np.empty(3)
     if p.mode == MODE_FAITHFUL:
-        e2[0] = yaw_d - eta[0]
+        e2[0] = _wrap(yaw_d - eta[0])  # the listing's yaw_d − ψ wherever it lies in [−π, π) (always, offline)
         e2[1] = th_d - eta[1]
         e2[2] = phi_d - eta[2]
         dt = t - memory[MEM_T_OLD]
@@ -364,20 +376,33 @@ def _advance_filter(z: np.ndarray, o_f: int, cmd: np.ndarray, dt: float, w: floa
 @njit(cache=True)
 def controller_step(
     t: float, dt: float, x: np.ndarray, ref: np.ndarray, yaw_d: float, z: np.ndarray, z_dot: np.ndarray,
-    memory: np.ndarray, p: LawParams, learn: bool, out: np.ndarray,
+    memory: np.ndarray, p: LawParams, learn: bool, saturated: np.ndarray, out: np.ndarray,
 ) -> int:
     """The online, sampled form: advance ``z`` over ``dt`` (s) then evaluate the law at ``t``.
 
     ∫r and Ŵ advance by forward Euler with the derivative of the previous sample (zero-order hold); the command
     filter advances with its previous input held. Ŵ is then bounded (``weight_norm_max``). ``z_dot`` holds the
     derivative between calls.
+
+    ``saturated`` (6,) says which outputs of the previous sample could not be applied in full over this
+    interval (non-zero = saturated): entries 0-2 the force axes (north, east, up), entries 3-5 the torque axes
+    (ψ, θ, φ). A flagged entry holds the matching component of ∫r1 (0-2) or ∫r2 (3-5) over ``dt``, and any flag
+    holds Ŵ1 and Ŵ2 (conditional integration: the integrals neither wind up nor unwind along a saturated axis).
+    All zero: the plain ZOH step above.
     """
     L = p.v1.shape[1]
     o_f = _offsets(L)[4]
     if dt > 0.0:
+        learn_now = learn
+        for i in range(6):
+            if saturated[i] != 0.0:
+                learn_now = False
+            else:
+                z[i] += dt * z_dot[i]
         # frozen learning takes effect at once: the held weight derivative is not applied either
-        for i in range(o_f if learn else 6):
-            z[i] += dt * z_dot[i]
+        if learn_now:
+            for i in range(6, o_f):
+                z[i] += dt * z_dot[i]
         if p.mode == MODE_PAPER and p.rate_source == RATE_COMMAND_FILTER:
             prev = memory[MEM_ETA_D_PREV : MEM_ETA_D_PREV + 3].copy()
             prev[0] = z[o_f] + _wrap(prev[0] - z[o_f])
