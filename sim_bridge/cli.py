@@ -28,6 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     clock.add_argument("--realtime", action="store_true", help="pace by the wall clock (default)")
     p.add_argument("--speed", type=float, help="real-time speed factor (default 1.0; only with --realtime)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--airborne", type=float, metavar="ALT_M",
+                   help="start armed and hovering ALT_M metres above the ground, as if a pilot had taken off "
+                        "(in vehicle.start_mode of the config: position by default, or hold)")
     p.add_argument("--tlog", type=Path, help="write every sent and received message to this .tlog")
     p.add_argument("--signing-key", type=Path, metavar="FILE",
                    help="MAVLink 2 signing key (32 bytes, chmod 600): sign, and reject unsigned frames")
@@ -63,16 +66,16 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(levelname)s %(message)s")
     cfg = load_sim_config(args.config)
+    if args.airborne is not None:
+        try:
+            cfg = cfg.with_airborne_start(args.airborne)
+        except ValueError as exc:
+            raise UserError(f"--airborne: {exc}") from None
     clock = "lockstep" if args.lockstep else ("realtime" if args.realtime else None)
     url = link_url_from_flags(args.udp_out, args.udp_in)
-    key = None
-    if args.signing_key is not None:
-        from offboard.link.signing import load_signing_key
+    from offboard.cli import signing_key_option
 
-        try:
-            key = load_signing_key(args.signing_key)
-        except ValueError as exc:
-            raise UserError(str(exc)) from None
+    key = signing_key_option(args.signing_key)
 
     async def main() -> dict[str, object]:
         emu = Emulator(cfg, link_url=url, clock=clock, speed=args.speed, tlog_path=args.tlog, signing_key=key)
@@ -81,7 +84,9 @@ def run(args: argparse.Namespace) -> int:
         stop = asyncio.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, stop.set)
-        print(f"offboard sim: {emu.clock} {cfg.plant.model} vehicle on {url} (local {emu.local_address}); "
+        start = (f", airborne at {cfg.vehicle.start_altitude_m:g} m in {emu.vehicle.mode.label}"
+                 if cfg.vehicle.airborne else "")
+        print(f"offboard sim: {emu.clock} {cfg.plant.model} vehicle on {url} (local {emu.local_address}){start}; "
               "Ctrl-C stops", flush=True)
         try:
             if args.duration is not None:

@@ -8,7 +8,7 @@ See ``docs/emulator.md`` for every key.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,22 +30,49 @@ from sim_bridge.plants import (
     WindModel,
 )
 
-# Stream name → default rate (Hz); 0 = off until SET_MESSAGE_INTERVAL asks for it.
-DEFAULT_STREAMS_HZ: dict[str, float] = {
-    "HEARTBEAT": 1.0,
-    "SYS_STATUS": 1.0,
-    "EXTENDED_SYS_STATE": 2.0,
-    "ATTITUDE": 20.0,
-    "ATTITUDE_QUATERNION": 50.0,
-    "LOCAL_POSITION_NED": 30.0,
-    "ODOMETRY": 30.0,
-    "HIGHRES_IMU": 50.0,
-    "GLOBAL_POSITION_INT": 10.0,
-    "GPS_RAW_INT": 5.0,
-    "HOME_POSITION": 0.5,
-    "BATTERY_STATUS": 1.0,
-    "ATTITUDE_TARGET": 10.0,
+# Default stream rates (Hz) of PX4's mavlink module per link mode (``Mavlink::configure_streams_to_default``), for
+# the streams the emulator publishes; 0 = not streamed on such a link until SET_MESSAGE_INTERVAL asks for it.
+# PX4 SITL's offboard link (UDP 14540) runs in ``onboard`` mode, a ground station link in ``normal`` mode.
+# HEARTBEAT is not a configurable stream in PX4: always 1 Hz. GPS_RAW_INT is "unlimited" on an onboard link in
+# PX4 (every GPS fix); the emulator's GPS has 5 fixes per second.
+LINK_MODE_STREAMS_HZ: dict[str, dict[str, float]] = {
+    "onboard": {
+        "HEARTBEAT": 1.0,
+        "SYS_STATUS": 5.0,
+        "EXTENDED_SYS_STATE": 5.0,
+        "ATTITUDE": 100.0,
+        "ATTITUDE_QUATERNION": 50.0,
+        "LOCAL_POSITION_NED": 30.0,
+        "ODOMETRY": 30.0,
+        "HIGHRES_IMU": 50.0,
+        "GLOBAL_POSITION_INT": 50.0,
+        "GPS_RAW_INT": 5.0,
+        "HOME_POSITION": 0.5,
+        "BATTERY_STATUS": 0.5,
+        "ATTITUDE_TARGET": 10.0,
+    },
+    "normal": {
+        "HEARTBEAT": 1.0,
+        "SYS_STATUS": 1.0,
+        "EXTENDED_SYS_STATE": 1.0,
+        "ATTITUDE": 15.0,
+        "ATTITUDE_QUATERNION": 10.0,
+        "LOCAL_POSITION_NED": 1.0,
+        "ODOMETRY": 0.0,
+        "HIGHRES_IMU": 0.0,
+        "GLOBAL_POSITION_INT": 5.0,
+        "GPS_RAW_INT": 5.0,
+        "HOME_POSITION": 0.5,
+        "BATTERY_STATUS": 0.5,
+        "ATTITUDE_TARGET": 2.0,
+    },
 }
+LINK_MODES = tuple(LINK_MODE_STREAMS_HZ)
+# The emulator's link is PX4 SITL's offboard link.
+DEFAULT_STREAMS_HZ: dict[str, float] = LINK_MODE_STREAMS_HZ["onboard"]
+START_STATES = ("ground", "airborne")
+START_MODES = ("position", "hold")
+MAX_START_ALTITUDE_M = 10_000.0
 
 
 @dataclass(frozen=True)
@@ -122,6 +149,14 @@ class VehicleConfig:
     params: dict[str, float] = field(default_factory=dict)
     streams_hz: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_STREAMS_HZ))
     battery: Battery = field(default_factory=Battery)
+    link_mode: str = "onboard"  # the PX4 mavlink mode whose default stream rates the link has
+    start: str = "ground"  # or "airborne": armed, in the air, holding, as if a pilot had taken off
+    start_altitude_m: float = 0.0  # airborne: height above the ground plane (down = 0)
+    start_mode: str = "position"  # airborne: "position" (POSCTL) or "hold" (AUTO.LOITER)
+
+    @property
+    def airborne(self) -> bool:
+        return self.start == "airborne"
 
 
 @dataclass(frozen=True)
@@ -134,11 +169,30 @@ class SimConfig:
     faults: FaultConfig
 
     def build_plant(self) -> Plant:
-        """A fresh plant at the configured initial state."""
-        return build_plant(self.plant)
+        """A fresh plant at the configured initial state (in the air, at hover thrust, when started airborne)."""
+        return build_plant(self.plant, self.vehicle.start_altitude_m if self.vehicle.airborne else None)
+
+    def with_airborne_start(self, altitude_m: float, mode: str | None = None) -> SimConfig:
+        """A copy that starts armed and hovering ``altitude_m`` above the ground (``vehicle.start: airborne``)."""
+        v = self.vehicle
+        mode = v.start_mode if mode is None else mode
+        check_airborne_start(altitude_m, mode, self.plant)
+        vehicle = replace(v, start="airborne", start_altitude_m=float(altitude_m), start_mode=mode)
+        return replace(self, vehicle=vehicle)
 
     def build_sensors(self) -> NoisySensors:
         return NoisySensors(self.sensors)
+
+
+def check_airborne_start(altitude_m: float, mode: str, plant: PlantConfig) -> None:
+    """Raise ValueError naming the problem when an airborne start at ``altitude_m`` in ``mode`` is not possible."""
+    if not (math.isfinite(altitude_m) and 0.0 < altitude_m <= MAX_START_ALTITUDE_M):
+        raise ValueError(f"the start altitude must be > 0 and <= {MAX_START_ALTITUDE_M:g} m, got {altitude_m:g}")
+    if mode not in START_MODES:
+        raise ValueError(f"the airborne start mode must be one of {', '.join(START_MODES)}, got {mode!r}")
+    if plant.initial_position_ned_m[2] != 0.0:
+        raise ValueError("an airborne start puts the vehicle start_altitude_m above the ground below "
+                         "plant.initial_position_ned_m, whose down component must then be 0")
 
 
 def load_sim_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SimConfig:
@@ -265,13 +319,25 @@ def _vehicle(s: Section, plant: PlantConfig) -> VehicleConfig:
             raise ps.error(name, "must be an integer")
         params[name] = value
     ps.close()
-    streams = dict(DEFAULT_STREAMS_HZ)
+    link_mode = s.string("link_mode", "onboard", choices=LINK_MODES)
+    streams = dict(LINK_MODE_STREAMS_HZ[link_mode])
     ss = s.section("streams_hz")
     for name in list(ss.data):
-        if name not in DEFAULT_STREAMS_HZ:
-            raise ss.error(str(name), f"unknown stream (known: {', '.join(DEFAULT_STREAMS_HZ)})")
+        if name not in streams:
+            raise ss.error(str(name), f"unknown stream (known: {', '.join(streams)})")
+        if name == "HEARTBEAT":
+            raise ss.error(name, "HEARTBEAT is always 1 Hz (as in PX4)")
         streams[name] = ss.number(name, min_value=0.0, max_value=1000.0)
     ss.close()
+    start = s.string("start", "ground", choices=START_STATES)
+    start_altitude = s.number("start_altitude_m", 10.0 if start == "airborne" else 0.0, min_value=0.0,
+                              max_value=MAX_START_ALTITUDE_M)
+    start_mode = s.string("start_mode", "position", choices=START_MODES)
+    if start == "airborne":
+        try:
+            check_airborne_start(start_altitude, start_mode, plant)
+        except ValueError as exc:
+            raise s.error("start_altitude_m" if start_altitude <= 0.0 else "start", str(exc)) from None
     b = s.section("battery")
     bd = Battery()
     battery = Battery(
@@ -298,7 +364,8 @@ def _vehicle(s: Section, plant: PlantConfig) -> VehicleConfig:
     }
     for k, v in derived.items():
         params.setdefault(k, v)
-    return VehicleConfig(sysid, compid, home, est, params, streams, battery)
+    return VehicleConfig(sysid, compid, home, est, params, streams, battery, link_mode, start, start_altitude,
+                         start_mode)
 
 
 def _clock(s: Section) -> ClockConfig:
@@ -345,12 +412,21 @@ def _faults(s: Section) -> FaultConfig:
     return out
 
 
-def build_plant(pc: PlantConfig) -> Plant:
-    """The configured plant at its initial state (at rest, level, heading ``initial_yaw_rad``)."""
+def build_plant(pc: PlantConfig, airborne_altitude_m: float | None = None) -> Plant:
+    """The configured plant at its initial state: at rest, level, heading ``initial_yaw_rad``.
+
+    With ``airborne_altitude_m`` it starts that high above the ground below ``initial_position_ned_m``, at rest,
+    its motors at the plant's hover thrust (weight), so that it does not drop while the inner loops take over.
+    """
+    p0 = np.array(pc.initial_position_ned_m, dtype=float)
+    if airborne_altitude_m is not None:
+        p0[2] = -float(airborne_altitude_m)
     if pc.model == "paper":
         x0 = np.zeros(paper_plant.STATE_SIZE)
-        x0[0:3] = frames.ned_to_paper(pc.initial_position_ned_m)
+        x0[0:3] = frames.ned_to_paper(p0)
         x0[6] = pc.initial_yaw_rad
         return PaperPlant(pc.paper, pc.limits, pc.nominal, x0, ground_contact=pc.ground_contact)
-    x0 = rigid_body.initial_state(pc.initial_position_ned_m, frames.quat_from_euler_zyx(0.0, 0.0, pc.initial_yaw_rad))
+    x0 = rigid_body.initial_state(p0, frames.quat_from_euler_zyx(0.0, 0.0, pc.initial_yaw_rad))
+    if airborne_altitude_m is not None:
+        x0[13] = min(pc.rigid_body.mass_kg * pc.rigid_body.gravity_m_s2, pc.limits.max_thrust_n)  # motor thrust
     return RigidBodyPlant(pc.rigid_body, pc.limits, pc.nominal, pc.wind, x0, ground_contact=pc.ground_contact)

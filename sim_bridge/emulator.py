@@ -43,8 +43,11 @@ class Emulator:
 
     def __init__(self, config: SimConfig | str | Path | None = None, *, link_url: str = DEFAULT_LINK_URL,
                  clock: str | None = None, speed: float | None = None, lockstep_timeout_s: float | None = None,
-                 tlog_path: str | Path | None = None, faults: bool = True, signing_key: bytes | None = None) -> None:
+                 tlog_path: str | Path | None = None, faults: bool = True, signing_key: bytes | None = None,
+                 airborne_altitude_m: float | None = None) -> None:
         self.config = config if isinstance(config, SimConfig) else load_sim_config(config)
+        if airborne_altitude_m is not None:  # armed, hovering that high in vehicle.start_mode (ValueError if not)
+            self.config = self.config.with_airborne_start(airborne_altitude_m)
         c = self.config.clock
         self.clock = clock or c.mode
         if self.clock not in ("realtime", "lockstep"):

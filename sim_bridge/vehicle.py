@@ -115,6 +115,7 @@ class Vehicle:
         self._ground_s = LANDED_CONFIRM_S
         self._landed_since_s = 0.0
         self.home_ned_m: np.ndarray | None = None
+        self._estimator_init_s = cfg.vehicle.estimator_init_s
         self.consumed_mah = 0.0
         self.current_a = 0.0
         # offboard
@@ -138,13 +139,30 @@ class Vehicle:
         # poll(): the earliest time a stream not in the last ``force`` is due (-inf: recompute)
         self._poll_force: tuple[str, ...] = ()
         self._next_due_s = -math.inf
+        if cfg.vehicle.airborne:
+            self._start_airborne()
+
+    def _start_airborne(self) -> None:
+        """The state of a vehicle a pilot has armed and flown up: armed, in the air, holding in the start mode.
+
+        The estimator has long initialized (position valid from t = 0), home is the ground point below the start
+        position, and the hold setpoint is where the vehicle is (it starts at rest at hover thrust).
+        """
+        self._estimator_init_s = 0.0
+        self.mode = Mode.POSCTL if self.cfg.vehicle.start_mode == "position" else Mode.AUTO_LOITER
+        self.armed = True
+        self.has_flown = True
+        self.landed = False
+        self._ground_s = 0.0
+        p = self.estimate.position_ned_m
+        self.home_ned_m = np.array([p[0], p[1], 0.0])
 
     # ------------------------------------------------------------------------------------------ status
 
     @property
     def position_valid(self) -> bool:
         """PX4's "valid local/global position estimate": true once the estimator has initialized."""
-        return self.time_s >= self.cfg.vehicle.estimator_init_s - 1e-12
+        return self.time_s >= self._estimator_init_s - 1e-12
 
     @property
     def offboard_signal(self) -> bool:
@@ -430,16 +448,26 @@ class Vehicle:
         return mav.MAV_RESULT_ACCEPTED, []
 
     def _cmd_set_message_interval(self, p: list[float]) -> tuple[int, list[Message]]:
+        """PX4's MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval (µs).
+
+        A negative interval turns the stream off, 0 restores the link's default rate (``vehicle.streams_hz``,
+        PX4's table for ``vehicle.link_mode``), a positive one sets it. HEARTBEAT (fixed at 1 Hz) and ids the
+        emulator does not stream are answered FAILED, as PX4 answers ids it has no stream for.
+        """
         if not (math.isfinite(p[0]) and math.isfinite(p[1])):
             return mav.MAV_RESULT_DENIED, []
-        name = STREAM_NAMES.get(int(p[0]))
-        if name is None:
-            return mav.MAV_RESULT_DENIED, []
+        msg_id = round(p[0])
+        name = STREAM_NAMES.get(msg_id)
+        if name is None or name == "HEARTBEAT":
+            return mav.MAV_RESULT_FAILED, []
         s = self.streams.setdefault(name, _Stream(0.0, 0.0, self.time_s))
-        us = int(p[1])
-        if us < -1:
-            return mav.MAV_RESULT_DENIED, []
-        s.interval_s = 0.0 if us == -1 else (s.default_interval_s if us == 0 else us * 1e-6)
+        us = float(p[1])
+        if us < -1e-5:
+            s.interval_s = 0.0
+        elif us > 1e-5:
+            s.interval_s = us * 1e-6
+        else:
+            s.interval_s = s.default_interval_s
         s.next_due_s = self.time_s
         self._next_due_s = -math.inf  # poll() walks every stream again
         return mav.MAV_RESULT_ACCEPTED, []

@@ -250,3 +250,39 @@ async def test_offboard_rules_on_the_wire_refusal_then_loss_to_land_with_statust
             assert emu.vehicle.offboard_loss_events == 1
         finally:
             gcs.close()
+
+
+
+async def _count_in_sim_time(gcs: UdpGcs, kind: str, seconds: float) -> int:
+    """How many ``kind`` arrive stamped within the next ``seconds`` of simulated time (ATTITUDE_QUATERNION, always
+    on, is the clock)."""
+    gcs.drain()
+    t0 = (await gcs.recv("ATTITUDE_QUATERNION", timeout_s=60.0)).time_boot_ms
+    t1 = t0 + round(seconds * 1000)
+    n = 0
+    while True:
+        m = await asyncio.wait_for(gcs.inbox.get(), 60.0)
+        if m.get_type() == kind and t0 <= m.time_boot_ms < t1:
+            n += 1
+        elif m.get_type() == "ATTITUDE_QUATERNION" and m.time_boot_ms >= t1:
+            return n
+
+
+@async_test
+async def test_stream_disabled_then_interval_zero_comes_back_at_its_default_rate_on_the_wire():
+    set_interval = mav.MAV_CMD_SET_MESSAGE_INTERVAL
+    gpi = mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+    async with Emulator(sim_config(vehicle={"estimator_init_s": 0.0}), link_url="udpin://127.0.0.1:0",
+                        clock="realtime", speed=2.0) as emu:
+        gcs = await UdpGcs.open(emu.local_address)
+        try:
+            gcs.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+            assert await _count_in_sim_time(gcs, "GLOBAL_POSITION_INT", 2.0) == pytest.approx(100, abs=2)  # 50 Hz
+            gcs.send(mav.MAVLink_command_long_message(1, 1, set_interval, 0, gpi, -1, 0, 0, 0, 0, 0))
+            assert (await gcs.recv("COMMAND_ACK", where=lambda m: m.command == set_interval)).result == 0
+            assert await _count_in_sim_time(gcs, "GLOBAL_POSITION_INT", 2.0) == 0
+            gcs.send(mav.MAVLink_command_long_message(1, 1, set_interval, 0, gpi, 0, 0, 0, 0, 0, 0))
+            assert (await gcs.recv("COMMAND_ACK", where=lambda m: m.command == set_interval)).result == 0
+            assert await _count_in_sim_time(gcs, "GLOBAL_POSITION_INT", 2.0) == pytest.approx(100, abs=2)
+        finally:
+            gcs.close()

@@ -221,22 +221,70 @@ def test_hold_with_mass_mismatch_converges_through_integrator():
     assert v.params["MPC_THR_HOVER"] == pytest.approx(1.2 * 9.81 / 30.0)
 
 
+def _count(v, name, seconds):
+    n = 0
+    for _ in range(round(seconds / v.dt_s)):
+        v.step()
+        n += sum(m.get_type() == name for m in v.poll())
+    return n
+
+
+def _set_interval(v, msg_id, interval_us):
+    return ack_of(command(v, mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us), mav.MAV_CMD_SET_MESSAGE_INTERVAL)
+
+
 def test_set_message_interval_changes_and_disables_a_stream(vehicle):
     v = vehicle
-    def count(name, seconds):
-        n = 0
-        for _ in range(round(seconds / v.dt_s)):
-            v.step()
-            n += sum(m.get_type() == name for m in v.poll())
-        return n
-    assert count("ATTITUDE", 1.0) == pytest.approx(20, abs=1)
-    assert ack_of(command(v, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, 10_000),
-                  mav.MAV_CMD_SET_MESSAGE_INTERVAL) == 0
-    assert count("ATTITUDE", 1.0) == pytest.approx(100, abs=2)
-    command(v, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, -1)
-    assert count("ATTITUDE", 1.0) == 0
-    command(v, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, 0)
-    assert count("ATTITUDE", 1.0) == pytest.approx(20, abs=1)
+    assert _count(v, "ATTITUDE", 1.0) == pytest.approx(100, abs=2)  # PX4's onboard link: 100 Hz
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ATTITUDE, 50_000) == 0
+    assert _count(v, "ATTITUDE", 1.0) == pytest.approx(20, abs=1)
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ATTITUDE, -1) == 0
+    assert _count(v, "ATTITUDE", 1.0) == 0
+
+
+@pytest.mark.parametrize(("name", "default_hz"), [
+    ("ATTITUDE", 100), ("LOCAL_POSITION_NED", 30), ("GLOBAL_POSITION_INT", 50), ("ODOMETRY", 30),
+    ("ATTITUDE_QUATERNION", 50), ("EXTENDED_SYS_STATE", 5), ("HIGHRES_IMU", 50), ("BATTERY_STATUS", 0.5),
+])
+def test_interval_zero_restores_the_onboard_links_default_rate_after_disable(vehicle, name, default_hz):
+    v = vehicle
+    msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}")
+    seconds = 4.0
+    assert _count(v, name, seconds) == pytest.approx(default_hz * seconds, abs=1)
+    assert _set_interval(v, msg_id, -1) == 0
+    assert _count(v, name, seconds) == 0
+    assert _set_interval(v, msg_id, 0) == 0  # 0: the stream's default rate on this link, as PX4
+    assert _count(v, name, seconds) == pytest.approx(default_hz * seconds, abs=1)
+    assert _set_interval(v, msg_id, 1e6) == 0  # changed rate, then 0 again: the default, not the last one
+    assert _set_interval(v, msg_id, 0) == 0
+    assert _count(v, name, seconds) == pytest.approx(default_hz * seconds, abs=1)
+
+
+def test_normal_link_mode_has_px4s_normal_defaults_and_restores_them():
+    v = Vehicle(sim_config(vehicle={"link_mode": "normal", "estimator_init_s": 0.0}))
+    assert _count(v, "ATTITUDE", 2.0) == pytest.approx(30, abs=1)  # 15 Hz
+    assert _count(v, "ODOMETRY", 2.0) == 0  # not streamed on a ground-station link
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ODOMETRY, 20_000) == 0
+    assert _count(v, "ODOMETRY", 2.0) == pytest.approx(100, abs=1)
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ODOMETRY, 0) == 0
+    assert _count(v, "ODOMETRY", 2.0) == 0
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ATTITUDE, -1) == 0
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ATTITUDE, 0) == 0
+    assert _count(v, "ATTITUDE", 2.0) == pytest.approx(30, abs=1)
+
+
+def test_configured_stream_rate_is_the_default_that_interval_zero_restores():
+    v = Vehicle(sim_config(vehicle={"streams_hz": {"ATTITUDE": 40}, "estimator_init_s": 0.0}))
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ATTITUDE, -1) == 0
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_ATTITUDE, 0) == 0
+    assert _count(v, "ATTITUDE", 1.0) == pytest.approx(40, abs=1)
+
+
+def test_heartbeat_and_unknown_stream_intervals_are_refused_failed(vehicle):
+    v = vehicle
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_HEARTBEAT, -1) == mav.MAV_RESULT_FAILED
+    assert _count(v, "HEARTBEAT", 3.0) == pytest.approx(3, abs=1)  # still 1 Hz
+    assert _set_interval(v, mav.MAVLINK_MSG_ID_VFR_HUD, 100_000) == mav.MAV_RESULT_FAILED
 
 
 def test_request_message_autopilot_version_has_capabilities(vehicle):
