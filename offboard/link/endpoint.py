@@ -2,7 +2,8 @@
 
 The CLI flags of ``offboard run`` map onto these forms (see :func:`endpoint_from_flags`)::
 
-    --udp [HOST]:PORT        udpin://HOST:PORT       (listen, reply to whoever sent last, like MAVSDK's udpin)
+    --udp [HOST]:PORT        udpin://HOST:PORT       (listen, reply to whoever sent last, like MAVSDK's udpin;
+                                                      only to the locked peer after Link.lock_peer)
     --udp-out HOST:PORT      udpout://HOST:PORT      (send to HOST:PORT)
     --tcp HOST:PORT          tcp://HOST:PORT         (connect, reconnect with backoff)
     --serial DEVICE[:BAUD]   serial://DEVICE?baud=N  (raw termios)
