@@ -21,6 +21,8 @@ loop:
 
 mission:
   arm: false              # --arm sets it: arm from here (otherwise wait for the pilot to arm)
+  takeover: false         # --takeover sets it: fly a vehicle that was already armed (e.g. hovering in Position)
+                          # when the service started; without it (or --arm) the service waits for it to disarm
   prestream_s: 1.0        # seconds of setpoints streamed before asking for OFFBOARD
   offboard_retries: 5
   command_timeout_s: 1.5   # one try of a command waits this long for its COMMAND_ACK

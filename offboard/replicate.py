@@ -31,9 +31,8 @@ from offboard.control.law import (
 from offboard.control.trajectory import min_jerk_sample
 from offboard.dynamics.paper_plant import STATE_SIZE
 from offboard.simulation import controls_on_grid, simulate
+from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
-TRAJECTORY_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "psi", "theta", "phi", "xd", "yd", "zd",
-                      "u", "tau1", "tau2", "tau3")
 STATUS_TEXT = {STATUS_NO_UPWARD_FORCE: "desired force with no upward component (inverse kinematics degenerate)",
                STATUS_NOT_FINITE: "state or command became non-finite (diverged)"}
 

@@ -68,6 +68,7 @@ class ServiceConfig:
     quiet_streams: bool = True
     # mission
     arm: bool = False
+    takeover: bool = False  # fly a vehicle someone else armed (already flying) without --arm
     prestream_s: float = 1.0
     offboard_retries: int = 5
     command_timeout_s: float = 1.5
@@ -158,6 +159,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         read_vehicle_params=loop.boolean("read_vehicle_params", True),
         quiet_streams=loop.boolean("quiet_streams", True),
         arm=mission.boolean("arm", False),
+        takeover=mission.boolean("takeover", False),
         prestream_s=mission.number("prestream_s", 1.0, min_value=0.0),
         offboard_retries=mission.integer("offboard_retries", 5, min_value=1),
         command_timeout_s=mission.number("command_timeout_s", 1.5, positive=True),

@@ -1,11 +1,19 @@
-"""The offboard service: MAVLink state in, backstepping setpoints out, the PX4 offboard handshake and failsafes.
+"""The offboard service: one vehicle, one link, one controller, and the PX4 offboard handshake.
 
-Data flows one way: link → :mod:`offboard.service.state` → the controller (``offboard.control``) →
-:mod:`offboard.service.setpoints` → link. The control step runs in the link's receive callback, on each new
-state sample (capped at ``max_rate_hz`` in *vehicle* time, so lockstep flights are deterministic); a watchdog
-timer takes over when samples stop (level hover setpoint, learning frozen, then Hold/Land). The mission
-(:meth:`OffboardService.fly`) is a coroutine that waits on conditions the step and the heartbeat handler
-resolve: it never polls.
+Data flows one way: link → :mod:`offboard.service.state` → :func:`offboard.service.step.control_step` (the law
+and the setpoint, no asyncio) → link. The service wires the units together:
+
+- :mod:`~offboard.service.phases`: the phases of a flight and the transitions allowed between them;
+- :mod:`~offboard.service.vehicle_view`: the vehicle as its heartbeats show it (mode, armed, in the air);
+- :mod:`~offboard.service.failsafe`: the failsafe rules (stale state, a failing law, weight bounds, resumption);
+- :mod:`~offboard.service.streams`: the telemetry streams asked for, and put back on exit;
+- :mod:`~offboard.service.commands`: commands with their acknowledgements and retries;
+- :mod:`~offboard.service.logs`: the CSV logs and loop statistics.
+
+The control step runs in the link's receive callback, on each new state sample (capped at ``max_rate_hz`` in
+*vehicle* time, so lockstep flights are deterministic); a watchdog timer takes over when samples stop (level hover
+setpoint, learning frozen, then the failsafe action). The mission (:meth:`OffboardService.fly`) is a coroutine
+that waits on conditions the step and the heartbeat handler resolve: it never polls.
 """
 
 from __future__ import annotations
@@ -17,45 +25,29 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.control.trajectory import MinimumJerk, hover
-from offboard.control.types import Command, VehicleState
-from offboard.frames import euler_zyx_from_quat
+from offboard.control.types import Command
 from offboard.link import Endpoint, Link, open_link
-from offboard.replicate import TRAJECTORY_COLUMNS
-from offboard.service.autopilot import (
-    ARDUPILOT,
-    GUID_OPTIONS_THRUST_AS_THRUST,
-    Flavor,
-    ModeRequest,
-    command_name,
-    flavor_of,
-    result_name,
-)
+from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST, Flavor, command_name, result_name
 from offboard.service.commands import CommandClient, CommandTimeoutError, wait_future
 from offboard.service.config import ServiceConfig
+from offboard.service.failsafe import RESUME_MAX_SPEED_M_S, FailsafeRules
 from offboard.service.logs import CsvLog, LoopStats
-from offboard.service.setpoints import (
-    AttitudeSetpoint,
-    TorqueSetpoint,
-    attitude_setpoint,
-    command_is_finite,
-    idle_attitude,
-    idle_torque,
-    level_hover_attitude,
-    level_hover_torque,
-    torque_setpoint,
-)
+from offboard.service.phases import FLYING_PHASES, Phase, PhaseMachine
+from offboard.service.setpoints import AttitudeSetpoint, TorqueSetpoint
 from offboard.service.state import PairAssembler, RateGate, StateSample, sample_from_odometry
+from offboard.service.step import Controller, StepOutput, TrackingErrors, control_step, hover_setpoint
+from offboard.service.streams import StreamRequests
+from offboard.service.vehicle_view import VehicleView
+from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
 _ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
-_ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
 _ID_HEARTBEAT = mavlink2.MAVLINK_MSG_ID_HEARTBEAT
 _ID_ODOMETRY = mavlink2.MAVLINK_MSG_ID_ODOMETRY
 _ID_LPN = mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
@@ -65,41 +57,17 @@ _ID_EXT = mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 _ID_TEXT = mavlink2.MAVLINK_MSG_ID_STATUSTEXT
 _ID_PARAM = mavlink2.MAVLINK_MSG_ID_PARAM_VALUE
 _PROGRESS_PERIOD_S = 5.0
-_UNUSED_STREAMS = (
-    mavlink2.MAVLINK_MSG_ID_ATTITUDE, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink2.MAVLINK_MSG_ID_ATTITUDE_TARGET,
-    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS,
-)
 _STATE_TIMEOUT_S = 10.0
-_RESUME_FRESH_S = 0.5
 _RESUME_MIN_DURATION_S = 5.0
-_RESUME_MAX_SPEED_M_S = 0.3  # the new move starts at rest: wait for the vehicle's Hold to brake
+_RESTORE_STREAMS_TIMEOUT_S = 2.0
+# The vehicle may move to another UDP address only after its locked one has been silent this long (a restart).
+_PEER_SILENCE_S = 3.0
+
+__all__ = ["Controller", "FlightResult", "OffboardService", "Phase", "ServiceError"]
 
 
 class ServiceError(RuntimeError):
     """A mission step failed; ``str()`` is one line telling the user what happened and what to check."""
-
-
-class Controller(Protocol):
-    """What the service needs of ``offboard.control.controller.NeuroAdaptiveBackstepping``."""
-
-    freeze_learning: bool
-
-    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
-
-    def set_reference(self, ref: MinimumJerk) -> None: ...
-
-    def restart(self) -> None: ...
-
-
-class Phase(str, Enum):
-    CONNECTING = "connecting"
-    PRESTREAM = "prestream"       # setpoints streamed, vehicle not ours yet
-    TRAJECTORY = "trajectory"
-    HOLD = "hold"                 # at the end point, still in offboard
-    LEFT_OFFBOARD = "left"        # the vehicle left offboard (its failsafe, ours, or a pilot)
-    ENDING = "ending"             # end action commanded
-    DONE = "done"
 
 
 @dataclass
@@ -146,17 +114,15 @@ class OffboardService:
         self.signing_key: bytes | None = None  # MAVLink 2 signing (32 bytes, set before open(); never logged)
         self.commands: CommandClient | None = None
         self.stats = LoopStats(1.0 / cfg.max_rate_hz)
-        self.phase = Phase.CONNECTING
-        # vehicle view
-        self.flavor: Flavor | None = None
-        self.vehicle_component: int | None = None
-        self.armed = False
-        self.custom_mode: int | None = None
-        self.landed_state = mavlink2.MAV_LANDED_STATE_UNDEFINED
+        self.phases = PhaseMachine()
+        self.view = VehicleView(cfg.target_component)
+        self.failsafe = FailsafeRules(cfg)
+        self.streams = StreamRequests()
+        self.tracking = TrackingErrors()
         self.last_text = ""
         self.ignored_other_system = 0
         self.ignored_other_component = 0
-        self.heartbeats = 0
+        self.before_heartbeat = 0  # the vehicle's own messages before its heartbeat was seen (not rejections)
         # state and control
         self._pair = PairAssembler()
         self._odometry_seen = False
@@ -165,23 +131,17 @@ class OffboardService:
         self._last_step_t = -math.inf
         self._last_step_wall = 0.0
         self._arrival = 0.0
+        self.law_setpoints_sent = 0
         self.controller: Controller | None = None
         self._active_reference: MinimumJerk | None = None
         self._pending_reference: Callable[[StateSample], MinimumJerk] | None = None
         self._reference_started: asyncio.Future[float] | None = None
         self.trajectory_end_t = math.inf
         self.engaged = False
-        self._expected_mode: ModeRequest | None = None
         self.offboard_lost = False
         self._ending = False
-        self.stale = False
-        self._stale_since = 0.0
-        self._fresh_since = 0.0
-        self._law_failing_since = math.nan
+        self._commanded: tuple[int, str] | None = None  # (custom_mode, why) of the last mode we commanded
         self.resumes = 0
-        self.failsafe_commanded = False
-        self._weights_frozen = False
-        self._learning_frozen = True
         self._waiters: list[_Waiter] = []
         self._watchdog: asyncio.TimerHandle | None = None
         self._heartbeat_timer: asyncio.TimerHandle | None = None
@@ -189,14 +149,56 @@ class OffboardService:
         self._failsafe_task: asyncio.Task[None] | None = None
         self._next_progress_t = -math.inf
         self._param_waiters: dict[str, asyncio.Future[float]] = {}
-        self._sq_err = np.zeros(3)
         self.trajectory_timing: tuple[float, float] | None = None  # (vehicle s, wall s) from start to end
-        self._err_count = 0
-        self._max_err = 0.0
         self.csv: CsvLog | None = None
         self.trajectory_csv: CsvLog | None = None  # offboard plot's input (offboard.replicate's columns)
         self.trajectory_t0 = math.nan
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._result = FlightResult(False, "not flown")
+
+    # ------------------------------------------------------------------------------------------ views
+
+    @property
+    def phase(self) -> Phase:
+        return self.phases.phase
+
+    @property
+    def flavor(self) -> Flavor | None:
+        return self.view.flavor
+
+    @property
+    def vehicle_component(self) -> int | None:
+        return self.view.component
+
+    @property
+    def armed(self) -> bool:
+        return self.view.armed
+
+    @property
+    def custom_mode(self) -> int | None:
+        return self.view.custom_mode
+
+    @property
+    def landed_state(self) -> int:
+        return self.view.landed_state
+
+    @property
+    def heartbeats(self) -> int:
+        return self.view.heartbeats
+
+    @property
+    def stale(self) -> bool:
+        return self.failsafe.stale
+
+    def learning_allowed(self) -> bool:
+        """Whether the networks learn at this step (derived: flying phase, fresh state, law working)."""
+        return self.failsafe.learning_allowed(self.phase in FLYING_PHASES)
+
+    def airborne(self) -> bool:
+        """The vehicle is armed and flying (EXTENDED_SYS_STATE, or armed and above its local origin)."""
+        s = self.last_sample
+        height_m = -float(s.position_ned_m[2]) if s is not None and s.valid else 0.0
+        return self.view.airborne(height_m)
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -221,22 +223,38 @@ class OffboardService:
             self._status_timer = self._loop.call_later(self.cfg.status_period_s, self._send_status)
 
     async def close(self) -> None:
-        """Stop timers, close the link and the logs (flushed)."""
+        """Put the telemetry streams back, stop timers, close the link and the logs (flushed)."""
+        if self._failsafe_task is not None and not self._failsafe_task.done():
+            self._failsafe_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await self._failsafe_task
+        await self.restore_streams()
         for timer in (self._heartbeat_timer, self._watchdog, self._status_timer):
             if timer is not None:
                 timer.cancel()
         self._heartbeat_timer = self._watchdog = self._status_timer = None
         if self.link is not None and self.cfg.status_period_s > 0.0:
             self.say(self.status_line())
-        if self._failsafe_task is not None and not self._failsafe_task.done():
-            self._failsafe_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await self._failsafe_task
         if self.link is not None:
             await self.link.close()
         for log in (self.csv, self.trajectory_csv):
             if log is not None:
                 log.close()
+
+    async def restore_streams(self) -> None:
+        """Every stream interval the service changed back to the autopilot's default (interval 0)."""
+        if self.link is None or self.commands is None or not self.streams.changed or self.link.closed:
+            return
+        try:
+            ok, n = await self.streams.restore(self.commands.send_once, self.commands.discard,
+                                               _RESTORE_STREAMS_TIMEOUT_S)
+        except Exception as exc:  # the link may already be gone: exiting must go on
+            self.say(f"telemetry streams not restored: {exc}")
+            return
+        if ok == n:
+            self.say(f"telemetry streams restored to the vehicle's defaults ({n})")
+        else:
+            self.say(f"telemetry streams: {ok} of {n} restored to the vehicle's defaults (no answer for the rest)")
 
     def rejections(self) -> dict[str, int]:
         """Every input refused so far, by cause: the link's (framing, CRC, unknown id, signature), other
@@ -292,8 +310,11 @@ class OffboardService:
         if mid == _ID_HEARTBEAT:
             self._on_heartbeat(msg, comp)
             return
-        if comp != self.vehicle_component:
-            self.ignored_other_component += 1
+        if comp != self.view.component:
+            if self.view.component is None and comp == self.cfg.target_component:
+                self.before_heartbeat += 1  # the vehicle's telemetry before its first heartbeat: not a rejection
+            else:
+                self.ignored_other_component += 1
             return
         if mid == _ID_ODOMETRY:
             if self.cfg.state_source == "local_position":
@@ -314,7 +335,7 @@ class OffboardService:
             if self.commands is not None and msg.target_system in (0, self.cfg.system_id):
                 self.commands.on_ack(msg)
         elif mid == _ID_EXT:
-            self.landed_state = msg.landed_state
+            self.view.on_extended_state(msg)
             self._check_waiters()
         elif mid == _ID_TEXT:
             self.last_text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
@@ -326,46 +347,37 @@ class OffboardService:
                 fut.set_result(float(msg.param_value))
 
     def _on_heartbeat(self, msg: mavlink2.MAVLink_heartbeat_message, comp: int) -> None:
-        if self.vehicle_component is None:
-            wanted = self.cfg.target_component
-            flavor = flavor_of(msg.autopilot)
-            if flavor is None or (wanted != 0 and comp != wanted) or msg.type in (
-                    mavlink2.MAV_TYPE_GCS, mavlink2.MAV_TYPE_ONBOARD_CONTROLLER):
-                self.ignored_other_component += 1
-                return
-            self.vehicle_component = comp
-            self.flavor = flavor
-            if self.commands is not None:
-                self.commands.target_component = comp
-        elif comp != self.vehicle_component:
+        event = self.view.on_heartbeat(msg, comp)
+        if not event.accepted:
             self.ignored_other_component += 1
             return
-        self.heartbeats += 1
-        self.armed = bool(msg.base_mode & _ARMED)
-        if msg.custom_mode != self.custom_mode:
-            previous = self.custom_mode
-            self.custom_mode = msg.custom_mode
-            assert self.flavor is not None
-            if previous is not None:
-                self.say(f"mode: {self.flavor.mode_name(previous)} -> {self.flavor.mode_name(msg.custom_mode)}")
+        if event.discovered:
+            if self.commands is not None:
+                self.commands.target_component = comp
+            if self.link is not None:
+                # From now on the link talks to this vehicle's address only (see offboard.link.link).
+                self.link.lock_peer(_PEER_SILENCE_S, self.say)
+        if event.mode_changed:
+            if event.previous_mode is not None:
+                self.say(f"mode: {self.view.mode_name(event.previous_mode)} -> {self.view.mode_name()}")
             self._on_mode_change()
         self._check_waiters()
 
     def _on_mode_change(self) -> None:
         assert self.flavor is not None and self.custom_mode is not None
-        in_offboard = self.flavor.is_mode(self.custom_mode, self.flavor.offboard)
+        in_offboard = self.view.in_mode(self.flavor.offboard)
         if self._ending:
             self.engaged = self.engaged and in_offboard
             return
         if self.engaged and not in_offboard and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
-            ours = self._expected_mode is not None and self.custom_mode == self._expected_mode.custom_mode
             self.engaged = False
             self.offboard_lost = True
-            now = self.flavor.mode_name(self.custom_mode)
-            why = "our failsafe" if ours else "its own failsafe or a pilot"
-            self.say(f"vehicle left {self.flavor.offboard.name} for {now} ({why}): holding where it is, "
-                     "learning frozen")
-            self._enter_left_offboard()
+            commanded = self._commanded
+            why = (commanded[1] if commanded is not None and commanded[0] == self.custom_mode
+                   else "its own failsafe or a pilot")
+            self.say(f"vehicle left {self.flavor.offboard.name} for {self.view.mode_name()} ({why}): "
+                     "the law is paused, learning frozen")
+            self.phases.to(Phase.LEFT_OFFBOARD)
 
     # ------------------------------------------------------------------------------------------ control step
 
@@ -388,8 +400,7 @@ class OffboardService:
             self.stats.skipped_rate += 1
             return
         gap_s = s.t_s - self._last_step_t
-        if gap_s > self.cfg.max_state_age_s and self._active_reference is not None and self.phase in (
-                Phase.TRAJECTORY, Phase.HOLD):
+        if gap_s > self.cfg.max_state_age_s and self._active_reference is not None and self.phase in FLYING_PHASES:
             self._restart_law(gap_s)
         self._step(s)
 
@@ -404,39 +415,16 @@ class OffboardService:
         self.say(f"vehicle time jumped {gap_s:.2f} s since the last step: the law restarts on the same reference")
 
     def _step(self, s: StateSample) -> None:
-        cfg = self.cfg
-        cmd: Command | None = None
         if self._pending_reference is not None:
             self._start_reference(s)
-        sp: AttitudeSetpoint | TorqueSetpoint
-        saturated = False
-        if self.phase in (Phase.CONNECTING, Phase.PRESTREAM) or self.controller is None:
-            yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2])
-            sp = idle_attitude(yaw) if cfg.output == "attitude" else idle_torque()
-        elif self.phase in (Phase.LEFT_OFFBOARD, Phase.ENDING, Phase.DONE):
-            # The vehicle flies itself (Hold, Land): the law is paused (no error integrates); the stream goes
-            # on (proof of life for a later re-engagement, and the lockstep clock), level at hover thrust.
-            sp = self._hover_setpoint(s)
-        else:
-            ctrl = self.controller
-            ctrl.freeze_learning = self._learning_frozen or self._weights_frozen
-            try:
-                cmd = ctrl.update(s.t_s, s.paper_state)  # packed (12,): no VehicleState to build and unpack
-            except ValueError as exc:  # degenerate force demand, non-finite output
-                cmd = None
-                self._law_error(exc, s.t_s)
-            if cmd is not None and not command_is_finite(cmd):
-                cmd = None
-                self._law_error(ValueError("non-finite command"), s.t_s)
-            if cmd is None:
-                sp = self._failsafe_setpoint(s)
-            elif cfg.output == "attitude":
-                sp = attitude_setpoint(cmd, cfg)
-                saturated = sp.tilt_saturated or sp.thrust_saturated
-            else:
-                sp = torque_setpoint(cmd, cfg)
-                saturated = sp.torque_saturated or sp.thrust_saturated
-        self._send_setpoint(sp, s.t_s)
+        out = control_step(self.phase, self.cfg, s, self.controller, airborne=self.airborne(),
+                           learning=self.learning_allowed())
+        if out.law_error is not None:
+            self.stats.failsafe_setpoints += 1
+            self._law_error(out.law_error, s.t_s)
+        self._send_setpoint(out.setpoint, s.t_s)
+        if out.command is not None:
+            self.law_setpoints_sent += 1
         now = time.perf_counter()
         latency_us = (now - self._arrival) * 1e6
         jitter = None
@@ -444,63 +432,49 @@ class OffboardService:
             jitter = abs((now - self._last_step_wall) - (s.t_s - self._last_step_t)) * 1e6
         overrun = self.stats.record(latency_us, jitter)
         self._last_step_t, self._last_step_wall = s.t_s, now
-        if saturated:
+        if out.saturated:
             self.stats.saturated_steps += 1
-        if cmd is not None:
-            self._after_command(s, cmd)
+        if out.command is not None:
+            self._after_command(s, out.command)
         if self.csv is not None:
-            self._log_row(s, cmd, sp, latency_us, jitter, overrun, saturated)
+            self._log_row(s, out, latency_us, jitter, overrun)
         if self._waiters:
             self._check_waiters()
 
-    def _law_error(self, exc: ValueError, t_s: float) -> None:
+    def _law_error(self, why: str, t_s: float) -> None:
         """The law gave no usable command: hover setpoint now; failsafe when it lasts (in vehicle time)."""
         self.stats.invalid_commands += 1
-        self._learning_frozen = True
-        if math.isnan(self._law_failing_since):
-            self._law_failing_since = t_s
-            if self.engaged:
-                self.say(f"controller: {exc}; level hover setpoint until it recovers, {self.cfg.failsafe_action} "
-                         f"after {self.cfg.failsafe_after_s:g} s")
-        if (self.engaged and not self.failsafe_commanded
-                and t_s - self._law_failing_since >= self.cfg.failsafe_after_s):
-            self.failsafe_commanded = True
-            self._failsafe_task = asyncio.get_running_loop().create_task(
-                self._command_failsafe(f"no usable command from the law for {self.cfg.failsafe_after_s:g} s"))
+        if self.failsafe.law_failed(t_s) and self.engaged:
+            self.say(f"controller: {why}; level hover setpoint until it recovers, {self.cfg.failsafe_action} "
+                     f"after {self.cfg.failsafe_after_s:g} s")
+        if self.failsafe.law_action_due(t_s, self.engaged):
+            self._start_failsafe(f"no usable command from the law for {self.cfg.failsafe_after_s:g} s")
 
     def _after_command(self, s: StateSample, cmd: Command) -> None:
-        if not math.isnan(self._law_failing_since):
-            self.say(f"controller: usable again after {s.t_s - self._law_failing_since:.2f} s")
-            self._law_failing_since = math.nan
-            self._learning_frozen = self.stale or self.phase not in (Phase.TRAJECTORY, Phase.HOLD)
-        if not self._weights_frozen and max(cmd.w1_norm, cmd.w2_norm) > self.cfg.weight_norm_max:
-            self._weights_frozen = True
+        lasted = self.failsafe.law_recovered(s.t_s)
+        if lasted is not None:
+            self.say(f"controller: usable again after {lasted:.2f} s")
+        if self.failsafe.weights_exceeded(cmd.w1_norm, cmd.w2_norm):
             self.say(f"network weights reached ‖W‖ = {max(cmd.w1_norm, cmd.w2_norm):.3g} > "
                      f"{self.cfg.weight_norm_max:g} (safety.weight_norm_max): learning frozen for this flight")
-        if self.trajectory_csv is not None and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
+        flying = self.phase in FLYING_PHASES
+        if self.trajectory_csv is not None and flying:
             p, e = s.position_m, cmd.position_error_m
             tau = cmd.tau_generalized_nm
             self.trajectory_csv.write([s.t_s - self.trajectory_t0, *p, *s.velocity_m_s, *s.eta_rad, p[0] + e[0],
                                        p[1] + e[1], p[2] + e[2], cmd.thrust_n, tau[0], tau[1], tau[2]])
         if self.phase == Phase.TRAJECTORY and s.t_s <= self.trajectory_end_t:
-            ex, ey, ez = (float(v) for v in cmd.position_error_m)
-            sq = self._sq_err
-            sq[0] += ex * ex
-            sq[1] += ey * ey
-            sq[2] += ez * ez
-            self._err_count += 1
-            norm = math.sqrt(ex * ex + ey * ey + ez * ez)
-            if norm > self._max_err:
-                self._max_err = norm
-        if s.t_s >= self._next_progress_t and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
+            self.tracking.add(cmd.position_error_m)
+        if s.t_s >= self._next_progress_t and flying:
             self._next_progress_t = s.t_s + _PROGRESS_PERIOD_S
             p = s.position_m
             self.say(f"t={s.t_s:8.2f} s  {self.phase.value:10s} pos N,E,Up = ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:6.2f}) m"
-                     f"  |e| = {float(np.linalg.norm(cmd.position_error_m)):.3f} m  ‖W1‖ = {cmd.w1_norm:.2f}")
+                     f"  |e| = {float(np.linalg.norm(cmd.position_error_m)):.3g} m  ‖W1‖ = {cmd.w1_norm:.3g}"
+                     f"  ‖W2‖ = {cmd.w2_norm:.3g}")
 
     def _send_setpoint(self, sp: AttitudeSetpoint | TorqueSetpoint, t_s: float) -> None:
         assert self.link is not None
-        target_comp = self.vehicle_component or self.cfg.target_component
+        target_comp = self.view.component or self.cfg.target_component
         if isinstance(sp, AttitudeSetpoint):
             r = sp.body_rates_frd_rad_s
             q = sp.q_ned_frd
@@ -515,19 +489,10 @@ class OffboardService:
                 [float(tau[0]), float(tau[1]), float(tau[2]), float(sp.thrust), 0.0, 0.0, 0.0, 0.0])
         self.link.send(msg)
 
-    def _failsafe_setpoint(self, s: StateSample | None) -> AttitudeSetpoint | TorqueSetpoint:
-        self.stats.failsafe_setpoints += 1
-        return self._hover_setpoint(s)
-
-    def _hover_setpoint(self, s: StateSample | None) -> AttitudeSetpoint | TorqueSetpoint:
-        if self.cfg.output == "torque":
-            return level_hover_torque(self.cfg)
-        yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2]) if s is not None and s.valid else 0.0
-        return level_hover_attitude(yaw, self.cfg)
-
-    def _log_row(self, s: StateSample, cmd: Command | None, sp: AttitudeSetpoint | TorqueSetpoint,
-                 latency_us: float, jitter: float | None, overrun: bool, saturated: bool) -> None:
+    def _log_row(self, s: StateSample, out: StepOutput, latency_us: float, jitter: float | None,
+                 overrun: bool) -> None:
         nan3 = (math.nan, math.nan, math.nan)
+        cmd, sp = out.command, out.setpoint
         if cmd is not None:
             e = cmd.position_error_m
             ref = s.position_m + e
@@ -536,14 +501,14 @@ class OffboardService:
         else:
             law = (*nan3, *nan3, *nan3, *nan3, math.nan, math.nan, math.nan, *nan3, *nan3, *nan3, *nan3)
         if isinstance(sp, AttitudeSetpoint):
-            out = (*sp.q_ned_frd, sp.thrust, *nan3)
+            sent = (*sp.q_ned_frd, sp.thrust, *nan3)
         else:
-            out = (math.nan, math.nan, math.nan, math.nan, sp.thrust, *sp.torque)
+            sent = (math.nan, math.nan, math.nan, math.nan, sp.thrust, *sp.torque)
         assert self.csv is not None
         self.csv.write([s.t_s, self.phase.value, *s.position_m, *s.velocity_m_s, *s.eta_rad, *s.eta_rate_rad_s,
-                        *law, *out, (time.perf_counter() - s.arrival_s) * 1e3, latency_us,
+                        *law, *sent, (time.perf_counter() - s.arrival_s) * 1e3, latency_us,
                         math.nan if jitter is None else jitter, overrun, self.stale,
-                        self._learning_frozen or self._weights_frozen, saturated])
+                        not self.learning_allowed(), out.saturated])
 
     # ------------------------------------------------------------------------------------------ references
 
@@ -559,11 +524,6 @@ class OffboardService:
             self.trajectory_t0 = s.t_s
         if self._reference_started is not None and not self._reference_started.done():
             self._reference_started.set_result(s.t_s)
-
-    def _enter_left_offboard(self) -> None:
-        """The vehicle is not ours any more: hold where it is, learning frozen (the vehicle flies itself)."""
-        self.phase = Phase.LEFT_OFFBOARD
-        self._learning_frozen = True
 
     # ------------------------------------------------------------------------------------------ staleness
 
@@ -588,12 +548,9 @@ class OffboardService:
         self._arm_watchdog(now + min(self.stats.period_s, 0.02))
 
     def _enter_stale(self, why: str) -> None:
-        if self.stale:
+        if not self.failsafe.state_lost(time.perf_counter()):
             return
-        self.stale = True
-        self._stale_since = time.perf_counter()
         self.stats.stale_events += 1
-        self._learning_frozen = True
         if self.engaged:
             self.say(f"state lost: {why}; learning frozen, level hover setpoint, "
                      f"{self.cfg.failsafe_action} in {self.cfg.failsafe_after_s:g} s unless state returns")
@@ -604,29 +561,28 @@ class OffboardService:
         if self.phase in (Phase.CONNECTING, Phase.PRESTREAM, Phase.DONE):
             return
         s = self.last_sample
-        self._send_setpoint(self._failsafe_setpoint(s), s.t_s if s is not None else 0.0)
-        if (self.engaged and not self.failsafe_commanded
-                and now - self._stale_since >= self.cfg.failsafe_after_s):
-            self.failsafe_commanded = True
-            self._failsafe_task = asyncio.get_running_loop().create_task(
-                self._command_failsafe(f"state stale for {self.cfg.failsafe_after_s:g} s"))
+        self.stats.failsafe_setpoints += 1
+        self._send_setpoint(hover_setpoint(self.cfg, s), s.t_s if s is not None else 0.0)
+        if self.failsafe.stale_action_due(now, self.engaged):
+            self._start_failsafe(f"state stale for {self.cfg.failsafe_after_s:g} s")
 
     def _leave_stale(self, s: StateSample) -> None:
-        self.stale = False
-        self._fresh_since = time.perf_counter()
-        lost_for = time.perf_counter() - self._stale_since
-        if self.phase in (Phase.TRAJECTORY, Phase.HOLD) and self.engaged:
-            self._learning_frozen = False
+        lost_for = self.failsafe.state_back(time.perf_counter())
         if self.phase not in (Phase.CONNECTING, Phase.PRESTREAM):
             self.say(f"state back after {lost_for:.2f} s (t = {s.t_s:.2f} s)")
         if self._watchdog is None:
             self._arm_watchdog(s.arrival_s + self.cfg.max_state_age_s)
 
+    def _start_failsafe(self, why: str) -> None:
+        self.failsafe.command_action()
+        assert self._loop is not None
+        self._failsafe_task = self._loop.create_task(self._command_failsafe(why))
+
     async def _command_failsafe(self, why: str) -> None:
         action = self.cfg.failsafe_action
         self.say(f"{why}: commanding {action}")
         try:
-            await self.set_mode(action)
+            await self.set_mode(action, f"our failsafe: {why}")
             self.say(f"failsafe: {action} acknowledged")
         except ServiceError as exc:
             self.say(f"failsafe: {exc}")
@@ -661,8 +617,8 @@ class OffboardService:
 
     # ------------------------------------------------------------------------------------------ commands
 
-    def in_mode(self, request: ModeRequest) -> bool:
-        return self.custom_mode is not None and self.custom_mode == request.custom_mode
+    def in_mode(self, request: Any) -> bool:
+        return self.view.in_mode(request)
 
     async def _command(self, command: int, *params: float) -> int:
         assert self.commands is not None
@@ -703,11 +659,12 @@ class OffboardService:
             if seen in self._waiters:
                 self._waiters.remove(seen)
 
-    async def set_mode(self, action: str) -> None:
-        """Command ``"hold"`` or ``"land"``; done when acknowledged or when the heartbeat shows the mode."""
+    async def set_mode(self, action: str, why: str) -> None:
+        """Command ``"hold"`` or ``"land"`` (``why``: how the mode change is reported when the vehicle leaves
+        OFFBOARD for it); done when acknowledged or when the heartbeat shows the mode."""
         assert self.flavor is not None
         request = self.flavor.mode(action)
-        self._expected_mode = request
+        self._commanded = (request.custom_mode, why)
         result = await self._command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
                                            lambda: self.in_mode(request), request.name)
         if result != _ACCEPTED:
@@ -746,6 +703,7 @@ class OffboardService:
         except ServiceError:
             self.say(f"vehicle does not publish its limits; using {v.name} from the configuration")
         self.cfg = dataclasses.replace(self.cfg, vehicle=v)
+        self.failsafe.cfg = self.cfg
 
     # ------------------------------------------------------------------------------------------ mission
 
@@ -760,10 +718,12 @@ class OffboardService:
         interrupted = False
         try:
             await self._discover()
-            await self._request_streams()
+            await self.streams.request(self._command, cfg.state_source, cfg.stream_rate, cfg.quiet_streams,
+                                       self.say, (ServiceError,))
             await self.until(lambda: self.last_sample is not None, _STATE_TIMEOUT_S,
                              "a state sample (ODOMETRY, or LOCAL_POSITION_NED + ATTITUDE_QUATERNION)")
-            self.phase = Phase.PRESTREAM
+            await self._wait_for_a_vehicle_to_fly()
+            self.phases.to(Phase.PRESTREAM)
             t_stream = self._vehicle_time()
             await self.until(lambda: self._vehicle_time() >= t_stream + cfg.prestream_s, _STATE_TIMEOUT_S
                              + cfg.prestream_s * 20.0, f"{cfg.prestream_s:g} s of setpoint streaming")
@@ -777,16 +737,32 @@ class OffboardService:
             ok, message = True, "flight complete"
         except asyncio.CancelledError:
             interrupted = True
-            message = "interrupted"
+            message = "stopped by the user"
             raise
         except ServiceError as exc:
             message = str(exc)
         finally:
             if not ok:
-                await self._leave_vehicle(cfg.exit_action, "interrupted" if interrupted else "mission failed")
-            self.phase = Phase.DONE
+                await self._leave_vehicle(cfg.exit_action, "stopped by the user" if interrupted
+                                          else f"mission failed ({message})")
+            self.phases.finish()
             self._result = FlightResult(ok, message, self.metrics())
         return self._result
+
+    async def _wait_for_a_vehicle_to_fly(self) -> None:
+        """A vehicle armed by someone else is taken over only with ``--takeover`` (or ``--arm``: the user asked
+        to fly from here); otherwise wait, saying so, until it is disarmed (then it may be armed for us)."""
+        if not self.view.armed_at_discovery or not self.armed:
+            return
+        where = "in the air" if self.airborne() else "on the ground"
+        if self.cfg.takeover or self.cfg.arm:
+            self.say(f"vehicle already armed ({self.view.describe()}): taking it over from where it is "
+                     f"({'--takeover' if self.cfg.takeover else '--arm'})")
+            return
+        self.say(f"vehicle already armed {where} in {self.view.mode_name()}: not taking it over without "
+                 "--takeover; waiting for it to be disarmed")
+        await self.until(lambda: not self.armed, None, "the vehicle to be disarmed")
+        self.say("vehicle disarmed")
 
     async def _discover(self) -> None:
         assert self.link is not None
@@ -803,39 +779,6 @@ class OffboardService:
                                    "be read as a climb rate; set GUID_OPTIONS |= 8 and retry")
         if self.cfg.read_vehicle_params:
             await self._vehicle_params()
-
-    async def _request_streams(self) -> None:
-        interval_us = 1e6 / self.cfg.stream_rate
-        ids = {"odometry": [_ID_ODOMETRY], "local_position": [_ID_LPN, _ID_AQ]}
-        wanted = ids["local_position"] if self.cfg.state_source == "local_position" else ids["odometry"]
-        for mid in wanted:
-            result = await self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mid, interval_us)
-            if result != _ACCEPTED:
-                if self.cfg.state_source == "auto" and mid == _ID_ODOMETRY:
-                    self.say(f"ODOMETRY stream refused ({result_name(result)}): using LOCAL_POSITION_NED + "
-                             "ATTITUDE_QUATERNION")
-                    for alt in ids["local_position"]:
-                        r = await self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, alt, interval_us)
-                        if r != _ACCEPTED:
-                            self.say(f"stream {alt} refused ({result_name(r)}); using what the vehicle sends")
-                else:
-                    self.say(f"stream {mid} refused ({result_name(result)}); using what the vehicle sends")
-        with contextlib.suppress(ServiceError):
-            await self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, _ID_EXT, 2e5)
-        if self.cfg.quiet_streams:
-            # Streams the service does not read, off on this link only (PX4 keeps per-link streams): less to
-            # decode per control step, and room on slow links.
-            unused = list(_UNUSED_STREAMS)
-            if wanted == ids["odometry"] and self.cfg.state_source == "auto":
-                unused += ids["local_position"]
-            refused = 0
-            for mid in unused:
-                try:
-                    refused += await self._command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mid, -1.0) != _ACCEPTED
-                except ServiceError:
-                    refused += 1
-            if refused:
-                self.say(f"{refused} of {len(unused)} unused streams could not be turned off (harmless)")
 
     async def _arm(self) -> None:
         if self.armed:
@@ -854,6 +797,8 @@ class OffboardService:
                            (f" (last message: {self.last_text})" if self.last_text else ""))
 
     async def _engage_offboard(self) -> None:
+        """ENGAGING: the law holds the vehicle where it is, and OFFBOARD is requested once the law's first
+        setpoint is on the wire (a flying vehicle never gets a stale proof-of-life setpoint after the switch)."""
         assert self.flavor is not None
         request = self.flavor.offboard
         # A failsafe Hold/Land still being retried (its ACK and heartbeat lost in the outage) must not land
@@ -864,14 +809,18 @@ class OffboardService:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task
             self.say("failsafe command abandoned: state is back and the flight resumes")
+        yaw = self.reference_template.yaw_rad
+        sent = self.law_setpoints_sent
+        await self._start(lambda s: hover(s.position_m, yaw), Phase.ENGAGING)
+        await self.until(lambda: self.law_setpoints_sent > sent, _STATE_TIMEOUT_S, "the law's first setpoint")
         for attempt in range(1, self.cfg.offboard_retries + 1):
             result = await self._command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
                                                lambda: self.in_mode(request), request.name)
             if result == _ACCEPTED:
                 self.engaged = True
                 self.offboard_lost = False
-                self.failsafe_commanded = False
-                self._expected_mode = None
+                self.failsafe.engaged_again()
+                self._commanded = None
                 self.say(f"{request.name} engaged")
                 return
             self.say(f"{request.name} refused ({result_name(result)}, try {attempt}/{self.cfg.offboard_retries}):"
@@ -883,12 +832,11 @@ class OffboardService:
                            + "; is the setpoint stream reaching the vehicle?")
 
     async def _start(self, build: Callable[[StateSample], MinimumJerk], phase: Phase) -> float:
-        """Install a reference on the next sample; return that sample's time."""
+        """Move to ``phase`` and install a reference on the next sample; return that sample's time."""
         assert self._loop is not None
         self._reference_started = self._loop.create_future()
         self._pending_reference = build
-        self.phase = phase
-        self._learning_frozen = False
+        self.phases.to(phase)
         try:
             return await wait_future(self._reference_started, _STATE_TIMEOUT_S)
         except asyncio.TimeoutError:
@@ -902,6 +850,7 @@ class OffboardService:
         else:
             build = lambda s: template.shifted(template.start_m, s.t_s)  # noqa: E731
         await self._engage_offboard()
+        # A fresh law for the trajectory: what it integrated while the vehicle was not yet ours is dropped.
         self.controller = self.make_controller()
         t0 = await self._start(build, Phase.TRAJECTORY)
         assert self._active_reference is not None
@@ -919,20 +868,18 @@ class OffboardService:
             await self._resume(end_m)
 
     async def _resume(self, end_m: np.ndarray) -> None:
-        if not self.cfg.resume_after_loss:
-            raise ServiceError("vehicle left offboard; not resuming (mission.resume_after_loss: false)")
-        if self.resumes >= self.cfg.max_resumes:
-            raise ServiceError(f"vehicle left offboard again after {self.resumes} resumptions "
-                               f"(mission.max_resumes = {self.cfg.max_resumes}); leaving it in its mode")
+        refusal = self.failsafe.resume_refused(self.resumes)
+        if refusal is not None:
+            raise ServiceError(refusal)
         self.resumes += 1
-        self.say(f"waiting for fresh state and the vehicle below {_RESUME_MAX_SPEED_M_S:g} m/s to resume")
+        self.say(f"waiting for fresh state and the vehicle below {RESUME_MAX_SPEED_M_S:g} m/s to resume")
         await self.until(self._fresh_for_resume, None, "fresh state")
-        await self._engage_offboard()
         # The law restarts: its clock and integrals would otherwise jump over the gap in one step; what the
         # networks learned still holds for this vehicle, so the weights are kept.
         assert self.controller is not None
         self.controller.restart()
-        self._law_failing_since = math.nan
+        await self._engage_offboard()
+        self.controller.restart()
         remaining = max(self.trajectory_end_t - self._vehicle_time(), _RESUME_MIN_DURATION_S)
 
         def build(s: StateSample) -> MinimumJerk:
@@ -944,9 +891,8 @@ class OffboardService:
 
     def _fresh_for_resume(self) -> bool:
         s = self.last_sample
-        return (s is not None and not self.stale and self.custom_mode is not None
-                and time.perf_counter() - self._fresh_since > _RESUME_FRESH_S
-                and float(np.linalg.norm(s.velocity_m_s)) < _RESUME_MAX_SPEED_M_S)
+        return (s is not None and self.custom_mode is not None
+                and self.failsafe.fresh_for_resume(time.perf_counter(), float(np.linalg.norm(s.velocity_m_s))))
 
     async def _hold_then_end(self) -> None:
         assert self._active_reference is not None
@@ -957,10 +903,9 @@ class OffboardService:
         await self.until(lambda: self._vehicle_time() >= t_hold + self.cfg.hold_s or self.offboard_lost, None,
                          "the end of the hold")
         action = self.cfg.end_action
-        self._learning_frozen = True
         self._ending = True
-        await self.set_mode(action)
-        self.phase = Phase.ENDING
+        await self.set_mode(action, "the mission's end action")
+        self.phases.to(Phase.ENDING)
         self.engaged = False
         self.say(f"{self.flavor.mode(action).name if self.flavor else action} acknowledged")
         if action == "land":
@@ -974,8 +919,9 @@ class OffboardService:
         """On failure or interruption: if the vehicle is (or may be) ours, command ``action`` and report."""
         if self.flavor is None or not (self.engaged or self.in_mode(self.flavor.offboard)):
             return
+        self._ending = True
         try:
-            await self.set_mode(action)
+            await self.set_mode(action, why)
             self.say(f"{why}: vehicle left in {self.flavor.mode(action).name} (acknowledged)")
         except ServiceError as exc:
             self.say(f"{why}: could not leave the vehicle in {action}: {exc}; it falls back to its own "
@@ -986,12 +932,7 @@ class OffboardService:
 
     def metrics(self) -> dict[str, Any]:
         """RMS tracking error per axis over the trajectory, loop timing, link and filter counters."""
-        out: dict[str, Any] = {}
-        if self._err_count:
-            rms = np.sqrt(self._sq_err / self._err_count)
-            out.update(rms_x_m=float(rms[0]), rms_y_m=float(rms[1]), rms_z_m=float(rms[2]),
-                       rms_norm_m=float(math.sqrt(float(np.sum(self._sq_err)) / self._err_count)),
-                       max_error_m=self._max_err, trajectory_samples=self._err_count)
+        out: dict[str, Any] = dict(self.tracking.summary())
         if self.trajectory_timing is not None:
             out["trajectory_sim_s"], out["trajectory_wall_s"] = self.trajectory_timing
         out["loop"] = self.stats.summary()
@@ -1000,6 +941,8 @@ class OffboardService:
         out["resumes"] = self.resumes
         out["ignored_other_system"] = self.ignored_other_system
         out["ignored_other_component"] = self.ignored_other_component
+        out["before_heartbeat"] = self.before_heartbeat
         out["autopilot"] = self.flavor.name if self.flavor else None
+        out["final_mode"] = self.view.mode_name() if self.custom_mode is not None else None
         out["output"] = self.cfg.output
         return out

@@ -153,6 +153,9 @@ class CheckingController:
     def restart(self) -> None:
         self._inner.restart()
 
+    def set_output_saturation(self, force_axes: Any = None, torque_axes: Any = None) -> None:
+        self._inner.set_output_saturation(force_axes=force_axes, torque_axes=torque_axes)
+
     def update(self, t_s: float, state: Any) -> Any:
         self.calls += 1
         packed = state.as_array() if hasattr(state, "as_array") else np.asarray(state, dtype=float)
@@ -198,11 +201,11 @@ class ServiceTarget:
         from offboard.service.service import Phase
 
         svc = self.service
-        svc.phase = Phase.TRAJECTORY
+        for phase in (Phase.PRESTREAM, Phase.ENGAGING, Phase.TRAJECTORY):
+            svc.phases.to(phase)
         svc._active_reference = hover(np.array([0.0, 0.0, 1.0]))
         svc.controller.set_reference(svc._active_reference)
         svc.engaged = True
-        svc._learning_frozen = False
 
     vehicle = (VEHICLE_SYSID, VEHICLE_COMPID)
 

@@ -37,6 +37,7 @@ class FakePx4:
         self.nan_state = False
         self.position_ned = np.zeros(3)
         self.intervals: dict[int, float] = {}
+        self.interval_history: list[tuple[int, float]] = []  # every SET_MESSAGE_INTERVAL, in order
         self.commands: list[tuple[int, tuple[float, ...]]] = []
         self.setpoints: list[mavlink2.MAVLink_message] = []
         self.heartbeats_from_service: list[mavlink2.MAVLink_heartbeat_message] = []
@@ -97,6 +98,7 @@ class FakePx4:
             self._cmd_src = (msg.get_srcSystem(), msg.get_srcComponent())
             if msg.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
                 self.intervals[int(msg.param1)] = msg.param2
+                self.interval_history.append((int(msg.param1), msg.param2))
                 self._ack(msg.command, mavlink2.MAV_RESULT_ACCEPTED)
             elif msg.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
                 self.armed = msg.param1 == 1.0

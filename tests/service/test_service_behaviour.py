@@ -48,7 +48,10 @@ def test_flight_discovers_px4_requests_odometry_and_ends_in_hold(make_controller
     result = run(_fly_to_the_end(service, fake))
     assert result.ok, result.message
     assert service.flavor.name == "PX4" and service.vehicle_component == 1
-    assert fake.intervals[mavlink2.MAVLINK_MSG_ID_ODOMETRY] == pytest.approx(1e4)
+    odometry = [v for mid, v in fake.interval_history if mid == mavlink2.MAVLINK_MSG_ID_ODOMETRY]
+    assert odometry[0] == pytest.approx(1e4)
+    # on exit every stream the service changed is back at the autopilot's default (interval 0)
+    assert fake.intervals and all(v == 0.0 for v in fake.intervals.values())
     assert fake.armed and fake.mode == HOLD
     assert _mode_commands(fake) == [OFFBOARD, HOLD]
     hb = fake.heartbeats_from_service[0]
@@ -179,7 +182,7 @@ def test_nan_state_is_counted_and_answered_with_level_hover(make_controller) -> 
         fake.nan_state = True
         n = len(fake.setpoints)
         assert await until(lambda: len(fake.setpoints) > n + 5)
-        frozen = service._learning_frozen
+        frozen = not service.learning_allowed()
         fake.nan_state = False
         result = await task
         await service.close()
@@ -209,7 +212,8 @@ def test_cancel_leaves_vehicle_in_hold_acknowledged(make_controller) -> None:
 
     run(main())
     assert fake.mode == HOLD and _mode_commands(fake)[-1] == HOLD
-    assert any("interrupted: vehicle left in AUTO.LOITER (acknowledged)" in m for m in messages)
+    assert any("stopped by the user: vehicle left in AUTO.LOITER (acknowledged)" in m for m in messages)
+    assert not any("failsafe" in m for m in messages)  # the user's stop is not reported as a failsafe
 
 
 def test_no_autopilot_is_a_clear_timeout(make_controller) -> None:

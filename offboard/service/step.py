@@ -1,0 +1,148 @@
+"""The control step, free of asyncio and sockets: state sample + phase → law → setpoint.
+
+:func:`control_step` decides what one state sample turns into: before the vehicle is ours, a proof-of-life
+setpoint (idle on the ground, the vehicle's own attitude at hover thrust in the air); while the law flies it, the
+law's command saturated and normalized (``offboard.service.setpoints``), with the saturation reported back to the
+law (anti-windup); while the vehicle flies itself, a level hover setpoint. :class:`TrackingErrors` accumulates
+the RMS tracking error of the flight.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from offboard.control.types import Command, VehicleState
+from offboard.frames import euler_zyx_from_quat
+from offboard.service.config import ServiceConfig
+from offboard.service.phases import HOVER_PHASES, LAW_PHASES, Phase
+from offboard.service.setpoints import (
+    AttitudeSetpoint,
+    TorqueSetpoint,
+    attitude_setpoint,
+    command_is_finite,
+    current_attitude_hover,
+    idle_attitude,
+    idle_torque,
+    level_hover_attitude,
+    level_hover_torque,
+    torque_setpoint,
+)
+from offboard.service.state import StateSample
+
+Setpoint = AttitudeSetpoint | TorqueSetpoint
+
+
+class Controller(Protocol):
+    """What the service needs of ``offboard.control.controller.NeuroAdaptiveBackstepping``."""
+
+    freeze_learning: bool
+
+    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
+
+    def set_reference(self, ref: object) -> None: ...
+
+    def restart(self) -> None: ...
+
+    def set_output_saturation(self, force_axes: object = None, torque_axes: object = None) -> None: ...
+
+
+@dataclass(frozen=True, slots=True)
+class StepOutput:
+    """What one step produced: the setpoint to send, the law's command (None when the law did not run or
+    failed), whether the output was saturated, and the law's error (None when there was none)."""
+
+    setpoint: Setpoint
+    command: Command | None
+    saturated: bool
+    law_error: str | None
+
+
+def hover_setpoint(cfg: ServiceConfig, s: StateSample | None) -> Setpoint:
+    """Level at the vehicle's heading, hover thrust of the vehicle model (the failsafe setpoint)."""
+    if cfg.output == "torque":
+        return level_hover_torque(cfg)
+    yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2]) if s is not None and s.valid else 0.0
+    return level_hover_attitude(yaw, cfg)
+
+
+def prestream_setpoint(cfg: ServiceConfig, s: StateSample, airborne: bool) -> Setpoint:
+    """Proof of life before OFFBOARD: on the ground idle (zero thrust); in the air the vehicle's current
+    attitude at hover thrust, so that the switch never hands a flying vehicle a zero-thrust setpoint."""
+    if cfg.output == "torque":
+        return level_hover_torque(cfg) if airborne else idle_torque()
+    if airborne:
+        return current_attitude_hover(s.q_ned_frd, cfg)
+    return idle_attitude(float(euler_zyx_from_quat(s.q_ned_frd)[2]))
+
+
+def law_setpoint(cfg: ServiceConfig, s: StateSample, controller: Controller, learning: bool) -> StepOutput:
+    """Run the law on ``s`` and turn its command into a setpoint; a failure gives the hover setpoint.
+
+    The saturation of the setpoint is reported to the controller (``set_output_saturation``): the interval
+    until the next step integrates nothing along the saturated axes and the networks do not learn.
+    """
+    controller.freeze_learning = not learning
+    try:
+        cmd = controller.update(s.t_s, s.paper_state)  # packed (12,): no VehicleState to build and unpack
+    except ValueError as exc:  # degenerate force demand, non-finite state or output
+        return StepOutput(hover_setpoint(cfg, s), None, False, str(exc))
+    if not command_is_finite(cmd):
+        return StepOutput(hover_setpoint(cfg, s), None, False, "non-finite command")
+    sp: Setpoint
+    if cfg.output == "attitude":
+        sp = attitude_setpoint(cmd, cfg)
+        saturated = sp.tilt_saturated or sp.thrust_saturated
+        torque_axes = None
+    else:
+        sp = torque_setpoint(cmd, cfg)
+        saturated = sp.torque_saturated or sp.thrust_saturated
+        torque_axes = sp.torque_axes_saturated if sp.torque_saturated else None
+    force_axes = sp.force_axes_saturated if any(sp.force_axes_saturated) else None
+    if force_axes is not None or torque_axes is not None:
+        controller.set_output_saturation(force_axes=force_axes, torque_axes=torque_axes)
+    return StepOutput(sp, cmd, saturated, None)
+
+
+def control_step(phase: Phase, cfg: ServiceConfig, s: StateSample, controller: Controller | None, *,
+                 airborne: bool, learning: bool) -> StepOutput:
+    """The setpoint for ``s`` in ``phase`` (see the module docstring)."""
+    if phase in LAW_PHASES and controller is not None:
+        return law_setpoint(cfg, s, controller, learning)
+    if phase in HOVER_PHASES:
+        # The vehicle flies itself (Hold, Land): the law is paused (no error integrates); the stream goes on
+        # (proof of life for a later re-engagement, and the lockstep clock), level at hover thrust.
+        return StepOutput(hover_setpoint(cfg, s), None, False, None)
+    return StepOutput(prestream_setpoint(cfg, s, airborne), None, False, None)
+
+
+class TrackingErrors:
+    """Sum of squares, count and maximum of the position error over the trajectory (constant memory)."""
+
+    def __init__(self) -> None:
+        self.sum_sq = [0.0, 0.0, 0.0]
+        self.count = 0
+        self.max_norm_m = 0.0
+
+    def add(self, error_m: np.ndarray) -> None:
+        ex, ey, ez = float(error_m[0]), float(error_m[1]), float(error_m[2])
+        sq = self.sum_sq
+        sq[0] += ex * ex
+        sq[1] += ey * ey
+        sq[2] += ez * ez
+        self.count += 1
+        norm = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if norm > self.max_norm_m:
+            self.max_norm_m = norm
+
+    def summary(self) -> dict[str, float | int]:
+        """``rms_x_m``, ``rms_y_m``, ``rms_z_m``, ``rms_norm_m``, ``max_error_m``, ``trajectory_samples``."""
+        if not self.count:
+            return {}
+        n = self.count
+        rx, ry, rz = (math.sqrt(v / n) for v in self.sum_sq)
+        return dict(rms_x_m=rx, rms_y_m=ry, rms_z_m=rz, rms_norm_m=math.sqrt(sum(self.sum_sq) / n),
+                    max_error_m=self.max_norm_m, trajectory_samples=n)
