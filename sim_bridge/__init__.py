@@ -3,7 +3,7 @@
 Command line::
 
     offboard sim [--config configs/sim/default.yaml] [--udp-out HOST:PORT] [--udp-in [HOST]:PORT]
-                 [--lockstep | --realtime [--speed X]] [--duration S] [--tlog PATH]
+                 [--lockstep | --realtime [--speed X]] [--duration S] [--airborne ALT_M] [--tlog PATH]
 
 In-process API (tests, ``offboard demo``)::
 
@@ -25,8 +25,9 @@ In-process API (tests, ``offboard demo``)::
     # leaving the block stops the clock and closes the socket (also on exceptions)
 
 ``Emulator(config=None, *, link_url=DEFAULT_LINK_URL, clock=None|"realtime"|"lockstep", speed=None,
-lockstep_timeout_s=None, tlog_path=None, faults=True)``: arguments left None come from the config's
-``clock`` section. ``DEFAULT_LINK_URL`` is PX4 SITL's offboard link
+lockstep_timeout_s=None, tlog_path=None, faults=True, signing_key=None, airborne_altitude_m=None)``: arguments
+left None come from the config's ``clock`` section; ``airborne_altitude_m`` starts the vehicle armed and hovering
+that high (``vehicle.start: airborne``), as if a pilot had taken off. ``DEFAULT_LINK_URL`` is PX4 SITL's offboard link
 (``udpout://127.0.0.1:14540?local=0.0.0.0:14580&follow=1``).
 
 Lockstep: one simulated step per accepted setpoint (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED,

@@ -23,6 +23,8 @@ vehicle:
   component_id: 1
   home: {latitude_deg: 47.397742, longitude_deg: 8.545594, altitude_m: 488.0}
   estimator_init_s: 1.0
+  link_mode: onboard              # PX4 SITL's offboard link: PX4's onboard-mode default stream rates
+  start: ground                   # airborne: armed and hovering start_altitude_m up (offboard sim --airborne)
   params:
     COM_OF_LOSS_T: 1.0
     COM_OBL_RC_ACT: 0             # PX4 default: Position
