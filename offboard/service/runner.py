@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from offboard.config import ScenarioConfig, load_config
-from offboard.control.controller import NeuroAdaptiveBackstepping
+from offboard.configtools import ConfigError
+from offboard.control.controller import NeuroAdaptiveBackstepping, check_flyable
 from offboard.control.trajectory import hover
 from offboard.control.types import VehicleState
 from offboard.link import Endpoint
@@ -38,6 +39,13 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     """The service for ``cfg``, its controller from ``cfg.controller_config`` (or ``scenario``)."""
     if scenario is None:
         scenario = load_config(cfg.controller_config)
+    flown = scenario.with_mode(mode) if mode is not None else scenario
+    try:
+        check_flyable(flown.law, flown.reference)
+    except ValueError as exc:
+        if mode is not None:  # the flag chose the mode: name the flag
+            raise ConfigError("--mode", "", str(exc)) from None
+        raise ConfigError(scenario.source, "controller.mode", str(exc)) from None
     # The hover thrust model scales the law's thrust by the weight the law itself assumes.
     cfg = cfg.with_overrides(vehicle=dataclasses.replace(cfg.vehicle, mass_kg=scenario.law.mass_kg))
     return OffboardService(cfg, scenario.reference, controller_factory(scenario, mode), log_dir, say)

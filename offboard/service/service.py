@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from offboard.control.trajectory import MinimumJerk, hover
 from offboard.control.types import Command
 from offboard.link import Endpoint, Link, open_link
+from offboard.link.signing import signature_problem
 from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST, Flavor, command_name, result_name
 from offboard.service.commands import CommandClient, CommandTimeoutError, wait_future
 from offboard.service.config import ServiceConfig
@@ -620,13 +621,18 @@ class OffboardService:
     def in_mode(self, request: Any) -> bool:
         return self.view.in_mode(request)
 
+    def _with_signing_diagnosis(self, message: str) -> str:
+        """``message``, plus why signing explains it when it does (the vehicle signs differently)."""
+        problem = signature_problem(self.link.mav, self.cfg.target_system) if self.link is not None else None
+        return f"{message}: {problem}" if problem else message
+
     async def _command(self, command: int, *params: float) -> int:
         assert self.commands is not None
         try:
             return await self.commands.send(command, *params, timeout_s=self.cfg.command_timeout_s,
                                             retries=self.cfg.command_retries)
         except CommandTimeoutError as exc:
-            raise ServiceError(str(exc)) from None
+            raise ServiceError(self._with_signing_diagnosis(str(exc))) from None
 
     async def _command_until(self, command: int, params: tuple[float, ...], shown: Callable[[], bool],
                              what: str) -> int:
@@ -766,9 +772,12 @@ class OffboardService:
 
     async def _discover(self) -> None:
         assert self.link is not None
-        await self.until(lambda: self.flavor is not None, self.cfg.discovery_timeout_s,
-                         f"a PX4 or ArduPilot heartbeat from system {self.cfg.target_system} on "
-                         f"{self.link.endpoint.url}")
+        try:
+            await self.until(lambda: self.flavor is not None, self.cfg.discovery_timeout_s,
+                             f"a PX4 or ArduPilot heartbeat from system {self.cfg.target_system} on "
+                             f"{self.link.endpoint.url}")
+        except ServiceError as exc:
+            raise ServiceError(self._with_signing_diagnosis(str(exc))) from None
         assert self.flavor is not None
         self.say(f"autopilot: {self.flavor.name}, system {self.cfg.target_system} component "
                  f"{self.vehicle_component}")
