@@ -57,7 +57,8 @@ async def _fly(tmp_path: Path, *flags: str, stop_after_s: float | None = None) -
         proc = await asyncio.create_subprocess_exec(
             OFFBOARD, "run", "--udp-out", f"127.0.0.1:{port}", "--config", str(DATA / "service.yaml"),
             "--log-dir", str(tmp_path / "logs"), *flags,
-            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"})
         try:
             if stop_after_s is not None:
                 await asyncio.sleep(stop_after_s)
