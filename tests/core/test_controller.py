@@ -1,9 +1,18 @@
 """The controller class as a user calls it from their own loop."""
 
+import subprocess
+import sys
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
-from offboard.control.controller import DegenerateDemandError, NeuroAdaptiveBackstepping, NonFiniteError
+from offboard.control.controller import (
+    DegenerateDemandError,
+    NeuroAdaptiveBackstepping,
+    NonFiniteError,
+    check_flyable,
+)
 from offboard.control.trajectory import MinimumJerk, hover
 from offboard.control.types import VehicleState
 from offboard.dynamics.paper_plant import plant_derivative_held_input
@@ -124,3 +133,59 @@ def test_desired_body_rates_are_the_desired_angle_rates_mapped_at_the_desired_at
                                body_rates_from_paper_rates(cmd.eta_desired_rad, cmd.eta_rate_desired_rad_s))
     np.testing.assert_allclose(cmd.r2, cmd.eta_rate_desired_rad_s - x[9:12] + paper_cfg.law.lambda2 @
                                cmd.attitude_error_rad, atol=1e-12)
+
+
+@pytest.mark.parametrize("yaw", [1.2, -0.1, 3.14])
+def test_check_flyable_refuses_faithful_mode_with_a_desired_yaw(paper_cfg, yaw):
+    law = paper_cfg.with_mode("faithful").law
+    one_line = r"^faithful mode ignores the desired yaw [^\n]*: fly with mode paper or yaw_rad: 0$"
+    with pytest.raises(ValueError, match=one_line):
+        check_flyable(law, hover(np.zeros(3), yaw_rad=yaw))
+
+
+def test_check_flyable_accepts_paper_mode_at_any_yaw_and_faithful_mode_facing_north(paper_cfg):
+    check_flyable(paper_cfg.with_mode("paper").law, hover(np.zeros(3), yaw_rad=1.2))
+    check_flyable(paper_cfg.with_mode("faithful").law, hover(np.zeros(3), yaw_rad=0.0))
+    check_flyable(paper_cfg.with_mode("faithful").law, paper_cfg.reference)
+
+
+def test_from_config_takes_any_object_with_law_reference_and_with_mode(paper_cfg):
+    faithful = SimpleNamespace(law=paper_cfg.with_mode("faithful").law, reference=paper_cfg.reference)
+    duck = SimpleNamespace(law=paper_cfg.law, reference=paper_cfg.reference, with_mode=lambda mode: faithful)
+    assert NeuroAdaptiveBackstepping.from_config(duck).mode == "paper"
+    assert NeuroAdaptiveBackstepping.from_config(duck, "faithful").mode == "faithful"
+    assert NeuroAdaptiveBackstepping.from_config(paper_cfg, "faithful").mode == "faithful"
+
+
+@pytest.mark.parametrize("cfg", [SimpleNamespace(law=None, reference=None), "configs/paper.yaml", 3])
+def test_from_config_rejects_what_is_not_a_scenario_config(cfg):
+    with pytest.raises(TypeError, match="from_config expects a ScenarioConfig"):
+        NeuroAdaptiveBackstepping.from_config(cfg)
+
+
+def test_the_control_package_imports_neither_config_nor_service_nor_replication_nor_the_emulator():
+    """Every module of offboard.control, imported and used in a fresh interpreter, leaves those packages unloaded."""
+    code = (
+        "import importlib, math, pkgutil, sys\n"
+        "from types import SimpleNamespace\n"
+        "import numpy as np\n"
+        "import offboard.control as c\n"
+        "names = [m.name for m in pkgutil.walk_packages(c.__path__, 'offboard.control.')]\n"
+        "assert len(names) >= 5, names\n"
+        "for name in names:\n"
+        "    importlib.import_module(name)\n"
+        "from offboard.control.controller import NeuroAdaptiveBackstepping\n"
+        "from offboard.control.law import LawParams\n"
+        "from offboard.control.trajectory import hover\n"
+        "I, L = np.eye(3), 2\n"
+        "law = LawParams(1.0, 9.81, I, I, 15 * I, 15 * I, 5 * I, 5 * I, 0.02 * np.eye(L), 0.02 * np.eye(L), 0.01,\n"
+        "                np.zeros((12, L)), np.zeros((9, L)), 1, 0, 200.0, 1.0, 1e-6, math.inf)\n"
+        "ctrl = NeuroAdaptiveBackstepping.from_config(SimpleNamespace(law=law, reference=hover(np.zeros(3))))\n"
+        "assert abs(ctrl.update(0.0, np.zeros(12)).thrust_n - 9.81) < 1e-12\n"
+        "bad = sorted(m for m in sys.modules if m == 'sim_bridge' or m.startswith('sim_bridge.') or m in\n"
+        "             ('offboard.config', 'offboard.service', 'offboard.replicate'))\n"
+        "print(len(names), bad)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split(" ", 1)[1].strip() == "[]"

@@ -1,5 +1,7 @@
 """Each loop of the law on its own: position loop (13), inverse kinematics (16)-(23), attitude loop (31)."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -9,6 +11,9 @@ from offboard.control.law import (
     MEMORY_SIZE,
     MODE_FAITHFUL,
     MODE_PAPER,
+    OUT_E2,
+    OUT_ETA_D,
+    OUT_ETA_D_RATE,
     OUT_TAU,
     OUT_U,
     OUTPUT_SIZE,
@@ -19,8 +24,9 @@ from offboard.control.law import (
     position_loop,
     state_size,
 )
+from offboard.control.trajectory import MinimumJerk, min_jerk_sample
 from offboard.dynamics.paper_plant import thrust_force
-from offboard.frames import ned_to_paper, paper_to_ned, rot_z
+from offboard.frames import ned_to_paper, paper_to_ned, rot_z, rotation_from_paper_angles
 
 force = st.tuples(st.floats(-30, 30), st.floats(-30, 30), st.floats(0.5, 40))
 
@@ -133,3 +139,59 @@ def test_paper_mode_desired_angle_rate_matches_finite_difference_along_the_flow(
     np.testing.assert_allclose(analytic_rate, fd, rtol=1e-4, atol=1e-7)
     assert np.isfinite(plant_derivative(xz[:12], 9.81, np.zeros(3), plant)).all()
     assert OUT_U == 0
+
+
+@pytest.mark.parametrize(
+    ("psi", "psi_d"),
+    [(0.5, 0.5), (1.2, 0.9), (math.pi / 2, math.pi / 2), (-2.6, -2.9), (3.13, -3.13), (-3.13, 3.13),
+     (math.pi - 1e-9, math.pi)],
+)
+def test_paper_mode_desired_angle_rate_matches_finite_difference_at_any_heading(paper_cfg, psi, psi_d):
+    """Along the motion the law's model predicts, d/dt of (θ_d, φ_d) is the analytic η̇_d, at any yaw.
+
+    The motion is written here from the frame convention alone: the thrust ``u_d`` along ``−z_frd`` of
+    ``R = Rz(ψ) Rx(φ) Ry(θ)`` in the paper frame, ``ζ̈ = (thrust − Ŵ1ᵀμ1)/m − g e_z``, η̈ = 0, d∫r1/dt = r1, Ŵ held
+    (the two terms the analytic rate leaves out). Near ±π the state's ψ crosses the cut during the difference.
+    """
+    p = paper_cfg.law._replace(mode=MODE_PAPER)
+    L = p.v1.shape[1]
+    rng = np.random.default_rng(11)
+    x = np.array([0.3, -0.2, 0.1, 0.4, -0.3, 0.1, psi, 0.15, -0.1, 0.05, -0.04, 0.03])
+    z = np.zeros(state_size(L))
+    z[0:3] = [0.02, -0.01, 0.03]
+    z[6 : 6 + 6 * L] = 0.01 * rng.normal(size=6 * L)
+    ref = MinimumJerk(np.zeros(3), np.array([20.0, 5.0, 10.0]), 0.0, 60.0, psi_d).packed
+
+    def law(t, x, z):
+        out, z_dot = np.empty(OUTPUT_SIZE), np.empty(state_size(L))
+        assert evaluate(t, x, min_jerk_sample(ref, t), psi_d, z, np.zeros(MEMORY_SIZE), p, out, z_dot, True) == 0
+        return out, z_dot
+
+    def flow(t, x, z):
+        out, z_dot = law(t, x, z)
+        y1 = position_loop(x, min_jerk_sample(ref, t), z, p)[4]
+        thrust_paper = ned_to_paper(-out[OUT_U] * rotation_from_paper_angles(x[6:9])[:, 2])
+        acc = (thrust_paper - y1) / p.mass_kg
+        acc[2] -= p.gravity_m_s2
+        zd = np.zeros_like(z)
+        zd[0:3] = z_dot[0:3]
+        return np.concatenate([x[3:6], acc, x[9:12], np.zeros(3)]), zd
+
+    t, h = 10.0, 1e-6
+    xd, zd = flow(t, x, z)
+    fd = (law(t + h, x + h * xd, z + h * zd)[0][OUT_ETA_D : OUT_ETA_D + 3]
+          - law(t - h, x - h * xd, z - h * zd)[0][OUT_ETA_D : OUT_ETA_D + 3]) / (2 * h)
+    analytic = law(t, x, z)[0][OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3]
+    assert np.abs(fd[1:]).max() > 0.05  # the demand is moving: the check is not 0 = 0
+    np.testing.assert_allclose(analytic, fd, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("mode", [MODE_FAITHFUL, MODE_PAPER])
+def test_yaw_error_takes_the_short_way_across_plus_minus_pi_in_both_modes(paper_cfg, mode):
+    p = paper_cfg.law._replace(mode=mode)
+    x = np.zeros(12)
+    x[6] = 3.0  # heading 171.9°, desired −171.9°: 16.3° apart across the cut, not 343.8°
+    out, z_dot = np.empty(OUTPUT_SIZE), np.empty(state_size(10))
+    memory = np.zeros(MEMORY_SIZE)
+    assert evaluate(0.0, x, np.zeros(12), -3.0, np.zeros(state_size(10)), memory, p, out, z_dot, True) == STATUS_OK
+    assert out[OUT_E2] == pytest.approx(2 * math.pi - 6.0, abs=1e-12)
