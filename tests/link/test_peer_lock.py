@@ -15,6 +15,7 @@ from offboard.link import Link, open_link
 from .conftest import frame, heartbeat, run, until
 
 VEHICLE = (1, 1)  # system, component of the vehicle in these tests
+AUTO_LAND_MODE = (6 << 24) | (4 << 16)  # PX4 custom_mode: main AUTO, sub LAND
 REJECTIONS = ("rx_bad_crc", "rx_bad_frames", "rx_garbage_bytes", "rx_unknown_id", "rx_bad_signature",
               "rx_callback_errors", "rx_foreign_address")
 
@@ -127,7 +128,7 @@ def test_spoofed_vehicle_frames_from_another_address_are_dropped_and_counted(soc
         spoofer = _Vehicle()
         sockets.append(spoofer)
         for msg in (_autopilot_heartbeat(custom_mode=0xFF << 16), _ack(), _odometry(99.0),
-                    _autopilot_heartbeat(custom_mode=(6 << 24) | (4 << 16))):
+                    _autopilot_heartbeat(custom_mode=AUTO_LAND_MODE)):
             spoofer.send(link, msg)
         vehicle.send(link, _odometry(1.0))  # after the spoofed frames: once it is in, they have been handled
         assert await until(lambda: len(rx.got) == 2)
@@ -264,5 +265,21 @@ def test_lock_peer_on_a_tcp_link_changes_nothing() -> None:
         assert server.stats.rx_foreign_address == 0
         await client.close()
         await server.close()
+
+    run(main())
+
+
+def test_lock_on_a_fixed_udpout_link_filters_but_keeps_its_remote(sockets: list[_Vehicle]) -> None:
+    async def main() -> None:
+        vehicle, spoofer = _Vehicle(), _Vehicle()
+        sockets.extend([vehicle, spoofer])
+        rx = _Receiver(silence_s=30.0)
+        link = await open_link(f"udpout://127.0.0.1:{vehicle.address[1]}", on_message=rx)
+        vehicle.send(link, _autopilot_heartbeat())
+        assert await until(lambda: link.locked_peer == vehicle.address)
+        spoofer.send(link, _autopilot_heartbeat(custom_mode=AUTO_LAND_MODE))
+        assert await until(lambda: link.stats.rx_foreign_address == 1)
+        assert len(rx.got) == 1 and link.peer == vehicle.address
+        await link.close()
 
     run(main())
