@@ -15,9 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from offboard.configtools import ConfigError, Section, load_yaml
-from offboard.control.law import MODES, NN1_INPUTS, NN2_INPUTS, RATE_SOURCES, LawParams
+from offboard.control.law import MODES, NN1_INPUTS, NN2_INPUTS, OUTPUT_SIZE, RATE_SOURCES, LawParams, state_size
 from offboard.control.trajectory import MinimumJerk
-from offboard.dynamics.paper_plant import CORIOLIS_CHRISTOFFEL, CORIOLIS_LISTING, PaperPlantParams, inertia_matrix
+from offboard.dynamics.paper_plant import (
+    CORIOLIS_CHRISTOFFEL,
+    CORIOLIS_LISTING,
+    STATE_SIZE,
+    PaperPlantParams,
+    inertia_matrix,
+)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.yaml"
 CORIOLIS_FORMS = {"listing": CORIOLIS_LISTING, "christoffel": CORIOLIS_CHRISTOFFEL}
@@ -77,10 +83,11 @@ class ScenarioConfig:
         return dataclasses.replace(self, law=self.law._replace(v1=v1, v2=v2))
 
     def with_timing(self, dt_s: float | None = None, duration_s: float | None = None) -> ScenarioConfig:
-        """The same scenario with another step or duration (validated as in the file)."""
+        """The same scenario with another step or duration (validated as in the file: ``ConfigError`` naming
+        ``simulation.dt_s`` or ``simulation.duration_s``)."""
         dt = self.dt_s if dt_s is None else float(dt_s)
         duration = self.duration_s if duration_s is None else float(duration_s)
-        _check_timing(self.source, dt, duration)
+        check_timing(self.source, dt, duration, self.reference.tf_s - self.reference.t0_s, self.hidden_units)
         return dataclasses.replace(self, dt_s=dt, duration_s=duration)
 
     def time_grid(self) -> np.ndarray:
@@ -91,14 +98,42 @@ class ScenarioConfig:
         return t
 
 
-def _check_timing(source: str, dt: float, duration: float) -> None:
+# The replication keeps every step's plant, controller and output state in memory: this much at most.
+MAX_HISTORY_BYTES = 512 * 2**20
+DT_KEY, DURATION_KEY = "simulation.dt_s", "simulation.duration_s"
+
+
+def max_steps(hidden_units: int) -> int:
+    """The most steps a replication may take: ``MAX_HISTORY_BYTES`` of float64 histories (plant and
+    controller state, the law's outputs and the trajectory table, per step) for ``hidden_units`` neurons."""
+    row_bytes = 8 * (STATE_SIZE + state_size(hidden_units) + OUTPUT_SIZE + 21)
+    return MAX_HISTORY_BYTES // row_bytes
+
+
+def check_timing(source: str, dt: float, duration: float, trajectory_s: float, hidden_units: int) -> None:
+    """Validate a step ``dt`` (s) and a ``duration`` (s) of a replication.
+
+    Both finite and > 0; ``dt`` divides ``duration`` into whole steps, at most ``max_steps(hidden_units)``;
+    ``dt`` is no longer than the duration nor than a tenth of the trajectory's ``trajectory_s`` = tf − t0 (when
+    it moves). Raises ``ConfigError`` naming ``simulation.dt_s`` or ``simulation.duration_s``.
+    """
     if not (math.isfinite(dt) and dt > 0.0):
-        raise ConfigError(source, "simulation.dt_s", f"must be > 0, got {dt:g}")
+        raise ConfigError(source, DT_KEY, f"must be finite and > 0, got {dt:g}")
     if not (math.isfinite(duration) and duration > 0.0):
-        raise ConfigError(source, "simulation.duration_s", f"must be > 0, got {duration:g}")
+        raise ConfigError(source, DURATION_KEY, f"must be finite and > 0, got {duration:g}")
+    if dt > duration:
+        raise ConfigError(source, DT_KEY, f"must not exceed the duration ({duration:g} s), got {dt:g}")
+    if trajectory_s > 0.0 and dt > trajectory_s / 10.0:
+        raise ConfigError(source, DT_KEY, f"must be at most a tenth of the trajectory's tf - t0 = {trajectory_s:g} s "
+                                          f"({trajectory_s / 10.0:g} s), got {dt:g}")
     n = duration / dt
+    limit = max_steps(hidden_units)
+    if n > limit:
+        raise ConfigError(source, DURATION_KEY, f"{duration:g} s at dt {dt:g} s is {n:.3g} steps; at most {limit} "
+                                                f"steps ({MAX_HISTORY_BYTES // 2**20} MiB of histories with "
+                                                f"{hidden_units} hidden units)")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
-        raise ConfigError(source, "simulation.dt_s", f"must divide duration_s ({duration:g} s) into whole steps")
+        raise ConfigError(source, DT_KEY, f"must divide duration_s ({duration:g} s) into whole steps")
 
 
 def load_input_weights(path: Path, n_inputs: int, hidden_units: int, source: str, key: str) -> np.ndarray:
@@ -168,6 +203,7 @@ def load_config(path: str | Path | None = None) -> ScenarioConfig:
     p = Path(path) if path is not None else DEFAULT_CONFIG
     source = str(p)
     root = Section(load_yaml(p), source)
+    root.expect(("plant", "controller", "trajectory", "simulation"))
     base_dir = p.resolve().parent
 
     # plant
@@ -249,7 +285,7 @@ def load_config(path: str | Path | None = None) -> ScenarioConfig:
     ss = root.section("simulation", required=True)
     duration = ss.number("duration_s", positive=True)
     dt = ss.number("dt_s", positive=True)
-    _check_timing(source, dt, duration)
+    check_timing(source, dt, duration, reference.tf_s - reference.t0_s, L)
     x0 = np.concatenate([
         ss.vector("initial_position_m", 3, [0.0, 0.0, 0.0]),
         ss.vector("initial_velocity_m_s", 3, [0.0, 0.0, 0.0]),

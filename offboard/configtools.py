@@ -6,6 +6,7 @@ key, a wrong shape or a bad value always reads ``<file>: <dotted.key>: <what is 
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -31,8 +32,11 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(str(p), "", "file not found") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(p), "", f"not a YAML text file (byte 0x{exc.object[exc.start]:02x} at offset "
+                                      f"{exc.start} is not UTF-8)") from None
     except OSError as exc:
-        raise ConfigError(str(p), "", f"cannot read ({exc.strerror})") from None
+        raise ConfigError(str(p), "", f"cannot read ({exc.strerror or exc})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -49,7 +53,9 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
 class Section:
     """A view on one mapping of a config, that knows its file and dotted path and which keys were read.
 
-    ``close()`` raises on any key that no reader asked for (an unknown or misspelt key).
+    ``close()`` raises on any key that no reader asked for (an unknown or misspelt key); ``expect(names)``
+    raises on any key outside ``names`` at once. A missing required key's error also names the keys here that
+    look like a misspelling of it, so that an unknown key is reported even when a required key is missing.
     """
 
     def __init__(self, data: Mapping[str, Any] | None, source: str, path: str = "") -> None:
@@ -69,11 +75,21 @@ class Section:
     def has(self, name: str) -> bool:
         return name in self.data
 
+    def expect(self, names: Iterable[str]) -> None:
+        """Declare every key this section may hold: raises at once on any other (an unknown or misspelt key)."""
+        allowed = set(names)
+        unknown = [str(k) for k in self.data if k not in allowed]
+        if unknown:
+            raise self.error(unknown[0], "unknown key" + _suggestion(unknown[0], allowed))
+
     def raw(self, name: str, default: Any = ...) -> Any:
         self._read.add(name)
         if name not in self.data:
             if default is ...:
-                raise self.error(name, "missing")
+                unread = [str(k) for k in self.data if k not in self._read]
+                alike = difflib.get_close_matches(name, unread, n=3, cutoff=0.6)
+                hint = f" (unknown key here: {', '.join(alike)})" if alike else ""
+                raise self.error(name, "missing" + hint)
             return default
         return self.data[name]
 
@@ -145,7 +161,12 @@ class Section:
     def close(self) -> None:
         unknown = [k for k in self.data if k not in self._read]
         if unknown:
-            raise self.error(str(unknown[0]), "unknown key")
+            raise self.error(str(unknown[0]), "unknown key" + _suggestion(str(unknown[0]), self._read))
+
+
+def _suggestion(name: str, known: Iterable[str]) -> str:
+    alike = difflib.get_close_matches(name, sorted(known), n=1, cutoff=0.6)
+    return f" (did you mean {alike[0]}?)" if alike else ""
 
 
 def _as_float_array(value: Any, err: ConfigError) -> np.ndarray:

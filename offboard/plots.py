@@ -1,28 +1,56 @@
 """The paper's Figures 1-6, drawn headless: ``offboard plot LOG_DIR``.
 
-Input is a table with the columns of ``offboard.replicate.TRAJECTORY_COLUMNS`` (``trajectory.csv`` of a
-replication, or the ``trajectory.csv`` a flight writes into its log directory).
+Input is a table with the columns of ``offboard.trajectory_table.TRAJECTORY_COLUMNS`` (``trajectory.csv`` of a
+replication, or the ``trajectory.csv`` a flight writes into its log directory), in the paper's frame: x north,
+y east, z up (m). The tracking error is the paper's e1 = ζ_d − ζ (eq. 6): desired minus actual, the sign of the
+``e_*_m`` columns of a flight's ``controller.csv``.
+
+What the torque figures show depends on what was flown: in a replication and in a flight with torque setpoints
+the law's torques drove the plant; in a flight with attitude setpoints the vehicle's own attitude loop made its
+torques, and the law's τ were computed but never sent: those figures say so.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
+import math
 from pathlib import Path
 
 import numpy as np
 
+from offboard.trajectory_table import TRAJECTORY_COLUMNS
+
+AXES = ("North", "East", "Up")
+ERROR_TEXT = "e1 = desired − actual"
+NOT_SENT = "computed by the law, not sent (attitude setpoints)"
 FIGURES = (
-    ("fig1_trajectories.png", "Desired vs. actual trajectories", "Position (m)"),
-    ("fig2_errors.png", "Trajectory tracking errors (actual − desired)", "Error (m)"),
+    ("fig1_trajectories.png", "Desired vs. actual trajectory", "Position (m)"),
+    ("fig2_errors.png", f"Tracking error {ERROR_TEXT}", "Error (m)"),
     ("fig3_thrust.png", "Input thrust u", "Thrust (N)"),
     ("fig4_tau1.png", "Torque τ1 (on ψ)", "Torque (N·m)"),
     ("fig5_tau2.png", "Torque τ2 (on θ)", "Torque (N·m)"),
     ("fig6_tau3.png", "Torque τ3 (on φ)", "Torque (N·m)"),
 )
+OUTPUTS = ("attitude", "torque")
 
 
-def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "") -> list[Path]:
-    """Draw Figures 1-6 from a (N, 17) trajectory table into ``out_dir``; returns the PNG paths."""
+def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", output: str | None = None) -> list[Path]:
+    """Draw Figures 1-6 from a (N, 17) trajectory table into ``out_dir``; returns the PNG paths.
+
+    Parameters
+    ----------
+    table : ndarray (N, 17)
+        Rows in ``TRAJECTORY_COLUMNS`` order.
+    out_dir : Path
+        Where the PNGs go.
+    title_suffix : str
+        Appended to every title (e.g. " (flight over MAVLink)").
+    output : {"attitude", "torque"} or None
+        The setpoints a flight sent; None for a replication. With ``"attitude"`` the torque figures are
+        labelled as computed by the law and not sent.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -31,26 +59,37 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "") -> l
     t = table[:, 0]
     pos, des = table[:, 1:4], table[:, 10:13]
     u, tau = table[:, 13], table[:, 14:17]
+    torque_sent = output != "attitude"
     paths = []
     for k, (name, title, ylabel) in enumerate(FIGURES):
-        fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
         if k == 0:
-            for i, a in enumerate("xyz"):
-                ax.plot(t, des[:, i], "--", lw=2, label=f"{a}_d")
-                ax.plot(t, pos[:, i], lw=1.5, label=a)
-        elif k == 1:
-            for i, a in enumerate("xyz"):
-                ax.plot(t, pos[:, i] - des[:, i], lw=1.5, label=f"{a} error")
-        elif k == 2:
-            ax.plot(t, u, lw=1.5)
+            fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), dpi=110, sharex=True)
+            for i, ax in enumerate(axes):
+                ax.plot(t, des[:, i], "k--", lw=1.8, label="desired")
+                ax.plot(t, pos[:, i], color=f"C{i}", lw=1.2, label="actual")
+                ax.set_ylabel(f"{AXES[i]} (m)")
+                ax.grid(True, ls="-.", alpha=0.6)
+                ax.legend(loc="best", fontsize=8)
+            axes[0].set_title(title + title_suffix)
+            axes[-1].set_xlabel("Time (s)")
         else:
-            ax.plot(t, tau[:, k - 3], lw=1.0)
-        ax.set_title(title + title_suffix)
-        ax.set_xlabel("Time (s)")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, ls="-.", alpha=0.6)
-        if k < 2:
-            ax.legend(ncol=3 if k == 0 else 1, fontsize=8)
+            fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+            if k == 1:
+                for i, a in enumerate(AXES):
+                    ax.plot(t, des[:, i] - pos[:, i], color=f"C{i}", lw=1.5, label=f"{a}")
+                ax.legend(fontsize=8, title=ERROR_TEXT, title_fontsize=8)
+            elif k == 2:
+                ax.plot(t, u, lw=1.5)
+            elif torque_sent:
+                ax.plot(t, tau[:, k - 3], lw=1.0)
+            else:
+                ax.plot(t, tau[:, k - 3], color="0.5", ls="--", lw=1.0, label=NOT_SENT)
+                ax.legend(fontsize=8, loc="best")
+                title = f"{title}: {NOT_SENT.split(' (')[0]}"
+            ax.set_title(title + title_suffix, fontsize=11 if torque_sent or k < 3 else 9.5)
+            ax.set_xlabel("Time (s)")
+            ax.set_ylabel(ylabel)
+            ax.grid(True, ls="-.", alpha=0.6)
         fig.tight_layout()
         path = out_dir / name
         fig.savefig(path)
@@ -59,35 +98,95 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "") -> l
     return paths
 
 
-def read_table(path: Path) -> np.ndarray:
-    """Read a ``trajectory.csv`` (header of ``TRAJECTORY_COLUMNS``) into (N, 17)."""
-    from offboard.replicate import TRAJECTORY_COLUMNS
+class TableError(ValueError):
+    """A file that is not a trajectory table, or one without samples; ``str()`` is one line."""
 
-    with open(path) as fh:
-        header = fh.readline().strip().split(",")
+
+def read_table(path: Path) -> np.ndarray:
+    """Read a ``trajectory.csv`` (a header with ``TRAJECTORY_COLUMNS``) into (N, 17).
+
+    Raises
+    ------
+    TableError
+        Not a text CSV, columns missing, a value that is not a number, or no rows.
+    """
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError:
+        raise TableError(f"{path}: not a trajectory CSV (not text)") from None
+    except csv.Error as exc:
+        raise TableError(f"{path}: not a trajectory CSV ({exc})") from None
+    header = [c.strip() for c in rows[0]] if rows else []
     missing = [c for c in TRAJECTORY_COLUMNS if c not in header]
     if missing:
-        raise ValueError(f"{path}: missing columns {', '.join(missing)}")
-    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
+        raise TableError(f"{path}: not a trajectory CSV (missing columns {', '.join(missing)})")
     cols = [header.index(c) for c in TRAJECTORY_COLUMNS]
-    return data[:, cols]
+    data = []
+    for line, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        try:
+            data.append([float(row[c]) for c in cols])
+        except (ValueError, IndexError):
+            raise TableError(f"{path}: line {line} is not a row of {len(header)} numbers") from None
+    if not data:
+        raise TableError(f"{path}: no samples (the header only: the flight never started its trajectory)")
+    return np.array(data, dtype=float)
+
+
+def output_of(csv_path: Path) -> str | None:
+    """The setpoints a flight sent (``"attitude"`` / ``"torque"``), None for a replication.
+
+    From the ``output`` key of a ``metrics.json`` beside the CSV or one directory up (``offboard run`` writes
+    it into its log directory, ``offboard demo`` beside ``logs/``); else from the setpoint columns of a
+    ``controller.csv`` beside it (finite ``sp_torque_x``: torque). A replication has neither.
+    """
+    for folder in (csv_path.parent, csv_path.parent.parent):
+        try:
+            value = json.loads((folder / "metrics.json").read_text(encoding="utf-8")).get("output")
+        except (OSError, ValueError, AttributeError):
+            continue
+        if value in OUTPUTS:
+            return str(value)
+    log = csv_path.parent / "controller.csv"
+    try:
+        with open(log, newline="", encoding="utf-8") as fh:
+            for row in csv.DictReader(fh):
+                if row.get("phase") in ("trajectory", "hold"):
+                    return "torque" if math.isfinite(float(row.get("sp_torque_x") or "nan")) else "attitude"
+    except (OSError, ValueError, csv.Error):
+        return None
+    return None
 
 
 def _handle(args: argparse.Namespace) -> int:
+    from offboard.cli import UserError
+
     log_dir = Path(args.log_dir)
-    csv_path = log_dir / "trajectory.csv" if log_dir.is_dir() else log_dir
-    if not csv_path.exists():
-        raise FileNotFoundError(f"no trajectory.csv in {log_dir}")
-    table = read_table(csv_path)
+    if log_dir.is_dir():
+        candidates = [log_dir / "trajectory.csv", log_dir / "logs" / "trajectory.csv"]
+        csv_path = next((p for p in candidates if p.is_file()), candidates[0])
+    else:
+        csv_path = log_dir
+    if not csv_path.is_file():
+        raise UserError(f"no trajectory.csv in {log_dir}")
+    try:
+        table = read_table(csv_path)
+    except TableError as exc:
+        raise UserError(str(exc)) from None
+    output = output_of(csv_path)
     out = Path(args.out) if args.out else csv_path.parent
     out.mkdir(parents=True, exist_ok=True)
-    for p in paper_figures(table, out):
+    note = "replication" if output is None else f"flight with {output} setpoints"
+    print(f"offboard plot: {len(table)} samples of a {note} from {csv_path}")
+    for p in paper_figures(table, out, output=output):
         print(p)
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="draw the paper's Figures 1-6 from a replication or a flight log directory")
-    p.add_argument("log_dir", help="directory holding trajectory.csv (or the CSV itself)")
+    p.add_argument("log_dir", help="directory holding trajectory.csv (or logs/trajectory.csv), or the CSV itself")
     p.add_argument("--out", help="where to write the PNGs (default: beside the CSV)")
     p.set_defaults(handler=_handle)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,16 @@ from typing import Any
 
 import numpy as np
 
-from offboard.config import DEFAULT_CONFIG, ScenarioConfig, load_config, load_input_weights, random_input_weights
+from offboard.config import (
+    DEFAULT_CONFIG,
+    DT_KEY,
+    DURATION_KEY,
+    ScenarioConfig,
+    load_config,
+    load_input_weights,
+    random_input_weights,
+)
+from offboard.configtools import ConfigError
 from offboard.control.law import (
     NN1_INPUTS,
     NN2_INPUTS,
@@ -93,9 +103,13 @@ def run_replication(cfg: ScenarioConfig) -> ReplicationResult:
 
 
 def metrics(result: ReplicationResult) -> dict[str, Any]:
-    """Tracking and effort metrics over the valid rows (error = actual − desired, as the reference's metrics.csv)."""
+    """Tracking and effort metrics over the valid rows.
+
+    The error is the paper's e1 = ζ_d − ζ (eq. 6), desired minus actual, as in Figure 2 and a flight's
+    ``controller.csv``; the Octave reference's ``metrics.csv`` has the opposite sign (its ``final_e*``).
+    """
     n = result.steps_done + 1
-    err = result.state[:n, 0:3] - result.desired_m[:n]
+    err = result.desired_m[:n] - result.state[:n, 0:3]
     u = result.outputs[:n, OUT_U]
     tau = result.outputs[:n, OUT_TAU:OUT_TAU + 3]
     axes = ("x", "y", "z")
@@ -138,19 +152,45 @@ def write_outputs(result: ReplicationResult, cfg: ScenarioConfig, out_dir: Path,
     return m
 
 
-def _handle(args: argparse.Namespace) -> int:
+# The options that override a key of the scenario file, for errors that name the option.
+_TIMING_FLAGS = {DT_KEY: "--dt", DURATION_KEY: "--duration"}
+
+
+def _scenario_from_flags(args: argparse.Namespace) -> ScenarioConfig:
+    """The scenario of ``--config`` with the options applied; errors in an option name the option."""
+    from offboard.cli import UserError
+
+    if args.seed is not None and (args.v1 or args.v2):
+        raise UserError("--seed draws V1 and V2; it cannot be combined with --v1/--v2")
+    if bool(args.v1) != bool(args.v2):
+        raise UserError("--v1 and --v2 go together")
+    if args.seed is not None and not 0 <= args.seed < 2**63:
+        raise UserError(f"--seed must be an integer in 0 .. 2^63 - 1, got {args.seed}")
+    for flag, value in (("--dt", args.dt), ("--duration", args.duration)):
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise UserError(f"{flag} must be finite and > 0, got {value:g}")
     cfg = load_config(args.config)
     if args.mode:
         cfg = cfg.with_mode(args.mode)
     if args.seed is not None:
         cfg = cfg.with_input_weights(*random_input_weights(args.seed, cfg.hidden_units))
-    elif args.v1 or args.v2:
-        if not (args.v1 and args.v2):
-            raise FileNotFoundError("--v1 and --v2 go together")
+    elif args.v1:
         L = cfg.hidden_units
         cfg = cfg.with_input_weights(load_input_weights(Path(args.v1), NN1_INPUTS, L, args.v1, "--v1"),
                                      load_input_weights(Path(args.v2), NN2_INPUTS, L, args.v2, "--v2"))
-    cfg = cfg.with_timing(dt_s=args.dt, duration_s=args.duration)
+    try:
+        return cfg.with_timing(dt_s=args.dt, duration_s=args.duration)
+    except ConfigError as exc:
+        flag = _TIMING_FLAGS.get(exc.key)
+        if flag is not None and getattr(args, flag[2:]) is not None:
+            raise UserError(f"{flag}: {exc.problem}") from None
+        # the file's value of the other key, made invalid by the option that was given
+        given = "--dt" if args.dt is not None else "--duration"
+        raise UserError(f"{given}: {exc.key} (from {exc.source}) {exc.problem}") from None
+
+
+def _handle(args: argparse.Namespace) -> int:
+    cfg = _scenario_from_flags(args)
     result = run_replication(cfg)
     out = Path(args.out)
     m = write_outputs(result, cfg, out, figures=not args.no_figures)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import time
 from pathlib import Path
 
@@ -87,21 +89,35 @@ def _run(args: argparse.Namespace) -> int:
                                        else ":14540", udp_out=args.udp_out, tcp=args.tcp, serial=args.serial)
     except EndpointError as exc:
         return user_error(exc)
-    if args.rate is not None and not args.rate > 0:
-        return user_error(ValueError(f"--rate must be > 0, got {args.rate:g}"))
-    from offboard.cli import signing_key_option
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
+        return user_error(ValueError(f"--rate must be > 0 and finite, got {args.rate:g}"))
+    if args.target_system is not None and not 1 <= args.target_system <= 255:
+        return user_error(ValueError(f"--target-system must be a MAVLink system id, 1..255, got {args.target_system}"))
+    from offboard.cli import UserError, signing_key_option
+    from offboard.config import load_config
+    from offboard.configtools import ConfigError
 
     key = signing_key_option(args.signing_key)
     cfg = _service_config(args)
+    try:
+        scenario = load_config(cfg.controller_config)
+    except ConfigError as exc:
+        if args.controller_config is None:
+            raise
+        raise UserError(f"--controller-config: {exc}") from None
     log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
-    service = build_service(cfg, log_dir, mode=args.mode)
+    service = build_service(cfg, log_dir, scenario=scenario, mode=args.mode)
     service.signing_key = key
-    print(f"offboard run: {endpoint.url}, output {cfg.output}, up to {cfg.max_rate_hz:g} Hz, logs in {log_dir}")
+    law = service.make_controller()
+    print(f"offboard run: {endpoint.url}{' (signed)' if key is not None else ''}, output {cfg.output}, up to "
+          f"{cfg.max_rate_hz:g} Hz, system {cfg.target_system}; law in {law.mode} mode from {scenario.source}; "
+          f"logs in {log_dir}")
     try:
         result = asyncio.run(run_flight(service, endpoint, handle_signals=True))
     except LinkError as exc:
         return user_error(exc)
-    print(f"offboard run: {result.message}; logs in {log_dir}")
+    (log_dir / "metrics.json").write_text(json.dumps(result.metrics, indent=2, default=str) + "\n")
+    print(f"offboard run: {result.message}; logs and metrics.json in {log_dir}")
     return 0 if result.ok else 1
 
 
