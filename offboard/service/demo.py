@@ -86,12 +86,17 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
     report = asyncio.run(_fly(out, output, lockstep, say, sim_overrides, service_overrides))
     if figures:
         try:
-            from offboard.plots import paper_figures, read_table
+            from offboard.plots import TableError, paper_figures, read_table
         except ImportError:
             report["figures"] = []
         else:
-            table = read_table(out / "logs" / "trajectory.csv")
-            report["figures"] = [str(p) for p in paper_figures(table, out, " (flight over MAVLink)")]
+            try:
+                table = read_table(out / "logs" / "trajectory.csv")
+            except TableError:  # no samples: the flight failed before its trajectory
+                report["figures"] = []
+            else:
+                report["figures"] = [str(p) for p in paper_figures(table, out, " (flight over MAVLink)",
+                                                                   output=output)]
     (out / "metrics.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
     return report
 
