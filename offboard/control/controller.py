@@ -125,7 +125,7 @@ def check_flyable(law: LawParams, reference: MinimumJerk) -> None:
     """Refuse a law and reference that are meant for offline replication only, not for a vehicle.
 
     ``faithful`` mode keeps the listing's inverse kinematics, which ignores the desired yaw: with ψ_d ≠ 0 its
-    attitude setpoint points the thrust axis away from the desired force (about 29° at ψ_d = 1.2 rad).
+    attitude setpoint turns the horizontal part of the thrust by ψ_d away from the desired force.
 
     Parameters
     ----------
@@ -252,15 +252,22 @@ class NeuroAdaptiveBackstepping:
         ValueError
             An argument that is not ``None`` or three flags.
         """
-        sat = self._saturated
-        for offset, axes, name in ((0, force_axes, "force_axes"), (3, torque_axes, "torque_axes")):
-            if axes is None:
-                sat[offset] = sat[offset + 1] = sat[offset + 2] = 0.0
-                continue
-            if len(axes) != 3:
-                raise ValueError(f"{name} must have 3 flags, got {len(axes)}")
-            for i in range(3):
-                sat[offset + i] = 1.0 if axes[i] else 0.0
+        no = (False, False, False)
+        try:
+            north, east, up = no if force_axes is None else force_axes
+        except (TypeError, ValueError):
+            raise ValueError(f"force_axes must have 3 flags, got {force_axes!r}") from None
+        try:
+            psi, theta, phi = no if torque_axes is None else torque_axes
+        except (TypeError, ValueError):
+            raise ValueError(f"torque_axes must have 3 flags, got {torque_axes!r}") from None
+        sat = self._saturated  # written in place: the compiled update reads it, and clears it
+        sat[0] = 1.0 if north else 0.0
+        sat[1] = 1.0 if east else 0.0
+        sat[2] = 1.0 if up else 0.0
+        sat[3] = 1.0 if psi else 0.0
+        sat[4] = 1.0 if theta else 0.0
+        sat[5] = 1.0 if phi else 0.0
 
     @property
     def weights(self) -> tuple[np.ndarray, np.ndarray]:

@@ -7,7 +7,9 @@ written once here and shared by the offline replication (``offboard.replicate``)
 ``faithful`` (``MODE_FAITHFUL``)
     The listing as it ran: ``F̂_d`` uses ``- Ŵ1ᵀμ1`` (the listing's sign), and ``ė2`` is a backward difference
     over the previous call's ``e2`` kept in ``memory`` (the listing's globals ``e2old, t0ld, e2dotold``), so it
-    depends on how often and at which states the law is called.
+    depends on how often and at which states the law is called. The inverse kinematics ignores ψ_d, as the
+    listing's does (offline only: ``controller.check_flyable`` refuses it for flight with ψ_d ≠ 0). The yaw
+    error ``ψ_d − ψ`` is wrapped into [−π, π), which leaves every value the listing produces unchanged.
 ``paper`` (``MODE_PAPER``)
     The equations as printed: ``F̂_d`` uses ``+ Ŵ1ᵀμ1`` (eq. (13)), and ``ė2`` is a function of the state, so
     results converge as the step shrinks. Two sources for it (``rate_source``):
@@ -15,8 +17,9 @@ written once here and shared by the offline replication (``offboard.replicate``)
     ``RATE_ANALYTIC`` (default)
         ``ė2 = η̇_d − η̇`` with ``η̇_d = ∂IK/∂F · dF̂_d/dt`` differentiated analytically: ``dF̂_d/dt`` uses the
         reference jerk, the model acceleration ``ζ̈ ≈ (u e(η) − Ŵ1ᵀμ1)/m − g e_z`` (the network's own estimate
-        of A_xyz) and ``Ŵ1ᵀ μ̇1``; the two terms that would need ``r2`` or ``η̈`` (an algebraic loop), ``dŴ1/dt``
-        and the ``η̈`` part of ``Ẋ1``, are left out.
+        of A_xyz; ``e(η)`` the thrust direction of the measured attitude in the paper frame, i.e. eq. (5)
+        rotated by the measured ψ) and ``Ŵ1ᵀ μ̇1``; the two terms that would need ``r2`` or ``η̈`` (an
+        algebraic loop), ``dŴ1/dt`` and the ``η̈`` part of ``Ẋ1``, are left out.
     ``RATE_COMMAND_FILTER``
         η_d passes through a second-order command filter (``η_c, η̇_c``; bandwidth ω, damping ζ) and
         ``e2 = η_c − η``, ``ė2 = η̇_c − η̇``. With Section V's gains the position loop is faster than the
