@@ -16,6 +16,8 @@ loop:
   state_source: auto      # auto (ODOMETRY, else LOCAL_POSITION_NED + ATTITUDE_QUATERNION) | odometry | local_position
   output: attitude        # attitude (SET_ATTITUDE_TARGET) | torque (SET_ACTUATOR_CONTROL_TARGET)
   feedforward_rates: false
+  thrust_at_current_tilt: true  # attitude output: the thrust that gives the demanded vertical force at the vehicle's
+                          # current tilt (the attitude loop lags; PX4 puts the vertical force first); false: |F|
   quiet_streams: true     # turn off, on this link, the telemetry streams the service does not read
   read_vehicle_params: true   # normalize with MPC_THR_HOVER (attitude) / SIM_THR_MAX_N, SIM_TAU_MAX_* (torque) when published
 

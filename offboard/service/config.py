@@ -64,6 +64,7 @@ class ServiceConfig:
     state_source: str = "auto"
     output: str = "attitude"
     feedforward_rates: bool = False
+    thrust_at_current_tilt: bool = True  # attitude output: thrust for the demanded vertical force at the current tilt
     read_vehicle_params: bool = True
     quiet_streams: bool = True
     # mission
@@ -156,6 +157,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         state_source=loop.string("state_source", "auto", choices=STATE_SOURCES),
         output=loop.string("output", "attitude", choices=OUTPUTS),
         feedforward_rates=loop.boolean("feedforward_rates", False),
+        thrust_at_current_tilt=loop.boolean("thrust_at_current_tilt", True),
         read_vehicle_params=loop.boolean("read_vehicle_params", True),
         quiet_streams=loop.boolean("quiet_streams", True),
         arm=mission.boolean("arm", False),

@@ -19,6 +19,7 @@ from offboard.control.types import VehicleState
 from offboard.link import Endpoint
 from offboard.service.config import ServiceConfig
 from offboard.service.service import Controller, FlightResult, OffboardService
+from offboard.service.step import warm_up
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
@@ -48,7 +49,9 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
         raise ConfigError(scenario.source, "controller.mode", str(exc)) from None
     # The hover thrust model scales the law's thrust by the weight the law itself assumes.
     cfg = cfg.with_overrides(vehicle=dataclasses.replace(cfg.vehicle, mass_kg=scenario.law.mass_kg))
-    return OffboardService(cfg, scenario.reference, controller_factory(scenario, mode), log_dir, say)
+    factory = controller_factory(scenario, mode)
+    warm_up(cfg, factory())  # every compiled path of the step, now rather than in flight
+    return OffboardService(cfg, scenario.reference, factory, log_dir, say)
 
 
 async def run_flight(service: OffboardService, endpoint: str | Endpoint, *,

@@ -260,11 +260,11 @@ class OffboardService:
     def rejections(self) -> dict[str, int]:
         """Every input refused so far, by cause: the link's (framing, CRC, unknown id, signature), other
         systems and components, invalid and out-of-order state samples."""
-        out = {"bad_crc": 0, "bad_frames": 0, "unknown_id": 0, "bad_signature": 0}
+        out = {"bad_crc": 0, "bad_frames": 0, "unknown_id": 0, "bad_signature": 0, "foreign_address": 0}
         if self.link is not None:
             ls = self.link.stats
             out.update(bad_crc=ls.rx_bad_crc, bad_frames=ls.rx_bad_frames, unknown_id=ls.rx_unknown_id,
-                       bad_signature=ls.rx_bad_signature)
+                       bad_signature=ls.rx_bad_signature, foreign_address=ls.rx_foreign_address)
         out.update(other_system=self.ignored_other_system, other_component=self.ignored_other_component,
                    invalid_samples=self.stats.invalid_samples, out_of_order=self.stats.out_of_order)
         return out
@@ -281,7 +281,7 @@ class OffboardService:
         """The same counters in a STATUSTEXT's 50 characters (for the vehicle's GCS)."""
         r = self.rejections()
         text = (f"offb rej {sum(r.values())} crc{r['bad_crc']} frm{r['bad_frames']} id{r['unknown_id']} "
-                f"sig{r['bad_signature']} sys{r['other_system']} cmp{r['other_component']} "
+                f"sig{r['bad_signature']} adr{r['foreign_address']} sys{r['other_system']} cmp{r['other_component']} "
                 f"st{r['invalid_samples'] + r['out_of_order']}")
         return text[:50]
 

@@ -134,14 +134,30 @@ def _axes_differ(achieved_paper_n: np.ndarray, desired_paper_n: np.ndarray) -> t
     return bool(d[0] > tol), bool(d[1] > tol), bool(d[2] > tol)
 
 
-def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> AttitudeSetpoint:
+def thrust_at_current_tilt_n(force_ned_n: np.ndarray, q_current_ned_frd: np.ndarray, max_tilt_rad: float) -> float:
+    """The thrust (N) along the vehicle's *current* thrust axis whose vertical part is the demand's.
+
+    The attitude loop lags its setpoint: a vehicle still less tilted than commanded, given the magnitude of the
+    tilted force, climbs (and one tilted more sinks). PX4's rule is that the vertical force comes first, so the
+    thrust is ``F_up / cos(current tilt)``, the tilt taken at most ``max_tilt_rad`` (a vehicle tilted further,
+    e.g. recovering, gets no more than that). At the commanded tilt it equals ``‖F‖``.
+    """
+    up = -float(force_ned_n[2])
+    cos_tilt = max(-float(thrust_axis_ned(q_current_ned_frd)[2]), math.cos(max_tilt_rad))
+    return max(up, 0.0) / cos_tilt
+
+
+def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig,
+                      q_current_ned_frd: np.ndarray | None = None) -> AttitudeSetpoint:
     """SET_ATTITUDE_TARGET fields from a controller command (paper frame → NED/FRD through offboard.frames).
 
     A desired force within the limits (tilt at most ``cfg.max_tilt_rad``, upward part at least
     :func:`min_vertical_force_n`) is sent as the law built it: ``cmd.q_ned_frd`` and ``cmd.thrust_n``. Otherwise
     it is saturated by :func:`saturate_tilt`; the attitude is built from the saturated force and ψ_d, and the thrust
     is the saturated force's magnitude. Either thrust is normalized by the vehicle's thrust model, then clipped to
-    ``[cfg.thrust_min, cfg.thrust_max]``.
+    ``[cfg.thrust_min, cfg.thrust_max]``. With ``cfg.thrust_at_current_tilt`` and the vehicle's attitude
+    ``q_current_ned_frd``, the thrust is the one that gives the (saturated) force's vertical part at the
+    vehicle's current tilt (:func:`thrust_at_current_tilt_n`) instead of its magnitude.
 
     With ``cfg.feedforward_rates`` the body rates are the law's feed-forward ``T(η_d) η̇_d``
     (``cmd.body_rates_desired_frd_rad_s``) and the type mask lets the autopilot use them; without it, or when
@@ -157,6 +173,8 @@ def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> AttitudeSetpoint:
     if tilt_sat:
         q = attitude_from_thrust_direction(force_ned, float(cmd.eta_desired_rad[0]))
         thrust_n = float(np.linalg.norm(force_ned))
+    if cfg.thrust_at_current_tilt and q_current_ned_frd is not None:
+        thrust_n = thrust_at_current_tilt_n(force_ned, q_current_ned_frd, cfg.max_tilt_rad)
     raw = cfg.vehicle.normalized_thrust(thrust_n)
     thrust = min(cfg.thrust_max, max(cfg.thrust_min, raw))
     thrust_sat = thrust != raw

@@ -94,7 +94,7 @@ def law_setpoint(cfg: ServiceConfig, s: StateSample, controller: Controller, lea
         return StepOutput(hover_setpoint(cfg, s), None, False, "non-finite command")
     sp: Setpoint
     if cfg.output == "attitude":
-        sp = attitude_setpoint(cmd, cfg)
+        sp = attitude_setpoint(cmd, cfg, s.q_ned_frd)
         saturated = sp.tilt_saturated or sp.thrust_saturated
         torque_axes = None
     else:
@@ -117,6 +117,34 @@ def control_step(phase: Phase, cfg: ServiceConfig, s: StateSample, controller: C
         # (proof of life for a later re-engagement, and the lockstep clock), level at hover thrust.
         return StepOutput(hover_setpoint(cfg, s), None, False, None)
     return StepOutput(prestream_setpoint(cfg, s, airborne), None, False, None)
+
+
+def warm_up(cfg: ServiceConfig, controller: Controller) -> None:
+    """Run every compiled path of the step once (state conversion, the law, saturated and unsaturated
+    setpoints of both outputs, hover and prestream setpoints), so that no kernel compiles in flight: a first
+    compilation mid-flight stalls the control loop for up to seconds on a cold cache."""
+    from dataclasses import replace
+
+    from offboard.control.trajectory import hover
+    from offboard.service.state import make_sample
+
+    rest = make_sample(0.0, 0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
+                       np.zeros(3), "odometry")
+    controller.set_reference(hover(np.array([0.0, 0.0, 1.0])))
+    cmd = controller.update(0.0, rest.paper_state)
+    # a far reference: a tilt-saturated force demand
+    controller.set_reference(hover(np.array([100.0, 50.0, 1.0])))
+    far = controller.update(0.01, rest.paper_state)
+    controller.set_output_saturation(force_axes=(True, True, False))
+    controller.update(0.02, rest.paper_state)
+    for output in ("attitude", "torque"):
+        c = replace(cfg, output=output)
+        for command in (cmd, far):
+            attitude_setpoint(command, c, rest.q_ned_frd)
+            torque_setpoint(command, c)
+        hover_setpoint(c, rest)
+        prestream_setpoint(c, rest, airborne=True)
+        prestream_setpoint(c, rest, airborne=False)
 
 
 class TrackingErrors:

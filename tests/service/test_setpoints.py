@@ -209,3 +209,23 @@ def test_min_vertical_force_key_is_read_from_the_service_config_and_checked(tmp_
         with pytest.raises(ConfigError) as info:
             load_service_config(p)
         assert str(info.value) == f"{p}: safety.min_vertical_force_frac: {problem}, got {float(bad):g}"
+
+
+def test_thrust_at_current_tilt_gives_the_demanded_vertical_force_while_the_attitude_lags() -> None:
+    cfg = ServiceConfig(max_tilt_rad=math.radians(35.0))
+    cmd = _cmd([6.0, 0.0, 9.81], 0.0)  # about 31° of tilt demanded
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    at_tilt = np.asarray(cmd.q_ned_frd, dtype=float)
+    # still level: only the vertical part is asked for, not the tilted force's magnitude (which would climb)
+    sp_level = attitude_setpoint(cmd, cfg, level)
+    assert sp_level.thrust == pytest.approx(cfg.vehicle.normalized_thrust(9.81))
+    # at the commanded tilt: the magnitude, as the law computed it
+    sp_tilted = attitude_setpoint(cmd, cfg, at_tilt)
+    assert sp_tilted.thrust == pytest.approx(cfg.vehicle.normalized_thrust(cmd.thrust_n))
+    # tilted beyond the limit (recovering): no more than the limit's thrust
+    over = quat_from_euler_zyx(math.radians(70.0), 0.0, 0.0)
+    sp_over = attitude_setpoint(cmd, cfg, over)
+    assert sp_over.thrust == pytest.approx(cfg.vehicle.normalized_thrust(9.81 / math.cos(math.radians(35.0))))
+    # switched off: the magnitude whatever the attitude
+    off = ServiceConfig(max_tilt_rad=math.radians(35.0), thrust_at_current_tilt=False)
+    assert attitude_setpoint(cmd, off, level).thrust == pytest.approx(cfg.vehicle.normalized_thrust(cmd.thrust_n))
