@@ -401,7 +401,7 @@ def table(outcomes: list[Outcome]) -> str:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``offboard faults``."""
     p = sub.add_parser("faults", help="fly the link-fault scenarios against the emulator and print the table",
-                       description="Loopback SITL flights of the service under link faults (issue 5): loss, "
+                       description="Loopback SITL flights of the service under link faults: loss, "
                                    "delay, duplication, reordering, outage, emulator and service restarts.")
     p.add_argument("--quick", action="store_true", help="the shortened flights the test suite runs")
     p.add_argument("--only", metavar="TEXT", default=None, help="only scenarios whose name contains TEXT")
