@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import math
 import signal
 from pathlib import Path
 
@@ -61,8 +62,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.speed is not None and args.lockstep:
         raise UserError("--speed applies to --realtime only")
-    if args.speed is not None and not args.speed > 0.0:
-        raise UserError(f"--speed must be > 0, got {args.speed:g}")
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0.0):
+        raise UserError(f"--speed must be > 0 and finite, got {args.speed:g}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
+        raise UserError(f"--duration must be > 0 and finite, got {args.duration:g}")
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(levelname)s %(message)s")
     cfg = load_sim_config(args.config)
