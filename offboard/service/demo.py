@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from offboard.service.autopilot import PX4
 from offboard.service.config import load_service_config
 from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_service
 
@@ -67,7 +68,7 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
         report: dict[str, Any] = dict(result.metrics)
         report.update(ok=result.ok, message=result.message, sim_time_s=emu.time_s - sim0,
                       flight_wall_s=flight_wall, clock=clock, emulator=emu.counters(),
-                      final_mode=str(emu.vehicle.mode), armed_at_end=bool(emu.vehicle.armed),
+                      final_mode=PX4.mode_name(emu.vehicle.mode.custom_mode), armed_at_end=bool(emu.vehicle.armed),
                       vehicle_offboard_losses=int(emu.vehicle.offboard_loss_events))
     return report
 
@@ -101,12 +102,24 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
     return report
 
 
+_AXES = {"N": "x", "E": "y", "U": "z"}
+
+
+def format_length(length_m: float) -> str:
+    """A length with the unit that shows it (``1.2 cm``, ``4.5 µm``): three significant digits."""
+    a = abs(length_m)
+    for scale, unit in ((1.0, "m"), (1e-2, "cm"), (1e-3, "mm"), (1e-6, "µm")):
+        if a >= scale:
+            return f"{length_m / scale:.3g} {unit}"
+    return f"{length_m / 1e-9:.3g} nm"
+
+
 def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True) -> int:
     """The CLI's ``offboard demo``; prints where everything is. Exit status 0 when the flight completed."""
     print(f"offboard demo: emulator + service over loopback UDP ({'lockstep' if lockstep else 'real time'}), "
           f"{output} setpoints; writing {out}")
     report = fly_demo(out, output=output, lockstep=lockstep, figures=figures)
-    rms = ", ".join(f"{a} {report[f'rms_{a}_m'] * 100:.1f} cm" for a in "xyz" if f"rms_{a}_m" in report)
+    rms = ", ".join(f"{a} {format_length(report[f'rms_{k}_m'])}" for a, k in _AXES.items() if f"rms_{k}_m" in report)
     print(f"offboard demo: {report['message']}: {report['sim_time_s']:.1f} s flown in {report['flight_wall_s']:.1f} s"
           f" wall; RMS tracking error {rms or 'n/a'}")
     print(f"  metrics: {out / 'metrics.json'}")
