@@ -9,6 +9,7 @@ import signal
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 from pymavlink import mavutil
@@ -31,6 +32,7 @@ class Flight:
     north_m: list[float] = field(default_factory=list)
     final_mode: Any = None
     armed: bool = False
+    after: Any = None
 
     def received(self, tlog: Path) -> list[mav.MAVLink_message]:
         """Everything the emulator received from the service (component 191), in order."""
@@ -43,10 +45,12 @@ class Flight:
 
 
 async def fly(tmp_path: Path, *flags: str, config: Path = CLI_DATA / "service.yaml",
-              airborne_altitude_m: float | None = None, stop_after_s: float | None = None,
-              timeout_s: float = 120.0) -> Flight:
+              airborne_altitude_m: float | None = None, stop_after_s: float | None = None, stop_on: str | None = None,
+              timeout_s: float = 120.0, after: Callable[[Emulator], Awaitable[Any]] | None = None) -> Flight:
     """The emulator (``tests/cli/data/sim.yaml``, lockstep, its .tlog in ``tmp_path/emulator.tlog``) and
-    ``offboard run --udp-out ... --config CONFIG --log-dir tmp_path/logs FLAGS``; SIGINT after ``stop_after_s``."""
+    ``offboard run --udp-out ... --config CONFIG --log-dir tmp_path/logs FLAGS``; SIGINT after ``stop_after_s`` or once a
+    line of its output contains ``stop_on``;
+    ``after(emulator)`` is awaited once the CLI has exited, with the emulator still running."""
     sim = load_sim_config(CLI_DATA / "sim.yaml")
     flight = Flight(rc=-1, out="")
     async with Emulator(sim, link_url="udpin://127.0.0.1:0", clock="lockstep", tlog_path=tmp_path / "emulator.tlog",
@@ -65,18 +69,34 @@ async def fly(tmp_path: Path, *flags: str, config: Path = CLI_DATA / "service.ya
             "--log-dir", str(tmp_path / "logs"), *flags,
             stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        lines: list[bytes] = []
+
+        async def read() -> None:
+            assert proc.stdout is not None
+            while line := await proc.stdout.readline():
+                lines.append(line)
+                if stop_on is not None and stop_on.encode() in line and proc.returncode is None:
+                    proc.send_signal(signal.SIGINT)
+
+        reader = asyncio.get_running_loop().create_task(read())
         try:
             if stop_after_s is not None:
-                await asyncio.sleep(stop_after_s)
-                proc.send_signal(signal.SIGINT)
-            out, _ = await asyncio.wait_for(proc.communicate(), timeout_s)
+                with contextlib.suppress(asyncio.TimeoutError):
+                    await asyncio.wait_for(asyncio.shield(proc.wait()), stop_after_s)
+                if proc.returncode is None:
+                    proc.send_signal(signal.SIGINT)
+            await asyncio.wait_for(asyncio.gather(reader, proc.wait()), timeout_s)
         finally:
+            reader.cancel()
             if proc.returncode is None:
                 with contextlib.suppress(ProcessLookupError):
                     proc.kill()
                 await proc.wait()
+        out = b"".join(lines)
         flight.rc = int(proc.returncode if proc.returncode is not None else -1)
         flight.out = out.decode(errors="replace")
+        if after is not None:
+            flight.after = await after(emu)
         flight.final_mode = emu.vehicle.mode
         flight.armed = bool(emu.vehicle.armed)
     return flight
