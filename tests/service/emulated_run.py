@@ -7,9 +7,9 @@ import contextlib
 import os
 import signal
 import sys
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Awaitable, Callable
 from typing import Any
 
 from pymavlink import mavutil
@@ -48,9 +48,9 @@ async def fly(tmp_path: Path, *flags: str, config: Path = CLI_DATA / "service.ya
               airborne_altitude_m: float | None = None, stop_after_s: float | None = None, stop_on: str | None = None,
               timeout_s: float = 120.0, after: Callable[[Emulator], Awaitable[Any]] | None = None) -> Flight:
     """The emulator (``tests/cli/data/sim.yaml``, lockstep, its .tlog in ``tmp_path/emulator.tlog``) and
-    ``offboard run --udp-out ... --config CONFIG --log-dir tmp_path/logs FLAGS``; SIGINT after ``stop_after_s`` or once a
-    line of its output contains ``stop_on``;
-    ``after(emulator)`` is awaited once the CLI has exited, with the emulator still running."""
+    ``offboard run --udp-out ... --config CONFIG --log-dir tmp_path/logs FLAGS``; SIGINT after ``stop_after_s``
+    or once a line of its output contains ``stop_on``; ``after(emulator)`` is awaited once the CLI has exited,
+    with the emulator still running."""
     sim = load_sim_config(CLI_DATA / "sim.yaml")
     flight = Flight(rc=-1, out="")
     async with Emulator(sim, link_url="udpin://127.0.0.1:0", clock="lockstep", tlog_path=tmp_path / "emulator.tlog",
