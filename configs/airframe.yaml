@@ -39,7 +39,7 @@ controller:
     v1_csv: weights/v1.csv    # 12*L values, column-major (the listing's reshape); relative to this file
     v2_csv: weights/v2.csv    # 9*L values; these two are the Octave reference's (shared/reference)
     seed: null                # instead of the files: V = 2*rand - 1 from numpy's generator with this seed
-  rate_source: analytic       # paper mode's e2dot: analytic | command_filter
+  rate_source: analytic       # paper mode's e2dot: analytic | command_filter | backward_difference (the listing's)
   command_filter:
     bandwidth_rad_s: 200.0    # only with rate_source: command_filter (below ~150 rad/s it destabilizes this law)
     damping: 1.0

@@ -13,7 +13,6 @@ import numpy as np
 from offboard._jit import njit
 from offboard.control.law import (
     MEMORY_SIZE,
-    MODE_FAITHFUL,
     OUT_TAU,
     OUT_U,
     OUTPUT_SIZE,
@@ -22,6 +21,7 @@ from offboard.control.law import (
     LawParams,
     evaluate,
     initialize_filter,
+    uses_backward_difference,
 )
 from offboard.control.trajectory import min_jerk_sample
 from offboard.dynamics.paper_plant import STATE_SIZE, PaperPlantParams, plant_derivative
@@ -61,8 +61,9 @@ def simulate(
     """Integrate ``closed_loop_derivative`` on ``t_grid`` with RK4; returns ``(XZ (N, n), steps_done)``.
 
 
-    In faithful mode the derivative is first called once at ``(t0, xz0)`` — the File Exchange ``ode4``'s size
-    check — because the listing's derivative keeps state between calls. In paper mode the command filter starts
+    With the listing's backward difference (faithful mode, or paper mode's ``backward_difference`` rate source) the
+    derivative is first called once at ``(t0, xz0)`` — the File Exchange ``ode4``'s size check — because the
+    listing's derivative keeps state between calls. Otherwise the command filter starts
     at rest on the initial command. Integration stops after the first step whose state is not finite or whose
     law evaluation failed (``status = (code, t)``).
     """
@@ -71,7 +72,7 @@ def simulate(
     memory = np.zeros(MEMORY_SIZE)
     xz = xz0.copy()
     params = (plant, law, reference, memory, status)
-    if law.mode == MODE_FAITHFUL:
+    if uses_backward_difference(law):
         closed_loop_derivative(t_grid[0], xz, params)
     else:
         s = initialize_filter(t_grid[0], xz[:STATE_SIZE], min_jerk_sample(reference, t_grid[0]), reference[8],
@@ -110,7 +111,7 @@ def controls_on_grid(
 ) -> np.ndarray:
     """The law re-evaluated on the output grid, as the listing's main script does (``calculateControl``).
 
-    Returns (N, OUTPUT_SIZE). In faithful mode the backward-difference memory starts from zero at ``t0``, so ė2
+    Returns (N, OUTPUT_SIZE). With the backward difference, its memory starts from zero at ``t0``, so ė2
     is the difference over one output step (the first row uses ė2 = 0).
     """
     n_t = t_grid.shape[0]

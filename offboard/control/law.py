@@ -11,8 +11,8 @@ written once here and shared by the offline replication (``offboard.replicate``)
     listing's does (offline only: ``controller.check_flyable`` refuses it for flight with ψ_d ≠ 0). The yaw
     error ``ψ_d − ψ`` is wrapped into [−π, π), which leaves every value the listing produces unchanged.
 ``paper`` (``MODE_PAPER``)
-    The equations as printed: ``F̂_d`` uses ``+ Ŵ1ᵀμ1`` (eq. (13)), and ``ė2`` is a function of the state, so
-    results converge as the step shrinks. Two sources for it (``rate_source``):
+    The equations as printed: ``F̂_d`` uses ``+ Ŵ1ᵀμ1`` (eq. (13)), and by default ``ė2`` is a function of the
+    state, so results converge as the step shrinks. Three sources for it (``rate_source``):
 
     ``RATE_ANALYTIC`` (default)
         ``ė2 = η̇_d − η̇`` with ``η̇_d = ∂IK/∂F · dF̂_d/dt`` differentiated analytically: ``dF̂_d/dt`` uses the
@@ -24,6 +24,9 @@ written once here and shared by the offline replication (``offboard.replicate``)
         η_d passes through a second-order command filter (``η_c, η̇_c``; bandwidth ω, damping ζ) and
         ``e2 = η_c − η``, ``ė2 = η̇_c − η̇``. With Section V's gains the position loop is faster than the
         attitude loop, and the filter's lag destabilizes the loop unless ω is large (see docs/seed-notes.md).
+    ``RATE_BACKWARD_DIFFERENCE``
+        The listing's backward difference of ``e2`` (as in faithful mode) with eq. (13)'s sign: the listing
+        with the printed sign, i.e. the Octave reference's ``paper_sign`` variant (``uses_backward_difference``).
 
 Packed controller state ``z`` (``state_size(L)``,)::
 
@@ -50,7 +53,9 @@ MODES = {"faithful": MODE_FAITHFUL, "paper": MODE_PAPER}
 
 RATE_ANALYTIC = 0
 RATE_COMMAND_FILTER = 1
-RATE_SOURCES = {"analytic": RATE_ANALYTIC, "command_filter": RATE_COMMAND_FILTER}
+RATE_BACKWARD_DIFFERENCE = 2
+RATE_SOURCES = {"analytic": RATE_ANALYTIC, "command_filter": RATE_COMMAND_FILTER,
+                "backward_difference": RATE_BACKWARD_DIFFERENCE}
 
 STATUS_OK = 0
 STATUS_NO_UPWARD_FORCE = 1
@@ -113,6 +118,13 @@ class LawParams(NamedTuple):
 def state_size(hidden_units: int) -> int:
     """Length of the packed controller state for ``L`` hidden units."""
     return 12 + 6 * hidden_units
+
+
+@njit(cache=True)
+def uses_backward_difference(p: LawParams) -> bool:
+    """True when ``ė2`` is the listing's backward difference over ``memory`` (faithful mode, or paper mode with
+    ``RATE_BACKWARD_DIFFERENCE``): then every call of the law counts, and callers make the listing's calls."""
+    return p.mode == MODE_FAITHFUL or p.rate_source == RATE_BACKWARD_DIFFERENCE
 
 
 @njit(cache=True)
@@ -240,9 +252,9 @@ def evaluate(
 ) -> int:
     """One evaluation of the whole law at time ``t`` (s); writes ``out`` (OUTPUT_SIZE,) and ``z_dot``.
 
-    ``z_dot`` receives the derivative of the packed controller state (∫r, laws (35)/(36), command filter). In
-    faithful mode, ``memory`` is read and updated exactly as the listing updates its globals (so every call
-    counts, RK4 stages included). Returns a status code (``STATUS_OK`` = 0).
+    ``z_dot`` receives the derivative of the packed controller state (∫r, laws (35)/(36), command filter). With
+    the backward difference (``uses_backward_difference``), ``memory`` is read and updated exactly as the listing
+    updates its globals (so every call counts, RK4 stages included). Returns a status code (``STATUS_OK`` = 0).
     """
     L = p.v1.shape[1]
     _, o_i2, o_w1, o_w2, o_f = _offsets(L)
@@ -257,7 +269,7 @@ def evaluate(
     eta_rate = x[9:12]
     e2 = np.empty(3)
     e2_dot = np.empty(3)
-    if p.mode == MODE_FAITHFUL:
+    if uses_backward_difference(p):
         e2[0] = _wrap(yaw_d - eta[0])  # the listing's yaw_d − ψ wherever it lies in [−π, π) (always, offline)
         e2[1] = th_d - eta[1]
         e2[2] = phi_d - eta[2]

@@ -1,11 +1,18 @@
 """The replication against the Octave reference, and the two modes' behaviour over step sizes and gains."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from offboard.control.law import MEMORY_SIZE, MODE_FAITHFUL, MODE_PAPER, state_size
+from offboard.config import load_config
+from offboard.control.law import MEMORY_SIZE, MODE_FAITHFUL, MODE_PAPER, RATE_SOURCES, state_size
 from offboard.replicate import TRAJECTORY_COLUMNS, run_replication
 from offboard.simulation import closed_loop_derivative
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER_YAML = ROOT / "configs" / "paper.yaml"
+REFERENCE_DIR = ROOT / "tests" / "data" / "reference"
 
 
 def test_faithful_mode_matches_the_octave_listing_in_every_column(paper_cfg, reference_code):
@@ -21,6 +28,38 @@ def test_faithful_mode_matches_the_octave_listing_in_every_column(paper_cfg, ref
         assert np.abs(ours[:, cols[name]] - reference_code[:, cols[name]]).max() <= 1e-9, name
     for name in ("tau1", "tau2", "tau3"):
         assert np.abs(ours[:, cols[name]] - reference_code[:, cols[name]]).max() <= 1e-6, name
+
+
+def _paper_sign_config(tmp_path):
+    """configs/paper.yaml with ``rate_source: backward_difference`` (paper mode), as a user would write it."""
+    text = PAPER_YAML.read_text()
+    assert "rate_source: analytic" in text and "v1_csv: weights/" in text
+    text = text.replace("rate_source: analytic", "rate_source: backward_difference")
+    text = text.replace("v1_csv: weights/", f"v1_csv: {PAPER_YAML.parent}/weights/")
+    text = text.replace("v2_csv: weights/", f"v2_csv: {PAPER_YAML.parent}/weights/")
+    path = tmp_path / "paper_sign.yaml"
+    path.write_text(text)
+    return load_config(path)
+
+
+def test_paper_sign_with_the_listings_backward_difference_matches_the_octave_paper_sign_run(tmp_path):
+    """Eq. (13)'s sign with the listing's ė2 is the Octave ``paper_sign`` variant, to the faithful test's bounds."""
+    cfg = _paper_sign_config(tmp_path)
+    assert cfg.mode == "paper" and cfg.law.rate_source == RATE_SOURCES["backward_difference"]
+    reference = np.loadtxt(REFERENCE_DIR / "out_paper_sign.csv", delimiter=",", skiprows=1)
+    listing = np.loadtxt(REFERENCE_DIR / "out_code.csv", delimiter=",", skiprows=1)
+    result = run_replication(cfg)
+    assert result.failure is None
+    ours = result.table()
+    assert ours.shape == reference.shape == (6001, len(TRAJECTORY_COLUMNS))
+    np.testing.assert_array_equal(ours[:, 0], reference[:, 0])
+    cols = {name: i for i, name in enumerate(TRAJECTORY_COLUMNS)}
+    for name in ("x", "y", "z", "xd", "yd", "zd", "vx", "vy", "vz", "psi", "theta", "phi", "u"):
+        assert np.abs(ours[:, cols[name]] - reference[:, cols[name]]).max() <= 1e-9, name
+    for name in ("tau1", "tau2", "tau3"):
+        assert np.abs(ours[:, cols[name]] - reference[:, cols[name]]).max() <= 1e-6, name
+    # and it is the sign that makes the difference: the listing's own run is 6.6e-7 m away in x
+    assert np.abs(ours[:, cols["x"]] - listing[:, cols["x"]]).max() > 1e-7
 
 
 def test_paper_mode_differs_from_the_listing_by_the_network_sign(paper_cfg, reference_code):
