@@ -10,8 +10,13 @@ no usable command from the law    learning frozen, level hover setpoint; after `
 (degenerate demand, non-finite)   time) while engaged: ``failsafe_action``
 ‖Ŵ‖ above                         learning frozen for the rest of the flight
 ``safety.weight_norm_max``
-the vehicle left OFFBOARD         law paused, hover setpoints; re-engaged when the state is fresh and the
-                                  vehicle slower than ``RESUME_MAX_SPEED_M_S``, at most ``max_resumes`` times
+the vehicle left OFFBOARD         law paused, hover setpoints. When an outage explains it (state stale or a
+after an outage                   time gap on our side, a failing law, or the vehicle announcing its failsafe
+                                  in a STATUSTEXT, within ``OUTAGE_WINDOW_S``): re-engaged when the state is
+                                  fresh and the vehicle slower than ``RESUME_MAX_SPEED_M_S``, at most
+                                  ``max_resumes`` times
+the vehicle left OFFBOARD         a pilot (RC mode switch) or a ground station took it: never re-engaged, no
+while all was well                mode commanded, the flight ends there
 ================================  ==========================================================================
 
 The failsafe action is commanded once per engagement (:meth:`FailsafeRules.engaged_again` re-arms it).
@@ -24,6 +29,10 @@ import math
 from offboard.service.config import ServiceConfig
 
 RESUME_FRESH_S = 0.5
+# An outage (ours, or announced by the vehicle) this recent explains a loss of OFFBOARD: PX4's COM_OF_LOSS_T
+# (1 s by default) plus its failsafe reaction and the link's latency.
+OUTAGE_WINDOW_S = 3.0
+_FAILSAFE_WORDS = ("offboard", "failsafe")
 RESUME_MAX_SPEED_M_S = 0.3  # the new move starts at rest: wait for the vehicle's Hold to brake
 
 
@@ -41,6 +50,26 @@ class FailsafeRules:
         self.law_failing_since_s = math.nan
         self.weights_frozen = False
         self.action_commanded = False
+        self.last_trouble_wall_s = -math.inf  # the newest sign of an outage on our side
+        self.last_vehicle_failsafe_wall_s = -math.inf  # the newest failsafe the vehicle announced
+
+    # outages
+    def note_trouble(self, wall_s: float) -> None:
+        """Something on our side could have stopped the setpoints at ``wall_s`` (stale state, a time gap,
+        a failing law)."""
+        self.last_trouble_wall_s = wall_s
+
+    def note_vehicle_text(self, text: str, wall_s: float) -> None:
+        """A STATUSTEXT of the vehicle; one that speaks of offboard or a failsafe is a failsafe announcement."""
+        low = text.lower()
+        if any(w in low for w in _FAILSAFE_WORDS):
+            self.last_vehicle_failsafe_wall_s = wall_s
+
+    def outage_explains_loss(self, wall_s: float) -> bool:
+        """Whether the vehicle leaving OFFBOARD at ``wall_s`` is explained by an outage (then the flight may
+        resume); otherwise a pilot or a ground station switched the mode and the vehicle is theirs."""
+        return (self.stale or wall_s - self.last_trouble_wall_s <= OUTAGE_WINDOW_S
+                or wall_s - self.last_vehicle_failsafe_wall_s <= OUTAGE_WINDOW_S)
 
     # state freshness
     def state_lost(self, wall_s: float) -> bool:
@@ -48,6 +77,7 @@ class FailsafeRules:
         if self.stale:
             return False
         self.stale = True
+        self.last_trouble_wall_s = wall_s
         self.stale_since_wall_s = wall_s
         return True
 
@@ -55,6 +85,7 @@ class FailsafeRules:
         """Fresh state again; returns how long it was lost (s)."""
         self.stale = False
         self.fresh_since_wall_s = wall_s
+        self.last_trouble_wall_s = wall_s
         return wall_s - self.stale_since_wall_s
 
     def stale_action_due(self, wall_s: float, engaged: bool) -> bool:

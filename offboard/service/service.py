@@ -140,6 +140,7 @@ class OffboardService:
         self.trajectory_end_t = math.inf
         self.engaged = False
         self.offboard_lost = False
+        self.taken_by_pilot: str | None = None  # the mode a pilot or ground station switched the vehicle to
         self._ending = False
         self._commanded: tuple[int, str] | None = None  # (custom_mode, why) of the last mode we commanded
         self.resumes = 0
@@ -340,6 +341,7 @@ class OffboardService:
             self._check_waiters()
         elif mid == _ID_TEXT:
             self.last_text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            self.failsafe.note_vehicle_text(self.last_text, arrival)
             self.say(f"vehicle: {self.last_text}")
         elif mid == _ID_PARAM:
             name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
@@ -374,8 +376,15 @@ class OffboardService:
             self.engaged = False
             self.offboard_lost = True
             commanded = self._commanded
-            why = (commanded[1] if commanded is not None and commanded[0] == self.custom_mode
-                   else "its own failsafe or a pilot")
+            if commanded is not None and commanded[0] == self.custom_mode:
+                why = commanded[1]
+            elif self.failsafe.outage_explains_loss(time.perf_counter()):
+                why = "its offboard-loss failsafe"
+            else:
+                # Setpoints were flowing and nothing failed: a pilot (an RC mode switch) or a ground station
+                # took the vehicle. It is theirs: no resumption, no mode command.
+                self.taken_by_pilot = self.view.mode_name()
+                why = "a pilot or a ground station: the vehicle is theirs, the service will not take it back"
             self.say(f"vehicle left {self.flavor.offboard.name} for {self.view.mode_name()} ({why}): "
                      "the law is paused, learning frozen")
             self.phases.to(Phase.LEFT_OFFBOARD)
@@ -411,6 +420,7 @@ class OffboardService:
         take the whole gap in one step; the learned weights kept)."""
         assert self._active_reference is not None and self.controller is not None
         self.stats.time_gaps += 1
+        self.failsafe.note_trouble(time.perf_counter())
         self.controller.restart()
         self.controller.set_reference(self._active_reference)
         self.say(f"vehicle time jumped {gap_s:.2f} s since the last step: the law restarts on the same reference")
@@ -445,6 +455,7 @@ class OffboardService:
     def _law_error(self, why: str, t_s: float) -> None:
         """The law gave no usable command: hover setpoint now; failsafe when it lasts (in vehicle time)."""
         self.stats.invalid_commands += 1
+        self.failsafe.note_trouble(time.perf_counter())
         if self.failsafe.law_failed(t_s) and self.engaged:
             self.say(f"controller: {why}; level hover setpoint until it recovers, {self.cfg.failsafe_action} "
                      f"after {self.cfg.failsafe_after_s:g} s")
@@ -877,6 +888,9 @@ class OffboardService:
             await self._resume(end_m)
 
     async def _resume(self, end_m: np.ndarray) -> None:
+        if self.taken_by_pilot is not None:
+            raise ServiceError(f"a pilot or a ground station switched the vehicle to {self.taken_by_pilot} while "
+                               "the setpoints were flowing: it is theirs, the flight ends here")
         refusal = self.failsafe.resume_refused(self.resumes)
         if refusal is not None:
             raise ServiceError(refusal)
@@ -911,6 +925,9 @@ class OffboardService:
         self.say(f"holding at the end point for {self.cfg.hold_s:g} s")
         await self.until(lambda: self._vehicle_time() >= t_hold + self.cfg.hold_s or self.offboard_lost, None,
                          "the end of the hold")
+        if self.taken_by_pilot is not None:
+            raise ServiceError(f"a pilot or a ground station switched the vehicle to {self.taken_by_pilot} during "
+                               "the hold: it is theirs, no end action commanded")
         action = self.cfg.end_action
         self._ending = True
         await self.set_mode(action, "the mission's end action")

@@ -441,3 +441,56 @@ def test_reengaging_offboard_abandons_a_failsafe_command_still_being_retried(mak
     assert service.resumes == 1 and offboard_requests() == 2
     assert _mode_commands(fake).count(HOLD) == holds_at_resume + 1  # only the end action after the resumption
     assert fake.mode == HOLD
+
+
+def test_a_pilot_mode_switch_while_setpoints_flow_is_respected(make_controller) -> None:
+    """The vehicle leaves OFFBOARD for Position with fresh state and no failsafe announced: a pilot took it. The
+    service does not re-engage, commands no mode, and ends the flight saying so."""
+    from .fake_vehicle import POSCTL
+
+    messages: list[str] = []
+    service = new_service(quick_config(), make_controller, None, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        commands_before = len(_mode_commands(fake))
+        fake.mode = POSCTL  # the pilot's RC mode switch
+        result = await task
+        await asyncio.sleep(0.3)
+        await service.close()
+        await fake.stop()
+        return result, _mode_commands(fake)[commands_before:]
+
+    result, later = run(main())
+    assert not result.ok and "a pilot or a ground station switched the vehicle to POSCTL" in result.message
+    assert later == [], f"the service sent mode commands to a vehicle a pilot had taken: {later}"
+    assert fake.mode == POSCTL
+
+
+def test_a_loss_of_offboard_announced_by_the_vehicle_is_resumed(make_controller) -> None:
+    """The vehicle says its offboard-loss failsafe fired (uplink loss: our state stayed fresh): the flight resumes."""
+    from .fake_vehicle import POSCTL
+
+    messages: list[str] = []
+    service = new_service(quick_config(), make_controller, None, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        fake.link.send(mavlink2.MAVLink_statustext_message(mavlink2.MAV_SEVERITY_WARNING,
+                                                           b"Failsafe activated: no offboard"))
+        await asyncio.sleep(0.1)
+        fake.mode = POSCTL
+        result = await task
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert result.ok, result.message
+    assert service.resumes == 1 and any("offboard-loss failsafe" in m for m in messages)
