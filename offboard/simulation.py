@@ -25,7 +25,7 @@ from offboard.control.law import (
 )
 from offboard.control.trajectory import min_jerk_sample
 from offboard.dynamics.paper_plant import STATE_SIZE, PaperPlantParams, plant_derivative
-from offboard.dynamics.rk4 import rk4_combine
+from offboard.dynamics.rk4 import RK4_STAGES, rk4_combine, rk4_stage_state, rk4_stage_time
 
 
 @njit(cache=True)
@@ -86,11 +86,11 @@ def simulate(
     for i in range(1, n_t):
         h = t_grid[i] - t_grid[i - 1]
         t = t_grid[i - 1]
-        k1 = closed_loop_derivative(t, xz, params)
-        k2 = closed_loop_derivative(t + 0.5 * h, xz + 0.5 * h * k1, params)
-        k3 = closed_loop_derivative(t + 0.5 * h, xz + 0.5 * h * k2, params)
-        k4 = closed_loop_derivative(t_grid[i], xz + h * k3, params)
-        xz = rk4_combine(xz, h, k1, k2, k3, k4)
+        k = np.empty((RK4_STAGES, xz.size))
+        for s in range(RK4_STAGES):
+            ts = t_grid[i] if s == RK4_STAGES - 1 else rk4_stage_time(t, h, s)  # the grid's own end time
+            k[s] = closed_loop_derivative(ts, rk4_stage_state(xz, h, k[s - 1], s), params)
+        xz = rk4_combine(xz, h, k[0], k[1], k[2], k[3])
         XZ[i] = xz
         finite = True
         for v in xz:

@@ -22,9 +22,9 @@ import numpy as np
 from offboard import frames
 from offboard._jit import njit
 from offboard.dynamics import paper_plant, rigid_body
-from offboard.dynamics.rk4 import rk4_combine
+from offboard.dynamics.rk4 import RK4_STAGES, rk4_combine, rk4_stage_state
 
-# Each plant step is one compiled call (clip, RK4 with the four stages written out in ``rk4_step``'s order,
+# Each plant step is one compiled call (clip, RK4 over ``offboard.dynamics.rk4``'s stages in their order,
 # ground, the derivative at the new state): calling the compiled derivative from Python four times costs
 # ~4 µs of argument dispatch per call (the parameter NamedTuple) on top of the arithmetic.
 
@@ -95,11 +95,10 @@ def _paper_step(
     p = _unpack_paper(packed_params)
     tau_frd = _clip_torque(torque_frd_nm, max_torque_nm)
     tau = frames.generalized_from_body_torque(x[6:9].copy(), tau_frd)
-    k1 = paper_plant.plant_derivative(x, thrust_n, tau, p)
-    k2 = paper_plant.plant_derivative(x + 0.5 * h_s * k1, thrust_n, tau, p)
-    k3 = paper_plant.plant_derivative(x + 0.5 * h_s * k2, thrust_n, tau, p)
-    k4 = paper_plant.plant_derivative(x + h_s * k3, thrust_n, tau, p)
-    x = rk4_combine(x, h_s, k1, k2, k3, k4)
+    k = np.empty((RK4_STAGES, x.size))
+    for s in range(RK4_STAGES):
+        k[s] = paper_plant.plant_derivative(rk4_stage_state(x, h_s, k[s - 1], s), thrust_n, tau, p)
+    x = rk4_combine(x, h_s, k[0], k[1], k[2], k[3])
     if ground_contact and x[2] <= 0.0:
         x[2] = 0.0
         x[3:6] = 0.0

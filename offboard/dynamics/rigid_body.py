@@ -16,7 +16,7 @@ in body axes, ``F_frd = -(c_lin ∘ v_rel + c_quad ∘ |v_rel| ∘ v_rel)`` per 
 The input (commanded thrust, commanded torque, wind) is held over an integration step; integrate with
 ``rk4_step(derivative_held_input, t, x, h, (params, thrust_cmd_n, torque_cmd_nm, wind_ned))``
 and renormalize the quaternion afterwards (``normalize_state``). ``rk4_step_held_input`` is the same step
-compiled in one function (the four stages written out, as ``rk4_step`` orders them), bit for bit, for loops
+compiled in one function (a loop over ``rk4.py``'s stages, as ``rk4_step`` orders them), bit for bit, for loops
 that call it once per step (the emulator): one call from Python instead of four plus the combination.
 """
 
@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from offboard._jit import njit
-from offboard.dynamics.rk4 import rk4_combine
+from offboard.dynamics.rk4 import RK4_STAGES, rk4_combine, rk4_stage_state
 from offboard.frames import rotation_from_quat
 from offboard.mat3 import mtv, solve3
 
@@ -220,8 +220,7 @@ def rk4_step_held_input(
     The same arithmetic as ``normalize_state(rk4_step(derivative_held_input, t, x, h_s, (p, thrust_cmd_n,
     torque_cmd_nm, wind_ned_m_s)), ...)`` (the derivative does not depend on ``t``), in one compiled call.
     """
-    k1 = derivative(x, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
-    k2 = derivative(x + 0.5 * h_s * k1, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
-    k3 = derivative(x + 0.5 * h_s * k2, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
-    k4 = derivative(x + h_s * k3, thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
-    return normalize_state(rk4_combine(x, h_s, k1, k2, k3, k4), thrust_cmd_n, torque_cmd_nm, p)
+    k = np.empty((RK4_STAGES, x.size))
+    for s in range(RK4_STAGES):
+        k[s] = derivative(rk4_stage_state(x, h_s, k[s - 1], s), thrust_cmd_n, torque_cmd_nm, wind_ned_m_s, p)
+    return normalize_state(rk4_combine(x, h_s, k[0], k[1], k[2], k[3]), thrust_cmd_n, torque_cmd_nm, p)

@@ -1,0 +1,276 @@
+"""The commander: flight modes, arming, the land detector and the offboard-loss failsafe (PX4's ``commander``).
+
+An explicit state machine. The state is ``(mode, armed)`` plus the land detector's ``landed``; it changes only
+through the moves in :data:`TRANSITIONS` (a table of ``(event, from modes, to mode)`` rows, walked by a test)
+and through the guarded requests (:meth:`Commander.set_mode`, :meth:`Commander.arm`, :meth:`Commander.disarm`).
+What each move does elsewhere (controllers reset, home set) is the owner's business: the commander calls
+``on_enter(mode)`` after every mode change and ``on_arm()`` after arming.
+
+Pure and clock-free: time is the ``time_s`` the owner passes in; messages it produces (status texts, the
+HEARTBEAT announcing a change) are appended to the owner's outbox list.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+
+from pymavlink.dialects.v20 import common as mav
+
+from sim_bridge import telemetry as tm
+from sim_bridge.params import ParamStore
+from sim_bridge.px4 import Mode
+
+log = logging.getLogger("sim_bridge")
+
+Message = mav.MAVLink_message
+
+LANDED_CONFIRM_S = 0.3
+
+
+class Event(Enum):
+    """What moves the commander from one mode to another without a mode request."""
+
+    TAKEOFF_COMMAND = "takeoff command"
+    LAND_COMMAND = "land command"
+    TAKEOFF_ALTITUDE_REACHED = "takeoff altitude reached"
+    OFFBOARD_LOST_POSITION = "offboard lost, action Position/Altitude/Manual"
+    OFFBOARD_LOST_LAND = "offboard lost, action Return/Land"
+    OFFBOARD_LOST_HOLD = "offboard lost, action Hold/Terminate/Disarm"
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One row of the table: on ``event`` in any of ``sources``, go to ``target``."""
+
+    event: Event
+    sources: frozenset[Mode]
+    target: Mode
+
+
+_ALL = frozenset(Mode)
+_FLYING_MODES = frozenset({Mode.OFFBOARD})
+
+TRANSITIONS: tuple[Transition, ...] = (
+    Transition(Event.TAKEOFF_COMMAND, _ALL, Mode.AUTO_TAKEOFF),
+    Transition(Event.LAND_COMMAND, _ALL - {Mode.AUTO_LAND}, Mode.AUTO_LAND),
+    Transition(Event.TAKEOFF_ALTITUDE_REACHED, frozenset({Mode.AUTO_TAKEOFF}), Mode.AUTO_LOITER),
+    Transition(Event.OFFBOARD_LOST_POSITION, _FLYING_MODES, Mode.POSCTL),
+    Transition(Event.OFFBOARD_LOST_LAND, _FLYING_MODES, Mode.AUTO_LAND),
+    Transition(Event.OFFBOARD_LOST_HOLD, _FLYING_MODES, Mode.AUTO_LOITER),
+)
+
+
+def transition_for(event: Event, mode: Mode) -> Transition | None:
+    """The row that ``event`` fires in ``mode``, or None (the event changes nothing there)."""
+    for row in TRANSITIONS:
+        if row.event is event and mode in row.sources:
+            return row
+    return None
+
+
+# COM_OBL_RC_ACT → (event, status text, what follows the mode change).
+OFFBOARD_LOSS_ACTIONS: dict[int, tuple[Event, str, str | None]] = {
+    0: (Event.OFFBOARD_LOST_POSITION, "Position", None),
+    1: (Event.OFFBOARD_LOST_POSITION, "Position", None),
+    2: (Event.OFFBOARD_LOST_POSITION, "Position", None),
+    3: (Event.OFFBOARD_LOST_LAND, "Land (Return not emulated)", None),
+    4: (Event.OFFBOARD_LOST_LAND, "Land", None),
+    5: (Event.OFFBOARD_LOST_HOLD, "Hold", None),
+    6: (Event.OFFBOARD_LOST_HOLD, "Hold", "terminated"),
+    7: (Event.OFFBOARD_LOST_HOLD, "Hold", "disarmed"),
+}
+
+
+class Commander:
+    """Modes, arming and failsafe of one vehicle; see the module docstring.
+
+    Parameters
+    ----------
+    params
+        The vehicle's parameters (read on every decision: a PARAM_SET takes effect at once).
+    outbox
+        The owner's list of messages to send; status texts and HEARTBEATs are appended to it.
+    estimator_init_s
+        Simulated time at which the position estimate becomes valid.
+    on_enter, on_arm
+        Called after every mode change (with the new mode) and after arming.
+    """
+
+    def __init__(self, params: ParamStore, outbox: list[Message], estimator_init_s: float,
+                 on_enter: Callable[[Mode], None], on_arm: Callable[[], None]) -> None:
+        self.params = params
+        self._outbox = outbox
+        self.estimator_init_s = estimator_init_s
+        self._on_enter = on_enter
+        self._on_arm = on_arm
+        self.time_s = 0.0
+        self.mode = Mode.AUTO_LOITER
+        self.armed = False
+        self.armed_since_s = 0.0
+        self.has_flown = False
+        self.landed = True
+        self._ground_s = LANDED_CONFIRM_S
+        self._landed_since_s = 0.0
+        self.last_setpoint_s = float("-inf")
+        self.offboard_loss_events = 0
+
+    def start_airborne(self, mode: Mode) -> None:
+        """Armed, flown, in the air, in ``mode``; the estimator long initialized (no messages, no hooks)."""
+        self.estimator_init_s = 0.0
+        self.mode = mode
+        self.armed = True
+        self.has_flown = True
+        self.landed = False
+        self._ground_s = 0.0
+
+    # ------------------------------------------------------------------------------------------ status
+
+    @property
+    def position_valid(self) -> bool:
+        """PX4's "valid local/global position estimate": true once the estimator has initialized."""
+        return self.time_s >= self.estimator_init_s - 1e-12
+
+    @property
+    def offboard_signal(self) -> bool:
+        """Setpoints are arriving (the last valid one is younger than COM_OF_LOSS_T)."""
+        return self.time_s - self.last_setpoint_s <= self.params["COM_OF_LOSS_T"]
+
+    @property
+    def landed_state(self) -> int:
+        """EXTENDED_SYS_STATE.landed_state."""
+        if self.landed:
+            return mav.MAV_LANDED_STATE_ON_GROUND
+        if self.armed and self.mode is Mode.AUTO_TAKEOFF:
+            return mav.MAV_LANDED_STATE_TAKEOFF
+        if self.armed and self.mode is Mode.AUTO_LAND:
+            return mav.MAV_LANDED_STATE_LANDING
+        return mav.MAV_LANDED_STATE_IN_AIR
+
+    def base_mode(self) -> int:
+        """HEARTBEAT.base_mode flags of the current mode and arming state."""
+        flags = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+        flags |= mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.mode is Mode.POSCTL:
+            flags |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif self.mode.main == 4:
+            flags |= mav.MAV_MODE_FLAG_AUTO_ENABLED
+        if self.armed:
+            flags |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+        return flags
+
+    def heartbeat(self) -> Message:
+        return tm.heartbeat(self.mode.custom_mode, self.base_mode(), self.armed)
+
+    def text(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT (truncated to MAVLink's 50 characters)."""
+        log.info("sim_bridge: STATUSTEXT %s", text)
+        self._outbox.append(mav.MAVLink_statustext_message(severity, text[:50].encode()))
+
+    # ------------------------------------------------------------------------------------------ requests
+
+    def arm(self, force: bool = False) -> int:
+        """PX4's arming rules (pre-arm checks unless forced); returns the MAV_RESULT."""
+        if self.armed:
+            return mav.MAV_RESULT_ACCEPTED
+        if not force:
+            reason = None
+            if not self.position_valid:
+                reason = "Arming denied: no valid position estimate"
+            elif self.mode is Mode.OFFBOARD and not self.offboard_signal:
+                reason = "Arming denied: no offboard signal"
+            elif self.mode is Mode.AUTO_LAND and self.landed:
+                reason = "Arming denied: Land mode"
+            if reason:
+                self.text(mav.MAV_SEVERITY_CRITICAL, reason)
+                return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        self.armed = True
+        self.armed_since_s = self.time_s
+        self.has_flown = not self.landed
+        self._on_arm()
+        self.text(mav.MAV_SEVERITY_INFO, "Armed by external command")
+        self._outbox.append(self.heartbeat())
+        return mav.MAV_RESULT_ACCEPTED
+
+    def disarm(self, force: bool = False, reason: str = "Disarmed by external command") -> int:
+        """Disarm (refused in the air unless forced); returns the MAV_RESULT."""
+        if not self.armed:
+            return mav.MAV_RESULT_ACCEPTED
+        if not (force or self.landed):
+            self.text(mav.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
+            return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        self.armed = False
+        self.text(mav.MAV_SEVERITY_INFO, reason)
+        self._outbox.append(self.heartbeat())
+        return mav.MAV_RESULT_ACCEPTED
+
+    def set_mode(self, mode: Mode) -> int:
+        """Request a mode as DO_SET_MODE would; returns the MAV_RESULT."""
+        if mode is self.mode:
+            return mav.MAV_RESULT_ACCEPTED
+        if mode is Mode.OFFBOARD and not self.offboard_signal:
+            self.text(mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
+            return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        if mode is not Mode.OFFBOARD and not self.position_valid:
+            self.text(mav.MAV_SEVERITY_CRITICAL, f"Switching to {mode.label} is currently not available")
+            return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        self.enter(mode)
+        return mav.MAV_RESULT_ACCEPTED
+
+    def fire(self, event: Event) -> bool:
+        """Take the move of :data:`TRANSITIONS` that ``event`` fires in the current mode; False if none."""
+        row = transition_for(event, self.mode)
+        if row is None:
+            return False
+        self.enter(row.target)
+        return True
+
+    def enter(self, mode: Mode) -> None:
+        """Switch to ``mode`` (no checks): the owner's hook, then the HEARTBEAT that announces it."""
+        self.mode = mode
+        self._on_enter(mode)
+        self._outbox.append(self.heartbeat())
+
+    # ------------------------------------------------------------------------------------------ time
+
+    def offboard_watchdog(self) -> None:
+        """PX4's offboard-loss failsafe: COM_OF_LOSS_T without a setpoint in Offboard → COM_OBL_RC_ACT."""
+        if self.mode is not Mode.OFFBOARD or self.offboard_signal:
+            return
+        self.offboard_loss_events += 1
+        action = int(self.params["COM_OBL_RC_ACT"])
+        event, text, after = OFFBOARD_LOSS_ACTIONS.get(action, OFFBOARD_LOSS_ACTIONS[5])
+        self.text(mav.MAV_SEVERITY_CRITICAL, f"Offboard lost: failsafe {text}")
+        self.fire(event)
+        if after is not None:
+            self.disarm(force=True, reason="Offboard lost: " + after)
+
+    def land_detector(self, dt_s: float, on_ground: bool, vertical_speed_m_s: float, ground_contact: bool) -> None:
+        """PX4's land detector (on the ground, nearly still for LANDED_CONFIRM_S) and the auto-disarms."""
+        if on_ground and abs(vertical_speed_m_s) < 0.3:
+            self._ground_s += dt_s
+        else:
+            self._ground_s = 0.0
+        was = self.landed
+        self.landed = self._ground_s >= LANDED_CONFIRM_S - 1e-9 or (
+            not ground_contact and not self.armed and self.landed)
+        if not ground_contact and self.armed:
+            self.landed = False
+        if self.landed and not was:
+            self._landed_since_s = self.time_s
+            if self.armed:
+                self.text(mav.MAV_SEVERITY_INFO, "Landing detected")
+        if self.armed and not self.landed:
+            self.has_flown = True
+        if not self.armed or not self.landed:
+            return
+        if self.has_flown:
+            t = self.params["COM_DISARM_LAND"]
+            if t >= 0.0 and self.time_s - self._landed_since_s >= t:
+                self.disarm(reason="Disarmed by landing")
+        else:
+            t = self.params["COM_DISARM_PRFLT"]
+            if t > 0.0 and self.time_s - self.armed_since_s >= t:
+                self.disarm(reason="Disarmed by auto preflight disarming")
