@@ -326,7 +326,7 @@ class StreamRelay(threading.Thread):
         self.join(5.0)
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(scope="session")
 def compiled_kernels(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     """Compile (or load) the law's and the plants' kernels once, before the first flight: two processes
     compiling at once on a small machine would make the first flight's handshake time out."""

@@ -24,6 +24,9 @@ from tests.cli.conftest import (
     vehicle_log,
 )
 
+# the first flight must not wait for two processes compiling the kernels at once
+pytestmark = pytest.mark.usefixtures("compiled_kernels")
+
 SUBCOMMANDS = ("run", "sim", "demo", "replicate", "plot", "faults")
 FIGURE_NAMES = ["fig1_trajectories.png", "fig2_errors.png", "fig3_thrust.png", "fig4_tau1.png", "fig5_tau2.png",
                 "fig6_tau3.png"]

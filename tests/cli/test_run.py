@@ -14,6 +14,7 @@ import socket
 import tty
 
 import numpy as np
+import pytest
 
 from tests.cli.conftest import (
     MAV_LANDED_STATE_ON_GROUND,
@@ -34,6 +35,9 @@ from tests.cli.conftest import (
     sim_config,
     vehicle_log,
 )
+
+# the first flight must not wait for two processes compiling the kernels at once
+pytestmark = pytest.mark.usefixtures("compiled_kernels")
 
 
 def _final_reference(log_dir) -> np.ndarray:

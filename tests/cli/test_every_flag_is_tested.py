@@ -1,0 +1,109 @@
+"""Every option of every subcommand has a test that drives it through the console script.
+
+``FLAG_TESTS`` maps ``"<subcommand> <option>"`` to the test that exercises it (a flag parsed but not wired makes
+that test fail). The parser is walked: an option without an entry here fails, so a new flag needs its test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+from pathlib import Path
+
+from offboard.cli import build_parser
+
+HERE = Path(__file__).resolve().parent
+RUN = "tests/cli/test_run.py::"
+CMD = "tests/cli/test_commands.py::"
+BAD = "tests/cli/test_bad_input.py::"
+HELP = CMD + "test_help_of_each_subcommand_prints_its_usage"
+
+FLAG_TESTS: dict[str, str] = {
+    # offboard run
+    "run --help": HELP,
+    "run --udp": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
+    "run --udp-out": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
+    "run --tcp": RUN + "test_run_over_tcp",
+    "run --serial": RUN + "test_run_over_a_serial_port",
+    "run --config": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
+    "run --controller-config": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
+    "run --mode": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
+    "run --output": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
+    "run --rate": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
+    "run --arm": RUN + "test_run_without_arm_waits_for_the_pilot_and_never_arms",
+    "run --takeover": "tests/service/test_takeover.py",
+    "run --end": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
+    "run --target-system": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
+    "run --log-dir": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
+    "run --signing-key": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
+    # offboard demo
+    "demo --help": HELP,
+    "demo --out": CMD + "test_demo_writes_metrics_logs_and_figures_of_an_attitude_flight",
+    "demo --output": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
+    "demo --realtime": CMD + "test_demo_realtime_paces_the_vehicle_by_the_wall_clock",
+    "demo --no-figures": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
+    # offboard sim
+    "sim --help": HELP,
+    "sim --config": CMD + "test_sim_realtime_with_speed_paces_by_the_wall_clock",
+    "sim --udp-out": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
+    "sim --udp-in": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
+    "sim --lockstep": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",
+    "sim --realtime": CMD + "test_sim_realtime_with_speed_paces_by_the_wall_clock",
+    "sim --speed": CMD + "test_sim_realtime_with_speed_paces_by_the_wall_clock",
+    "sim --duration": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",
+    "sim --airborne": CMD + "test_sim_airborne_starts_armed_and_hovering_at_the_altitude",
+    "sim --tlog": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",
+    "sim --signing-key": RUN + "test_signing_key_refuses_a_vehicle_signed_with_another_key",
+    "sim --verbose": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",
+    # offboard replicate
+    "replicate --help": HELP,
+    "replicate --config": CMD + "test_replicate_config_v1_v2_read_the_weights_from_the_files",
+    "replicate --mode": CMD + "test_replicate_mode_dt_duration_and_no_figures",
+    "replicate --v1": CMD + "test_replicate_config_v1_v2_read_the_weights_from_the_files",
+    "replicate --v2": CMD + "test_replicate_config_v1_v2_read_the_weights_from_the_files",
+    "replicate --seed": CMD + "test_replicate_seed_changes_the_weights_and_draws_the_figures",
+    "replicate --dt": CMD + "test_replicate_mode_dt_duration_and_no_figures",
+    "replicate --duration": CMD + "test_replicate_mode_dt_duration_and_no_figures",
+    "replicate --out": CMD + "test_replicate_mode_dt_duration_and_no_figures",
+    "replicate --no-figures": CMD + "test_replicate_mode_dt_duration_and_no_figures",
+    # offboard plot
+    "plot --help": HELP,
+    "plot LOG_DIR": CMD + "test_plot_of_an_attitude_flight_says_its_torques_were_not_sent",
+    "plot --out": CMD + "test_plot_redraws_the_figures_into_out",
+    # offboard faults
+    "faults --help": HELP,
+    "faults --quick": CMD + "test_faults_quick_only_out_verbose",
+    "faults --only": CMD + "test_faults_quick_only_out_verbose",
+    "faults --out": CMD + "test_faults_quick_only_out_verbose",
+    "faults --verbose": CMD + "test_faults_quick_only_out_verbose",
+}
+
+
+def parser_options() -> list[str]:
+    """``"<subcommand> <option>"`` for every option (its longest spelling) and positional of every subcommand."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    found = []
+    for name, subparser in sub.choices.items():
+        for action in subparser._actions:
+            if action.option_strings:
+                found.append(f"{name} {max(action.option_strings, key=len)}")
+            else:
+                found.append(f"{name} {(action.metavar or action.dest).upper()}")
+    return found
+
+
+def test_every_option_of_every_subcommand_has_a_test() -> None:
+    missing = [opt for opt in parser_options() if opt not in FLAG_TESTS]
+    assert not missing, f"options without a test in FLAG_TESTS: {', '.join(missing)}"
+
+
+def test_the_table_names_tests_that_exist() -> None:
+    """The tests/cli entries point at real test functions (a renamed test must be renamed here too)."""
+    for option, target in FLAG_TESTS.items():
+        path, _, name = target.partition("::")
+        if not path.startswith("tests/cli/"):
+            continue
+        tree = ast.parse((HERE / Path(path).name).read_text())
+        names = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        assert name in names, f"{option}: {target} does not exist"
