@@ -12,7 +12,9 @@ chunk) becomes zero or more copies, each with its own delay. In this order:
 6. duplication with ``duplicate_probability``: a second copy with its own jitter.
 
 Randomness comes from one ``numpy.random.Generator`` seeded with ``(seed, direction)``; a given sequence of
-datagrams always meets the same faults. Delays are wall-clock (the link schedules them in the event loop).
+datagrams always meets the same faults. Delays are in virtual seconds: the emulator
+(:mod:`sim_bridge.emulator`) queues a delayed datagram on its own clock until virtual time reaches its arrival,
+so a seeded run is reproducible, in lockstep as in real time.
 """
 
 from __future__ import annotations

@@ -27,6 +27,8 @@ SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "sim" / "default.yaml",
 CONTROLLER_CONFIGS = {"attitude": None, "torque": REPO_ROOT / "configs" / "paper.yaml"}
 # In lockstep a busy machine may pause the vehicle's clock for a while: wall-clock staleness is judged loosely.
 LOCKSTEP_SAFETY = {"max_state_age_s": 1.0, "failsafe_after_s": 1.0}
+# The state stream the service asks for and answers sample by sample: PX4's estimator output rate (EKF2, 100 Hz).
+STATE_RATE_HZ = 100.0
 
 
 async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[str, Any] | None = None,
@@ -36,15 +38,10 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     overrides: dict[str, Any] = {}
-    if lockstep:
-        # An idle lockstep clock runs at a fraction of real time (one step per timeout): skip the emulated
-        # estimator's start-up wait, which would otherwise cost seconds of wall time before the first position.
-        overrides["vehicle"] = {"estimator_init_s": 0.0}
     overrides.update(sim_overrides or {})
     sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=overrides)
-    # In lockstep the vehicle steps once per setpoint: answer every one of its samples.
-    rate_hz = 1.0 / sim_cfg.plant.dt_s
-    changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=rate_hz)
+    # Every state sample answered: in lockstep the vehicle waits at each one for its answer.
+    changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=STATE_RATE_HZ)
     if CONTROLLER_CONFIGS[output] is not None:
         changes["controller_config"] = CONTROLLER_CONFIGS[output]
     if lockstep:
