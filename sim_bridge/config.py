@@ -121,9 +121,20 @@ class FaultConfig:
 
 @dataclass(frozen=True)
 class ClockConfig:
+    """The vehicle's clock (see ``sim_bridge.emulator``): realtime (wall clock × speed) or lockstep."""
+
     mode: str = "realtime"  # or "lockstep"
     speed: float = 1.0
-    lockstep_timeout_s: float = 0.02
+    lockstep_timeout_s: float = 0.05  # lockstep: wall time a state sample waits for the controller's answer
+    controller_latency_s: float = 0.004  # lockstep: virtual time from a sample's delivery to its answer's effect
+
+
+@dataclass(frozen=True)
+class GcsConfig:
+    """The ground station link ``offboard sim`` opens beside the offboard link (PX4 SITL: UDP 14550)."""
+
+    enabled: bool = True
+    udp_out: str = "127.0.0.1:14550"
 
 
 @dataclass(frozen=True)
@@ -167,6 +178,7 @@ class SimConfig:
     vehicle: VehicleConfig
     clock: ClockConfig
     faults: FaultConfig
+    gcs: GcsConfig = field(default_factory=GcsConfig)
 
     def build_plant(self) -> Plant:
         """A fresh plant at the configured initial state (in the air, at hover thrust, when started airborne)."""
@@ -217,8 +229,9 @@ def parse_sim_config(data: dict[str, Any], source: str) -> SimConfig:
     vehicle = _vehicle(root.section("vehicle"), plant)
     clock = _clock(root.section("clock"))
     faults = _faults(root.section("faults"))
+    gcs = _gcs(root.section("gcs"))
     root.close()
-    return SimConfig(source, plant, sensors, vehicle, clock, faults)
+    return SimConfig(source, plant, sensors, vehicle, clock, faults, gcs)
 
 
 def _plant(s: Section) -> PlantConfig:
@@ -372,8 +385,20 @@ def _clock(s: Section) -> ClockConfig:
     out = ClockConfig(
         mode=s.string("mode", "realtime", choices=("realtime", "lockstep")),
         speed=s.number("speed", 1.0, positive=True, max_value=1000.0),
-        lockstep_timeout_s=s.number("lockstep_timeout_s", 0.02, positive=True, max_value=10.0),
+        lockstep_timeout_s=s.number("lockstep_timeout_s", ClockConfig.lockstep_timeout_s, positive=True,
+                                    max_value=3600.0),
+        controller_latency_s=s.number("controller_latency_s", ClockConfig.controller_latency_s, min_value=0.0,
+                                      max_value=1.0),
     )
+    s.close()
+    return out
+
+
+def _gcs(s: Section) -> GcsConfig:
+    out = GcsConfig(enabled=s.boolean("enabled", GcsConfig.enabled), udp_out=s.string("udp_out", GcsConfig.udp_out))
+    host, sep, port = out.udp_out.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise s.error("udp_out", f"must be HOST:PORT, got {out.udp_out!r}")
     s.close()
     return out
 
