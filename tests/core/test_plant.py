@@ -10,8 +10,21 @@ SIGMA = np.diag([5.0, 5.0, 5.0])
 RNG = np.random.default_rng(7)
 
 
-def _j_dot(eta, eta_dot, sigma):
-    return np.einsum("kij,k->ij", pp.inertia_matrix_partials(eta, sigma), eta_dot)
+def _j_dot(eta, eta_dot, sigma, h=1e-5):
+    """``dJ/dt`` along ``η + t η̇`` by central differences of ``J`` in time (not the plant's own partials)."""
+    return (pp.inertia_matrix(eta + h * eta_dot, sigma) - pp.inertia_matrix(eta - h * eta_dot, sigma)) / (2 * h)
+
+
+def _kinetic_energy(eta, eta_dot, sigma):
+    return 0.5 * eta_dot @ pp.inertia_matrix(eta, sigma) @ eta_dot
+
+
+def _lagrangian_coriolis_vector(eta, eta_dot, sigma, h=1e-5):
+    """Euler-Lagrange of ``T = ½ η̇ᵀ J(η) η̇``: ``d/dt ∂T/∂η̇ − ∂T/∂η = J η̈ + c`` with ``c = J̇ η̇ − ∂T/∂η``,
+    both terms by central differences (of ``J`` in time, of the scalar ``T`` in each angle)."""
+    grad = np.array([(_kinetic_energy(eta + h * e, eta_dot, sigma) - _kinetic_energy(eta - h * e, eta_dot, sigma))
+                     / (2 * h) for e in np.eye(3)])
+    return _j_dot(eta, eta_dot, sigma, h) @ eta_dot - grad
 
 
 def test_inertia_matrix_is_symmetric_positive_definite_away_from_pitch_90():
@@ -27,13 +40,27 @@ def test_inertia_matrix_is_singular_at_pitch_90():
     assert abs(np.linalg.eigvalsh(J).min()) < 1e-9
 
 
+def test_christoffel_coriolis_vector_is_the_euler_lagrange_one_of_the_kinetic_energy():
+    """``C(η, η̇) η̇`` against ``J̇ η̇ − ∂T/∂η`` from finite differences of the kinetic energy (measured 2.6e-9
+    worst over 50 states, |C η̇| up to 15)."""
+    worst = 0.0
+    for _ in range(50):
+        eta = RNG.uniform(-1.0, 1.0, 3)
+        eta_dot = RNG.uniform(-2.0, 2.0, 3)
+        sigma = np.diag(RNG.uniform(1.0, 6.0, 3))
+        c = pp.coriolis_christoffel(eta, eta_dot, sigma) @ eta_dot
+        worst = max(worst, np.abs(c - _lagrangian_coriolis_vector(eta, eta_dot, sigma)).max())
+    assert worst < 1e-8
+
+
 def test_j_dot_minus_2c_is_skew_for_the_christoffel_coriolis_matrix():
+    """With ``J̇`` differenced in time, independently of the partials the Christoffel symbols are built from."""
     for _ in range(50):
         eta = RNG.uniform(-1.0, 1.0, 3)
         eta_dot = RNG.uniform(-2.0, 2.0, 3)
         sigma = np.diag(RNG.uniform(1.0, 6.0, 3))
         N = _j_dot(eta, eta_dot, sigma) - 2 * pp.coriolis_christoffel(eta, eta_dot, sigma)
-        np.testing.assert_allclose(N + N.T, 0.0, atol=1e-6)
+        np.testing.assert_allclose(N + N.T, 0.0, atol=1e-8)
 
 
 def test_j_dot_minus_2c_is_not_skew_for_the_listing_coriolis_matrix():
@@ -55,7 +82,7 @@ def test_listing_coriolis_conserves_free_kinetic_energy_but_is_not_the_lagrangia
             eta, eta_dot, r = RNG.uniform(-1, 1, 3), RNG.uniform(-2, 2, 3), RNG.normal(size=3)
             N = _j_dot(eta, eta_dot, sigma) - 2 * pp.coriolis_listing(eta, eta_dot, sigma)
             assert abs(eta_dot @ N @ eta_dot) < 1e-6 * max(1.0, np.abs(N).max())
-        lagrangian = pp.coriolis_christoffel(eta, eta_dot, sigma) @ eta_dot
+        lagrangian = _lagrangian_coriolis_vector(eta, eta_dot, sigma)
         assert np.abs(pp.coriolis_listing(eta, eta_dot, sigma) @ eta_dot - lagrangian).max() > 1e-2
         r = np.array([1.0, -0.5, 0.25])
         assert abs(r @ N @ r) > 1e-3
