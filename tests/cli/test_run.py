@@ -240,3 +240,12 @@ def test_signing_key_refuses_a_vehicle_signed_with_another_key(tmp_path) -> None
     assert "signed with another key" in f.run.stdout, f.run.stdout
     v = vehicle_log(f.sim_tlog)
     assert not v.ever_armed and v.received == {}  # nothing of the vehicle got through: no peer to talk to
+
+
+def test_run_without_a_key_against_a_signing_vehicle_says_to_give_the_key(tmp_path) -> None:
+    """The vehicle signs, the service does not: its commands are refused; the message says why."""
+    key = key_file(tmp_path / "key")
+    f = fly(tmp_path, ["--arm"], sim_args=["--signing-key", key])
+    assert f.run.returncode == 1, f.output
+    assert "system 1 signs its frames and this link does not" in f.run.stdout, f.run.stdout
+    assert "--signing-key" in f.run.stdout and not vehicle_log(f.sim_tlog).ever_armed
