@@ -70,7 +70,7 @@ async def run_flight(service: OffboardService, endpoint: str | Endpoint, *,
     try:
         return await task
     except asyncio.CancelledError:
-        return service._result
+        return service.result
     finally:
         for sig in installed:
             loop.remove_signal_handler(sig)

@@ -20,26 +20,27 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import dataclasses
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.control.trajectory import MinimumJerk, hover
+from offboard.control.trajectory import MinimumJerk
 from offboard.control.types import Command
 from offboard.link import Endpoint, Link, open_link
 from offboard.link.signing import signature_problem
-from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST, Flavor, command_name, result_name
+from offboard.service.autopilot import Flavor, command_name, result_name
 from offboard.service.commands import CommandClient, CommandTimeoutError, wait_future
 from offboard.service.config import ServiceConfig
-from offboard.service.failsafe import RESUME_MAX_SPEED_M_S, FailsafeRules
+from offboard.service.failsafe import FailsafeRules
 from offboard.service.logs import CsvLog, LoopStats
+from offboard.service.mission import Mission
+from offboard.service.outcome import FlightResult, ServiceError
 from offboard.service.phases import FLYING_PHASES, Phase, PhaseMachine
 from offboard.service.setpoints import AttitudeSetpoint, TorqueSetpoint
 from offboard.service.state import PairAssembler, RateGate, StateSample, sample_from_odometry
@@ -58,26 +59,11 @@ _ID_EXT = mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 _ID_TEXT = mavlink2.MAVLINK_MSG_ID_STATUSTEXT
 _ID_PARAM = mavlink2.MAVLINK_MSG_ID_PARAM_VALUE
 _PROGRESS_PERIOD_S = 5.0
-_STATE_TIMEOUT_S = 10.0
-_RESUME_MIN_DURATION_S = 5.0
 _RESTORE_STREAMS_TIMEOUT_S = 2.0
 # The vehicle may move to another UDP address only after its locked one has been silent this long (a restart).
 _PEER_SILENCE_S = 3.0
 
 __all__ = ["Controller", "FlightResult", "OffboardService", "Phase", "ServiceError"]
-
-
-class ServiceError(RuntimeError):
-    """A mission step failed; ``str()`` is one line telling the user what happened and what to check."""
-
-
-@dataclass
-class FlightResult:
-    """What :meth:`OffboardService.fly` returns."""
-
-    ok: bool
-    message: str
-    metrics: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -141,8 +127,8 @@ class OffboardService:
         self.engaged = False
         self.offboard_lost = False
         self.taken_by_pilot: str | None = None  # the mode a pilot or ground station switched the vehicle to
-        self._ending = False
-        self._commanded: tuple[int, str] | None = None  # (custom_mode, why) of the last mode we commanded
+        self.ending = False
+        self.commanded_mode: tuple[int, str] | None = None  # (custom_mode, why) of the last mode we commanded
         self.resumes = 0
         self._waiters: list[_Waiter] = []
         self._watchdog: asyncio.TimerHandle | None = None
@@ -156,7 +142,7 @@ class OffboardService:
         self.trajectory_csv: CsvLog | None = None  # offboard plot's input (offboard.replicate's columns)
         self.trajectory_t0 = math.nan
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._result = FlightResult(False, "not flown")
+        self.result = FlightResult(False, "not flown")
 
     # ------------------------------------------------------------------------------------------ views
 
@@ -273,7 +259,7 @@ class OffboardService:
     def status_line(self) -> str:
         """One line: phase, steps, and the rejection counters (the periodic status)."""
         r = self.rejections()
-        t = self._vehicle_time()
+        t = self.vehicle_time()
         when = f"t={t:.1f} s" if math.isfinite(t) else "no state yet"
         return (f"status: {when} {self.phase.value}, {self.stats.steps} steps; rejected {sum(r.values())}: "
                 + " ".join(f"{k}={v}" for k, v in r.items()))
@@ -369,13 +355,13 @@ class OffboardService:
     def _on_mode_change(self) -> None:
         assert self.flavor is not None and self.custom_mode is not None
         in_offboard = self.view.in_mode(self.flavor.offboard)
-        if self._ending:
+        if self.ending:
             self.engaged = self.engaged and in_offboard
             return
         if self.engaged and not in_offboard and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
             self.engaged = False
             self.offboard_lost = True
-            commanded = self._commanded
+            commanded = self.commanded_mode
             if commanded is not None and commanded[0] == self.custom_mode:
                 why = commanded[1]
             elif self.failsafe.outage_explains_loss(time.perf_counter()):
@@ -537,6 +523,29 @@ class OffboardService:
         if self._reference_started is not None and not self._reference_started.done():
             self._reference_started.set_result(s.t_s)
 
+    def next_reference(self, build: Callable[[StateSample], MinimumJerk]) -> asyncio.Future[float]:
+        """Install ``build(sample)`` as the law's reference at the next state sample; the future gets that
+        sample's time."""
+        assert self._loop is not None
+        self._reference_started = self._loop.create_future()
+        self._pending_reference = build
+        return self._reference_started
+
+    @property
+    def active_reference(self) -> MinimumJerk | None:
+        """The reference the law follows now (None before the first)."""
+        return self._active_reference
+
+    async def abandon_failsafe(self) -> bool:
+        """Cancel a failsafe mode command still being retried (True when there was one)."""
+        task = self._failsafe_task
+        if task is None or task.done() or task is asyncio.current_task():
+            return False
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await task
+        return True
+
     # ------------------------------------------------------------------------------------------ staleness
 
     def _arm_watchdog(self, when_s: float) -> None:
@@ -624,7 +633,7 @@ class OffboardService:
             if w in self._waiters:
                 self._waiters.remove(w)
 
-    def _vehicle_time(self) -> float:
+    def vehicle_time(self) -> float:
         return self.last_sample.t_s if self.last_sample is not None else -math.inf
 
     # ------------------------------------------------------------------------------------------ commands
@@ -632,20 +641,20 @@ class OffboardService:
     def in_mode(self, request: Any) -> bool:
         return self.view.in_mode(request)
 
-    def _with_signing_diagnosis(self, message: str) -> str:
+    def with_signing_diagnosis(self, message: str) -> str:
         """``message``, plus why signing explains it when it does (the vehicle signs differently)."""
         problem = signature_problem(self.link.mav, self.cfg.target_system) if self.link is not None else None
         return f"{message}: {problem}" if problem else message
 
-    async def _command(self, command: int, *params: float) -> int:
+    async def command(self, command: int, *params: float) -> int:
         assert self.commands is not None
         try:
             return await self.commands.send(command, *params, timeout_s=self.cfg.command_timeout_s,
                                             retries=self.cfg.command_retries)
         except CommandTimeoutError as exc:
-            raise ServiceError(self._with_signing_diagnosis(str(exc))) from None
+            raise ServiceError(self.with_signing_diagnosis(str(exc))) from None
 
-    async def _command_until(self, command: int, params: tuple[float, ...], shown: Callable[[], bool],
+    async def command_until(self, command: int, params: tuple[float, ...], shown: Callable[[], bool],
                              what: str) -> int:
         """Send ``command`` every ``command_timeout_s`` until it is acknowledged or the heartbeat shows its
         effect (``shown()``: the vehicle's mode or armed flag; an ACK lost on the way back is no failure),
@@ -681,8 +690,8 @@ class OffboardService:
         OFFBOARD for it); done when acknowledged or when the heartbeat shows the mode."""
         assert self.flavor is not None
         request = self.flavor.mode(action)
-        self._commanded = (request.custom_mode, why)
-        result = await self._command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
+        self.commanded_mode = (request.custom_mode, why)
+        result = await self.command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
                                            lambda: self.in_mode(request), request.name)
         if result != _ACCEPTED:
             raise ServiceError(f"{request.name} refused ({result_name(result)})"
@@ -700,259 +709,16 @@ class OffboardService:
                 return await wait_future(fut, timeout_s)
         raise ServiceError(f"parameter {name}: no PARAM_VALUE after {tries} requests")
 
-    async def _vehicle_params(self) -> None:
-        """Normalize outputs with the vehicle's own constants when it publishes them: PX4's MPC_THR_HOVER
-        (attitude output, hover thrust model) and the emulator's SIM_THR_MAX_N / SIM_TAU_MAX_R/P/Y (torque)."""
-        v = self.cfg.vehicle
-        try:
-            if self.cfg.output == "attitude" and v.thrust_model == "hover":
-                hover_thrust = await self.read_param("MPC_THR_HOVER", 1.0, 1)
-                if 0.05 <= hover_thrust <= 0.95:
-                    v = dataclasses.replace(v, hover_thrust=hover_thrust)
-                    self.say(f"hover thrust from the vehicle: MPC_THR_HOVER = {hover_thrust:.3f}")
-            elif self.cfg.output == "torque":
-                names = ("SIM_THR_MAX_N", "SIM_TAU_MAX_R", "SIM_TAU_MAX_P", "SIM_TAU_MAX_Y")
-                values = [await self.read_param(n, 1.0, 1) for n in names]
-                if all(x > 0.0 for x in values):
-                    v = dataclasses.replace(v, max_thrust_n=values[0], max_torque_nm=np.array(values[1:]))
-                    self.say(f"actuator limits from the vehicle: thrust {values[0]:g} N, torques "
-                             f"{values[1]:g}, {values[2]:g}, {values[3]:g} N·m")
-        except ServiceError:
-            self.say(f"vehicle does not publish its limits; using {v.name} from the configuration")
-        self.cfg = dataclasses.replace(self.cfg, vehicle=v)
-        self.failsafe.cfg = self.cfg
-
     # ------------------------------------------------------------------------------------------ mission
 
     async def fly(self) -> FlightResult:
-        """Discover, stream, arm (if asked), engage offboard, fly the trajectory, hold, then the end action.
+        """Fly the mission (``offboard.service.mission.Mission``): discover, stream, arm (if asked), engage
+        offboard, fly the trajectory, hold, then the end action.
 
         Cancelling the task (Ctrl-C, SIGTERM) leaves the vehicle in ``exit_action`` (acknowledged) when it was
         ours. Returns the result and the flight's metrics; never raises for mission failures.
         """
-        cfg = self.cfg
-        ok, message = False, ""
-        interrupted = False
-        try:
-            await self._discover()
-            await self.streams.request(self._command, cfg.state_source, cfg.stream_rate, cfg.quiet_streams,
-                                       self.say, (ServiceError,))
-            await self.until(lambda: self.last_sample is not None, _STATE_TIMEOUT_S,
-                             "a state sample (ODOMETRY, or LOCAL_POSITION_NED + ATTITUDE_QUATERNION)")
-            await self._wait_for_a_vehicle_to_fly()
-            self.phases.to(Phase.PRESTREAM)
-            t_stream = self._vehicle_time()
-            await self.until(lambda: self._vehicle_time() >= t_stream + cfg.prestream_s, _STATE_TIMEOUT_S
-                             + cfg.prestream_s * 20.0, f"{cfg.prestream_s:g} s of setpoint streaming")
-            if cfg.arm:
-                await self._arm()
-            elif not self.armed:
-                self.say("waiting for the vehicle to be armed (pass --arm to arm from here)")
-                await self.until(lambda: self.armed, None, "arming")
-            await self._fly_trajectory()
-            await self._hold_then_end()
-            ok, message = True, "flight complete"
-        except asyncio.CancelledError:
-            interrupted = True
-            message = "stopped by the user"
-            raise
-        except ServiceError as exc:
-            message = str(exc)
-        finally:
-            if not ok:
-                await self._leave_vehicle(cfg.exit_action, "stopped by the user" if interrupted
-                                          else f"mission failed ({message})")
-            self.phases.finish()
-            self._result = FlightResult(ok, message, self.metrics())
-        return self._result
-
-    async def _wait_for_a_vehicle_to_fly(self) -> None:
-        """A vehicle armed by someone else is taken over only with ``--takeover`` (or ``--arm``: the user asked
-        to fly from here); otherwise wait, saying so, until it is disarmed (then it may be armed for us)."""
-        if not self.view.armed_at_discovery or not self.armed:
-            return
-        where = "in the air" if self.airborne() else "on the ground"
-        if self.cfg.takeover or self.cfg.arm:
-            self.say(f"vehicle already armed ({self.view.describe()}): taking it over from where it is "
-                     f"({'--takeover' if self.cfg.takeover else '--arm'})")
-            return
-        self.say(f"vehicle already armed {where} in {self.view.mode_name()}: not taking it over without "
-                 "--takeover; waiting for it to be disarmed")
-        await self.until(lambda: not self.armed, None, "the vehicle to be disarmed")
-        self.say("vehicle disarmed")
-
-    async def _discover(self) -> None:
-        assert self.link is not None
-        try:
-            await self.until(lambda: self.flavor is not None, self.cfg.discovery_timeout_s,
-                             f"a PX4 or ArduPilot heartbeat from system {self.cfg.target_system} on "
-                             f"{self.link.endpoint.url}")
-        except ServiceError as exc:
-            raise ServiceError(self._with_signing_diagnosis(str(exc))) from None
-        assert self.flavor is not None
-        self.say(f"autopilot: {self.flavor.name}, system {self.cfg.target_system} component "
-                 f"{self.vehicle_component}")
-        if self.flavor is ARDUPILOT and self.cfg.output == "attitude":
-            options = int(await self.read_param("GUID_OPTIONS"))
-            if not options & GUID_OPTIONS_THRUST_AS_THRUST:
-                raise ServiceError("ArduPilot GUID_OPTIONS bit 3 (8) is not set: SET_ATTITUDE_TARGET thrust would "
-                                   "be read as a climb rate; set GUID_OPTIONS |= 8 and retry")
-        if self.cfg.read_vehicle_params:
-            await self._vehicle_params()
-
-    async def _arm(self) -> None:
-        if self.armed:
-            return
-        for attempt in range(1, self.cfg.command_retries + 1):
-            result = await self._command_until(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda: self.armed,
-                                               "the vehicle armed")
-            if result == _ACCEPTED:
-                await self.until(lambda: self.armed, 10.0, "the heartbeat to show the vehicle armed")
-                self.say("armed")
-                return
-            self.say(f"arming refused ({result_name(result)}, try {attempt}/{self.cfg.command_retries})"
-                     + (f": {self.last_text}" if self.last_text else ""))
-            await asyncio.sleep(1.0)
-        raise ServiceError("arming refused; check the vehicle's pre-arm checks" +
-                           (f" (last message: {self.last_text})" if self.last_text else ""))
-
-    async def _engage_offboard(self) -> None:
-        """ENGAGING: the law holds the vehicle where it is, and OFFBOARD is requested once the law's first
-        setpoint is on the wire (a flying vehicle never gets a stale proof-of-life setpoint after the switch)."""
-        assert self.flavor is not None
-        request = self.flavor.offboard
-        # A failsafe Hold/Land still being retried (its ACK and heartbeat lost in the outage) must not land
-        # after this switch and take the vehicle out of OFFBOARD again.
-        task = self._failsafe_task
-        if task is not None and not task.done() and task is not asyncio.current_task():
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
-            self.say("failsafe command abandoned: state is back and the flight resumes")
-        yaw = self.reference_template.yaw_rad
-        sent = self.law_setpoints_sent
-        await self._start(lambda s: hover(s.position_m, yaw), Phase.ENGAGING)
-        await self.until(lambda: self.law_setpoints_sent > sent, _STATE_TIMEOUT_S, "the law's first setpoint")
-        for attempt in range(1, self.cfg.offboard_retries + 1):
-            result = await self._command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
-                                               lambda: self.in_mode(request), request.name)
-            if result == _ACCEPTED:
-                self.engaged = True
-                self.offboard_lost = False
-                self.failsafe.engaged_again()
-                self._commanded = None
-                self.say(f"{request.name} engaged")
-                return
-            self.say(f"{request.name} refused ({result_name(result)}, try {attempt}/{self.cfg.offboard_retries}):"
-                     f" setpoints are streaming at up to {self.cfg.max_rate_hz:g} Hz"
-                     + (f"; vehicle says: {self.last_text}" if self.last_text else "") + "; retrying in 1 s")
-            await asyncio.sleep(1.0)
-        raise ServiceError(f"{request.name} refused {self.cfg.offboard_retries} times"
-                           + (f" (last vehicle message: {self.last_text})" if self.last_text else "")
-                           + "; is the setpoint stream reaching the vehicle?")
-
-    async def _start(self, build: Callable[[StateSample], MinimumJerk], phase: Phase) -> float:
-        """Move to ``phase`` and install a reference on the next sample; return that sample's time."""
-        assert self._loop is not None
-        self._reference_started = self._loop.create_future()
-        self._pending_reference = build
-        self.phases.to(phase)
-        try:
-            return await wait_future(self._reference_started, _STATE_TIMEOUT_S)
-        except asyncio.TimeoutError:
-            raise ServiceError(f"no state sample for {_STATE_TIMEOUT_S:g} s to start from") from None
-
-    async def _fly_trajectory(self) -> None:
-        template = self.reference_template
-        duration = template.tf_s - template.t0_s
-        if self.cfg.trajectory_start == "current":
-            build = lambda s: template.shifted(s.position_m, s.t_s)  # noqa: E731
-        else:
-            build = lambda s: template.shifted(template.start_m, s.t_s)  # noqa: E731
-        await self._engage_offboard()
-        # A fresh law for the trajectory: what it integrated while the vehicle was not yet ours is dropped.
-        self.controller = self.make_controller()
-        t0 = await self._start(build, Phase.TRAJECTORY)
-        assert self._active_reference is not None
-        end_m = self._active_reference.end_m
-        self.trajectory_end_t = t0 + duration
-        self.say(f"trajectory started at t = {t0:.2f} s: {duration:g} s to N,E,Up = "
-                 f"({end_m[0]:.2f}, {end_m[1]:.2f}, {end_m[2]:.2f}) m")
-        wall0 = time.perf_counter()
-        while True:
-            await self.until(lambda: self._vehicle_time() >= self.trajectory_end_t or self.offboard_lost, None,
-                             "the end of the trajectory")
-            if not self.offboard_lost:
-                self.trajectory_timing = (self._vehicle_time() - t0, time.perf_counter() - wall0)
-                return
-            await self._resume(end_m)
-
-    async def _resume(self, end_m: np.ndarray) -> None:
-        if self.taken_by_pilot is not None:
-            raise ServiceError(f"a pilot or a ground station switched the vehicle to {self.taken_by_pilot} while "
-                               "the setpoints were flowing: it is theirs, the flight ends here")
-        refusal = self.failsafe.resume_refused(self.resumes)
-        if refusal is not None:
-            raise ServiceError(refusal)
-        self.resumes += 1
-        self.say(f"waiting for fresh state and the vehicle below {RESUME_MAX_SPEED_M_S:g} m/s to resume")
-        await self.until(self._fresh_for_resume, None, "fresh state")
-        # The law restarts: its clock and integrals would otherwise jump over the gap in one step; what the
-        # networks learned still holds for this vehicle, so the weights are kept.
-        assert self.controller is not None
-        self.controller.restart()
-        await self._engage_offboard()
-        self.controller.restart()
-        remaining = max(self.trajectory_end_t - self._vehicle_time(), _RESUME_MIN_DURATION_S)
-
-        def build(s: StateSample) -> MinimumJerk:
-            return MinimumJerk(s.position_m, end_m, s.t_s, s.t_s + remaining, self.reference_template.yaw_rad)
-
-        t0 = await self._start(build, Phase.TRAJECTORY)
-        self.trajectory_end_t = t0 + remaining
-        self.say(f"resumed at t = {t0:.2f} s: {remaining:.1f} s to the end point from where the vehicle is")
-
-    def _fresh_for_resume(self) -> bool:
-        s = self.last_sample
-        return (s is not None and self.custom_mode is not None
-                and self.failsafe.fresh_for_resume(time.perf_counter(), float(np.linalg.norm(s.velocity_m_s))))
-
-    async def _hold_then_end(self) -> None:
-        assert self._active_reference is not None
-        end = self._active_reference.end_m
-        yaw = self._active_reference.yaw_rad
-        t_hold = await self._start(lambda s: hover(end, yaw), Phase.HOLD)
-        self.say(f"holding at the end point for {self.cfg.hold_s:g} s")
-        await self.until(lambda: self._vehicle_time() >= t_hold + self.cfg.hold_s or self.offboard_lost, None,
-                         "the end of the hold")
-        if self.taken_by_pilot is not None:
-            raise ServiceError(f"a pilot or a ground station switched the vehicle to {self.taken_by_pilot} during "
-                               "the hold: it is theirs, no end action commanded")
-        action = self.cfg.end_action
-        self._ending = True
-        await self.set_mode(action, "the mission's end action")
-        self.phases.to(Phase.ENDING)
-        self.engaged = False
-        self.say(f"{self.flavor.mode(action).name if self.flavor else action} acknowledged")
-        if action == "land":
-            await self.until(lambda: not self.armed or self.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND,
-                             120.0, "landing")
-            with contextlib.suppress(ServiceError):
-                await self.until(lambda: not self.armed, 10.0, "auto-disarm")
-            self.say("landed and disarmed" if not self.armed else "landed (still armed: auto-disarm is off)")
-
-    async def _leave_vehicle(self, action: str, why: str) -> None:
-        """On failure or interruption: if the vehicle is (or may be) ours, command ``action`` and report."""
-        if self.flavor is None or not (self.engaged or self.in_mode(self.flavor.offboard)):
-            return
-        self._ending = True
-        try:
-            await self.set_mode(action, why)
-            self.say(f"{why}: vehicle left in {self.flavor.mode(action).name} (acknowledged)")
-        except ServiceError as exc:
-            self.say(f"{why}: could not leave the vehicle in {action}: {exc}; it falls back to its own "
-                     "offboard-loss action when setpoints stop")
-        self.engaged = False
+        return await Mission(self).fly()
 
     # ------------------------------------------------------------------------------------------ metrics
 

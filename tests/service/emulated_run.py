@@ -46,11 +46,12 @@ class Flight:
 
 async def fly(tmp_path: Path, *flags: str, config: Path = CLI_DATA / "service.yaml",
               airborne_altitude_m: float | None = None, stop_after_s: float | None = None, stop_on: str | None = None,
+              stop_delay_s: float = 0.0,
               timeout_s: float = 120.0, after: Callable[[Emulator], Awaitable[Any]] | None = None) -> Flight:
     """The emulator (``tests/cli/data/sim.yaml``, lockstep, its .tlog in ``tmp_path/emulator.tlog``) and
     ``offboard run --udp-out ... --config CONFIG --log-dir tmp_path/logs FLAGS``; SIGINT after ``stop_after_s``
-    or once a line of its output contains ``stop_on``; ``after(emulator)`` is awaited once the CLI has exited,
-    with the emulator still running."""
+    or ``stop_delay_s`` after a line of its output contains ``stop_on``; ``after(emulator)`` is awaited once the
+    CLI has exited, with the emulator still running."""
     sim = load_sim_config(CLI_DATA / "sim.yaml")
     flight = Flight(rc=-1, out="")
     async with Emulator(sim, link_url="udpin://127.0.0.1:0", clock="lockstep", tlog_path=tmp_path / "emulator.tlog",
@@ -71,12 +72,16 @@ async def fly(tmp_path: Path, *flags: str, config: Path = CLI_DATA / "service.ya
             env={**os.environ, "PYTHONUNBUFFERED": "1"})
         lines: list[bytes] = []
 
+        def interrupt() -> None:
+            if proc.returncode is None:
+                proc.send_signal(signal.SIGINT)
+
         async def read() -> None:
             assert proc.stdout is not None
             while line := await proc.stdout.readline():
                 lines.append(line)
-                if stop_on is not None and stop_on.encode() in line and proc.returncode is None:
-                    proc.send_signal(signal.SIGINT)
+                if stop_on is not None and stop_on.encode() in line:
+                    asyncio.get_running_loop().call_later(stop_delay_s, interrupt)
 
         reader = asyncio.get_running_loop().create_task(read())
         try:

@@ -21,7 +21,9 @@ START_ALTITUDE_M = 5.0
 
 
 def test_armed_vehicle_is_left_alone_without_takeover(tmp_path: Path) -> None:
-    f = asyncio.run(fly(tmp_path, airborne_altitude_m=START_ALTITUDE_M, stop_after_s=6.0))
+    # once it says it is waiting, give it 3 s to misbehave, then Ctrl-C
+    f = asyncio.run(fly(tmp_path, airborne_altitude_m=START_ALTITUDE_M, stop_on="not taking it over",
+                        stop_delay_s=3.0))
     assert "not taking it over without --takeover" in f.out, f.out
     assert Mode.OFFBOARD not in f.modes and f.final_mode is Mode.POSCTL and f.armed
     received = f.received(tmp_path / "emulator.tlog")

@@ -1,0 +1,301 @@
+"""The mission: the steps of one flight, as a coroutine over the service's runtime.
+
+discover → streams → (an armed vehicle: only with ``--takeover`` or ``--arm``) → prestream → arm → engage
+(the law first, then OFFBOARD) → trajectory (resumed after an outage) → hold → end action. Each step waits on
+conditions that the service's receive path resolves (``OffboardService.until``); it never polls. The phases it
+moves through are the table of ``offboard.service.phases``; the failsafe rules it consults are
+``offboard.service.failsafe``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from offboard.control.trajectory import MinimumJerk, hover
+from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST, result_name
+from offboard.service.commands import wait_future
+from offboard.service.failsafe import RESUME_MAX_SPEED_M_S
+from offboard.service.outcome import FlightResult, ServiceError
+from offboard.service.phases import Phase
+from offboard.service.state import StateSample
+
+if TYPE_CHECKING:
+    from offboard.service.service import OffboardService
+
+_ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
+STATE_TIMEOUT_S = 10.0
+_RESUME_MIN_DURATION_S = 5.0
+
+
+class Mission:
+    """One flight of ``service``'s vehicle (see the module docstring); ``await Mission(service).fly()``."""
+
+    def __init__(self, service: OffboardService) -> None:
+        self.svc = service
+
+    async def _vehicle_params(self) -> None:
+        """Normalize outputs with the vehicle's own constants when it publishes them: PX4's MPC_THR_HOVER
+        (attitude output, hover thrust model) and the emulator's SIM_THR_MAX_N / SIM_TAU_MAX_R/P/Y (torque)."""
+        svc = self.svc
+        v = svc.cfg.vehicle
+        try:
+            if svc.cfg.output == "attitude" and v.thrust_model == "hover":
+                hover_thrust = await svc.read_param("MPC_THR_HOVER", 1.0, 1)
+                if 0.05 <= hover_thrust <= 0.95:
+                    v = dataclasses.replace(v, hover_thrust=hover_thrust)
+                    svc.say(f"hover thrust from the vehicle: MPC_THR_HOVER = {hover_thrust:.3f}")
+            elif svc.cfg.output == "torque":
+                names = ("SIM_THR_MAX_N", "SIM_TAU_MAX_R", "SIM_TAU_MAX_P", "SIM_TAU_MAX_Y")
+                values = [await svc.read_param(n, 1.0, 1) for n in names]
+                if all(x > 0.0 for x in values):
+                    v = dataclasses.replace(v, max_thrust_n=values[0], max_torque_nm=np.array(values[1:]))
+                    svc.say(f"actuator limits from the vehicle: thrust {values[0]:g} N, torques "
+                            f"{values[1]:g}, {values[2]:g}, {values[3]:g} N·m")
+        except ServiceError:
+            svc.say(f"vehicle does not publish its limits; using {v.name} from the configuration")
+        svc.cfg = dataclasses.replace(svc.cfg, vehicle=v)
+        svc.failsafe.cfg = svc.cfg
+
+
+    async def fly(self) -> FlightResult:
+        """Discover, stream, arm (if asked), engage offboard, fly the trajectory, hold, then the end action.
+
+        Cancelling the task (Ctrl-C, SIGTERM) leaves the vehicle in ``exit_action`` (acknowledged) when it was
+        ours. Returns the result and the flight's metrics; never raises for mission failures.
+        """
+        svc = self.svc
+        cfg = svc.cfg
+        ok, message = False, ""
+        interrupted = False
+        try:
+            await self._discover()
+            await svc.streams.request(svc.command, cfg.state_source, cfg.stream_rate, cfg.quiet_streams,
+                                      svc.say, (ServiceError,))
+            await svc.until(lambda: svc.last_sample is not None, STATE_TIMEOUT_S,
+                            "a state sample (ODOMETRY, or LOCAL_POSITION_NED + ATTITUDE_QUATERNION)")
+            await self._wait_for_a_vehicle_to_fly()
+            svc.phases.to(Phase.PRESTREAM)
+            t_stream = svc.vehicle_time()
+            await svc.until(lambda: svc.vehicle_time() >= t_stream + cfg.prestream_s, STATE_TIMEOUT_S
+                            + cfg.prestream_s * 20.0, f"{cfg.prestream_s:g} s of setpoint streaming")
+            if cfg.arm:
+                await self._arm()
+            elif not svc.armed:
+                svc.say("waiting for the vehicle to be armed (pass --arm to arm from here)")
+                await svc.until(lambda: svc.armed, None, "arming")
+            await self._fly_trajectory()
+            await self._hold_then_end()
+            ok, message = True, "flight complete"
+        except asyncio.CancelledError:
+            interrupted = True
+            message = "stopped by the user"
+            raise
+        except ServiceError as exc:
+            message = str(exc)
+        finally:
+            if not ok:
+                await self._leave_vehicle(cfg.exit_action, "stopped by the user" if interrupted
+                                          else f"mission failed ({message})")
+            svc.phases.finish()
+            svc.result = FlightResult(ok, message, svc.metrics())
+        return svc.result
+
+    async def _wait_for_a_vehicle_to_fly(self) -> None:
+        """A vehicle armed by someone else is taken over only with ``--takeover`` (or ``--arm``: the user asked
+        to fly from here); otherwise wait, saying so, until it is disarmed (then it may be armed for us)."""
+        svc = self.svc
+        if not svc.view.armed_at_discovery or not svc.armed:
+            return
+        where = "in the air" if svc.airborne() else "on the ground"
+        if svc.cfg.takeover or svc.cfg.arm:
+            svc.say(f"vehicle already armed ({svc.view.describe()}): taking it over from where it is "
+                    f"({'--takeover' if svc.cfg.takeover else '--arm'})")
+            return
+        svc.say(f"vehicle already armed {where} in {svc.view.mode_name()}: not taking it over without "
+                "--takeover; waiting for it to be disarmed")
+        await svc.until(lambda: not svc.armed, None, "the vehicle to be disarmed")
+        svc.say("vehicle disarmed")
+
+    async def _discover(self) -> None:
+        svc = self.svc
+        assert svc.link is not None
+        try:
+            await svc.until(lambda: svc.flavor is not None, svc.cfg.discovery_timeout_s,
+                            f"a PX4 or ArduPilot heartbeat from system {svc.cfg.target_system} on "
+                            f"{svc.link.endpoint.url}")
+        except ServiceError as exc:
+            raise ServiceError(svc.with_signing_diagnosis(str(exc))) from None
+        assert svc.flavor is not None
+        svc.say(f"autopilot: {svc.flavor.name}, system {svc.cfg.target_system} component "
+                f"{svc.vehicle_component}")
+        if svc.flavor is ARDUPILOT and svc.cfg.output == "attitude":
+            options = int(await svc.read_param("GUID_OPTIONS"))
+            if not options & GUID_OPTIONS_THRUST_AS_THRUST:
+                raise ServiceError("ArduPilot GUID_OPTIONS bit 3 (8) is not set: SET_ATTITUDE_TARGET thrust would "
+                                   "be read as a climb rate; set GUID_OPTIONS |= 8 and retry")
+        if svc.cfg.read_vehicle_params:
+            await self._vehicle_params()
+
+    async def _arm(self) -> None:
+        svc = self.svc
+        if svc.armed:
+            return
+        for attempt in range(1, svc.cfg.command_retries + 1):
+            result = await svc.command_until(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda: svc.armed,
+                                              "the vehicle armed")
+            if result == _ACCEPTED:
+                await svc.until(lambda: svc.armed, 10.0, "the heartbeat to show the vehicle armed")
+                svc.say("armed")
+                return
+            svc.say(f"arming refused ({result_name(result)}, try {attempt}/{svc.cfg.command_retries})"
+                    + (f": {svc.last_text}" if svc.last_text else ""))
+            await asyncio.sleep(1.0)
+        raise ServiceError("arming refused; check the vehicle's pre-arm checks" +
+                           (f" (last message: {svc.last_text})" if svc.last_text else ""))
+
+    async def _engage_offboard(self) -> None:
+        """ENGAGING: the law holds the vehicle where it is, and OFFBOARD is requested once the law's first
+        setpoint is on the wire (a flying vehicle never gets a stale proof-of-life setpoint after the switch)."""
+        svc = self.svc
+        assert svc.flavor is not None
+        request = svc.flavor.offboard
+        # A failsafe Hold/Land still being retried (its ACK and heartbeat lost in the outage) must not land
+        # after this switch and take the vehicle out of OFFBOARD again.
+        if await svc.abandon_failsafe():
+            svc.say("failsafe command abandoned: state is back and the flight resumes")
+        yaw = svc.reference_template.yaw_rad
+        sent = svc.law_setpoints_sent
+        await self._start(lambda s: hover(s.position_m, yaw), Phase.ENGAGING)
+        await svc.until(lambda: svc.law_setpoints_sent > sent, STATE_TIMEOUT_S, "the law's first setpoint")
+        for attempt in range(1, svc.cfg.offboard_retries + 1):
+            result = await svc.command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
+                                              lambda: svc.in_mode(request), request.name)
+            if result == _ACCEPTED:
+                svc.engaged = True
+                svc.offboard_lost = False
+                svc.failsafe.engaged_again()
+                svc.commanded_mode = None
+                svc.say(f"{request.name} engaged")
+                return
+            svc.say(f"{request.name} refused ({result_name(result)}, try {attempt}/{svc.cfg.offboard_retries}):"
+                    f" setpoints are streaming at up to {svc.cfg.max_rate_hz:g} Hz"
+                    + (f"; vehicle says: {svc.last_text}" if svc.last_text else "") + "; retrying in 1 s")
+            await asyncio.sleep(1.0)
+        raise ServiceError(f"{request.name} refused {svc.cfg.offboard_retries} times"
+                           + (f" (last vehicle message: {svc.last_text})" if svc.last_text else "")
+                           + "; is the setpoint stream reaching the vehicle?")
+
+    async def _start(self, build: Callable[[StateSample], MinimumJerk], phase: Phase) -> float:
+        """Move to ``phase`` and install a reference on the next sample; return that sample's time."""
+        svc = self.svc
+        started = svc.next_reference(build)
+        svc.phases.to(phase)
+        try:
+            return await wait_future(started, STATE_TIMEOUT_S)
+        except asyncio.TimeoutError:
+            raise ServiceError(f"no state sample for {STATE_TIMEOUT_S:g} s to start from") from None
+
+    async def _fly_trajectory(self) -> None:
+        svc = self.svc
+        template = svc.reference_template
+        duration = template.tf_s - template.t0_s
+        if svc.cfg.trajectory_start == "current":
+            build = lambda s: template.shifted(s.position_m, s.t_s)  # noqa: E731
+        else:
+            build = lambda s: template.shifted(template.start_m, s.t_s)  # noqa: E731
+        await self._engage_offboard()
+        # A fresh law for the trajectory: what it integrated while the vehicle was not yet ours is dropped.
+        svc.controller = svc.make_controller()
+        t0 = await self._start(build, Phase.TRAJECTORY)
+        assert svc.active_reference is not None
+        end_m = svc.active_reference.end_m
+        svc.trajectory_end_t = t0 + duration
+        svc.say(f"trajectory started at t = {t0:.2f} s: {duration:g} s to N,E,Up = "
+                f"({end_m[0]:.2f}, {end_m[1]:.2f}, {end_m[2]:.2f}) m")
+        wall0 = time.perf_counter()
+        while True:
+            await svc.until(lambda: svc.vehicle_time() >= svc.trajectory_end_t or svc.offboard_lost, None,
+                            "the end of the trajectory")
+            if not svc.offboard_lost:
+                svc.trajectory_timing = (svc.vehicle_time() - t0, time.perf_counter() - wall0)
+                return
+            await self._resume(end_m)
+
+    async def _resume(self, end_m: np.ndarray) -> None:
+        svc = self.svc
+        if svc.taken_by_pilot is not None:
+            raise ServiceError(f"a pilot or a ground station switched the vehicle to {svc.taken_by_pilot} while "
+                               "the setpoints were flowing: it is theirs, the flight ends here")
+        refusal = svc.failsafe.resume_refused(svc.resumes)
+        if refusal is not None:
+            raise ServiceError(refusal)
+        svc.resumes += 1
+        svc.say(f"waiting for fresh state and the vehicle below {RESUME_MAX_SPEED_M_S:g} m/s to resume")
+        await svc.until(self._fresh_for_resume, None, "fresh state")
+        # The law restarts: its clock and integrals would otherwise jump over the gap in one step; what the
+        # networks learned still holds for this vehicle, so the weights are kept.
+        assert svc.controller is not None
+        svc.controller.restart()
+        await self._engage_offboard()
+        svc.controller.restart()
+        remaining = max(svc.trajectory_end_t - svc.vehicle_time(), _RESUME_MIN_DURATION_S)
+
+        def build(s: StateSample) -> MinimumJerk:
+            return MinimumJerk(s.position_m, end_m, s.t_s, s.t_s + remaining, svc.reference_template.yaw_rad)
+
+        t0 = await self._start(build, Phase.TRAJECTORY)
+        svc.trajectory_end_t = t0 + remaining
+        svc.say(f"resumed at t = {t0:.2f} s: {remaining:.1f} s to the end point from where the vehicle is")
+
+    def _fresh_for_resume(self) -> bool:
+        svc = self.svc
+        s = svc.last_sample
+        return (s is not None and svc.custom_mode is not None
+                and svc.failsafe.fresh_for_resume(time.perf_counter(), float(np.linalg.norm(s.velocity_m_s))))
+
+    async def _hold_then_end(self) -> None:
+        svc = self.svc
+        assert svc.active_reference is not None
+        end = svc.active_reference.end_m
+        yaw = svc.active_reference.yaw_rad
+        t_hold = await self._start(lambda s: hover(end, yaw), Phase.HOLD)
+        svc.say(f"holding at the end point for {svc.cfg.hold_s:g} s")
+        await svc.until(lambda: svc.vehicle_time() >= t_hold + svc.cfg.hold_s or svc.offboard_lost, None,
+                        "the end of the hold")
+        if svc.taken_by_pilot is not None:
+            raise ServiceError(f"a pilot or a ground station switched the vehicle to {svc.taken_by_pilot} during "
+                               "the hold: it is theirs, no end action commanded")
+        action = svc.cfg.end_action
+        svc.ending = True
+        await svc.set_mode(action, "the mission's end action")
+        svc.phases.to(Phase.ENDING)
+        svc.engaged = False
+        svc.say(f"{svc.flavor.mode(action).name if svc.flavor else action} acknowledged")
+        if action == "land":
+            await svc.until(lambda: not svc.armed or svc.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND,
+                            120.0, "landing")
+            with contextlib.suppress(ServiceError):
+                await svc.until(lambda: not svc.armed, 10.0, "auto-disarm")
+            svc.say("landed and disarmed" if not svc.armed else "landed (still armed: auto-disarm is off)")
+
+    async def _leave_vehicle(self, action: str, why: str) -> None:
+        """On failure or interruption: if the vehicle is (or may be) ours, command ``action`` and report."""
+        svc = self.svc
+        if svc.flavor is None or not (svc.engaged or svc.in_mode(svc.flavor.offboard)):
+            return
+        svc.ending = True
+        try:
+            await svc.set_mode(action, why)
+            svc.say(f"{why}: vehicle left in {svc.flavor.mode(action).name} (acknowledged)")
+        except ServiceError as exc:
+            svc.say(f"{why}: could not leave the vehicle in {action}: {exc}; it falls back to its own "
+                    "offboard-loss action when setpoints stop")
+        svc.engaged = False
