@@ -494,3 +494,32 @@ def test_a_loss_of_offboard_announced_by_the_vehicle_is_resumed(make_controller)
     result = run(main())
     assert result.ok, result.message
     assert service.resumes == 1 and any("offboard-loss failsafe" in m for m in messages)
+
+
+def test_vehicle_telemetry_before_its_first_heartbeat_is_not_counted_as_rejected(make_controller) -> None:
+    import socket
+
+    service = new_service(quick_config(), make_controller)
+
+    async def main():
+        await service.open("udpin://127.0.0.1:0")
+        port = service.link.local_address[1]
+        vehicle = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for i in range(5):  # the vehicle's ODOMETRY stream, before any HEARTBEAT of it
+                s.sendto(mavlink2.MAVLink_odometry_message(
+                    1000 * (i + 1), 1, 8, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    [float("nan")] * 21, [float("nan")] * 21, 0, 0, 0).pack(vehicle), ("127.0.0.1", port))
+            # and a component that is not the vehicle's autopilot: that one is ignored and counted
+            s.sendto(mavlink2.MAVLink_odometry_message(
+                9000, 1, 8, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                [float("nan")] * 21, [float("nan")] * 21, 0, 0, 0).pack(
+                    mavlink2.MAVLink(None, srcSystem=1, srcComponent=42)), ("127.0.0.1", port))
+        assert await until(lambda: service.before_heartbeat + service.ignored_other_component >= 6, 5.0)
+        line = service.status_line()
+        await service.close()
+        return line
+
+    line = run(main())
+    assert service.before_heartbeat == 5
+    assert service.rejections()["other_component"] == 1 and "rejected 1:" in line
