@@ -14,6 +14,8 @@ from offboard.control.law import (
     OUT_E2,
     OUT_ETA_D,
     OUT_ETA_D_RATE,
+    OUT_R1,
+    OUT_R2,
     OUT_TAU,
     OUT_U,
     OUTPUT_SIZE,
@@ -59,45 +61,144 @@ def test_position_loop_at_rest_on_the_reference_demands_m_g(paper_cfg):
     assert mu1.shape == (10,) and y1.shape == (3,) and not r1.any() and not e1.any()
 
 
-def test_position_loop_is_eq13_term_by_term(paper_cfg):
-    p = paper_cfg.law
+def _spd(rng, scale):
+    """A random symmetric positive definite (3, 3) gain, not diagonal (so that products' order matters)."""
+    A = rng.normal(size=(3, 3))
+    return scale * (np.eye(3) + 0.3 * (A @ A.T))
+
+
+def _jacobian(f, x, h=1e-4):
+    """Central-difference Jacobian of ``f`` at ``x`` (columns = d f / d x_j)."""
+    cols = []
+    for j in range(x.size):
+        e = np.zeros_like(x)
+        e[j] = h
+        cols.append((f(x + e) - f(x - e)) / (2 * h))
+    return np.array(cols).T
+
+
+def _sigmoid_layer(V, X):
+    """The paper's μ = 1 / (1 + exp(−Vᵀ X)), written here with numpy."""
+    return 1.0 / (1.0 + np.exp(-(V.T @ X)))
+
+
+def _gains(paper_cfg, seed):
+    rng = np.random.default_rng(seed)
+    return paper_cfg.law._replace(lambda1=_spd(rng, 1.0), k_r1=_spd(rng, 15.0), k_i1=_spd(rng, 5.0),
+                                  lambda2=_spd(rng, 1.0), k_r2=_spd(rng, 15.0), k_i2=_spd(rng, 5.0),
+                                  mass_kg=1.3)
+
+
+@pytest.mark.parametrize("mode", [MODE_PAPER, MODE_FAITHFUL])
+def test_position_loop_derivatives_are_eq13s_gains(paper_cfg, mode):
+    """With Ŵ1 = 0, eq. (13)'s F̂_d is affine: ∂/∂ζ = mΛ1² − K_r1Λ1, ∂/∂ζ̇ = −K_r1, ∂/∂ζ̈_d = m I, ∂/∂∫r1 = K_i1,
+    and F̂_d = m g e_z on the reference at rest (finite differences of the kernel, non-diagonal gains)."""
+    p = _gains(paper_cfg, 3)._replace(mode=mode)
+    m = p.mass_kg
     rng = np.random.default_rng(4)
-    x = rng.normal(size=12) * 0.1
-    ref = rng.normal(size=12)
-    z = rng.normal(size=state_size(10)) * 0.1
-    F, _, _, mu1, _ = position_loop(x, ref, z, p)
-    e1_exp = ref[0:3] - x[0:3]
-    r1_exp = ref[3:6] - x[3:6] + p.lambda1 @ e1_exp
-    W1 = z[6:36].reshape(3, 10).T
-    expected = (p.mass_kg * ref[6:9] - p.mass_kg * p.lambda1 @ p.lambda1 @ e1_exp
-                + np.array([0, 0, p.mass_kg * p.gravity_m_s2]) + W1.T @ mu1 + p.k_r1 @ r1_exp + p.k_i1 @ z[0:3])
-    np.testing.assert_allclose(F, expected, rtol=1e-12)
-    F_listing, *_ = position_loop(x, ref, z, p._replace(mode=MODE_FAITHFUL))
-    np.testing.assert_allclose(F_listing, expected - 2 * W1.T @ mu1, rtol=1e-12)
+    x, ref = rng.normal(size=12) * 0.3, rng.normal(size=12)
+    z = np.zeros(state_size(10))
+    z[0:3] = rng.normal(size=3)
+
+    def F_of_x(xx):
+        return position_loop(xx, ref, z, p)[0]
+
+    def F_of_ref(rr):
+        return position_loop(x, rr, z, p)[0]
+
+    def F_of_int(ii):
+        zz = z.copy()
+        zz[0:3] = ii
+        return position_loop(x, ref, zz, p)[0]
+
+    J_x, J_ref = _jacobian(F_of_x, x), _jacobian(F_of_ref, ref)
+    np.testing.assert_allclose(J_x[:, 0:3], m * p.lambda1 @ p.lambda1 - p.k_r1 @ p.lambda1, atol=1e-8)
+    np.testing.assert_allclose(J_x[:, 3:6], -p.k_r1, atol=1e-8)
+    np.testing.assert_allclose(J_x[:, 6:12], 0.0, atol=1e-8)  # η, η̇ enter only through the network
+    np.testing.assert_allclose(J_ref[:, 6:9], m * np.eye(3), atol=1e-8)
+    np.testing.assert_allclose(J_ref[:, 9:12], 0.0, atol=1e-8)
+    np.testing.assert_allclose(_jacobian(F_of_int, z[0:3]), p.k_i1, atol=1e-8)
+    F0 = position_loop(np.zeros(12), np.zeros(12), np.zeros(state_size(10)), p)[0]
+    np.testing.assert_allclose(F0, [0.0, 0.0, m * p.gravity_m_s2], atol=1e-12)
 
 
-def test_attitude_loop_is_eq31_and_integrals_integrate_r(paper_cfg):
-    p = paper_cfg.law._replace(mode=MODE_FAITHFUL)
+def test_network_term_of_eq13_is_plus_w1_mu1_in_paper_mode_and_minus_in_the_listing(paper_cfg):
+    """∂F̂_d/∂Ŵ1[l, j] = ±μ1_l e_j with μ1 = σ(V1ᵀ X1), X1 = (ζ, r1, η, η̇) and r1 = ė1 + Λ1 e1 (eq. (8)),
+    Ŵ1 column-major in the packed state; the sign is eq. (13)'s (+) in paper mode and the listing's (−)."""
+    p = _gains(paper_cfg, 5)
+    L = p.v1.shape[1]
+    rng = np.random.default_rng(6)
+    x, ref = rng.normal(size=12) * 0.3, rng.normal(size=12)
+    z = rng.normal(size=state_size(L)) * 0.1
+    e1, e1_dot = ref[0:3] - x[0:3], ref[3:6] - x[3:6]
+    mu1 = _sigmoid_layer(p.v1, np.concatenate([x[0:3], e1_dot + p.lambda1 @ e1, x[6:12]]))
+    for mode, sign in ((MODE_PAPER, 1.0), (MODE_FAITHFUL, -1.0)):
+        q = p._replace(mode=mode)
+        J_w = _jacobian(lambda w, q=q: position_loop(x, ref, np.concatenate([z[:6], w, z[6 + 3 * L:]]), q)[0],
+                        z[6 : 6 + 3 * L])
+        expected = np.zeros((3, 3 * L))
+        for j in range(3):
+            expected[j, j * L : (j + 1) * L] = sign * mu1
+        np.testing.assert_allclose(J_w, expected, atol=1e-9)
+
+
+def _attitude_call(p, x, z, memory, t):
+    out, z_dot = np.empty(OUTPUT_SIZE), np.empty(state_size(p.v1.shape[1]))
+    assert evaluate(t, x, np.zeros(12), 0.0, z, memory, p, out, z_dot, True) == STATUS_OK
+    return out, z_dot
+
+
+def test_attitude_loop_derivatives_are_eq31s_gains_with_the_listings_backward_difference(paper_cfg):
+    """Faithful mode, Ŵ = 0: τ = K_r2 r2 + K_i2 ∫r2 with r2 = ė2 + Λ2 e2, e2 = η_d − η. On the first call
+    (t = t_old: the listing reuses ė2_old = 0) ∂τ/∂η = −K_r2Λ2; on a call 0.01 s later the backward difference
+    adds −K_r2/0.01; ∂τ/∂∫r2 = K_i2, and ∂τ/∂η̇ = 0 (the listing never reads η̇ there)."""
+    p = _gains(paper_cfg, 7)._replace(mode=MODE_FAITHFUL)
     rng = np.random.default_rng(5)
     x = rng.normal(size=12) * 0.05
-    z = rng.normal(size=state_size(10)) * 0.05
-    memory = np.zeros(MEMORY_SIZE)
-    memory[3] = 0.0  # t_old = t: the listing then reuses e2dot_old (zero)
-    out, z_dot = np.empty(OUTPUT_SIZE), np.empty(state_size(10))
-    assert evaluate(0.0, x, np.zeros(12), 0.0, z, memory, p, out, z_dot, True) == STATUS_OK
-    e2 = out[19:22]
-    r2 = p.lambda2 @ e2  # e2dot = 0 on this call
-    from offboard.control.networks import hidden_layer
+    z = np.zeros(state_size(10))
+    z[3:6] = rng.normal(size=3)
 
-    mu2 = hidden_layer(p.v2, np.concatenate([x[6:9], out[10:13], r2]))
-    W2 = z[36:66].reshape(3, 10).T
-    np.testing.assert_allclose(out[OUT_TAU:OUT_TAU + 3], W2.T @ mu2 + p.k_r2 @ r2 + p.k_i2 @ z[3:6], rtol=1e-12)
-    np.testing.assert_allclose(z_dot[0:3], out[10:13])
-    np.testing.assert_allclose(z_dot[3:6], r2)
-    # the faithful backward difference: a second call 0.01 s later differences e2
-    e2_first = e2.copy()
-    evaluate(0.01, x, np.zeros(12), 0.0, z, memory, p, out, z_dot, True)
-    np.testing.assert_allclose(out[13:16], (out[19:22] - e2_first) / 0.01 + p.lambda2 @ out[19:22], rtol=1e-9)
+    def tau_first(xx, zz=z):
+        return _attitude_call(p, xx, zz, np.zeros(MEMORY_SIZE), 0.0)[0][OUT_TAU : OUT_TAU + 3]
+
+    def tau_second(xx):
+        memory = np.zeros(MEMORY_SIZE)
+        _attitude_call(p, x, z, memory, 0.0)  # the previous call, at the unperturbed state
+        return _attitude_call(p, xx, z, memory, 0.01)[0][OUT_TAU : OUT_TAU + 3]
+
+    def tau_of_int(ii):
+        zz = z.copy()
+        zz[3:6] = ii
+        return tau_first(x, zz)
+
+    J1, J2 = _jacobian(tau_first, x, h=1e-6), _jacobian(tau_second, x, h=1e-6)
+    np.testing.assert_allclose(J1[:, 6:9], -p.k_r2 @ p.lambda2, atol=1e-6)
+    np.testing.assert_allclose(J1[:, 9:12], 0.0, atol=1e-6)
+    np.testing.assert_allclose(J2[:, 6:9], -p.k_r2 @ (np.eye(3) / 0.01 + p.lambda2), rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(_jacobian(tau_of_int, z[3:6]), p.k_i2, atol=1e-8)
+
+
+def test_attitude_network_term_is_w2_mu2_and_the_integrals_integrate_r(paper_cfg):
+    """∂τ/∂Ŵ2[l, j] = μ2_l e_j with μ2 = σ(V2ᵀ X2), X2 = (η, r1, r2) (eq. (31)); d∫r1/dt = r1, d∫r2/dt = r2."""
+    p = _gains(paper_cfg, 8)._replace(mode=MODE_FAITHFUL)
+    L = p.v2.shape[1]
+    rng = np.random.default_rng(9)
+    x = rng.normal(size=12) * 0.05
+    z = rng.normal(size=state_size(L)) * 0.05
+    out, z_dot = _attitude_call(p, x, z, np.zeros(MEMORY_SIZE), 0.0)
+    r1, r2 = out[OUT_R1 : OUT_R1 + 3], out[OUT_R2 : OUT_R2 + 3]
+    np.testing.assert_allclose(r2, p.lambda2 @ out[OUT_E2 : OUT_E2 + 3], atol=1e-12)  # ė2 = 0 on this call
+    mu2 = _sigmoid_layer(p.v2, np.concatenate([x[6:9], r1, r2]))
+    o_w2 = 6 + 3 * L
+    J_w = _jacobian(lambda w: _attitude_call(p, x, np.concatenate([z[:o_w2], w, z[o_w2 + 3 * L:]]),
+                                             np.zeros(MEMORY_SIZE), 0.0)[0][OUT_TAU : OUT_TAU + 3],
+                    z[o_w2 : o_w2 + 3 * L])
+    expected = np.zeros((3, 3 * L))
+    for j in range(3):
+        expected[j, j * L : (j + 1) * L] = mu2
+    np.testing.assert_allclose(J_w, expected, atol=1e-9)
+    np.testing.assert_array_equal(z_dot[0:3], r1)
+    np.testing.assert_array_equal(z_dot[3:6], r2)
 
 
 def test_frozen_learning_gives_zero_weight_derivative(paper_cfg):
