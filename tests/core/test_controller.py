@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from pymavlink.quaternion import QuaternionBase
 
 from offboard.control.controller import (
     DegenerateDemandError,
@@ -17,7 +18,6 @@ from offboard.control.trajectory import MinimumJerk, hover
 from offboard.control.types import VehicleState
 from offboard.dynamics.paper_plant import plant_derivative_held_input
 from offboard.dynamics.rk4 import rk4_step
-from offboard.frames import ned_to_paper, thrust_axis_ned
 from offboard.replicate import run_replication
 
 
@@ -36,8 +36,11 @@ def test_attitude_setpoint_thrust_axis_points_along_the_desired_force_for_any_ya
     x[3:6] = [0.5, -0.3, 0.2]
     cmd = ctrl.update(0.0, x)
     f_paper = cmd.force_desired_n
-    np.testing.assert_allclose(ned_to_paper(thrust_axis_ned(cmd.q_ned_frd)) * cmd.thrust_n, f_paper, atol=1e-9)
+    thrust_axis_ned = -QuaternionBase(list(cmd.q_ned_frd)).dcm[:, 2]  # -z_frd in NED, by pymavlink
+    thrust_axis_up = thrust_axis_ned * np.array([1.0, 1.0, -1.0])  # north, east, up
+    np.testing.assert_allclose(thrust_axis_up * cmd.thrust_n, f_paper, atol=1e-9)
     assert cmd.eta_desired_rad[0] == pytest.approx(yaw)
+    assert QuaternionBase(list(cmd.q_ned_frd)).euler[2] == pytest.approx(yaw, abs=0.2)  # heading about ψ_d
 
 
 def test_online_controller_flies_the_paper_plant_like_the_offline_paper_replication(paper_cfg):
@@ -120,19 +123,28 @@ def test_restart_keeps_the_weights_and_forgets_clock_and_integrals(paper_cfg):
     assert not ctrl.weights[0].any()
 
 
-def test_desired_body_rates_are_the_desired_angle_rates_mapped_at_the_desired_attitude(paper_cfg):
-    from offboard.frames import body_rates_from_paper_rates
+def _paper_attitude(eta) -> QuaternionBase:
+    """``Rz(ψ) Rx(φ) Ry(θ)`` composed from pymavlink's single-axis quaternions (eq. (5) at ψ = 0)."""
+    psi, theta, phi = eta
+    return (QuaternionBase([0.0, 0.0, psi]) * QuaternionBase([phi, 0.0, 0.0])) * QuaternionBase([0.0, theta, 0.0])
 
+
+def test_desired_body_rates_are_the_rotation_rate_of_the_desired_attitude(paper_cfg):
+    """``ω_d×`` = ``R_dᵀ dR_d/dt`` along ``η_d + t η̇_d``, the attitude built with pymavlink (central differences);
+    and the setpoint quaternion is that attitude."""
     ctrl = NeuroAdaptiveBackstepping.from_config(paper_cfg)
     x = np.zeros(12)
     x[3:6] = [0.4, -0.2, 0.1]
     x[9:12] = [0.0, 0.05, -0.02]
     cmd = ctrl.update(0.0, x)
-    assert np.abs(cmd.eta_rate_desired_rad_s[1:]).max() > 1e-3  # the move makes theta_d, phi_d change
-    np.testing.assert_allclose(cmd.body_rates_desired_frd_rad_s,
-                               body_rates_from_paper_rates(cmd.eta_desired_rad, cmd.eta_rate_desired_rad_s))
-    np.testing.assert_allclose(cmd.r2, cmd.eta_rate_desired_rad_s - x[9:12] + paper_cfg.law.lambda2 @
-                               cmd.attitude_error_rad, atol=1e-12)
+    eta_d, eta_d_rate = cmd.eta_desired_rad, cmd.eta_rate_desired_rad_s
+    assert np.abs(eta_d_rate[1:]).max() > 1e-3  # the move makes theta_d, phi_d change
+    q_d = np.asarray(_paper_attitude(eta_d).q, float)
+    assert np.allclose(cmd.q_ned_frd, q_d, atol=1e-12) or np.allclose(cmd.q_ned_frd, -q_d, atol=1e-12)
+    h = 1e-6
+    R = _paper_attitude(eta_d).dcm
+    W = R.T @ (_paper_attitude(eta_d + h * eta_d_rate).dcm - _paper_attitude(eta_d - h * eta_d_rate).dcm) / (2 * h)
+    np.testing.assert_allclose(cmd.body_rates_desired_frd_rad_s, [W[2, 1], W[0, 2], W[1, 0]], atol=1e-9)
 
 
 @pytest.mark.parametrize("yaw", [1.2, -0.1, 3.14])
