@@ -16,19 +16,28 @@ DEFAULT_UDP_IN = ":14580"
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "sim", help="run the PX4-like MAVLink vehicle emulator",
-        description="PX4-like MAVLink vehicle emulator. By default it behaves like PX4 SITL's offboard link: "
-                    "it sends to 127.0.0.1:14540 from local port 14580 and answers whichever address talks "
-                    "to it. With only --udp-in it listens there and answers whoever sends last.")
+        description="PX4-like MAVLink vehicle emulator. By default it behaves like PX4 SITL: the offboard link "
+                    "sends to 127.0.0.1:14540 from local port 14580 and answers whichever address talks "
+                    "to it (with only --udp-in it listens there and answers whoever sends last), and a ground "
+                    "station link sends to 127.0.0.1:14550 (QGroundControl's port) with its own streams.")
     p.add_argument("--config", type=Path, help="emulator YAML (configs/sim/*.yaml); default: built-in defaults")
     p.add_argument("--udp-out", metavar="HOST:PORT", help=f"send to HOST:PORT (default {DEFAULT_UDP_OUT})")
     p.add_argument("--udp-in", metavar="[HOST]:PORT",
                    help=f"local address to bind (default {DEFAULT_UDP_IN}); alone: listen only")
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true",
-                       help="advance simulated time one step per received setpoint (or after a timeout)")
+                       help="virtual time as fast as the machine allows, waiting at each state sample for the "
+                            "controller's answer (deterministic)")
     clock.add_argument("--realtime", action="store_true", help="pace by the wall clock (default)")
     p.add_argument("--speed", type=float, help="real-time speed factor (default 1.0; only with --realtime)")
+    p.add_argument("--controller-latency", type=float, metavar="S",
+                   help="lockstep: virtual seconds from a state sample to its answer's effect "
+                        "(default clock.controller_latency_s, 0.004)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
+    gcs = p.add_mutually_exclusive_group()
+    gcs.add_argument("--gcs-udp-out", metavar="HOST:PORT",
+                     help="ground station link: send to HOST:PORT (default gcs.udp_out, 127.0.0.1:14550)")
+    gcs.add_argument("--no-gcs", action="store_true", help="no ground station link")
     p.add_argument("--airborne", type=float, metavar="ALT_M",
                    help="start armed and hovering ALT_M metres above the ground, as if a pilot had taken off "
                         "(in vehicle.start_mode of the config: position by default, or hold)")
@@ -45,6 +54,21 @@ def link_url_from_flags(udp_out: str | None, udp_in: str | None) -> str:
         return f"udpin://{_with_host(udp_in, '0.0.0.0')}"
     local = _with_host(udp_in if udp_in is not None else DEFAULT_UDP_IN, "0.0.0.0")
     return f"udpout://{udp_out or DEFAULT_UDP_OUT}?local={local}&follow=1"
+
+
+def gcs_link_url(udp_out: str | None) -> str | None:
+    """The offboard.link URL of the ground station link sending to ``udp_out`` (HOST:PORT), None for none.
+
+    As PX4 SITL's: it sends to the ground station's port and answers whoever talks to it (any free local port)."""
+    return None if udp_out is None else f"udpout://{udp_out}?local=0.0.0.0:0&follow=1"
+
+
+def _host_port(text: str, flag: str) -> None:
+    from offboard.cli import UserError
+
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UserError(f"{flag} must be HOST:PORT, got {text!r}")
 
 
 def _with_host(text: str, default_host: str) -> str:
@@ -66,6 +90,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--speed must be > 0 and finite, got {args.speed:g}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
         raise UserError(f"--duration must be > 0 and finite, got {args.duration:g}")
+    if args.controller_latency is not None:
+        if args.realtime:
+            raise UserError("--controller-latency applies to --lockstep only")
+        if not (math.isfinite(args.controller_latency) and 0.0 <= args.controller_latency <= 1.0):
+            raise UserError(f"--controller-latency must be between 0 and 1 s, got {args.controller_latency:g}")
+    if args.gcs_udp_out is not None:
+        _host_port(args.gcs_udp_out, "--gcs-udp-out")
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(levelname)s %(message)s")
     cfg = load_sim_config(args.config)
@@ -76,12 +107,15 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--airborne: {exc}") from None
     clock = "lockstep" if args.lockstep else ("realtime" if args.realtime else None)
     url = link_url_from_flags(args.udp_out, args.udp_in)
+    gcs_url = gcs_link_url(None if args.no_gcs or (not cfg.gcs.enabled and args.gcs_udp_out is None)
+                           else args.gcs_udp_out or cfg.gcs.udp_out)
     from offboard.cli import signing_key_option
 
     key = signing_key_option(args.signing_key)
 
     async def main() -> dict[str, object]:
-        emu = Emulator(cfg, link_url=url, clock=clock, speed=args.speed, tlog_path=args.tlog, signing_key=key)
+        emu = Emulator(cfg, link_url=url, clock=clock, speed=args.speed, tlog_path=args.tlog, signing_key=key,
+                       controller_latency_s=args.controller_latency, gcs_link_url=gcs_url)
         await emu.start()
         loop = asyncio.get_running_loop()
         stop = asyncio.Event()
@@ -89,8 +123,11 @@ def run(args: argparse.Namespace) -> int:
             loop.add_signal_handler(sig, stop.set)
         start = (f", airborne at {cfg.vehicle.start_altitude_m:g} m in {emu.vehicle.mode.label}"
                  if cfg.vehicle.airborne else "")
-        print(f"offboard sim: {emu.clock} {cfg.plant.model} vehicle on {url} (local {emu.local_address}){start}; "
-              "Ctrl-C stops", flush=True)
+        gcs_text = f"; ground station link to {gcs_url.split('://')[1].split('?')[0]}" if gcs_url else ""
+        clock_text = (f"lockstep (controller latency {emu.controller_latency_s * 1e3:g} ms)"
+                      if emu.clock == "lockstep" else f"realtime (speed {emu.speed:g})")
+        print(f"offboard sim: {clock_text} {cfg.plant.model} vehicle on {url} (local {emu.local_address}){start}"
+              f"{gcs_text}; Ctrl-C stops", flush=True)
         try:
             if args.duration is not None:
                 waiter = asyncio.ensure_future(emu.wait_for(lambda v: v.time_s >= args.duration, float("inf")))

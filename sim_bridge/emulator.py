@@ -159,7 +159,8 @@ class Emulator:
         self._step_listeners: list[Callable[[Vehicle], None]] = []
         self._peer: Any = None  # the sender of the last message
         self._greeted: deque[Any] = deque(maxlen=16)  # peers that have had a HEARTBEAT (bounded: hostile senders)
-        # the virtual-time queue: (due_s, seq, kind, payload, (stamp ms, sample kind) of a state sample or None)
+        # the virtual-time queue: (due_s, seq, kind, payload, (stamp ms, sample kind) of a state sample or None);
+        # a message takes effect at its due time (``Vehicle.handle(msg, due_s)``), in the physics from the next step
         self._events: list[tuple[float, int, int, Any, Any]] = []
         self._seq = itertools.count()
         self._rx_delays: tuple[float, ...] = (0.0,)  # the uplink's delays for the datagram being parsed
@@ -167,9 +168,11 @@ class Emulator:
         self._releasing = False                      # a queued downlink datagram on its way to the socket
         self._digest = hashlib.sha256()
         # lockstep: delivered samples (stamp ms -> delivery time, sample kind), the one waited for, its answer
-        self._delivered: dict[int, tuple[float, str]] = {}
+        self._delivered: dict[int, tuple[float, set[str]]] = {}
+        self._odometry_delivered = False
         self._delivered_order: deque[int] = deque()
         self._newest_delivered = -1
+        self._last_waited = -1
         self._answered_kinds: set[str] = set()
         self._awaited: int | None = None
         self._answer: asyncio.Future[bool] | None = None
@@ -362,15 +365,14 @@ class Emulator:
             return
         now = self.vehicle.time_s
         while events and events[0][0] <= now + _EPS_S:
-            _, _, kind, payload, sample = heapq.heappop(events)
+            due_s, _, kind, payload, sample = heapq.heappop(events)
             if kind == _RX:
-                self._apply(payload)
+                self._apply(payload, due_s)
             else:
                 self._release(payload, sample)
 
-    def _apply(self, msg: Message) -> None:
-        v = self.vehicle
-        self._send(v.handle(msg, v.time_s))
+    def _apply(self, msg: Message, at_s: float) -> None:
+        self._send(self.vehicle.handle(msg, at_s))
 
     # ------------------------------------------------------------------------------------------ downlink
 
@@ -431,23 +433,29 @@ class Emulator:
         if key is None or self.clock != "lockstep":
             return
         known = self._delivered.get(key)
-        now = self.vehicle.time_s
         if known is None:
-            self._delivered[key] = (now, kind)
+            known = self._delivered[key] = (self.vehicle.time_s, {kind})
             self._delivered_order.append(key)
             if len(self._delivered_order) > _SAMPLE_MEMORY:
                 self._delivered.pop(self._delivered_order.popleft(), None)
-        elif known[1] != kind:  # the same instant in two kinds (ODOMETRY and LOCAL_POSITION_NED): either is it
-            self._delivered[key] = (known[0], "")
-        if key <= self._newest_delivered:  # a duplicate, or older than one the controller already has
-            return
+        else:
+            known[1].add(kind)  # the same instant in both kinds (ODOMETRY and LOCAL_POSITION_NED)
+        if kind == "ODOMETRY":
+            self._odometry_delivered = True
+        if key < self._newest_delivered or key == self._last_waited:  # older than one the controller has, or
+            return                                                    # a second copy of one waited for
         self._newest_delivered = key
+        # Wait for the kinds the controller answers (learned from its answers); until known, ODOMETRY (the
+        # service's default), or LOCAL_POSITION_NED of a vehicle that sends no ODOMETRY.
+        learned = self._answered_kinds
+        wanted = (not learned.isdisjoint(known[1])) if learned else ("ODOMETRY" in known[1]
+                                                                     or not self._odometry_delivered)
+        if not wanted:
+            return
         if self.link is None or self.link.peer is None:
             self.clock_counters["undelivered"] += 1  # nobody to send it to: paced by the timeout all the same
-        kinds = self._answered_kinds
-        if not kinds or kind in kinds or self._delivered[key][1] == "":
-            self._awaited = key
-            self.clock_counters["samples"] += 1
+        self._awaited = self._last_waited = key
+        self.clock_counters["samples"] += 1
 
     # ------------------------------------------------------------------------------------------ uplink
 
@@ -482,13 +490,13 @@ class Emulator:
             known = self._delivered.get(key)
             if known is not None:
                 base = max(now, known[0] + self.controller_latency_s)
-                if known[1]:
-                    self._answered_kinds.add(known[1])
+                if len(known[1]) == 1:
+                    self._answered_kinds.update(known[1])
                 self._end_wait(key, "answers")
         for d in delays:
             due = base + d
             if due <= now + _EPS_S:
-                self._apply(msg)
+                self._apply(msg, now)
             else:
                 self._push(due, _RX, msg)
 
