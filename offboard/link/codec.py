@@ -4,18 +4,30 @@
 as ``MAVLink_bad_data`` instead of raising) and sorts each rejection into a counter of :class:`LinkStats`.
 After a frame fails its CRC, parsing resumes at the byte after that frame's start marker, so a stray 0xFD in
 garbage does not swallow the genuine frame that follows it.
+
+Fast path: the state stream's ODOMETRY (received) and the setpoints' SET_ATTITUDE_TARGET (sent) are decoded and
+encoded by :func:`decode_fast` and :func:`encode_fast`, plain ``struct`` code planned once from pymavlink's own
+message tables, which builds the very same message objects and bytes as pymavlink (checked on fuzzed input in
+``tests/link/test_fast_codec.py``) in a fraction of the time. It takes only an unsigned MAVLink 2 frame that is
+a whole datagram on a link that does not sign; anything else (signed frames, a signing link, several frames in a
+datagram, a stream transport, a bad CRC, every other message) goes through pymavlink, the codec of record.
 """
 
 from __future__ import annotations
 
 import hashlib
+import operator
 import struct
 import time
 import types
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
+from pymavlink.generator.mavcrc import mcrf4xx as _mcrf4xx
+from pymavlink.generator.mavcrc import x25crc
 
 # Seconds between the Unix epoch and the MAVLink signing epoch (2015-01-01T00:00:00Z).
 _SIGNING_EPOCH_S = 1420070400
@@ -112,13 +124,140 @@ def _check_signature(mav: mavlink2.MAVLink, msgbuf: bytearray, src_system: int, 
     signing.timestamp = max(signing.timestamp, timestamp)
     return True
 
+# ---------------------------------------------------------------------------------------------- fast path
+
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+
+
+_CRC = struct.Struct("<H")
+_new = object.__new__  # an instance without its constructor call (its __dict__ filled directly)
+
+
+def _crc16(data: bytes) -> int:
+    """MAVLink's CRC-16/MCRF4XX of ``data``: pymavlink's (fastcrc's function when installed)."""
+    return _mcrf4xx(data, 0xFFFF) if _mcrf4xx is not None else x25crc(data).crc
+_MARKER_V2 = mavlink2.PROTOCOL_MARKER_V2
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """How one message type's payload maps to its constructor's arguments (from pymavlink's tables)."""
+
+    msg_type: type
+    unpacker: struct.Struct
+    crc_extra: bytes
+    fields: tuple[tuple[str, int, int], ...]  # (name, index in the unpacked tuple, array length or 0)
+    scalar_names: tuple[str, ...]             # the scalar fields ...
+    scalars: Callable[[tuple[Any, ...]], tuple[Any, ...]]  # ... picked from the unpacked tuple in that order
+    arrays: tuple[tuple[str, int, int], ...]  # (name, start, stop) of each array field
+    wire: tuple[tuple[str, int], ...]         # (field name, array length or 0) in wire order
+    template: dict[str, Any]                  # what the constructor sets besides the fields
+
+
+def _plan(msg_type: type) -> _Plan:
+    if "char" in msg_type.fieldtypes:
+        raise ValueError(f"{msg_type.msgname}: the fast path does not handle char fields")
+    starts = [sum(msg_type.lengths[:i]) for i in range(len(msg_type.lengths))]
+    fields = tuple((name, starts[order], 0 if msg_type.lengths[order] == 1 else msg_type.lengths[order])
+                   for name, order in zip(msg_type.fieldnames, msg_type.orders, strict=True))
+    wire = tuple(zip(msg_type.ordered_fieldnames, msg_type.array_lengths, strict=True))
+    zero = msg_type.unpacker.unpack(bytes(msg_type.unpacker.size))
+    sample = msg_type(*[zero[i] if n == 0 else list(zero[i:i + n]) for _, i, n in fields])
+    template = {k: v for k, v in vars(sample).items() if k not in msg_type.fieldnames}
+    scalar = [(name, i) for name, i, n in fields if n == 0]
+    if len(scalar) < 2:
+        raise ValueError(f"{msg_type.msgname}: the fast path needs at least two scalar fields")
+    picker = operator.itemgetter(*[i for _, i in scalar])
+    arrays = tuple((name, i, i + n) for name, i, n in fields if n)
+    return _Plan(msg_type, msg_type.unpacker, bytes((msg_type.crc_extra,)), fields,
+                 tuple(name for name, _ in scalar), picker, arrays, wire, template)
+
+
+def _header(msg_id: int, incompat_flags: int, compat_flags: int, mlen: int, seq: int, system_id: int,
+            component_id: int) -> mavlink2.MAVLink_header:
+    """``MAVLink_header(...)`` without its constructor call."""
+    h = _new(mavlink2.MAVLink_header)
+    h.__dict__.update(mlen=mlen, seq=seq, srcSystem=system_id, srcComponent=component_id, msgId=msg_id,
+                      incompat_flags=incompat_flags, compat_flags=compat_flags)
+    return h
+
+
+# The hot messages: decoded (ODOMETRY) and encoded (SET_ATTITUDE_TARGET) without pymavlink's generic code.
+FAST_DECODE: dict[int, _Plan] = {mavlink2.MAVLINK_MSG_ID_ODOMETRY: _plan(mavlink2.MAVLink_odometry_message)}
+FAST_ENCODE: dict[type, _Plan] = {
+    mavlink2.MAVLink_set_attitude_target_message: _plan(mavlink2.MAVLink_set_attitude_target_message)}
+
+
+def decode_fast(frame: bytes) -> mavlink2.MAVLink_message | None:
+    """``frame`` (exactly one unsigned MAVLink 2 frame of a hot message id) as pymavlink would decode it.
+
+    Returns None whenever the frame is anything else (another id, signed, a length that does not match, a bad
+    CRC): the caller then hands it to pymavlink, which decodes or rejects it and counts why.
+    """
+    n = len(frame)
+    if n < 12 or frame[0] != _MARKER_V2 or frame[2] != 0 or frame[1] + 12 != n:
+        return None
+    plan = FAST_DECODE.get(frame[7] | frame[8] << 8 | frame[9] << 16)
+    if plan is None:
+        return None
+    crc = frame[n - 2] | frame[n - 1] << 8
+    if _crc16(frame[1:n - 2] + plan.crc_extra) != crc:
+        return None
+    size = plan.unpacker.size
+    if n - 12 > size:
+        return None
+    t = plan.unpacker.unpack(frame[10:n - 2] + bytes(size + 12 - n))
+    m = _new(plan.msg_type)
+    d = dict(plan.template)
+    d.update(zip(plan.scalar_names, plan.scalars(t), strict=True))
+    for name, start, stop in plan.arrays:
+        d[name] = list(t[start:stop])
+    m.__dict__ = d
+    msgbuf = bytearray(frame)
+    d["_msgbuf"] = msgbuf
+    d["_payload"] = msgbuf[6:n - 2]
+    d["_crc"] = crc
+    d["_header"] = _header(frame[7] | frame[8] << 8 | frame[9] << 16, 0, frame[3], frame[1], frame[4], frame[5],
+                           frame[6])
+    return m
+
+
+def encode_fast(mav: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> bytes | None:
+    """``msg.pack(mav)`` for a hot message type on a link that does not sign (None otherwise): the same bytes,
+    and the same ``_header``, ``_payload``, ``_msgbuf`` and ``_crc`` left on ``msg``."""
+    plan = FAST_ENCODE.get(type(msg))
+    if plan is None or mav.signing.sign_outgoing:
+        return None
+    values: list[Any] = []
+    for name, length in plan.wire:
+        if length:
+            values.extend(getattr(msg, name)[:length])
+        else:
+            values.append(getattr(msg, name))
+    payload = plan.unpacker.pack(*values)
+    plen = len(payload)
+    while plen > 1 and payload[plen - 1] == 0:
+        plen -= 1
+    payload = payload[:plen]
+    msg_id = msg._header.msgId
+    header = _HEADER_V2.pack(_MARKER_V2, plen, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF,
+                             msg_id >> 16)
+    crc = _crc16(header[1:] + payload + plan.crc_extra)
+    frame = header + payload + _CRC.pack(crc)
+    msg._payload = payload
+    msg._header = _header(msg_id, 0, 0, plen, mav.seq, mav.srcSystem, mav.srcComponent)
+    msg._msgbuf = bytearray(frame)
+    msg._crc = crc
+    return frame
+
 
 class FrameParser:
     """Incremental MAVLink parser over one byte stream (or one datagram at a time), counting rejections."""
 
-    def __init__(self, mav: mavlink2.MAVLink, stats: LinkStats) -> None:
+    def __init__(self, mav: mavlink2.MAVLink, stats: LinkStats, fast: bool = True) -> None:
         self._mav = mav
         self._stats = stats
+        self._fast = fast  # the fast path of feed_datagram (decode_fast); False: pymavlink for everything
         # per-system signature counts: the codec's (new_codec), else a record of this parser's own
         self._signatures: SignatureCounts = getattr(mav, "signatures", None) or SignatureCounts()
 
@@ -145,6 +284,22 @@ class FrameParser:
             rest = bytes(mav.buf[mav.buf_index + 1:])
             self._clear()
             out.extend(self._parse(rest))
+        return out
+
+    def feed_datagram(self, data: bytes) -> list[mavlink2.MAVLink_message]:
+        """Parse one whole datagram (``feed`` then ``end_datagram``). A datagram that is exactly one unsigned
+        frame of a hot message, on a link that does not sign, is decoded by :func:`decode_fast` (the same
+        message, the same counters)."""
+        mav = self._mav
+        if self._fast and mav.signing.secret_key is None and len(mav.buf) == mav.buf_index:
+            m = decode_fast(data)
+            if m is not None:
+                self._stats.rx_bytes += len(data)
+                mav.total_bytes_received += len(data)
+                mav.total_packets_received += 1
+                return [m]
+        out = self.feed(data)
+        out.extend(self.end_datagram())
         return out
 
     def feed(self, data: bytes) -> list[mavlink2.MAVLink_message]:
@@ -204,6 +359,8 @@ def encode(mav: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> bytes:
         # Follow the clock (pymavlink only adds 1 per frame): a peer that restarts judges new streams against
         # its own clock, and would refuse ours as a minute-old replay after a long flight.
         mav.signing.timestamp = max(mav.signing.timestamp, signing_timestamp())
-    buf = msg.pack(mav)
+        buf = msg.pack(mav)
+    else:
+        buf = encode_fast(mav, msg) or msg.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return bytes(buf)

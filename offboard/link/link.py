@@ -108,6 +108,8 @@ class Link:
         self._warned_at: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._source: Address | None = None  # sender of the message being dispatched (UDP), else None
+        self._received_s = 0.0  # perf_counter() at the receipt of the data being dispatched
+        self._tlog_pending: list[tuple[bytes, float]] = []  # frames sent during a dispatch, logged after it
         self._dispatching: Message | None = None
         self._lock: _PeerLock | None = None
         self._io: _Io = _make_io(endpoint, self)
@@ -132,6 +134,12 @@ class Link:
     def source(self) -> Address | None:
         """The sender's address of the message being dispatched to ``on_message`` (UDP), None otherwise."""
         return self._source
+
+    @property
+    def received_s(self) -> float:
+        """``time.perf_counter()`` when the datagram (or stream chunk) of the message being dispatched to
+        ``on_message`` was received from the socket (for a chunk the rx filter delayed: when it was released)."""
+        return self._received_s
 
     @property
     def locked_peer(self) -> Address | None:
@@ -197,7 +205,10 @@ class Link:
         self.stats.tx_messages += 1
         self._transmit(buf)
         if self._tlog is not None:  # after the socket: the log is not on the latency path
-            self._tlog.write(buf)
+            if self._dispatching is not None:  # logged after the received frame that caused it, in order
+                self._tlog_pending.append((buf, time.time()))
+            else:
+                self._tlog.write(buf)
 
     def send_bytes(self, data: bytes) -> None:
         """Send raw bytes (fuzz tests, forwarding) through the tx filter to the peer (never raises)."""
@@ -259,9 +270,9 @@ class Link:
 
     # ------------------------------------------------------------------------------------------ receive
 
-    def _on_data(self, data: bytes, addr: Address | None, datagram: bool) -> None:
+    def _on_data(self, data: bytes, addr: Address | None, datagram: bool, received_s: float | None = None) -> None:
         if self._rx_filter is None:
-            self._parse(data, addr, datagram)
+            self._parse(data, addr, datagram, time.perf_counter() if received_s is None else received_s)
             return
         try:
             chunks = list(self._rx_filter(data))
@@ -270,16 +281,15 @@ class Link:
             return
         for delay_s, chunk in chunks:
             if delay_s <= 0.0:
-                self._parse(chunk, addr, datagram)
+                self._parse(chunk, addr, datagram, time.perf_counter() if received_s is None else received_s)
             else:
                 self._loop.call_later(delay_s, self._parse, chunk, addr, datagram)
 
-    def _parse(self, data: bytes, addr: Address | None, datagram: bool) -> None:
+    def _parse(self, data: bytes, addr: Address | None, datagram: bool, received_s: float | None = None) -> None:
         if self._closed:
             return
-        msgs = self._parser.feed(data)
-        if datagram:
-            msgs.extend(self._parser.end_datagram())
+        self._received_s = time.perf_counter() if received_s is None else received_s
+        msgs = self._parser.feed_datagram(data) if datagram else self._parser.feed(data)
         if not msgs:
             return
         if addr is not None and self._lock is None:
@@ -297,8 +307,6 @@ class Link:
                     continue
             m._timestamp = now
             stats.rx_messages += 1
-            if tlog is not None:
-                tlog.write(m.get_msgbuf(), now)
             callback = self._on_message
             if callback is not None:
                 self._source, self._dispatching = addr, m
@@ -310,6 +318,11 @@ class Link:
                         _log.exception("%s: on_message raised on %s", self.endpoint.url, m.get_type())
                 finally:
                     self._source = self._dispatching = None
+            if tlog is not None:  # after the callback: the log is not on the path from a state to its answer
+                tlog.write(m.get_msgbuf(), now)
+                for frame, t in self._tlog_pending:
+                    tlog.write(frame, t)
+                self._tlog_pending.clear()
 
     def _moved(self, lock: _PeerLock, msg: Message, addr: Address) -> bool:
         """``msg`` claims the locked system from ``addr``, another address: move the lock there when it is the
@@ -420,7 +433,7 @@ class _UdpIo(_Io, asyncio.DatagramProtocol):
         self.local_address = transport.get_extra_info("sockname")
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
-        self.link._on_data(data, addr, True)
+        self.link._on_data(data, addr, True, time.perf_counter())
 
     def error_received(self, exc: Exception) -> None:
         self.link._tx_error(exc)

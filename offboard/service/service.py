@@ -289,7 +289,7 @@ class OffboardService:
     # ------------------------------------------------------------------------------------------ receive
 
     def _on_message(self, msg: mavlink2.MAVLink_message, link: Link) -> None:
-        arrival = time.perf_counter()
+        arrival = link.received_s  # the datagram's receipt: decode and everything after it count in the latency
         if msg.get_srcSystem() != self.cfg.target_system:
             self.ignored_other_system += 1
             return

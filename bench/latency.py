@@ -1,0 +1,251 @@
+"""The latency harness: one ODOMETRY stream, three clients, measured socket to socket.
+
+A stimulus in this process looks like PX4 (heartbeat, command acks, mode changes) and streams ODOMETRY along the
+service's reference trajectory at a fixed rate (absolute schedule). It stamps each datagram with
+``time.perf_counter()`` just before ``sendto`` and each answering SET_ATTITUDE_TARGET as its datagram is received,
+and matches the two by the sample's id (``time_boot_ms`` of the answer, or the id the MAVSDK client carries in
+the thrust). The clients, each in its own process:
+
+``echo``
+    ``python -m bench.clients echo``: pymavlink decodes ODOMETRY, a fixed SET_ATTITUDE_TARGET goes back: the floor
+    of a Python/pymavlink/asyncio stack on this machine.
+``offboard``
+    the ``offboard run`` console script (``--arm --rate R --end hold``), flying its law in OFFBOARD; its own
+    arrival → send latency (``controller.csv``) is read back too.
+``mavsdk``
+    ``python -m bench.clients mavsdk``: MAVSDK 4.x ``subscribe_odometry`` → the same law → ``set_attitude``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from bench._common import NAN21, OFFBOARD_MODE, REPO, free_udp_port
+from bench.clients import id_from_thrust
+
+CLIENTS = ("echo", "offboard", "mavsdk")
+WARMUP_S = 1.0  # answers are measured from this long after the client first answered
+
+
+def _service_reference():
+    from offboard.config import load_config
+    from offboard.service.config import load_service_config
+    from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+
+    return load_config(load_service_config(DEFAULT_SERVICE_CONFIG).controller_config).reference
+
+
+class Stimulus(asyncio.DatagramProtocol):
+    """A PX4-looking peer that streams ODOMETRY and times the setpoints that answer it."""
+
+    def __init__(self, dest: tuple[str, int], rate_hz: float, id_in_thrust: bool, reference) -> None:
+        self.dest = dest
+        self.rate_hz = rate_hz
+        self.id_in_thrust = id_in_thrust
+        self.reference = reference
+        self.mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.parser = mavlink2.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.transport: asyncio.DatagramTransport | None = None
+        self.mode = 3 << 16
+        self.armed = False
+        self.sent: dict[int, float] = {}
+        self.latency_us: list[float] = []
+        self.measuring = False
+        self.replies = 0
+        self.k = 0
+        self.offboard_k: int | None = None  # the vehicle flies the reference from this sample on
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def _send(self, msg: mavlink2.MAVLink_message) -> None:
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        assert self.transport is not None
+        self.transport.sendto(buf, self.dest)
+
+    def heartbeat(self) -> None:
+        base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+        self._send(mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, base,
+                                                      self.mode, mavlink2.MAV_STATE_ACTIVE, 3))
+
+    def odometry(self, k: int) -> None:
+        """Sample ``k``: the vehicle exactly on the reference (so the law runs in its normal regime)."""
+        self.k = k
+        t_s = (k - self.offboard_k) / self.rate_hz if self.offboard_k is not None else 0.0
+        p, v, _, _ = self.reference.sample(min(max(t_s, 0.0), 60.0))
+        time_usec = int(round(k * 1e6 / self.rate_hz))
+        msg = mavlink2.MAVLink_odometry_message(
+            time_usec, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, float(p[0]), float(p[1]),
+            -float(p[2]), [1.0, 0.0, 0.0, 0.0], float(v[0]), float(v[1]), -float(v[2]), 0.0, 0.0, 0.0, NAN21,
+            NAN21, 0, 0, 100)
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        time_ms = int(round(time_usec * 1e-3))
+        key = time_ms % 1000 if self.id_in_thrust else time_ms
+        assert self.transport is not None
+        t = time.perf_counter()
+        self.transport.sendto(buf, self.dest)
+        if self.measuring:
+            self.sent[key] = t
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        t = time.perf_counter()
+        self.dest = addr
+        for m in self.parser.parse_buffer(data) or []:
+            mid = m.get_msgId()
+            if mid == mavlink2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET:
+                self.replies += 1
+                key = id_from_thrust(m.thrust) if self.id_in_thrust else m.time_boot_ms
+                sent = self.sent.pop(key, None)
+                if sent is not None:
+                    self.latency_us.append((t - sent) * 1e6)
+            elif mid == mavlink2.MAVLINK_MSG_ID_COMMAND_LONG:
+                if m.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+                    self.armed = m.param1 == 1.0
+                elif m.command == mavlink2.MAV_CMD_DO_SET_MODE:
+                    self.mode = (int(m.param2) << 16) | (int(m.param3) << 24)
+                    if self.mode == OFFBOARD_MODE and self.offboard_k is None:
+                        self.offboard_k = self.k + 1
+                self._send(mavlink2.MAVLink_command_ack_message(m.command, mavlink2.MAV_RESULT_ACCEPTED, 0, 0,
+                                                                m.get_srcSystem(), m.get_srcComponent()))
+                self.heartbeat()
+
+
+@dataclass
+class Row:
+    """One client at one rate: the socket-to-socket round trips (µs), and what else was measured."""
+
+    client: str
+    rate_hz: float
+    duration_s: float
+    round_trip_us: list[float] = field(default_factory=list)
+    internal_us: list[float] = field(default_factory=list)  # offboard run's own arrival → send (its CSV)
+    sent: int = 0
+    error: str | None = None
+
+    def stats(self, which: str = "round_trip_us") -> dict[str, float]:
+        return summarize(getattr(self, which))
+
+
+def summarize(values: list[float]) -> dict[str, float]:
+    """n, p50, p99 and max of latencies in µs (NaN when empty)."""
+    if not values:
+        return {"n": 0, "p50": math.nan, "p99": math.nan, "max": math.nan}
+    a = np.asarray(values)
+    return {"n": int(len(a)), "p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
+async def _drive(stim: Stimulus, answering, duration_s: float, setup_timeout_s: float) -> None:
+    """Stream at the stimulus' rate (absolute schedule) until ``duration_s`` of measurement have passed."""
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    k = 0
+    measure_from: float | None = None
+    next_hb = t0
+    while True:
+        now = loop.time()
+        if now >= next_hb:
+            stim.heartbeat()
+            next_hb += 1.0
+        stim.odometry(k)
+        k += 1
+        if measure_from is None and answering():
+            measure_from = now + WARMUP_S
+        if measure_from is not None and not stim.measuring and now >= measure_from:
+            stim.measuring = True
+        if measure_from is not None and now >= measure_from + duration_s:
+            stim.measuring = False
+            return
+        if measure_from is None and now - t0 > setup_timeout_s:
+            raise RuntimeError(f"no answer within {setup_timeout_s:g} s")
+        await asyncio.sleep(max(0.0, t0 + k / stim.rate_hz - loop.time()))
+
+
+def _stop(proc: subprocess.Popen, grace_s: float) -> None:
+    """End ``proc`` (SIGTERM, then SIGKILL after ``grace_s``)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(grace_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(5.0)
+
+
+def offboard_command() -> list[str]:
+    """The ``offboard`` console script next to this interpreter (what a user runs), else ``-m offboard.cli``."""
+    script = Path(sys.executable).with_name("offboard")
+    if script.is_file() and os.access(script, os.X_OK):
+        return [str(script)]
+    found = shutil.which("offboard")
+    return [found] if found else [sys.executable, "-m", "offboard.cli"]
+
+
+async def measure(client: str, rate_hz: float, duration_s: float, setup_timeout_s: float = 90.0) -> Row:
+    """Run ``client`` against the stimulus at ``rate_hz`` for ``duration_s`` of measurement."""
+    port = free_udp_port()
+    row = Row(client, rate_hz, duration_s)
+    log_dir: Path | None = None
+    if client == "echo":
+        cmd = [sys.executable, "-m", "bench.clients", "echo", str(port)]
+    elif client == "mavsdk":
+        cmd = [sys.executable, "-m", "bench.clients", "mavsdk", str(port), str(duration_s + setup_timeout_s)]
+    elif client == "offboard":
+        log_dir = Path(tempfile.mkdtemp(prefix="bench_latency_"))
+        cmd = [*offboard_command(), "run", "--udp", f"127.0.0.1:{port}", "--arm", "--rate", f"{rate_hz:g}",
+               "--end", "hold", "--log-dir", str(log_dir)]
+    else:
+        raise ValueError(f"unknown client {client!r}")
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    loop = asyncio.get_running_loop()
+    try:
+        stim_ref = _service_reference()
+        transport, stim = await loop.create_datagram_endpoint(
+            lambda: Stimulus(("127.0.0.1", port), rate_hz, client == "mavsdk", stim_ref),
+            local_addr=("127.0.0.1", 0))
+        if client != "offboard":
+            stim.offboard_k = 0  # no OFFBOARD handshake: the vehicle flies the reference from the first sample
+        try:
+            await _drive(stim, lambda: stim.replies > 0 and (client != "offboard" or stim.offboard_k is not None),
+                         duration_s, setup_timeout_s)
+        except RuntimeError as exc:
+            row.error = str(exc)
+        if client == "offboard":
+            proc.send_signal(signal.SIGTERM)
+            end = loop.time() + 10.0
+            while proc.poll() is None and loop.time() < end:  # keep answering its Hold command while it exits
+                stim.odometry(stim.k + 1)
+                await asyncio.sleep(0.05)
+        transport.close()
+    finally:
+        _stop(proc, 15.0)
+    row.round_trip_us = stim.latency_us
+    row.sent = len(stim.latency_us) + len(stim.sent)
+    if row.error is not None and proc.stderr is not None:
+        tail = proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:]
+        if tail:
+            row.error += f"; {client}: {tail[0]}"
+    if log_dir is not None:
+        csv_path = log_dir / "controller.csv"
+        if csv_path.is_file():
+            with csv_path.open() as f:
+                row.internal_us = [float(r["latency_us"]) for r in csv.DictReader(f) if r["phase"] == "trajectory"]
+        shutil.rmtree(log_dir, ignore_errors=True)
+    return row
