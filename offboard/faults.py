@@ -5,10 +5,16 @@ minimum-jerk climb-and-move, with one fault: packet loss, delay with jitter, dup
 outage, the emulator's link restarted mid-flight, or the service restarted mid-flight. The faults are switched
 on when the trajectory starts (the handshake runs on a clean link) and stay on to the end of the flight.
 
+The emulator runs in lockstep on its own clock (``sim_bridge.emulator``): a lost setpoint leaves the last one in
+force while virtual time goes on, and delays are virtual, so each flight is reproducible and as hard as the
+fault makes it. Scenarios marked ``expect_pass=False`` are beyond what the law tolerates: they show that the
+simulation fails a flight when it should (their row says FAIL, as expected).
+
 Measured against the emulator's *true* state at every physics step:
 
-* maximum position error: ``|p_true - p_ref(t)|`` while the vehicle is in OFFBOARD and the service flies a
-  reference (after a loss, the resumed reference starts where the vehicle is);
+* maximum (and RMS) position error: ``|p_true - p_ref(t)|`` while the service flies a reference, in whatever mode
+  the vehicle is (a failsafe the service has not noticed yet counts; once it has, the phase is LEFT_OFFBOARD, and
+  after a loss the resumed reference starts where the vehicle is);
 * lowest altitude margin: ``min(up_true - up_path)``, where the path altitude is the reference's while the
   service flies the vehicle and, while the vehicle flies itself (its offboard-loss failsafe, Hold), the
   altitude at which it left the path. Negative: below the path.
@@ -54,10 +60,16 @@ class Scenario:
     max_drop_m: float = 0.5           # bound on how far below its path the vehicle may go
     slow: bool = False                # the suite runs a shortened version
     must_complete: bool = True        # False: only safety is required (no crash, no drop, Hold on its own)
+    expect_pass: bool = True          # False: beyond the law's margin, the flight is expected to fail its bounds
 
     @property
     def rejects_expected(self) -> bool:
         return False
+
+
+# (loss probability each way, bound on the maximum position error in m); (delay each way in s, bound in m)
+LOSS_BOUNDS_M = ((0.05, 0.4), (0.20, 0.5), (0.50, 1.0))
+DELAY_BOUNDS_M = ((0.020, 0.5), (0.100, 1.5))
 
 
 def _both(**faults: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -67,17 +79,22 @@ def _both(**faults: Any) -> tuple[dict[str, Any], dict[str, Any]]:
 def scenarios() -> list[Scenario]:
     """Every scenario of issue 5, item 2 (and a clean reference flight)."""
     out = [Scenario("clean", "no fault (reference)", max_error_m=0.3, max_drop_m=0.2)]
-    for p, err in ((0.05, 0.4), (0.20, 0.5), (0.50, 1.0)):
+    for p, err in LOSS_BOUNDS_M:
         up, down = _both(drop_probability=p)
         out.append(Scenario(f"loss {p:.0%} each way", f"{p:.0%} of datagrams dropped in each direction", up, down,
                             max_error_m=err, max_drop_m=0.5))
-    # 100 ms each way (+ jitter) is beyond what the law tracks: it must stay safe (it falls back to a level
-    # hover, then Hold), not complete the trajectory.
-    for d, err, complete in ((0.020, 0.5, True), (0.100, 1.5, False)):
+    for d, err in DELAY_BOUNDS_M:
         up, down = _both(delay_s=d, jitter_s=d / 2)
-        out.append(Scenario(f"delay {d * 1e3:.0f} ms + jitter", f"{d * 1e3:.0f} ms + U(0, {d * 5e2:.0f}) ms each way,"
-                            " real time", up, down, clock="realtime", max_error_m=err, max_drop_m=0.5, slow=True,
-                            must_complete=complete))
+        out.append(Scenario(f"delay {d * 1e3:.0f} ms + jitter", f"{d * 1e3:.0f} ms + U(0, {d * 5e2:.0f}) ms each way",
+                            up, down, max_error_m=err, max_drop_m=0.5))
+    # Beyond the margin: the same bounds as the 100 ms delay and the 50 % loss, which these flights must break.
+    up, down = _both(delay_s=0.3, jitter_s=0.15)
+    out.append(Scenario("delay 300 ms + jitter", "300 ms + U(0, 150) ms each way: beyond the law's delay margin",
+                        up, down, max_error_m=DELAY_BOUNDS_M[-1][1], max_drop_m=0.5, expect_pass=False))
+    up, down = _both(drop_probability=0.95)
+    out.append(Scenario("loss 95% each way", "95 % of datagrams dropped in each direction: beyond the margin (the "
+                        "vehicle's offboard-loss failsafe takes it)", up, down, max_error_m=LOSS_BOUNDS_M[-1][1],
+                        max_drop_m=0.5, expect_pass=False))
     up, down = _both(duplicate_probability=0.3)
     out.append(Scenario("duplication 30 %", "30 % of datagrams sent twice, each way", up, down,
                         max_error_m=0.4, max_drop_m=0.3))
@@ -103,6 +120,7 @@ class Outcome:
     message: str = ""
     crashed: bool = False
     max_error_m: float = math.nan
+    rms_error_m: float = math.nan
     min_altitude_margin_m: float = math.nan
     rejected_service: int = 0
     rejected_emulator: int = 0
@@ -116,21 +134,32 @@ class Outcome:
 
     @property
     def passed(self) -> bool:
+        """The flight met the scenario's bounds (completed, tracked, no drop, logs complete, no crash)."""
         s = self.scenario
         tracked = self.max_error_m <= s.max_error_m if s.must_complete else True
         return ((self.ok or not s.must_complete) and not self.crashed and self.logs_complete and tracked
                 and self.min_altitude_margin_m >= -s.max_drop_m)
+
+    @property
+    def as_expected(self) -> bool:
+        """Passed when it should, failed when it should (and never crashed the service)."""
+        return self.passed == self.scenario.expect_pass and not self.crashed
 
 
 # ---------------------------------------------------------------------------------------------- the flight
 
 
 class _Track:
-    """Records, at every physics step, the true position against the path the service flies."""
+    """Records, at every physics step, the true position against the path the service flies; runs the scenario's
+    actions at virtual times (so that a flight is the same from run to run, whatever the wall clock does)."""
 
     def __init__(self) -> None:
         self.service: Any = None
+        # once, at the first step the service flies its trajectory: action(vehicle); then at virtual times
+        self.on_trajectory: Callable[[Any], None] | None = None
+        self.at_times: list[tuple[float, Callable[[Any], None]]] = []
         self.max_error_m = 0.0
+        self.sum_sq_m2 = 0.0
         self.min_margin_m = math.inf
         self._hold_up_m: float | None = None
         self.samples = 0
@@ -138,17 +167,25 @@ class _Track:
     def __call__(self, vehicle: Any) -> None:
         from offboard.frames import ned_to_paper
         from offboard.service.service import Phase
-        from sim_bridge.px4 import Mode
 
         svc = self.service
+        if self.at_times and vehicle.time_s >= self.at_times[0][0] - 1e-9:
+            self.at_times.pop(0)[1](vehicle)
         if svc is None or not vehicle.armed:
             return
+        if (self.on_trajectory is not None and svc.phase == Phase.TRAJECTORY
+                and svc._active_reference is not None):
+            action, self.on_trajectory = self.on_trajectory, None
+            action(vehicle)
         p = ned_to_paper(vehicle.true_state().position_ned_m)
-        flying = (vehicle.mode == Mode.OFFBOARD and svc.phase in (Phase.TRAJECTORY, Phase.HOLD)
-                  and svc._active_reference is not None and svc._pending_reference is None)
+        # The service flies a reference (whatever mode the vehicle is in: one it has not noticed leaving counts)
+        flying = (svc.phase in (Phase.TRAJECTORY, Phase.HOLD) and svc._active_reference is not None
+                  and svc._pending_reference is None)
         if flying:
             ref = svc._active_reference.sample(vehicle.time_s)[0]
-            self.max_error_m = max(self.max_error_m, float(np.linalg.norm(p - ref)))
+            err = float(np.linalg.norm(p - ref))
+            self.max_error_m = max(self.max_error_m, err)
+            self.sum_sq_m2 += err * err
             self.min_margin_m = min(self.min_margin_m, float(p[2] - ref[2]))
             self._hold_up_m = None
             self.samples += 1
@@ -162,19 +199,18 @@ def _sim_config(sc: Scenario, quick: bool) -> Any:
     from offboard.service.demo import SIM_CONFIGS
     from sim_bridge import load_sim_config
 
-    # The demo's vehicle (rigid body, PX4's default inner-loop gains); a short lockstep timeout so that a lost
-    # setpoint costs 5 ms of wall time, not 20.
-    overrides: dict[str, Any] = {"clock": {"lockstep_timeout_s": 0.005}}
-    return load_sim_config(SIM_CONFIGS["attitude"], overrides=overrides)
+    # The demo's vehicle (rigid body, PX4's default inner-loop gains). A lost sample or setpoint costs no wall
+    # time in lockstep (the fault injector says so at once).
+    return load_sim_config(SIM_CONFIGS["attitude"])
 
 
 def _service_config(sc: Scenario, signing_key_file: Path | None = None) -> Any:
     from offboard.service.config import load_service_config
-    from offboard.service.demo import LOCKSTEP_SAFETY
+    from offboard.service.demo import LOCKSTEP_SAFETY, STATE_RATE_HZ
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG
 
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        arm=True, output="attitude", end_action="hold", hold_s=1.0, max_rate_hz=250.0, prestream_s=0.5,
+        arm=True, output="attitude", end_action="hold", hold_s=1.0, max_rate_hz=STATE_RATE_HZ, prestream_s=0.5,
         discovery_timeout_s=20.0, command_timeout_s=1.0, command_retries=5)
     if sc.clock == "lockstep":
         cfg = cfg.with_overrides(**LOCKSTEP_SAFETY)
@@ -207,7 +243,6 @@ def _build_service(cfg: Any, reference: Any, log_dir: Path, say: Callable[[str],
 
 
 async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], None]) -> Outcome:
-    from offboard.service.service import Phase
     from sim_bridge import Emulator
     from sim_bridge.config import DirectionFaults
 
@@ -226,7 +261,8 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
     await emu.start()
     port = emu.local_address[1]
     services: list[Any] = []
-    fault_started = asyncio.Event()
+    flying = asyncio.Event()
+    event_due = asyncio.Event()
 
     def new_service(index: int) -> Any:
         svc = _build_service(cfg, reference, out_dir / f"service{index}", lambda m: say(f"[service{index}] {m}"))
@@ -234,32 +270,37 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
         track.service = svc
         return svc
 
-    async def start_faults_when_flying(svc: Any) -> float:
-        while not (svc.phase == Phase.TRAJECTORY and svc._active_reference is not None):
-            await asyncio.sleep(0.005)
-        t = emu.time_s
+    def on_trajectory(vehicle: Any) -> None:
+        # at the step the trajectory starts (virtual time): the faults on, or the event scheduled
+        outcome.fault_t_s = vehicle.time_s
         if sc.event is None:
             _set_faults(emu, sc)
-        fault_started.set()
-        return t
+        else:
+            track.at_times.append((vehicle.time_s + sc.event_after_s, on_event))
+        flying.set()
+
+    def on_event(vehicle: Any) -> None:
+        outcome.fault_t_s = vehicle.time_s
+        if sc.event == "outage":
+            for inj in (emu.uplink_faults, emu.downlink_faults):
+                inj.faults = DirectionFaults(outages_s=((vehicle.time_s, vehicle.time_s + 2.0),))
+        event_due.set()
+
+    track.on_trajectory = on_trajectory
 
     try:
         svc = new_service(1)
         await svc.open(f"udpout://127.0.0.1:{port}")
         task = asyncio.get_running_loop().create_task(svc.fly())
-        t_traj = await asyncio.wait_for(start_faults_when_flying(svc), 60.0)
-        outcome.fault_t_s = t_traj
-        if sc.event is not None:
-            t_event = t_traj + sc.event_after_s
-            while emu.time_s < t_event and not task.done():
-                await asyncio.sleep(0.002)
-            outcome.fault_t_s = emu.time_s
-            if sc.event == "outage":
-                for inj in (emu.uplink_faults, emu.downlink_faults):
-                    inj.faults = DirectionFaults(outages_s=((emu.time_s, emu.time_s + 2.0),))
-            elif sc.event == "emulator_restart":
+        await asyncio.wait_for(flying.wait(), 60.0)
+        if sc.event is not None:  # (a flight that ends before its event is measured as it is)
+            waiter = asyncio.ensure_future(event_due.wait())
+            await asyncio.wait({waiter, task}, return_when=asyncio.FIRST_COMPLETED)
+            waiter.cancel()
+            if event_due.is_set() and sc.event == "emulator_restart":
                 emu = await _restart_emulator(emu, port, sim_cfg, sc, out_dir, track)
-            elif sc.event == "service_restart":
+            elif event_due.is_set() and sc.event == "service_restart":
+                track.service = None  # a dead service flies nothing (its phase stays where it died)
                 await _kill_service(svc, task)
                 outcome.results.append(task.result() if task.done() and not task.cancelled() else None)
                 svc = new_service(2)
@@ -280,6 +321,7 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
     outcome.wall_s = time.perf_counter() - wall0
     outcome.sim_time_s = emu.time_s
     outcome.max_error_m = track.max_error_m if track.samples else math.nan
+    outcome.rms_error_m = math.sqrt(track.sum_sq_m2 / track.samples) if track.samples else math.nan
     outcome.min_altitude_margin_m = track.min_margin_m if math.isfinite(track.min_margin_m) else math.nan
     for s in services:
         link = s.metrics().get("link", {})
@@ -287,7 +329,8 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
         outcome.rejected_service += s.stats.invalid_samples + s.stats.out_of_order
     outcome.rejected_emulator = sum(int(counters.get(k, 0)) for k in EMULATOR_REJECTIONS)
     outcome.fault_counters = {k: int(v) for k, v in counters.items()
-                              if k.startswith(("uplink.", "downlink.")) and k.split(".")[1] != "in" and v}
+                              if k.startswith(("uplink.", "downlink.", "clock.unanswered")) and k.split(".")[1] != "in"
+                              and v}
     outcome.logs_complete, outcome.log_problems = check_logs(out_dir, services, outcome.fault_t_s)
     return outcome
 
@@ -295,6 +338,7 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
 async def _restart_emulator(emu: Any, port: int, sim_cfg: Any, sc: Scenario, out_dir: Path, track: _Track) -> Any:
     """Stop the emulator's link and clock; fly the airframe on, alone, for 3 s (its offboard-loss failsafe takes
     over after COM_OF_LOSS_T and brakes to a hover); restart it on the same port."""
+    from offboard.service.demo import LOCKSTEP_SAFETY
     from sim_bridge import Emulator
 
     vehicle = emu.vehicle
@@ -303,7 +347,8 @@ async def _restart_emulator(emu: Any, port: int, sim_cfg: Any, sc: Scenario, out
         vehicle.step()
         track(vehicle)
     vehicle.poll()
-    await asyncio.sleep(0.2)
+    # A restart takes wall time: longer than the service's (lockstep) state age, so it sees the state go stale.
+    await asyncio.sleep(1.5 * LOCKSTEP_SAFETY["max_state_age_s"])
     new = Emulator(sim_cfg, link_url=f"udpin://127.0.0.1:{port}", clock=sc.clock,
                    tlog_path=out_dir / "emulator-2.tlog")
     new.vehicle = vehicle
@@ -382,18 +427,19 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, *, quick: bool = Fal
 
 def table(outcomes: list[Outcome]) -> str:
     """The results as a Markdown table."""
-    head = ("| scenario | outcome | max position error (m) | lowest altitude margin (m) | messages rejected "
-            "(service / emulator) | bounds (error / drop, m) |\n|---|---|---|---|---|---|")
+    head = ("| scenario | outcome | max position error (m) | RMS position error (m) | lowest altitude margin (m) | "
+            "messages rejected (service / emulator) | bounds (error / drop, m) |\n|---|---|---|---|---|---|---|")
     rows = []
     for o in outcomes:
         s = o.scenario
-        verdict = "PASS" if o.passed else "FAIL"
+        verdict = ("PASS" if o.passed else "FAIL") + ("" if s.expect_pass else " (expected: beyond the margin)")
         why = o.message
         if o.crashed:
             why = f"crash: {o.message}"
         elif not o.logs_complete:
             why = "; ".join(o.log_problems[:2])
-        rows.append(f"| {s.name} | {verdict}: {why} | {o.max_error_m:.3f} | {o.min_altitude_margin_m:+.3f} | "
+        rows.append(f"| {s.name} | {verdict}: {why} | {o.max_error_m:.3f} | {o.rms_error_m:.4f} | "
+                    f"{o.min_altitude_margin_m:+.3f} | "
                     f"{o.rejected_service} / {o.rejected_emulator} | {s.max_error_m:g} / {s.max_drop_m:g} |")
     return "\n".join([head, *rows])
 
@@ -422,11 +468,13 @@ def _main(args: argparse.Namespace) -> int:
         print(f"offboard faults: {sc.name}: {sc.description} ...", flush=True)
         o = run_scenario(sc, args.out / slug, quick=args.quick,
                          say=(lambda m: print(f"    {m}", flush=True)) if args.verbose else (lambda _m: None))
-        print(f"    {'PASS' if o.passed else 'FAIL'}: {o.message}; max error {o.max_error_m:.3f} m, lowest "
+        expected = "" if sc.expect_pass else " (expected)"
+        print(f"    {'PASS' if o.passed else 'FAIL'}{expected}: {o.message}; max error {o.max_error_m:.3f} m, RMS "
+              f"{o.rms_error_m:.4f} m, lowest "
               f"altitude margin {o.min_altitude_margin_m:+.3f} m, {o.sim_time_s:.1f} s simulated in "
               f"{o.wall_s:.1f} s; faults {o.fault_counters}", flush=True)
         outcomes.append(o)
     print()
     print(table(outcomes))
     print(f"\nlogs in {args.out}")
-    return 0 if all(o.passed for o in outcomes) else 1
+    return 0 if all(o.as_expected for o in outcomes) else 1

@@ -48,7 +48,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from offboard.link import Link, open_link
 from sim_bridge.config import LINK_MODE_STREAMS_HZ, SimConfig, load_sim_config
-from sim_bridge.faults import DOWNLINK, UPLINK, FaultInjector
+from sim_bridge.faults import DOWNLINK, LOOP, OTHER, UPLINK, FaultInjector
 from sim_bridge.plants import TrueState
 from sim_bridge.streams import Streams
 from sim_bridge.vehicle import Message, Vehicle
@@ -406,7 +406,7 @@ class Emulator:
                 self._delivered_now(*sample)
             return [(0.0, data)]
         now = self.vehicle.time_s
-        for delay_s, chunk in inj(data):
+        for delay_s, chunk in inj(data, OTHER if sample is None else LOOP):
             intact = sample if chunk == data else None  # a corrupted sample never reaches the controller as one
             if delay_s <= 0.0:
                 self._release(chunk, intact)
@@ -463,9 +463,10 @@ class Emulator:
         """The offboard link's rx filter: uplink faults; the delays are applied in ``_on_message``."""
         inj = self.uplink_faults
         assert inj is not None
-        chunks = inj(data)
+        answers = answer_stamps_in_frames(data)
+        chunks = inj(data, LOOP if answers else OTHER)
         if not chunks or chunks[0][1] != data:  # dropped, or corrupted beyond use: answers in it are lost
-            for key in answer_stamps_in_frames(data):
+            for key in answers:
                 self._end_wait(key, "answers_lost")
         if not chunks:
             return []

@@ -1,8 +1,10 @@
 """Loopback SITL flights under link faults (issue 5, item 2): the shortened flights of ``offboard faults``.
 
-Each scenario flies the rigid-body emulator with the service over real UDP sockets and checks, against the
-emulator's true state: no crash, the flight completes, the position error and the drop below the path stay
-within the scenario's stated bound, and the logs parse and reach the fault. Slow ones (real time) are marked.
+Each scenario flies the rigid-body emulator with the service over real UDP sockets, in lockstep on the vehicle's
+own clock (a lost setpoint leaves the last one in force while time goes on; delays are virtual), and checks,
+against the emulator's true state: no crash, the flight completes, the position error and the drop below the path
+stay within the scenario's stated bound, and the logs parse and reach the fault. Beyond the law's margin (a 300 ms
+delay, 95 % loss) the same checks must fail.
 """
 
 from __future__ import annotations
@@ -24,10 +26,10 @@ def _fly(name: str, tmp_path: Path) -> Outcome:
     detail = f"{o.message}; problems {o.log_problems}; last messages {messages[-8:]}"
     assert not o.crashed, detail
     assert o.logs_complete, detail
-    if o.scenario.must_complete:
-        assert o.ok, detail
-        assert o.max_error_m <= o.scenario.max_error_m, f"max error {o.max_error_m:.3f} m; {detail}"
+    assert o.ok, detail
+    assert o.max_error_m <= o.scenario.max_error_m, f"max error {o.max_error_m:.3f} m; {detail}"
     assert o.min_altitude_margin_m >= -o.scenario.max_drop_m, f"margin {o.min_altitude_margin_m:.3f} m; {detail}"
+    assert o.passed
     return o
 
 
@@ -37,20 +39,24 @@ def test_packet_loss_each_way_stays_on_path(name: str, tmp_path: Path) -> None:
     assert o.fault_counters.get("uplink.dropped", 0) > 0 and o.fault_counters.get("downlink.dropped", 0) > 0
 
 
-@pytest.mark.slow
 def test_delay_20_ms_with_jitter_stays_on_path(tmp_path: Path) -> None:
     o = _fly("delay 20 ms + jitter", tmp_path)
     assert o.fault_counters.get("uplink.delayed", 0) > 0 and o.fault_counters.get("downlink.delayed", 0) > 0
 
 
-@pytest.mark.slow
-def test_delay_100_ms_with_jitter_stays_safe_above_the_path(tmp_path: Path) -> None:
-    # Beyond the law's delay margin: required is no crash, no drop below the path, logs complete, and the
-    # vehicle left in a mode that flies itself if the trajectory is abandoned.
+def test_delay_100_ms_with_jitter_completes_on_path(tmp_path: Path) -> None:
     o = _fly("delay 100 ms + jitter", tmp_path)
-    assert o.fault_counters.get("uplink.delayed", 0) > 0
-    if not o.ok:
-        assert "leaving it in its mode" in o.message or "Hold" in o.message or "hold" in o.message, o.message
+    assert o.fault_counters.get("uplink.delayed", 0) > 0 and o.fault_counters.get("downlink.delayed", 0) > 0
+
+
+@pytest.mark.parametrize("name", ["delay 300 ms + jitter", "loss 95% each way"])
+def test_beyond_the_margin_the_same_checks_fail_without_a_crash(name: str, tmp_path: Path) -> None:
+    # A simulator that hid the delay or the loss (a vehicle that waits for every setpoint) would pass these.
+    o = run_scenario(_BY_NAME[name], tmp_path, quick=True)
+    assert not o.crashed, o.message
+    assert not o.passed and o.as_expected, (o.message, o.max_error_m)
+    bound = o.scenario.max_error_m
+    assert o.max_error_m > bound or not o.ok, f"max error {o.max_error_m:.3f} m within {bound} m and {o.message}"
 
 
 def test_duplicated_datagrams_are_ignored_and_the_flight_stays_on_path(tmp_path: Path) -> None:
@@ -66,7 +72,10 @@ def test_reordered_datagrams_stay_on_path(tmp_path: Path) -> None:
 
 def test_two_second_outage_fails_safe_and_resumes(tmp_path: Path) -> None:
     o = _fly("outage 2 s", tmp_path)
-    assert o.fault_counters["uplink.outage_dropped"] > 0 and o.fault_counters["downlink.outage_dropped"] > 0
+    # 2 s of virtual time without a state sample: the service sends nothing in them (it answers samples), the
+    # vehicle's offboard-loss failsafe takes it, and the flight resumes after the outage
+    assert o.fault_counters["downlink.outage_dropped"] > 0
+    assert o.results[-1].metrics["resumes"] >= 1
 
 
 def test_emulator_restart_mid_flight_is_found_again_and_resumed(tmp_path: Path) -> None:
