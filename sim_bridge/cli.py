@@ -112,6 +112,9 @@ def run(args: argparse.Namespace) -> int:
     from offboard.cli import signing_key_option
 
     key = signing_key_option(args.signing_key)
+    from offboard._jit import warm_up_emulator  # before the clock and the first heartbeat
+
+    warm_up_emulator(cfg, lambda text: print(f"offboard sim: {text}", flush=True))
 
     async def main() -> dict[str, object]:
         emu = Emulator(cfg, link_url=url, clock=clock, speed=args.speed, tlog_path=args.tlog, signing_key=key,

@@ -36,9 +36,10 @@ class Event(Enum):
     TAKEOFF_COMMAND = "takeoff command"
     LAND_COMMAND = "land command"
     TAKEOFF_ALTITUDE_REACHED = "takeoff altitude reached"
-    OFFBOARD_LOST_POSITION = "offboard lost, action Position/Altitude/Manual"
+    OFFBOARD_LOST_POSITION = "offboard lost, Position available (manual control present)"
+    OFFBOARD_LOST_HOLD = "offboard lost, action Hold (or a manual mode without manual control)"
     OFFBOARD_LOST_LAND = "offboard lost, action Return/Land"
-    OFFBOARD_LOST_HOLD = "offboard lost, action Hold/Terminate/Disarm"
+    DISARMED_IN_LAND = "disarmed in a mode one cannot arm in"
 
 
 @dataclass(frozen=True)
@@ -51,16 +52,21 @@ class Transition:
 
 
 _ALL = frozenset(Mode)
-_FLYING_MODES = frozenset({Mode.OFFBOARD})
+_OFFBOARD = frozenset({Mode.OFFBOARD})
 
 TRANSITIONS: tuple[Transition, ...] = (
     Transition(Event.TAKEOFF_COMMAND, _ALL, Mode.AUTO_TAKEOFF),
     Transition(Event.LAND_COMMAND, _ALL - {Mode.AUTO_LAND}, Mode.AUTO_LAND),
     Transition(Event.TAKEOFF_ALTITUDE_REACHED, frozenset({Mode.AUTO_TAKEOFF}), Mode.AUTO_LOITER),
-    Transition(Event.OFFBOARD_LOST_POSITION, _FLYING_MODES, Mode.POSCTL),
-    Transition(Event.OFFBOARD_LOST_LAND, _FLYING_MODES, Mode.AUTO_LAND),
-    Transition(Event.OFFBOARD_LOST_HOLD, _FLYING_MODES, Mode.AUTO_LOITER),
+    Transition(Event.OFFBOARD_LOST_POSITION, _OFFBOARD, Mode.POSCTL),
+    Transition(Event.OFFBOARD_LOST_HOLD, _OFFBOARD, Mode.AUTO_LOITER),
+    Transition(Event.OFFBOARD_LOST_LAND, _OFFBOARD, Mode.AUTO_LAND),
 )
+
+# Modes PX4 arms in (Land is not one: after landing and disarming PX4 goes back to the last mode it can arm in).
+ARMABLE_MODES = frozenset({Mode.POSCTL, Mode.OFFBOARD, Mode.AUTO_TAKEOFF, Mode.AUTO_LOITER})
+# Modes that need manual control (a pilot's sticks): PX4's mode_req_manual_control.
+MANUAL_CONTROL_MODES = frozenset({Mode.POSCTL})
 
 
 def transition_for(event: Event, mode: Mode) -> Transition | None:
@@ -71,17 +77,28 @@ def transition_for(event: Event, mode: Mode) -> Transition | None:
     return None
 
 
-# COM_OBL_RC_ACT → (event, status text, what follows the mode change).
-OFFBOARD_LOSS_ACTIONS: dict[int, tuple[Event, str, str | None]] = {
-    0: (Event.OFFBOARD_LOST_POSITION, "Position", None),
-    1: (Event.OFFBOARD_LOST_POSITION, "Position", None),
-    2: (Event.OFFBOARD_LOST_POSITION, "Position", None),
-    3: (Event.OFFBOARD_LOST_LAND, "Land (Return not emulated)", None),
-    4: (Event.OFFBOARD_LOST_LAND, "Land", None),
-    5: (Event.OFFBOARD_LOST_HOLD, "Hold", None),
-    6: (Event.OFFBOARD_LOST_HOLD, "Hold", "terminated"),
-    7: (Event.OFFBOARD_LOST_HOLD, "Hold", "disarmed"),
-}
+def offboard_loss_action(com_obl_rc_act: int, manual_control: bool) -> tuple[Event, str, str | None]:
+    """COM_OBL_RC_ACT → (event, status text, what follows), as PX4's failsafe framework selects it.
+
+    PX4 maps the parameter to an action (0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold,
+    6 Terminate, 7 Disarm) and, when the action's mode cannot run, falls through Position → Altitude →
+    Stabilized → Hold → Return → Land (``FailsafeBase::getSelectedAction``). Position, Altitude and Stabilized
+    need manual control: without it the first mode that can run is Hold. Return is not emulated: the next in
+    PX4's chain, Land. Terminate and Disarm disarm at once (the emulator then holds nothing: it falls).
+    """
+    if com_obl_rc_act in (0, 1, 2):
+        if manual_control:
+            return Event.OFFBOARD_LOST_POSITION, "Position", None
+        return Event.OFFBOARD_LOST_HOLD, "Hold (no manual control)", None
+    if com_obl_rc_act == 3:
+        return Event.OFFBOARD_LOST_LAND, "Land (Return not emulated)", None
+    if com_obl_rc_act == 4:
+        return Event.OFFBOARD_LOST_LAND, "Land", None
+    if com_obl_rc_act == 6:
+        return Event.OFFBOARD_LOST_HOLD, "Hold", "terminated"
+    if com_obl_rc_act == 7:
+        return Event.OFFBOARD_LOST_HOLD, "Hold", "disarmed"
+    return Event.OFFBOARD_LOST_HOLD, "Hold", None
 
 
 class Commander:
@@ -97,11 +114,15 @@ class Commander:
         Simulated time at which the position estimate becomes valid.
     on_enter, on_arm
         Called after every mode change (with the new mode) and after arming.
+    manual_control
+        A pilot's manual control (RC) is present: Position can run (PX4's mode_req_manual_control).
     """
 
     def __init__(self, params: ParamStore, outbox: list[Message], estimator_init_s: float,
-                 on_enter: Callable[[Mode], None], on_arm: Callable[[], None]) -> None:
+                 on_enter: Callable[[Mode], None], on_arm: Callable[[], None], manual_control: bool = False) -> None:
         self.params = params
+        self.manual_control = manual_control
+        self.last_armable_mode = Mode.AUTO_LOITER
         self._outbox = outbox
         self.estimator_init_s = estimator_init_s
         self._on_enter = on_enter
@@ -121,6 +142,7 @@ class Commander:
         """Armed, flown, in the air, in ``mode``; the estimator long initialized (no messages, no hooks)."""
         self.estimator_init_s = 0.0
         self.mode = mode
+        self.last_armable_mode = mode
         self.armed = True
         self.has_flown = True
         self.landed = False
@@ -204,6 +226,8 @@ class Commander:
         self.armed = False
         self.text(mav.MAV_SEVERITY_INFO, reason)
         self._outbox.append(self.heartbeat())
+        if self.mode not in ARMABLE_MODES:  # PX4: back to the last mode it can arm in
+            self.enter(self.last_armable_mode)
         return mav.MAV_RESULT_ACCEPTED
 
     def set_mode(self, mode: Mode) -> int:
@@ -213,7 +237,8 @@ class Commander:
         if mode is Mode.OFFBOARD and not self.offboard_signal:
             self.text(mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
-        if mode is not Mode.OFFBOARD and not self.position_valid:
+        if (mode is not Mode.OFFBOARD and not self.position_valid) or (
+                mode in MANUAL_CONTROL_MODES and not self.manual_control):
             self.text(mav.MAV_SEVERITY_CRITICAL, f"Switching to {mode.label} is currently not available")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
         self.enter(mode)
@@ -230,18 +255,24 @@ class Commander:
     def enter(self, mode: Mode) -> None:
         """Switch to ``mode`` (no checks): the owner's hook, then the HEARTBEAT that announces it."""
         self.mode = mode
+        if mode in ARMABLE_MODES:
+            self.last_armable_mode = mode
         self._on_enter(mode)
         self._outbox.append(self.heartbeat())
 
     # ------------------------------------------------------------------------------------------ time
 
     def offboard_watchdog(self) -> None:
-        """PX4's offboard-loss failsafe: COM_OF_LOSS_T without a setpoint in Offboard → COM_OBL_RC_ACT."""
+        """PX4's offboard-loss failsafe: COM_OF_LOSS_T without a setpoint in Offboard → COM_OBL_RC_ACT, at once.
+
+        PX4 raises it as a mode fallback (``Failsafe::checkModeFallback``), whose action the framework adds with
+        user takeover always allowed: COM_FAIL_ACT_T's delayed Hold applies only to actions added with automatic
+        takeover (RC or data-link loss), not here.
+        """
         if self.mode is not Mode.OFFBOARD or self.offboard_signal:
             return
         self.offboard_loss_events += 1
-        action = int(self.params["COM_OBL_RC_ACT"])
-        event, text, after = OFFBOARD_LOSS_ACTIONS.get(action, OFFBOARD_LOSS_ACTIONS[5])
+        event, text, after = offboard_loss_action(int(self.params["COM_OBL_RC_ACT"]), self.manual_control)
         self.text(mav.MAV_SEVERITY_CRITICAL, f"Offboard lost: failsafe {text}")
         self.fire(event)
         if after is not None:

@@ -18,6 +18,8 @@ from offboard import frames
 from offboard.config import read_paper_plant
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.dynamics import paper_plant, rigid_body
+from sim_bridge.estimator import EstimatorConfig
+from sim_bridge.mixer import QuadXGeometry
 from sim_bridge.params import default_specs
 from sim_bridge.plants import (
     NoisySensors,
@@ -149,6 +151,9 @@ class PlantConfig:
     rigid_body: rigid_body.RigidBodyParams
     paper: paper_plant.PaperPlantParams
     wind: WindModel
+    physics_dt_s: float = 0.0  # the rigid body's RK4 step (dt_s / physics_dt_s steps per vehicle step)
+    mixer: QuadXGeometry | None = None  # quad-X allocation to four motors (None: torques straight to the plant)
+    thrust_curve_factor: float = 0.0  # the motors' true thrust curve (PX4's THR_MDL_FAC model)
 
 
 @dataclass(frozen=True)
@@ -164,6 +169,7 @@ class VehicleConfig:
     start: str = "ground"  # or "airborne": armed, in the air, holding, as if a pilot had taken off
     start_altitude_m: float = 0.0  # airborne: height above the ground plane (down = 0)
     start_mode: str = "position"  # airborne: "position" (POSCTL) or "hold" (AUTO.LOITER)
+    manual_control: bool = False  # a pilot's RC is present (Position mode can run)
 
     @property
     def airborne(self) -> bool:
@@ -179,6 +185,7 @@ class SimConfig:
     clock: ClockConfig
     faults: FaultConfig
     gcs: GcsConfig = field(default_factory=GcsConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
 
     def build_plant(self) -> Plant:
         """A fresh plant at the configured initial state (in the air, at hover thrust, when started airborne)."""
@@ -189,7 +196,8 @@ class SimConfig:
         v = self.vehicle
         mode = v.start_mode if mode is None else mode
         check_airborne_start(altitude_m, mode, self.plant)
-        vehicle = replace(v, start="airborne", start_altitude_m=float(altitude_m), start_mode=mode)
+        vehicle = replace(v, start="airborne", start_altitude_m=float(altitude_m), start_mode=mode,
+                          manual_control=v.manual_control or mode == "position")
         return replace(self, vehicle=vehicle)
 
     def build_sensors(self) -> NoisySensors:
@@ -226,12 +234,13 @@ def parse_sim_config(data: dict[str, Any], source: str) -> SimConfig:
     root = Section(data, source)
     plant = _plant(root.section("plant"))
     sensors = _sensors(root.section("sensors"))
+    estimator = _estimator(root.section("estimator"), plant)
     vehicle = _vehicle(root.section("vehicle"), plant)
     clock = _clock(root.section("clock"))
     faults = _faults(root.section("faults"))
     gcs = _gcs(root.section("gcs"))
     root.close()
-    return SimConfig(source, plant, sensors, vehicle, clock, faults, gcs)
+    return SimConfig(source, plant, sensors, vehicle, clock, faults, gcs, estimator)
 
 
 def _plant(s: Section) -> PlantConfig:
@@ -251,6 +260,9 @@ def _plant(s: Section) -> PlantConfig:
         drag_angular_nm_s=_nonneg(rb, "drag_angular_nm_s", d.drag_angular_nm_s),
         motor_time_constant_s=rb.number("motor_time_constant_s", d.motor_time_constant_s, min_value=0.0),
     )
+    arm_m = rb.number("arm_m", 0.25, positive=True)
+    moment_ratio_m = rb.number("moment_ratio_m", 0.05, positive=True)
+    thrust_curve = rb.number("thrust_curve_factor", 0.0, min_value=0.0, max_value=1.0)
     rb.close()
     ps = s.section("paper")
     pp = read_paper_plant(ps, defaults=paper_plant.default_params())
@@ -267,6 +279,16 @@ def _plant(s: Section) -> PlantConfig:
         raise s.error("max_torque_nm", "must be > 0 on every axis")
     if max_thrust <= mass * g:
         raise s.error("max_thrust_n", f"must exceed the weight {mass * g:g} N to fly")
+    mixer_kind = s.string("mixer", "quad_x" if model == "rigid_body" else "none", choices=("quad_x", "none"))
+    if mixer_kind == "quad_x" and model != "rigid_body":
+        raise s.error("mixer", "quad_x needs model rigid_body (the paper's plant takes generalized torques)")
+    mixer = QuadXGeometry(arm_m, moment_ratio_m, max_thrust) if mixer_kind == "quad_x" else None
+    physics_dt = s.number("physics_dt_s", min(0.001, dt) if model == "rigid_body" else dt, positive=True,
+                          max_value=dt)
+    if model == "paper" and physics_dt != dt:
+        raise s.error("physics_dt_s", "the paper's plant steps at dt_s")
+    if abs(dt / physics_dt - round(dt / physics_dt)) > 1e-6:
+        raise s.error("physics_dt_s", f"must divide dt_s = {dt:g} s into whole steps")
     told = s.section("told")
     nominal = NominalModel(
         mass_kg=told.number("mass_kg", mass, positive=True),
@@ -284,7 +306,7 @@ def _plant(s: Section) -> PlantConfig:
     w.close()
     s.close()
     return PlantConfig(model, dt, ground, p0, yaw0, VehicleLimits(max_thrust, max_torque), nominal, rb_params,
-                       pp, wind)
+                       pp, wind, physics_dt, mixer, thrust_curve)
 
 
 def _nonneg(s: Section, name: str, default: np.ndarray) -> np.ndarray:
@@ -292,6 +314,15 @@ def _nonneg(s: Section, name: str, default: np.ndarray) -> np.ndarray:
     if np.any(v < 0.0):
         raise s.error(name, "must be >= 0 on every axis")
     return v
+
+
+def _estimator(s: Section, plant: PlantConfig) -> EstimatorConfig:
+    rate = s.number("rate_hz", 100.0, min_value=0.0, max_value=10_000.0)
+    delay = s.number("delay_s", 0.0, min_value=0.0, max_value=1.0)
+    s.close()
+    if 0.0 < rate and 1.0 / rate < plant.dt_s - 1e-12:
+        rate = 1.0 / plant.dt_s  # at most one sample per vehicle step
+    return EstimatorConfig(rate, delay)
 
 
 def _sensors(s: Section) -> SensorNoise:
@@ -346,6 +377,7 @@ def _vehicle(s: Section, plant: PlantConfig) -> VehicleConfig:
     start_altitude = s.number("start_altitude_m", 10.0 if start == "airborne" else 0.0, min_value=0.0,
                               max_value=MAX_START_ALTITUDE_M)
     start_mode = s.string("start_mode", "position", choices=START_MODES)
+    manual_control = s.boolean("manual_control", start == "airborne" and start_mode == "position")
     if start == "airborne":
         try:
             check_airborne_start(start_altitude, start_mode, plant)
@@ -375,10 +407,28 @@ def _vehicle(s: Section, plant: PlantConfig) -> VehicleConfig:
         "MAV_SYS_ID": float(sysid),
         "MAV_COMP_ID": float(compid),
     }
+    if plant.mixer is None:
+        derived.update(_rate_gains_without_mixer(plant))
     for k, v in derived.items():
         params.setdefault(k, v)
     return VehicleConfig(sysid, compid, home, est, params, streams, battery, link_mode, start, start_altitude,
-                         start_mode)
+                         start_mode, manual_control)
+
+
+# Without a mixer a normalized torque is scaled by plant.max_torque_nm; the rate gains' defaults then keep the
+# angular-acceleration response PX4's defaults give the x500-like quadrotor (P 18 rad/s² per rad/s, I 8, D 0.05),
+# for the told inertia: a tuning as a user would make it, no part of the loop itself.
+_RATE_RESPONSE = {"P": 18.0, "I": 8.0, "D": 0.05}
+
+
+def _rate_gains_without_mixer(plant: PlantConfig) -> dict[str, float]:
+    inertia = np.diag(np.asarray(plant.nominal.inertia_kg_m2, float))
+    out: dict[str, float] = {}
+    for k, axis in enumerate(("ROLL", "PITCH", "YAW")):
+        scale = float(inertia[k] / plant.limits.max_torque_nm[k])
+        for term, response in _RATE_RESPONSE.items():
+            out[f"MC_{axis}RATE_{term}"] = min(response * scale, 20.0 if term != "D" else 1.0)
+    return out
 
 
 def _clock(s: Section) -> ClockConfig:
@@ -454,4 +504,5 @@ def build_plant(pc: PlantConfig, airborne_altitude_m: float | None = None) -> Pl
     x0 = rigid_body.initial_state(p0, frames.quat_from_euler_zyx(0.0, 0.0, pc.initial_yaw_rad))
     if airborne_altitude_m is not None:
         x0[13] = min(pc.rigid_body.mass_kg * pc.rigid_body.gravity_m_s2, pc.limits.max_thrust_n)  # motor thrust
-    return RigidBodyPlant(pc.rigid_body, pc.limits, pc.nominal, pc.wind, x0, ground_contact=pc.ground_contact)
+    return RigidBodyPlant(pc.rigid_body, pc.limits, pc.nominal, pc.wind, x0, ground_contact=pc.ground_contact,
+                          physics_dt_s=pc.physics_dt_s, clip_torque=pc.mixer is None)

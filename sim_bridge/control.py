@@ -1,13 +1,18 @@
-"""PX4-like inner loops: quaternion attitude P → body-rate PID → torque, and a position/velocity controller.
+"""PX4's multicopter loops: attitude (``AttitudeControl``) → body-rate PID (``RateControl``) → normalized torque,
+and the position/velocity controller (``PositionControl``) with PX4's thrust-vector-to-attitude step.
 
-Structure as in PX4's multicopter controllers (``mc_att_control``, ``mc_rate_control``, ``mc_pos_control``),
-simplified: the attitude error is the full quaternion error (PX4 additionally prioritizes tilt over yaw),
-the rate loop outputs an angular acceleration that the vehicle's *nominal* inertia turns into a torque
-(so the gains do not depend on the airframe), and the position controller is P on position, PI on
-velocity, then PX4's thrust-vector-to-attitude step (``frames.attitude_from_thrust_direction``).
+The emulator's vehicle flies these (:class:`Px4AttitudeControl`, :class:`Px4RateControl`,
+:class:`PositionController` with :func:`bodyz_to_attitude`): the attitude error with PX4's tilt priority
+(MC_YAW_WEIGHT) and the yaw-rate feed-forward about the world's z axis, the rate loop's PID with PX4's gains on
+normalized torques (the mixer turns them into motor commands; nothing here knows the inertia), and
+``ControlMath::bodyzToAttitude``. All are written from PX4's sources' equations, in numpy and compiled helpers.
+
+:func:`attitude_rate_setpoint` and :class:`RateController` are a simpler pair kept for offline comparisons
+(``tests/core``): full-quaternion attitude P, and a rate PID that turns angular acceleration into torque with a
+given inertia. The vehicle does not use them.
+
 All classes are pure state machines over numpy arrays; ``dt_s`` is explicit. The attitude and rate loops run
-every simulated step (250 Hz), so their arithmetic is compiled (``_attitude_rate``, ``_rate_pid``): one call
-each instead of a dozen small numpy calls.
+every simulated step, so their arithmetic is compiled: one call each instead of a dozen small numpy calls.
 """
 
 from __future__ import annotations
@@ -162,7 +167,8 @@ class PositionSetpoint:
 
 
 class PositionController:
-    """P position → PI velocity → normalized thrust vector → attitude setpoint and collective thrust."""
+    """P position → PI velocity → normalized thrust vector → attitude setpoint (PX4's ``bodyzToAttitude``) and
+    collective thrust."""
 
     def __init__(self, gains: PositionGains, gravity_m_s2: float = 9.81) -> None:
         self.gains = gains
@@ -171,6 +177,7 @@ class PositionController:
 
     def reset(self) -> None:
         self.vel_integral = np.zeros(3)
+        self.acc_sp = np.zeros(3)
 
     def update(self, sp: PositionSetpoint, position_ned_m: np.ndarray, velocity_ned_m_s: np.ndarray,
                dt_s: float) -> tuple[np.ndarray, float]:
@@ -202,5 +209,216 @@ class PositionController:
         grow = np.array([not saturated_xy, not saturated_xy, not saturated_z]) | (
             np.sign(err) != np.sign(self.vel_integral))
         self.vel_integral = np.where(grow, self.vel_integral + err * dt_s, self.vel_integral)
-        q_sp = frames.attitude_from_thrust_direction(thr, sp.yaw_rad)
+        self.acc_sp = acc
+        q_sp = bodyz_to_attitude(-thr, sp.yaw_rad)
         return q_sp, float(np.linalg.norm(thr))
+
+    def update_hover_thrust(self, hover_thrust: float) -> None:
+        """PX4's ``PositionControl::updateHoverThrust``: a new hover thrust, the vertical integrator moved so that
+        the thrust of the last step does not jump (``(a - g) Th / Th' + g - a`` added to it)."""
+        previous = self.gains.hover_thrust
+        if hover_thrust == previous:
+            return
+        self.gains.hover_thrust = hover_thrust
+        a_z = float(self.acc_sp[2])
+        delta_acc = (a_z - self.g) * previous / hover_thrust + self.g - a_z
+        if self.gains.z_vel_i > 0.0:
+            self.vel_integral[2] += delta_acc / self.gains.z_vel_i
+
+
+# ---------------------------------------------------------------------------------------------- PX4's loops
+
+
+@njit(cache=True)
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``a · b`` without BLAS."""
+    out = 0.0
+    for i in range(a.size):
+        out += a[i] * b[i]
+    return out
+
+
+@njit(cache=True)
+def _quat_between(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """The shortest rotation taking unit vector ``src`` to ``dst`` (PX4 matrix's ``Quaternion(src, dst)``)."""
+    cr = cross(src, dst)
+    dt = src[0] * dst[0] + src[1] * dst[1] + src[2] * dst[2]
+    q = np.empty(4)
+    if math.sqrt(cr[0] ** 2 + cr[1] ** 2 + cr[2] ** 2) < 1e-5 and dt < 0.0:
+        a = np.abs(src)
+        if a[0] < a[1]:
+            if a[0] < a[2]:
+                cr = np.array([0.0, src[2], -src[1]])
+            else:
+                cr = np.array([src[1], -src[0], 0.0])
+        elif a[1] < a[2]:
+            cr = np.array([-src[2], 0.0, src[0]])
+        else:
+            cr = np.array([src[1], -src[0], 0.0])
+        n = math.sqrt(cr[0] ** 2 + cr[1] ** 2 + cr[2] ** 2)
+        cr = cr / n
+        q[0] = 0.0
+    else:
+        q[0] = dt + math.sqrt(_dot(src, src) * _dot(dst, dst))
+    q[1:4] = cr
+    return q / math.sqrt(_dot(q, q))
+
+
+@njit(cache=True)
+def _canonical(q: np.ndarray) -> np.ndarray:
+    """``q`` or ``-q``, whichever has ``w >= 0`` (PX4's ``canonical``)."""
+    return -q if q[0] < 0.0 else q
+
+
+@njit(cache=True)
+def px4_attitude_rates(q: np.ndarray, q_sp: np.ndarray, gain: np.ndarray, yaw_weight: float, yawspeed_sp: float,
+                       rate_limit: np.ndarray) -> np.ndarray:
+    """PX4's ``AttitudeControl::update``: body-rate setpoint (rad/s, FRD) to bring ``q`` to ``q_sp``.
+
+    The reduced attitude (the tilt that brings the thrust axis to the setpoint's) comes first; the yaw part of the
+    remaining rotation is scaled by ``yaw_weight`` (MC_YAW_WEIGHT, the yaw gain compensated by ``1/yaw_weight``
+    so that the yaw response keeps MC_YAW_P); ``ω_sp = 2 K q_e.xyz`` with ``q_e = q⁻¹ q_d``; the yaw-rate
+    feed-forward ``yawspeed_sp`` (about the world's z axis, NaN: none) is added in body axes; each axis is clipped
+    to ``rate_limit``.
+    """
+    R = frames.rotation_from_quat(q)
+    R_sp = frames.rotation_from_quat(q_sp)
+    e_z = R[:, 2].copy()
+    e_z_d = R_sp[:, 2].copy()
+    qd_red = _quat_between(e_z, e_z_d)
+    if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
+        qd_red = q_sp.copy()
+    else:
+        qd_red = frames.quat_multiply(qd_red, q)
+    q_mix = _canonical(frames.quat_multiply(frames.quat_conjugate(qd_red), q_sp))
+    w = min(max(yaw_weight, 0.0), 1.0)
+    c0 = min(max(q_mix[0], -1.0), 1.0)
+    c3 = min(max(q_mix[3], -1.0), 1.0)
+    qd = frames.quat_multiply(qd_red, np.array([math.cos(w * math.acos(c0)), 0.0, 0.0, math.sin(w * math.asin(c3))]))
+    qe = _canonical(frames.quat_multiply(frames.quat_conjugate(q), qd))
+    out = np.empty(3)
+    for k in range(3):
+        g = gain[k]
+        if k == 2 and w > 1e-4:
+            g = g / w
+        out[k] = 2.0 * qe[k + 1] * g
+    if math.isfinite(yawspeed_sp):
+        for k in range(3):
+            out[k] += R[2, k] * yawspeed_sp  # the world z axis in body axes, times the yaw rate
+    for k in range(3):
+        out[k] = _clip(out[k], -rate_limit[k], rate_limit[k])
+    return out
+
+
+@dataclass
+class Px4AttitudeGains:
+    """MC_ROLL_P, MC_PITCH_P, MC_YAW_P (1/s), MC_YAW_WEIGHT, and MC_*RATE_MAX (rad/s)."""
+
+    p: np.ndarray
+    yaw_weight: float
+    max_rate_rad_s: np.ndarray
+
+
+def px4_attitude_rate_setpoint(q_ned_frd: np.ndarray, q_sp_ned_frd: np.ndarray, gains: Px4AttitudeGains,
+                               yawspeed_sp_rad_s: float = math.nan) -> np.ndarray:
+    """:func:`px4_attitude_rates` with the gains of ``gains``."""
+    return px4_attitude_rates(np.asarray(q_ned_frd, float), np.asarray(q_sp_ned_frd, float), gains.p,
+                              float(gains.yaw_weight), float(yawspeed_sp_rad_s), gains.max_rate_rad_s)
+
+
+@njit(cache=True)
+def bodyz_to_attitude(body_z_ned: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """PX4's ``ControlMath::bodyzToAttitude``: the attitude whose body z axis is ``body_z_ned`` and whose heading is
+    as close to ``yaw_rad`` as that allows. ``y_C = (-sin ψ, cos ψ, 0)``, ``x_b = y_C × z_b`` (negated when
+    upside down; straight down when ``z_b`` is horizontal), ``y_b = z_b × x_b``.
+    """
+    z = body_z_ned.copy()
+    if _dot(z, z) < 1.1920929e-07:
+        z = np.array([0.0, 0.0, 1.0])
+    z = z / math.sqrt(_dot(z, z))
+    y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
+    x = cross(y_c, z)
+    if z[2] < 0.0:
+        x = -x
+    if abs(z[2]) < 1e-6:
+        x = np.array([0.0, 0.0, 1.0])
+    x = x / math.sqrt(_dot(x, x))
+    y = cross(z, x)
+    R = np.empty((3, 3))
+    R[:, 0] = x
+    R[:, 1] = y
+    R[:, 2] = z
+    return frames.quat_from_rotation(R)
+
+
+@dataclass
+class Px4RateGains:
+    """PX4's MC_*RATE_P/I/D/FF per FRD axis (already multiplied by MC_*RATE_K), and MC_*_INT_LIM."""
+
+    p: np.ndarray
+    i: np.ndarray
+    d: np.ndarray
+    ff: np.ndarray
+    integral_limit: np.ndarray
+
+
+@njit(cache=True)
+def _px4_rate_pid(rate_sp: np.ndarray, rate: np.ndarray, accel: np.ndarray, integral: np.ndarray, p: np.ndarray,
+                  i: np.ndarray, d: np.ndarray, ff: np.ndarray, lim: np.ndarray, sat_pos: np.ndarray,
+                  sat_neg: np.ndarray, landed: bool, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    torque = np.empty(3)
+    new_integral = integral.copy()
+    for k in range(3):
+        err = rate_sp[k] - rate[k]
+        torque[k] = p[k] * err + integral[k] - d[k] * accel[k] + ff[k] * rate_sp[k]
+        if landed:
+            continue
+        e = err
+        if sat_pos[k]:
+            e = min(e, 0.0)
+        if sat_neg[k]:
+            e = max(e, 0.0)
+        i_factor = e / math.radians(400.0)
+        i_factor = max(0.0, 1.0 - i_factor * i_factor)
+        value = integral[k] + i_factor * i[k] * e * dt_s
+        if math.isfinite(value):
+            new_integral[k] = _clip(value, -lim[k], lim[k])
+    return torque, new_integral
+
+
+class Px4RateControl:
+    """PX4's ``RateControl``: ``τ_norm = P e + ∫ I e - D ω̇_f + FF ω_sp`` per axis, on normalized torques.
+
+    The derivative acts on the gyro rate's derivative through a first-order low-pass (PX4's IMU_DGYRO_CUTOFF,
+    30 Hz); the integral is frozen on the ground, grows only away from an axis the allocator reports saturated
+    (``set_saturation``), is scaled down for large errors (PX4's i_factor, 400°/s) and clamped to the limits.
+    """
+
+    def __init__(self, gains: Px4RateGains, dgyro_cutoff_hz: float = 30.0) -> None:
+        self.gains = gains
+        self.dgyro_cutoff_hz = dgyro_cutoff_hz
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = np.zeros(3)
+        self._prev_rate: np.ndarray | None = None
+        self._accel = np.zeros(3)
+        self.saturated_positive = np.zeros(3, dtype=bool)
+        self.saturated_negative = np.zeros(3, dtype=bool)
+
+    def set_saturation(self, unallocated: np.ndarray) -> None:
+        """The allocator's unallocated torque command (normalized): > 0 means saturated upwards on that axis."""
+        self.saturated_positive = unallocated > 1e-4
+        self.saturated_negative = unallocated < -1e-4
+
+    def update(self, rate_sp_frd: np.ndarray, rate_frd: np.ndarray, dt_s: float, landed: bool = False) -> np.ndarray:
+        rate = np.array(rate_frd, dtype=float)
+        if self._prev_rate is not None and dt_s > 0.0:
+            alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * self.dgyro_cutoff_hz))
+            self._accel = self._accel + alpha * ((rate - self._prev_rate) / dt_s - self._accel)
+        self._prev_rate = rate
+        g = self.gains
+        torque, self.integral = _px4_rate_pid(np.asarray(rate_sp_frd, dtype=float), rate, self._accel, self.integral,
+                                              g.p, g.i, g.d, g.ff, g.integral_limit, self.saturated_positive,
+                                              self.saturated_negative, landed, float(dt_s))
+        return torque

@@ -1,9 +1,14 @@
-"""The vehicle's inner loops as one unit: which setpoint each mode flies, position → attitude → rate → output.
+"""The vehicle's inner loops as one unit: which setpoint each mode flies, position → attitude → rate → mixer.
 
-:class:`InnerLoops` turns the commander's mode, the offboard setpoint and the state estimate into the thrust
-(N) and body torque (N·m) for one step, with the loops of :mod:`sim_bridge.control` and the gains from the
-vehicle's parameters (rebuilt when a parameter changes). It asks for a mode change only where PX4's flight
-tasks do (the takeoff has reached its altitude) through ``request_mode``.
+:class:`InnerLoops` turns the commander's mode, the offboard setpoint and the state estimate into the body wrench
+(collective thrust in N, torque in N·m) for one step, as PX4's multicopter stack does: ``mc_pos_control`` (with
+the hover thrust estimator) → ``mc_att_control`` (tilt priority, yaw-rate feed-forward) → ``mc_rate_control``
+(PID on normalized torques) → ``control_allocator`` (quad X, per-motor saturation, THR_MDL_FAC) → motors. The
+gains come from the vehicle's parameters (rebuilt when a parameter changes). Without a mixer (the paper's
+plant), a normalized torque is scaled by ``plant.max_torque_nm`` and the thrust by ``max_thrust_n``.
+
+It asks for a mode change only where PX4's flight tasks do (the takeoff has reached its altitude) through
+``request_mode``.
 """
 
 from __future__ import annotations
@@ -15,48 +20,72 @@ from collections.abc import Callable
 import numpy as np
 
 from offboard import frames
+from sim_bridge import mixer as mx
 from sim_bridge.control import (
-    AttitudeGains,
     PositionController,
     PositionGains,
     PositionSetpoint,
-    RateController,
-    attitude_rate_setpoint,
+    Px4AttitudeGains,
+    Px4RateControl,
+    Px4RateGains,
+    px4_attitude_rate_setpoint,
 )
+from sim_bridge.hover_thrust import HoverThrustEstimator
 from sim_bridge.params import ParamStore
 from sim_bridge.plants import NominalModel, TrueState, VehicleLimits
 from sim_bridge.px4 import Mode
 from sim_bridge.setpoints import ActuatorSetpoint, AttitudeSetpoint, Setpoint
 
+_AXES = ("ROLL", "PITCH", "YAW")
+_INT_LIM = ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM")
+
 
 class InnerLoops:
-    """Position, attitude and rate loops of one vehicle, and the hold / takeoff / land setpoints of its modes.
+    """Position, attitude, rate loops and mixer of one vehicle, and the hold / takeoff / land setpoints of its modes.
 
     Parameters
     ----------
     params
-        The vehicle's parameters (MPC_*, MC_*, SIM_*), read when their version changes.
+        The vehicle's parameters (MPC_*, MC_*, THR_MDL_FAC, HTE_*), read when their version changes.
     nominal, limits
-        What the controllers are told about the vehicle, and its actuator limits.
+        What the controllers are told about the vehicle (gravity), and its actuator limits.
+    geometry
+        The quad-X airframe the mixer allocates for (None: no mixer, normalized torques scaled by the limits).
+    true_thrust_curve
+        The motors' true thrust-curve factor (the physics; the vehicle compensates with THR_MDL_FAC).
     request_mode
         Called to leave AUTO_TAKEOFF for AUTO_LOITER when the takeoff altitude is reached.
     """
 
     def __init__(self, params: ParamStore, nominal: NominalModel, limits: VehicleLimits,
+                 geometry: mx.QuadXGeometry | None, true_thrust_curve: float,
                  request_mode: Callable[[], None]) -> None:
         self.params = params
+        self.limits = limits
+        self.g = nominal.gravity_m_s2
+        self.geometry = geometry
+        self.true_thrust_curve = true_thrust_curve
+        if geometry is not None:
+            self._effectiveness = geometry.effectiveness()
+            self._mix, self._unit_wrench = mx.normalized_mix(self._effectiveness)
+            self._unmix = np.linalg.pinv(self._mix)
         self._request_takeoff_done = request_mode
         self._gains_version = -1
-        self._att_gains: AttitudeGains | None = None
+        self._att_gains: Px4AttitudeGains | None = None
         self._pos_gains: PositionGains | None = None
-        self._rate_gains = (0.0, 0.0, 0.0, 0.0)
-        self.rate_ctrl = RateController(nominal.inertia_kg_m2, limits.max_torque_nm, 0.0, 0.0, 0.0)
+        self.rate_ctrl = Px4RateControl(self._rate_gains())
         self.pos_ctrl = PositionController(self._position_gains(), nominal.gravity_m_s2)
+        self.hte = HoverThrustEstimator(params["MPC_THR_HOVER"], params["HTE_HT_ERR_INIT"], params["HTE_HT_NOISE"],
+                                        params["HTE_ACC_GATE"])
+        self.hover_thrust = params["MPC_THR_HOVER"]
         self.hold_sp: PositionSetpoint | None = None
         self.takeoff_alt_d_m = 0.0
         self.q_sp = np.array([1.0, 0.0, 0.0, 0.0])
         self.rate_sp = np.zeros(3)
         self.thrust_sp = 0.0
+        self.torque_sp = np.zeros(3)  # normalized, the rate loop's output
+        self.unallocated = np.zeros(4)
+        self._last_sample_time_s = -math.inf
 
     def reset(self) -> None:
         """Forget integrators, filters and the hold point (arming, a new kind of setpoint)."""
@@ -69,14 +98,23 @@ class InnerLoops:
     def _refresh_gains(self) -> None:
         p = self.params
         self._gains_version = p.version
-        self._att_gains = AttitudeGains(np.array([p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]]),
-                                        np.radians([p["MC_ROLLRATE_MAX"], p["MC_PITCHRATE_MAX"],
-                                                    p["MC_YAWRATE_MAX"]]))
+        self._att_gains = Px4AttitudeGains(np.array([p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]]),
+                                           p["MC_YAW_WEIGHT"],
+                                           np.radians([p["MC_ROLLRATE_MAX"], p["MC_PITCHRATE_MAX"],
+                                                       p["MC_YAWRATE_MAX"]]))
         self._pos_gains = PositionGains(
             p["MPC_XY_P"], p["MPC_Z_P"], p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_P_ACC"],
             p["MPC_Z_VEL_I_ACC"], p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"],
             math.radians(p["MPC_TILTMAX_AIR"]), p["MPC_THR_MIN"], p["MPC_THR_MAX"], p["MPC_THR_HOVER"])
-        self._rate_gains = (p["SIM_RATE_P"], p["SIM_RATE_I"], p["SIM_RATE_D"], p["SIM_THR_MAX_N"])
+        if hasattr(self, "rate_ctrl"):
+            self.rate_ctrl.gains = self._rate_gains()
+
+    def _rate_gains(self) -> Px4RateGains:
+        p = self.params
+        k = np.array([p[f"MC_{a}RATE_K"] for a in _AXES])
+        return Px4RateGains(k * [p[f"MC_{a}RATE_P"] for a in _AXES], k * [p[f"MC_{a}RATE_I"] for a in _AXES],
+                            k * [p[f"MC_{a}RATE_D"] for a in _AXES], np.array([p[f"MC_{a}RATE_FF"] for a in _AXES]),
+                            np.array([p[n] for n in _INT_LIM]))
 
     def _position_gains(self) -> PositionGains:
         """The position controller's gains (a fresh copy: callers may adjust it)."""
@@ -85,7 +123,7 @@ class InnerLoops:
         assert self._pos_gains is not None
         return dataclasses.replace(self._pos_gains)
 
-    def attitude_gains(self) -> AttitudeGains:
+    def attitude_gains(self) -> Px4AttitudeGains:
         """The attitude loop's gains (shared, not to be modified)."""
         if self._gains_version != self.params.version:
             self._refresh_gains()
@@ -114,25 +152,31 @@ class InnerLoops:
 
     # ------------------------------------------------------------------------------------------ step
 
-    def update(self, mode: Mode, armed: bool, landed: bool, sp: Setpoint | None, e: TrueState,
-               dt: float) -> tuple[float, np.ndarray]:
-        """Thrust (N) and body torque (N·m) for this step."""
+    def update(self, mode: Mode, armed: bool, landed: bool, sp: Setpoint | None, e: TrueState, imu: TrueState,
+               dt: float, sample_time_s: float) -> tuple[float, np.ndarray]:
+        """Thrust (N) and body torque (N·m) the motors give this step.
+
+        ``e`` is the estimator's latest sample (of time ``sample_time_s``), ``imu`` the current attitude and rates.
+        """
+        self._hover_thrust_estimate(armed, landed, e, sample_time_s)
         if not armed:
             self.rate_ctrl.reset()
             self.pos_ctrl.reset()
             self.thrust_sp = 0.0
+            self.torque_sp = np.zeros(3)
             return 0.0, np.zeros(3)
         if mode is Mode.OFFBOARD and isinstance(sp, ActuatorSetpoint):
-            return sp.thrust_n, sp.torque_frd_nm.copy()
+            return self._actuators(sp)
         if mode is Mode.OFFBOARD and isinstance(sp, AttitudeSetpoint):
-            thrust = sp.thrust if sp.thrust is not None else self.thrust_sp
+            thrust = sp.thrust
             if sp.q_ned_frd is not None:
                 self.q_sp = sp.q_ned_frd
-                rate_sp = attitude_rate_setpoint(e.q_ned_frd, sp.q_ned_frd, self.attitude_gains(), sp.rates_frd_rad_s)
+                rate_sp = px4_attitude_rate_setpoint(imu.q_ned_frd, sp.q_ned_frd, self.attitude_gains(),
+                                                     sp.yaw_rate_rad_s)
             else:
-                rate_sp = np.clip(sp.rates_frd_rad_s, -self.attitude_gains().max_rate_rad_s,
-                                  self.attitude_gains().max_rate_rad_s)
-            return self._rates(rate_sp, thrust, e, dt)
+                lim = self.attitude_gains().max_rate_rad_s
+                rate_sp = np.clip(sp.rates_frd_rad_s, -lim, lim)
+            return self._rates(rate_sp, thrust, imu, landed, dt)
         if mode is Mode.OFFBOARD and isinstance(sp, PositionSetpoint):
             pos_sp = sp
         elif mode in (Mode.AUTO_LOITER, Mode.POSCTL, Mode.OFFBOARD):
@@ -156,29 +200,79 @@ class InnerLoops:
         gains = self._position_gains()
         if mode is Mode.AUTO_TAKEOFF:
             gains.z_vel_max_up = min(gains.z_vel_max_up, self.params["MPC_TKO_SPEED"])
+        if not self._use_hte():
+            self.hover_thrust = gains.hover_thrust
+        gains.hover_thrust = self.hover_thrust
         self.pos_ctrl.gains = gains
+        if self._use_hte() and self.hte.valid:  # PX4: PositionControl::updateHoverThrust
+            self.pos_ctrl.update_hover_thrust(self.hte.hover_thrust)
+            self.hover_thrust = self.pos_ctrl.gains.hover_thrust
         q_sp, thrust = self.pos_ctrl.update(pos_sp, e.position_ned_m, e.velocity_ned_m_s, dt)
         self.q_sp = q_sp
-        ff = np.array([0.0, 0.0, pos_sp.yaw_rate_rad_s])
-        rate_sp = attitude_rate_setpoint(e.q_ned_frd, q_sp, self.attitude_gains(), ff)
-        return self._rates(rate_sp, thrust, e, dt)
+        rate_sp = px4_attitude_rate_setpoint(imu.q_ned_frd, q_sp, self.attitude_gains(), pos_sp.yaw_rate_rad_s)
+        return self._rates(rate_sp, thrust, imu, landed, dt)
+
+    def _use_hte(self) -> bool:
+        return int(self.params["MPC_USE_HTE"]) == 1
+
+    def _hover_thrust_estimate(self, armed: bool, landed: bool, e: TrueState, sample_time_s: float) -> None:
+        """PX4's estimator runs on each new state sample while armed and in the air; reset while disarmed."""
+        if not armed:
+            if self.hte.valid or self.hte.initial != self.params["MPC_THR_HOVER"]:
+                self.hte.initial = self.params["MPC_THR_HOVER"]
+                self.hte.reset()
+            self.hover_thrust = self.params["MPC_THR_HOVER"]
+            return
+        if sample_time_s <= self._last_sample_time_s:
+            return
+        dt = sample_time_s - self._last_sample_time_s
+        self._last_sample_time_s = sample_time_s
+        if landed:
+            self.hte.invalidate()
+            return
+        R = frames.rotation_from_quat(e.q_ned_frd)
+        acc_up = -(R @ e.specific_force_frd_m_s2)[2] - self.g
+        thrust_allocated = self.thrust_sp - float(self.unallocated[3])
+        thrust_up = thrust_allocated * R[2, 2]
+        v = e.velocity_ned_m_s
+        self.hte.update(sample_time_s, dt, acc_up, thrust_up, float(v[2]), math.hypot(v[0], v[1]))
 
     def _idle(self) -> tuple[float, np.ndarray]:
         self.rate_ctrl.reset()
         self.pos_ctrl.reset()
         self.thrust_sp = 0.0
+        self.torque_sp = np.zeros(3)
         self.hold_sp = None
         return 0.0, np.zeros(3)
 
-    def _rates(self, rate_sp: np.ndarray, thrust: float, e: TrueState, dt: float) -> tuple[float, np.ndarray]:
+    def _rates(self, rate_sp: np.ndarray, thrust: float, imu: TrueState, landed: bool,
+               dt: float) -> tuple[float, np.ndarray]:
         self.rate_sp = rate_sp
         self.thrust_sp = float(thrust)
         if self._gains_version != self.params.version:
             self._refresh_gains()
-        rc = self.rate_ctrl
-        rc.p, rc.i, rc.d, thr_max_n = self._rate_gains
-        torque = rc.update(rate_sp, e.omega_frd_rad_s, dt)
-        return self.thrust_sp * thr_max_n, torque
+        torque = np.clip(self.rate_ctrl.update(rate_sp, imu.omega_frd_rad_s, dt, landed), -1.0, 1.0)
+        self.torque_sp = torque
+        return self._mix_normalized(torque, self.thrust_sp)
+
+    def _mix_normalized(self, torque_norm: np.ndarray, thrust_norm: float) -> tuple[float, np.ndarray]:
+        """Normalized torque and thrust → the motors' wrench; the unallocated part goes to the rate loop."""
+        if self.geometry is None:
+            self.unallocated = np.zeros(4)
+            return thrust_norm * self.limits.max_thrust_n, torque_norm * self.limits.max_torque_nm
+        control = np.array([torque_norm[0], torque_norm[1], torque_norm[2], thrust_norm])
+        wrench, self.unallocated = mx.motors_to_wrench(self._mix, self._unmix, self._effectiveness, control,
+                                                       self.params["THR_MDL_FAC"], self.true_thrust_curve)
+        self.rate_ctrl.set_saturation(self.unallocated[:3])
+        return float(wrench[3]), wrench[:3].copy()
+
+    def _actuators(self, sp: ActuatorSetpoint) -> tuple[float, np.ndarray]:
+        """An SI wrench from SET_ACTUATOR_CONTROL_TARGET: straight to the plant, or through the mixer."""
+        if self.geometry is None:
+            return sp.thrust_n, sp.torque_frd_nm.copy()
+        torque_norm = sp.torque_frd_nm / self._unit_wrench[:3]
+        self.thrust_sp = sp.thrust_n / self.geometry.max_thrust_n
+        return self._mix_normalized(torque_norm, self.thrust_sp)
 
 
 def yaw_of(e: TrueState) -> float:

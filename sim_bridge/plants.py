@@ -68,20 +68,22 @@ def _unpack_paper(a: np.ndarray) -> paper_plant.PaperPlantParams:
 
 @njit(cache=True)
 def _rigid_body_step(
-    x: np.ndarray, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
+    x: np.ndarray, h_s: float, substeps: int, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
     wind_ned_m_s: np.ndarray, packed_params: np.ndarray, ground_contact: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(x_next, xdot at x_next, clipped torque, specific force at x_next)`` of :meth:`RigidBodyPlant.step`
-    (thrust already clipped)."""
+    (thrust already clipped): ``substeps`` RK4 steps of ``h_s / substeps``, the ground after each."""
     p = _unpack_rigid_body(packed_params)
     torque = _clip_torque(torque_frd_nm, max_torque_nm)
-    x = rigid_body.rk4_step_held_input(x, h_s, thrust_n, torque, wind_ned_m_s, p)
-    if ground_contact and x[2] >= 0.0:
-        x[2] = 0.0
-        x[3:6] = 0.0
-        x[10:13] = 0.0
-        yaw = frames.euler_zyx_from_quat(x[6:10].copy())[2]
-        x[6:10] = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
+    h = h_s / substeps
+    for _ in range(substeps):
+        x = rigid_body.rk4_step_held_input(x, h, thrust_n, torque, wind_ned_m_s, p)
+        if ground_contact and x[2] >= 0.0:
+            x[2] = 0.0
+            x[3:6] = 0.0
+            x[10:13] = 0.0
+            yaw = frames.euler_zyx_from_quat(x[6:10].copy())[2]
+            x[6:10] = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
     xdot = rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p)
     return x, xdot, torque, rigid_body.specific_force_frd(x, xdot, p.gravity_m_s2)
 
@@ -250,11 +252,16 @@ class RigidBodyPlant:
         wind: WindModel,
         initial_state: np.ndarray | None = None,
         ground_contact: bool = True,
+        physics_dt_s: float | None = None,
+        clip_torque: bool = True,
     ) -> None:
         self.params = params
         self.limits = limits
         self.nominal = nominal
         self.wind = wind
+        self.physics_dt_s = physics_dt_s  # None: one RK4 step per call
+        # The torque limit applies to a commanded torque; behind a mixer the motors limit it (no clip here).
+        self._torque_limit = limits.max_torque_nm if clip_torque else np.full(3, np.inf)
         self.ground_contact = ground_contact
         self.x = rigid_body.initial_state() if initial_state is None else np.array(initial_state, float)
         self.time_s = 0.0
@@ -282,7 +289,8 @@ class RigidBodyPlant:
         ) * self.wind.gust_std_m_s * self._rng.standard_normal(3)
 
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
-        """Integrate one RK4 step of ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held."""
+        """Integrate ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held: RK4 steps of
+        ``physics_dt_s`` (one step of ``h_s`` when None), the wind's gust advanced once."""
         thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
         if self.wind.gust_std_m_s > 0.0:
             self._advance_gust(h_s)
@@ -291,8 +299,9 @@ class RigidBodyPlant:
             wind = self._calm_wind
         if self._packed_for is not self.params:
             self._packed, self._packed_for = _pack_rigid_body(self.params), self.params
+        n = 1 if self.physics_dt_s is None else max(1, round(h_s / self.physics_dt_s))
         self.x, self._last_xdot, torque, self._f_frd = _rigid_body_step(
-            self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm, wind,
+            self.x, h_s, n, thrust, np.asarray(torque_frd_nm, dtype=float), self._torque_limit, wind,
             self._packed, self.ground_contact,
         )
         self._f_of = self.x
@@ -342,24 +351,36 @@ class NoisySensors:
     def __init__(self, noise: SensorNoise) -> None:
         self.noise = noise
         self._rng = np.random.default_rng(noise.seed)
+        self._stds = np.array([noise.position_m, noise.velocity_m_s, noise.attitude_rad, noise.gyro_rad_s,
+                               noise.accel_m_s2], dtype=float)
+        self._active = bool(np.max(self._stds) > 0.0)
 
     def measure(self, s: TrueState) -> TrueState:
         n = self.noise
-        if max(n.position_m, n.velocity_m_s, n.attitude_rad, n.gyro_rad_s, n.accel_m_s2) <= 0.0:
+        if not self._active:
             return s
         r = self._rng.standard_normal(15)
-        q = s.q_ned_frd
-        if n.attitude_rad > 0.0:
-            dq = np.concatenate(([1.0], 0.5 * n.attitude_rad * r[6:9]))
-            q = frames.quat_multiply(q, dq / np.linalg.norm(dq))
-            q = q if q[0] >= 0.0 else -q
-        return TrueState(
-            time_s=s.time_s,
-            position_ned_m=s.position_ned_m + n.position_m * r[0:3],
-            velocity_ned_m_s=s.velocity_ned_m_s + n.velocity_m_s * r[3:6],
-            q_ned_frd=q,
-            omega_frd_rad_s=s.omega_frd_rad_s + n.gyro_rad_s * r[9:12],
-            specific_force_frd_m_s2=s.specific_force_frd_m_s2 + n.accel_m_s2 * r[12:15],
-            thrust_n=s.thrust_n,
-            torque_frd_nm=s.torque_frd_nm,
-        )
+        position, velocity, q, omega, force = _add_noise(s.position_ned_m, s.velocity_ned_m_s, s.q_ned_frd,
+                                                         s.omega_frd_rad_s, s.specific_force_frd_m_s2, r,
+                                                         self._stds)
+        return TrueState(s.time_s, position, velocity, q, omega, force, s.thrust_n, s.torque_frd_nm)
+
+
+@njit(cache=True)
+def _add_noise(position: np.ndarray, velocity: np.ndarray, q: np.ndarray, omega: np.ndarray, force: np.ndarray,
+               r: np.ndarray, stds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The noisy copies: ``r`` (15 standard normals) scaled by ``stds`` (position, velocity, attitude, gyro,
+    accelerometer); the attitude turned by the small rotation ``(1, σ r/2)`` normalized (``w >= 0``)."""
+    p = position + stds[0] * r[0:3]
+    v = velocity + stds[1] * r[3:6]
+    if stds[2] > 0.0:
+        dq = np.empty(4)
+        dq[0] = 1.0
+        dq[1:4] = 0.5 * stds[2] * r[6:9]
+        dq = dq / math.sqrt(dq[0] ** 2 + dq[1] ** 2 + dq[2] ** 2 + dq[3] ** 2)
+        q = frames.quat_multiply(q, dq)
+        if q[0] < 0.0:
+            q = -q
+    w = omega + stds[3] * r[9:12]
+    f = force + stds[4] * r[12:15]
+    return p, v, q, w, f

@@ -23,11 +23,18 @@ MAX_ACCEL_M_S2 = 100.0
 
 @dataclass
 class AttitudeSetpoint:
-    """SET_ATTITUDE_TARGET, decoded: attitude and/or body rates, normalized thrust (0..1)."""
+    """SET_ATTITUDE_TARGET as PX4's ``mavlink_receiver`` reads it.
+
+    With an attitude: ``q_ned_frd`` and the yaw-rate feed-forward ``yaw_rate_rad_s`` (the body yaw rate field,
+    applied about the world's z axis; NaN when ignored), roll and pitch rates unused. Without one: body rates
+    ``rates_frd_rad_s`` (roll and pitch given; an ignored yaw rate is 0). ``thrust`` is normalized (0..1); an
+    ignored thrust is 0, as PX4 publishes it.
+    """
 
     q_ned_frd: np.ndarray | None
     rates_frd_rad_s: np.ndarray | None
-    thrust: float | None
+    thrust: float
+    yaw_rate_rad_s: float = math.nan
 
 
 @dataclass
@@ -42,9 +49,12 @@ Setpoint = AttitudeSetpoint | PositionSetpoint | ActuatorSetpoint
 
 
 def decode_attitude_target(m: mav.MAVLink_set_attitude_target_message) -> AttitudeSetpoint | str:
-    """SET_ATTITUDE_TARGET → setpoint (type_mask bits: 1/2/4 body rates, 64 thrust, 128 attitude ignored)."""
+    """SET_ATTITUDE_TARGET → setpoint, as PX4 (type_mask bits: 1/2/4 roll/pitch/yaw rate, 32 thrust_body,
+    64 thrust, 128 attitude ignored). With an attitude only the yaw rate is used; without one the roll and pitch
+    rates must both be given; an ignored thrust is zero thrust."""
     mask = m.type_mask
-    q = rates = thrust = None
+    q = rates = None
+    yaw_rate = math.nan
     if not mask & 128:
         q0, q1, q2, q3 = m.q
         n = math.nan
@@ -54,23 +64,27 @@ def decode_attitude_target(m: mav.MAVLink_set_attitude_target_message) -> Attitu
         if not 0.5 < n < 1.5:
             return f"SET_ATTITUDE_TARGET: invalid quaternion {list(m.q)}"
         q = q / n
-    if (mask & 7) != 7:
-        r = (0.0 if mask & 1 else float(m.body_roll_rate), 0.0 if mask & 2 else float(m.body_pitch_rate),
-             0.0 if mask & 4 else float(m.body_yaw_rate))
+        if not mask & 4:
+            yaw_rate = float(m.body_yaw_rate)
+            if not (math.isfinite(yaw_rate) and abs(yaw_rate) <= MAX_RATE_SETPOINT_RAD_S):
+                return "SET_ATTITUDE_TARGET: invalid body rates"
+    elif not (mask & 1 or mask & 2):
+        r = (float(m.body_roll_rate), float(m.body_pitch_rate), 0.0 if mask & 4 else float(m.body_yaw_rate))
         if not all(math.isfinite(v) and abs(v) <= MAX_RATE_SETPOINT_RAD_S for v in r):
             return "SET_ATTITUDE_TARGET: invalid body rates"
         rates = np.array(r)
-    if not mask & 64:
+    else:
+        return "SET_ATTITUDE_TARGET: neither attitude nor roll and pitch rates"
+    thrust = 0.0
+    body = getattr(m, "thrust_body", None)
+    if mask & 32 and body is not None:
+        thrust = -float(body[2])
+    elif not mask & 64:
         thrust = float(m.thrust)
-        body = getattr(m, "thrust_body", None)
-        if mask & 32 and body is not None:
-            thrust = -float(body[2])
-        if not (math.isfinite(thrust) and -1e-6 <= thrust <= 1.0 + 1e-6):
-            return f"SET_ATTITUDE_TARGET: thrust {thrust} outside 0..1"
-        thrust = min(max(thrust, 0.0), 1.0)
-    if q is None and rates is None:
-        return "SET_ATTITUDE_TARGET: neither attitude nor rates"
-    return AttitudeSetpoint(q, rates, thrust)
+    if not (math.isfinite(thrust) and -1e-6 <= thrust <= 1.0 + 1e-6):
+        return f"SET_ATTITUDE_TARGET: thrust {thrust} outside 0..1"
+    thrust = min(max(thrust, 0.0), 1.0)
+    return AttitudeSetpoint(q, rates, thrust, yaw_rate)
 
 
 def decode_position_target(m: mav.MAVLink_set_position_target_local_ned_message,

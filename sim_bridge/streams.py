@@ -38,9 +38,13 @@ def interval_of(rate_hz: float) -> float:
 class Streams:
     """The link's streams: rates from ``rates_hz`` (name → Hz), changed by SET_MESSAGE_INTERVAL."""
 
-    def __init__(self, rates_hz: dict[str, float], build: Callable[[str], Message | None]) -> None:
+    def __init__(self, rates_hz: dict[str, float], build: Callable[[str], Message | None],
+                 has_news: Callable[[str], bool] | None = None) -> None:
         self.streams = {name: Stream(interval_of(hz), interval_of(hz), 0.0) for name, hz in rates_hz.items()}
         self._build = build
+        # A due stream is sent only if it has something new (PX4's streams send on a topic update): a state
+        # stream at most once per estimator sample. Forced messages are built regardless.
+        self._has_news = has_news if has_news is not None else _always
         # poll(): the earliest time a stream not in the last ``force`` is due (-inf: recompute)
         self._poll_force: tuple[str, ...] = ()
         self._next_due_s = -math.inf
@@ -83,7 +87,7 @@ class Streams:
             return out
         for name, s in self.streams.items():
             due = s.interval_s > 0.0 and now >= s.next_due_s - 1e-9
-            if due or name in force:
+            if (due and self._has_news(name)) or name in force:
                 msg = self._build(name)
                 if msg is not None:
                     out.append(msg)
@@ -100,3 +104,7 @@ class Streams:
         self._next_due_s = min((s.next_due_s for name, s in self.streams.items()
                                 if s.interval_s > 0.0 and name not in force), default=math.inf)
         return out
+
+
+def _always(name: str) -> bool:
+    return True

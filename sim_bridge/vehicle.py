@@ -3,7 +3,8 @@
 * :mod:`sim_bridge.commander`: modes, arming, land detector, offboard-loss failsafe (a table of moves);
 * :mod:`sim_bridge.inner_loops` (over :mod:`sim_bridge.control`): the setpoint each mode flies, position →
   attitude → rate loops;
-* :mod:`sim_bridge.plants`: the physics (plant, wind), :mod:`sim_bridge.estimator`-side sensors;
+* :mod:`sim_bridge.plants`: the physics (plant, wind);
+* :mod:`sim_bridge.estimator`: the state estimate (rate, delay, noise) the vehicle publishes and flies on;
 * :mod:`sim_bridge.streams` and :mod:`sim_bridge.telemetry`: what is published when, and its bytes;
 * :mod:`sim_bridge.setpoints`: the offboard setpoints decoded from their messages.
 
@@ -29,6 +30,7 @@ from sim_bridge import telemetry as tm
 from sim_bridge.commander import Commander, Event
 from sim_bridge.config import SimConfig
 from sim_bridge.control import PositionSetpoint
+from sim_bridge.estimator import Estimator
 from sim_bridge.inner_loops import InnerLoops, yaw_of
 from sim_bridge.params import ParamStore, decode_value, default_specs, encode_value
 from sim_bridge.plants import Plant, TrueState
@@ -51,19 +53,24 @@ Message = mav.MAVLink_message
 
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: force (PX4)
 POSITION_STREAMS = ("LOCAL_POSITION_NED", "ODOMETRY", "GLOBAL_POSITION_INT", "HOME_POSITION")
+STATE_STREAMS = ("ODOMETRY", "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "ATTITUDE", "GLOBAL_POSITION_INT")
 
 
 class Vehicle:
     """A PX4-like multicopter over a plant. See the module docstring for the calling convention.
 
     The emulator's interface: ``handle(msg)``, ``step()``, ``poll(force=...)``, ``time_s``, ``dt_s``,
-    ``counters``, ``true_state()``, ``mode``, ``armed``, ``landed``, ``offboard_loss_events``.
+    ``counters``, ``true_state()``, ``mode``, ``armed``, ``landed``, ``offboard_loss_events``, and
+    ``state_sample_ready``: True after a step that made a new estimator sample (every ``1 / estimator.rate_hz``
+    of simulated time, 100 Hz by default). State messages (ODOMETRY, LOCAL_POSITION_NED, ATTITUDE_QUATERNION...)
+    always carry the latest sample, stamped with the time it describes; a lockstep clock that answers each state
+    sample should force ODOMETRY only after such steps. A stream of those messages asked faster than the estimator
+    is capped at its rate.
     """
 
     def __init__(self, cfg: SimConfig, plant: Plant | None = None) -> None:
         self.cfg = cfg
         self.plant = cfg.build_plant() if plant is None else plant
-        self.sensors = cfg.build_sensors()
         self.system_id = cfg.vehicle.system_id
         self.component_id = cfg.vehicle.component_id
         self.params = ParamStore(default_specs())
@@ -75,16 +82,25 @@ class Vehicle:
         self.step_count = 0
         self.counters: Counter[str] = Counter()
         self._outbox: list[Message] = []
-        self.streams = Streams(cfg.vehicle.streams_hz, self._build)
+        rates = dict(cfg.vehicle.streams_hz)
+        if cfg.estimator.rate_hz > 0.0:  # a state stream is no faster than the estimator
+            for name in STATE_STREAMS:
+                if name in rates:
+                    rates[name] = min(rates[name], cfg.estimator.rate_hz)
+        self._sent_sample: dict[str, int] = {}  # state stream -> the estimator sample it last carried
+        self.streams = Streams(rates, self._build, self._has_news)
         self.home_ned_m: np.ndarray | None = None
         self.consumed_mah = 0.0
         self.current_a = 0.0
         self.setpoint: Setpoint | None = None
         self.truth = self.plant.true_state()
-        self.estimate = self.sensors.measure(self.truth)
+        self.estimator = Estimator(cfg.estimator, cfg.sensors, self.dt_s, self.truth)
+        self.imu = self.estimator.imu(self.truth)
+        self.state_sample_ready = True
         self.commander = Commander(self.params, self._outbox, cfg.vehicle.estimator_init_s, self._on_enter,
-                                   self._on_arm)
-        self.loops = InnerLoops(self.params, self.plant.nominal, self.plant.limits,
+                                   self._on_arm, manual_control=cfg.vehicle.manual_control)
+        self.loops = InnerLoops(self.params, self.plant.nominal, self.plant.limits, cfg.plant.mixer,
+                                cfg.plant.thrust_curve_factor,
                                 lambda: self.commander.fire(Event.TAKEOFF_ALTITUDE_REACHED))
         self.thrust_cmd_n = 0.0
         self.torque_cmd_nm = np.zeros(3)
@@ -103,6 +119,11 @@ class Vehicle:
         self.home_ned_m = np.array([p[0], p[1], 0.0])
 
     # ------------------------------------------------------------------------------------------ status
+
+    @property
+    def estimate(self) -> TrueState:
+        """The estimator's latest sample (what the vehicle publishes and its position controller flies on)."""
+        return self.estimator.sample
 
     @property
     def time_s(self) -> float:
@@ -309,7 +330,10 @@ class Vehicle:
         name = STREAM_NAMES.get(round(p[0]))
         if name is None or name == "HEARTBEAT":
             return mav.MAV_RESULT_FAILED, []
-        self.streams.set_interval(name, float(p[1]), self.time_s)
+        interval_us = float(p[1])
+        if name in STATE_STREAMS and interval_us > 1e-5 and self.estimator.interval_s > 0.0:
+            interval_us = max(interval_us, self.estimator.interval_s * 1e6)  # no faster than the estimator
+        self.streams.set_interval(name, interval_us, self.time_s)
         return mav.MAV_RESULT_ACCEPTED, []
 
     def _cmd_get_message_interval(self, p: list[float]) -> tuple[int, list[Message]]:
@@ -392,14 +416,16 @@ class Vehicle:
         dt = self.dt_s
         c = self.commander
         c.offboard_watchdog()
-        thrust_n, torque = self.loops.update(c.mode, c.armed, c.landed, self.setpoint, self.estimate, dt)
+        thrust_n, torque = self.loops.update(c.mode, c.armed, c.landed, self.setpoint, self.estimate, self.imu, dt,
+                                             self.estimator.sample_time_s)
         self.thrust_cmd_n, self.torque_cmd_nm = thrust_n, torque
         if c.armed or self.cfg.plant.ground_contact or not c.landed:
             self.plant.step(dt, thrust_n, torque)
         c.time_s = round((self.step_count + 1) * dt, 12)
         self.step_count += 1
         self.truth = self.plant.true_state()
-        self.estimate = self.sensors.measure(self.truth)
+        self.state_sample_ready = self.estimator.update(c.time_s, self.truth)
+        self.imu = self.estimator.imu(self.truth)
         c.land_detector(dt, self.plant.on_ground(), float(self.truth.velocity_ned_m_s[2]),
                         self.cfg.plant.ground_contact)
         self._battery(dt)
@@ -444,11 +470,17 @@ class Vehicle:
         return self.loops.thrust_sp
 
     def published(self) -> tm.Published:
-        return tm.Published(self.time_s, self.estimate, self.cfg.vehicle.home, self.home_ned_m, self.position_valid,
-                            self.armed)
+        return tm.Published(self.estimator.sample_time_s, self.estimate, self.cfg.vehicle.home, self.home_ned_m,
+                            self.position_valid, self.armed)
+
+    def _has_news(self, name: str) -> bool:
+        """A state stream has news once per estimator sample; the others always."""
+        return name not in STATE_STREAMS or self._sent_sample.get(name) != self.estimator.sample_count
 
     def _build(self, name: str) -> Message | None:
         """One message of stream ``name`` now, or None when there is nothing valid to say yet."""
+        if name in STATE_STREAMS:
+            self._sent_sample[name] = self.estimator.sample_count
         if name == "ODOMETRY":  # every lockstep step: the short way
             return tm.odometry(self.published()) if self.position_valid else None
         if name in POSITION_STREAMS and not self.position_valid:

@@ -59,7 +59,8 @@ def _client_session(port: int) -> dict:
 @async_test
 async def test_mavutil_heartbeat_set_mode_arm_and_parameters():
     port = free_udp_port()
-    async with Emulator(sim_config(), link_url=f"udpout://127.0.0.1:{port}?follow=1", clock="realtime",
+    # a pilot's RC is present: PX4 accepts POSCTL only with manual control
+    async with Emulator(sim_config(vehicle={"manual_control": True}), link_url=f"udpout://127.0.0.1:{port}?follow=1", clock="realtime",
                         speed=2.0) as emu:
         out = await asyncio.get_running_loop().run_in_executor(None, _client_session, port)
         assert out["autopilot"] == mavutil.mavlink.MAV_AUTOPILOT_PX4

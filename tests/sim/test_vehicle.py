@@ -83,10 +83,13 @@ def test_offboard_switch_accepted_with_setpoints_and_heartbeat_shows_it(vehicle)
     assert any(m.get_type() == "HEARTBEAT" and m.custom_mode == 6 << 16 for m in replies)
 
 
-@pytest.mark.parametrize(("action", "expected", "word"), [
-    (5, Mode.AUTO_LOITER, "Hold"), (4, Mode.AUTO_LAND, "Land"), (0, Mode.POSCTL, "Position")])
-def test_offboard_loss_after_com_of_loss_t_takes_configured_action(action, expected, word):
-    v = Vehicle(sim_config(vehicle={"params": {"COM_OBL_RC_ACT": action, "COM_OF_LOSS_T": 0.5}}))
+@pytest.mark.parametrize(("action", "manual_control", "expected", "word"), [
+    (5, False, Mode.AUTO_LOITER, "Hold"), (4, False, Mode.AUTO_LAND, "Land"), (3, False, Mode.AUTO_LAND, "Land"),
+    (0, True, Mode.POSCTL, "Position"), (0, False, Mode.AUTO_LOITER, "Hold"), (1, False, Mode.AUTO_LOITER, "Hold")])
+def test_offboard_loss_after_com_of_loss_t_takes_configured_action(action, manual_control, expected, word):
+    """PX4's fall-through: Position/Altitude/Stabilized need manual control, without it Hold; Return → Land."""
+    v = Vehicle(sim_config(vehicle={"params": {"COM_OBL_RC_ACT": action, "COM_OF_LOSS_T": 0.5},
+                                    "manual_control": manual_control}))
     run(v, 1.2)
     command(v, ARM, 1)
     attitude_sp(v, 0.7)
