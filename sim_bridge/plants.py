@@ -356,7 +356,6 @@ class NoisySensors:
         self._active = bool(np.max(self._stds) > 0.0)
 
     def measure(self, s: TrueState) -> TrueState:
-        n = self.noise
         if not self._active:
             return s
         r = self._rng.standard_normal(15)

@@ -60,8 +60,8 @@ def _client_session(port: int) -> dict:
 async def test_mavutil_heartbeat_set_mode_arm_and_parameters():
     port = free_udp_port()
     # a pilot's RC is present: PX4 accepts POSCTL only with manual control
-    async with Emulator(sim_config(vehicle={"manual_control": True}), link_url=f"udpout://127.0.0.1:{port}?follow=1", clock="realtime",
-                        speed=2.0) as emu:
+    cfg = sim_config(vehicle={"manual_control": True})
+    async with Emulator(cfg, link_url=f"udpout://127.0.0.1:{port}?follow=1", clock="realtime", speed=2.0) as emu:
         out = await asyncio.get_running_loop().run_in_executor(None, _client_session, port)
         assert out["autopilot"] == mavutil.mavlink.MAV_AUTOPILOT_PX4
         assert out["mode_ack"] == mavutil.mavlink.MAV_RESULT_ACCEPTED
