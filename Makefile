@@ -1,11 +1,13 @@
 # Two entry points for a fresh machine: `make run` (the main job) and `make test`.
-# Each creates the local virtual environment .venv from pyproject.toml when needed.
+# Each creates the local virtual environment .venv from pyproject.toml when needed, then compiles the Numba
+# kernels into their cache (`make warm`: once per version of the sources, a second or two afterwards), so that
+# no command stalls compiling later (a first `offboard sim` heartbeats within a second).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= out/demo
 
-.PHONY: run test bench lint replicate clean
+.PHONY: run test bench lint replicate warm clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,16 +15,19 @@ $(BIN)/.installed: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@
 
-run: $(BIN)/.installed
+warm: $(BIN)/.installed
+	$(BIN)/python -m offboard._jit
+
+run: warm
 	$(BIN)/offboard demo --out $(OUT)
 
-replicate: $(BIN)/.installed
+replicate: warm
 	$(BIN)/offboard replicate --out out/replicate
 
-test: $(BIN)/.installed
+test: warm
 	$(BIN)/python -m pytest -q
 
-bench: $(BIN)/.installed
+bench: warm
 	$(BIN)/python -m bench
 
 lint: $(BIN)/.installed

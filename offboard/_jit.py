@@ -137,12 +137,12 @@ def service_kernels() -> None:
 
 
 def replication_kernels() -> None:
-    """The faithful and direct replication of the paper's run (``offboard replicate``)."""
+    """The replication of the paper's run (``offboard replicate``)."""
     from offboard.config import load_config
     from offboard.replicate import run_replication
 
     cfg = load_config()
-    for mode in ("faithful", "direct"):
+    for mode in ("faithful", "paper"):
         run_replication(cfg.with_mode(mode))
 
 

@@ -1,0 +1,88 @@
+"""Cold start: what ``offboard --help``/``--version`` import, where Numba's cache goes, the warm-up's one line."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from offboard import __version__
+from offboard.cli import build_parser
+
+OFFBOARD = Path(sys.executable).with_name("offboard")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _env(tmp_path: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "OFFBOARD_NO_JIT",
+                                                          "NUMBA_DISABLE_JIT")}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "xdg")
+    return env
+
+
+def _imported(stderr: str) -> set[str]:
+    """Top-level package names in ``python -X importtime``'s report."""
+    out = set()
+    for line in stderr.splitlines():
+        if line.startswith("import time:") and "|" in line:
+            out.add(line.rsplit("|", 1)[1].strip().split(".")[0])
+    return out
+
+
+def test_help_and_version_import_neither_numba_nor_numpy(tmp_path: Path) -> None:
+    for flag, expected in (("--help", "replicate"), ("--version", f"offboard {__version__}")):
+        proc = subprocess.run([sys.executable, "-X", "importtime", str(OFFBOARD), flag], capture_output=True,
+                              text=True, timeout=60, env=_env(tmp_path), cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr[-500:]
+        assert expected in proc.stdout
+        imported = _imported(proc.stderr)
+        assert "offboard" in imported  # the report is there at all
+        assert not imported & {"numba", "numpy", "sim_bridge", "pymavlink"}, flag
+
+
+def test_top_level_listing_is_what_the_subcommands_register() -> None:
+    def listing(parser) -> list[tuple[str, str]]:
+        sub = next(a for a in parser._actions if a.dest == "command")
+        return [(a.dest, a.help) for a in sub._choices_actions]
+
+    assert sorted(listing(build_parser(listing_only=True))) == sorted(listing(build_parser()))
+
+
+def test_a_subcommand_is_parsed_with_its_own_options_when_only_its_module_is_loaded() -> None:
+    args = build_parser("run").parse_args(["run", "--tcp", "127.0.0.1:5760", "--arm"])
+    assert callable(args.handler) and args.arm
+
+
+def test_cache_dir_is_the_source_keyed_one_when_numba_is_imported_first(tmp_path: Path) -> None:
+    code = (
+        "import numba\n"  # numba first: NUMBA_CACHE_DIR is not set when it reads its configuration
+        "import numpy as np\n"
+        "from offboard import _jit\n"
+        "from offboard.mat3 import mv\n"
+        "mv(np.eye(3), np.ones(3))\n"
+        "print(numba.core.config.CACHE_DIR)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env=_env(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    cache = Path(proc.stdout.strip().splitlines()[-1])
+    assert cache.parent == tmp_path / "xdg" / "offboard" / "numba"
+    assert list(cache.rglob("*mv*.nbi")), "the compiled kernel is not in the source-keyed cache"
+
+
+def test_warm_up_says_it_compiles_only_the_first_time(tmp_path: Path) -> None:
+    code = (
+        "from offboard._jit import warm_up\n"
+        "ran = []\n"
+        "print(warm_up(lambda: ran.append(1), 'probe', lambda text: print('SAY', text)))\n"
+        "print(warm_up(lambda: ran.append(1), 'probe', lambda text: print('SAY', text)))\n"
+        "print(len(ran))\n"
+    )
+    env = _env(tmp_path)
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env,
+                          cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.splitlines() == ["SAY compiling control kernels (first run only) …", "True", "False", "2"]
+    assert (tmp_path / "cache" / "warm-probe").is_file()
