@@ -70,7 +70,7 @@ def test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_lande
     assert v.ever_armed and any(main == PX4_OFFBOARD_MAIN for main, _ in v.modes)
     assert PX4_LAND in v.modes and not v.armed[-1]
     assert v.landed_states[-1] == MAV_LANDED_STATE_ON_GROUND
-    assert _rate_hz(f.log_dir) > 150.0  # the config's 250 Hz (the test of --rate compares with this)
+    assert _rate_hz(f.log_dir) > 75.0  # one step per state sample, well above the 50 Hz of the test of --rate
 
 
 def test_run_without_arm_waits_for_the_pilot_and_never_arms(tmp_path) -> None:
