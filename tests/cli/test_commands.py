@@ -108,6 +108,7 @@ def test_sim_duration_stops_by_itself_and_verbose_logs_at_info(tmp_path) -> None
     proc = offboard("sim", "--lockstep", "--config", SIM_YAML, "--udp-in", "127.0.0.1:0", "--duration", "0.2",
                     "-v", "--tlog", tlog, timeout_s=FLIGHT_TIMEOUT_S)
     assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("offboard sim: lockstep ")  # the emulator's clock, as it runs
     assert "offboard sim: stopped" in proc.stdout and "INFO" in proc.stderr
     from pymavlink import mavutil
 
@@ -132,7 +133,7 @@ def test_sim_realtime_with_speed_paces_by_the_wall_clock(tmp_path) -> None:
         elapsed = time.monotonic() - started
     finally:
         rc = sim.stop()
-    assert rc == 0 and "realtime" in sim.stdout, sim.stdout + sim.stderr
+    assert rc == 0 and sim.stdout.startswith("offboard sim: realtime "), sim.stdout + sim.stderr
     assert elapsed >= 1.8, elapsed  # a lower bound: a slow machine only makes it longer
 
 

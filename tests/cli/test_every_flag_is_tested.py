@@ -17,6 +17,8 @@ RUN = "tests/cli/test_run.py::"
 CMD = "tests/cli/test_commands.py::"
 BAD = "tests/cli/test_bad_input.py::"
 HELP = CMD + "test_help_of_each_subcommand_prints_its_usage"
+CLOCK = "tests/sim/test_clock.py::"
+GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the_flag_and_no_gcs_disables_it"
 
 FLAG_TESTS: dict[str, str] = {
     # offboard run
@@ -54,6 +56,9 @@ FLAG_TESTS: dict[str, str] = {
     "sim --airborne": CMD + "test_sim_airborne_starts_armed_and_hovering_at_the_altitude",
     "sim --tlog": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",
     "sim --signing-key": RUN + "test_signing_key_refuses_a_vehicle_signed_with_another_key",
+    "sim --controller-latency": CLOCK + "test_sim_cli_controller_latency_is_checked_and_reaches_the_clock",
+    "sim --gcs-udp-out": GCS,
+    "sim --no-gcs": GCS,
     "sim --verbose": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",
     # offboard replicate
     "replicate --help": HELP,
@@ -99,11 +104,12 @@ def test_every_option_of_every_subcommand_has_a_test() -> None:
 
 
 def test_the_table_names_tests_that_exist() -> None:
-    """The tests/cli entries point at real test functions (a renamed test must be renamed here too)."""
+    """The entries with a test name point at real test functions (a renamed test must be renamed here too);
+    an entry with a file only (a test another part of the project is adding) is not checked."""
     for option, target in FLAG_TESTS.items():
         path, _, name = target.partition("::")
-        if not path.startswith("tests/cli/"):
+        if not name:
             continue
-        tree = ast.parse((HERE / Path(path).name).read_text())
+        tree = ast.parse((HERE.parents[1] / path).read_text())
         names = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
         assert name in names, f"{option}: {target} does not exist"
