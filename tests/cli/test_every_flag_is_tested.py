@@ -32,7 +32,7 @@ FLAG_TESTS: dict[str, str] = {
     "run --mode": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --output": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --rate": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
-    "run --arm": RUN + "test_run_without_arm_waits_for_the_pilot_and_never_arms",
+    "run --arm": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "run --takeover": "tests/service/test_takeover.py",
     "run --end": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "run --target-system": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
@@ -46,7 +46,7 @@ FLAG_TESTS: dict[str, str] = {
     "demo --no-figures": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
     # offboard sim
     "sim --help": HELP,
-    "sim --config": CMD + "test_sim_realtime_with_speed_paces_by_the_wall_clock",
+    "sim --config": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "sim --udp-out": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "sim --udp-in": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
     "sim --lockstep": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",

@@ -121,8 +121,9 @@ def test_run_torque_faithful_target_system_2_controller_config_and_end_hold(tmp_
                          vehicle={"system_id": 2, "estimator_init_s": 0.0})
     leg = scenario_config(tmp_path, "leg.yaml", trajectory={"end_m": [0.5, -0.5, 0.8], "tf_s": 2.0},
                           controller={"K_r1": 15.0, "K_i1": 5.0}, simulation={"duration_s": 2.0})
+    landing = service_config(tmp_path, mission={"end_action": "land"})  # --end hold must override it
     f = fly(tmp_path, ["--arm", "--output", "torque", "--mode", "faithful", "--target-system", "2",
-                       "--controller-config", leg, "--end", "hold"], sim_config=sim_cfg)
+                       "--controller-config", leg, "--end", "hold"], sim_config=sim_cfg, config=landing)
     assert f.run.returncode == 0, f.output
     assert "law in faithful mode" in f.run.stdout and "system 2" in f.run.stdout
     assert np.allclose(_final_reference(f.log_dir), [0.5, -0.5, 0.8], atol=1e-6)  # --controller-config's leg
