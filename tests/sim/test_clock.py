@@ -96,12 +96,13 @@ def _cfg(faults: dict | None = None, **clock):
 
 
 async def _fly(cfg, seconds: float, on_step=None, **pilot) -> tuple[Emulator, Pilot]:
-    """The pilot's socket first, the emulator sending to it from boot; flown until ``seconds`` of virtual time."""
+    """The pilot's socket first, the emulator sending to it from boot; flown until ``seconds`` of virtual time.
+    ``on_step(emulator, vehicle)`` after every physics step."""
     p = await _pilot(**pilot)
     port = p.transport.get_extra_info("sockname")[1]
     emu = Emulator(cfg, link_url=f"udpout://127.0.0.1:{port}?follow=1")
     if on_step is not None:
-        emu.on_step(on_step)
+        emu.on_step(lambda v: on_step(emu, v))
     await emu.start()
     try:
         assert await emu.wait_for(lambda v: v.time_s >= seconds, timeout_s=90.0), emu.counters()
@@ -116,7 +117,7 @@ async def test_lockstep_applies_each_answer_at_its_sample_time_plus_the_controll
     applied: list[float] = []  # virtual times a new setpoint took effect
     seen = [-1.0]
 
-    def record(v):
+    def record(_emu, v):
         if v.last_setpoint_s != seen[0] and isinstance(v.last_setpoint_s, float) and v.last_setpoint_s >= 0.0:
             seen[0] = v.last_setpoint_s
             applied.append(v.last_setpoint_s)
@@ -134,7 +135,7 @@ async def test_lockstep_applies_each_answer_at_its_sample_time_plus_the_controll
 async def test_uplink_delay_takes_effect_on_the_virtual_clock():
     applied: list[float] = []
 
-    def record(v):
+    def record(_emu, v):
         if not applied or v.last_setpoint_s != applied[-1]:
             applied.append(v.last_setpoint_s)
 
@@ -154,7 +155,7 @@ async def test_lost_setpoints_leave_the_last_in_force_and_the_offboard_loss_time
     lost: list[float] = []       # ... and without an offboard signal (older than COM_OF_LOSS_T)
     thrust: list[float] = []     # the thrust setpoint in force during the outage
 
-    def record(v):
+    def record(_emu, v):
         if v.mode.name == "OFFBOARD":
             offboard.append(v.time_s)
             if not v.offboard_signal:
@@ -192,8 +193,14 @@ async def _digest(seed: int) -> tuple[str, dict, float]:
               "uplink": {"drop_probability": 0.2, "delay_s": 0.01, "jitter_s": 0.01, "duplicate_probability": 0.1,
                          "reorder_probability": 0.1, "reorder_delay_s": 0.03},
               "downlink": {"drop_probability": 0.2, "delay_s": 0.01, "jitter_s": 0.01, "corrupt_probability": 0.05}}
-    emu, _ = await _fly(_cfg(faults), 4.0)
-    return emu.sent_digest(), emu.counters(), float(-emu.true_state().position_ned_m[2])
+    at_4_s: list[tuple[str, dict, float]] = []  # taken at the step that reaches 4 s of virtual time
+
+    def snapshot(emu, v):
+        if not at_4_s and v.time_s >= 4.0:
+            at_4_s.append((emu.sent_digest(), emu.counters(), float(-v.true_state().position_ned_m[2])))
+
+    await _fly(_cfg(faults), 4.1, snapshot)
+    return at_4_s[0]
 
 
 @async_test

@@ -1,9 +1,8 @@
-"""The emulator over real loopback sockets: lockstep, the paper plant on the wire, bad input, the CLI."""
+"""The emulator over real loopback sockets: the lockstep clock idle, the paper plant on the wire, bad input, the CLI."""
 
 from __future__ import annotations
 
 import asyncio
-import math
 
 import numpy as np
 import pytest
@@ -20,50 +19,17 @@ pytestmark = pytest.mark.sitl
 
 
 def lockstep_config(**over):
-    base = {"clock": {"mode": "lockstep", "lockstep_timeout_s": 5.0}, "vehicle": {"estimator_init_s": 0.0}}
+    base = {"clock": {"mode": "lockstep", "lockstep_timeout_s": 30.0}, "vehicle": {"estimator_init_s": 0.0}}
     for k, v in over.items():
         base[k] = {**base.get(k, {}), **v}
     return sim_config(**base)
 
 
-async def _fly_lockstep(n_steps: int, cfg) -> list[tuple]:
-    async with Emulator(cfg, link_url="udpin://127.0.0.1:0", clock="lockstep") as emu:
-        gcs = await UdpGcs.open(emu.local_address)
-        try:
-            gcs.send(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
-            gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
-                                                      0))
-            await gcs.recv("COMMAND_ACK")
-            odo = []
-            for k in range(n_steps):
-                gcs.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0,
-                                                                 0.5 + 0.2 * math.sin(0.05 * k)))
-                if k == 0:
-                    gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0,
-                                                              0, 0))
-                m = await gcs.recv("ODOMETRY", where=lambda m, k=k: m.time_usec == round((k + 1) * 4000))
-                odo.append((m.time_usec, m.x, m.y, m.z, m.vz, *m.q))
-            assert emu.vehicle.step_count == n_steps
-            return odo
-        finally:
-            gcs.close()
-
-
 @async_test
-async def test_lockstep_advances_one_step_per_setpoint_and_is_deterministic():
-    cfg = lockstep_config()
-    a = await _fly_lockstep(150, cfg)
-    b = await _fly_lockstep(150, cfg)
-    assert [r[0] for r in a] == [4000 * (k + 1) for k in range(150)]
-    assert a == b
-    assert a[-1][3] < -0.05  # it climbed
-
-
-@async_test
-async def test_lockstep_greets_a_new_peer_with_a_heartbeat_before_any_step():
-    # udpin: the boot HEARTBEAT had nobody to go to; the first client must not wait for the 1 Hz slot, which an
-    # idle lockstep clock (one step per lockstep_timeout_s) would reach only after many seconds.
-    cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 10.0})
+async def test_lockstep_greets_a_new_peer_with_a_heartbeat_while_waiting_at_the_first_sample():
+    # udpin: the boot HEARTBEAT had nobody to go to; the first client must not wait for the 1 Hz slot. The clock
+    # waits (10 s of wall time) at its first state sample for an answer that nobody sends.
+    cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 10.0}, vehicle={"estimator_init_s": 0.0})
     async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
         gcs = await UdpGcs.open(emu.local_address)
         try:
@@ -83,7 +49,7 @@ async def test_lockstep_greets_a_new_peer_with_a_heartbeat_before_any_step():
 
 @async_test
 async def test_lockstep_sends_the_boot_heartbeat_as_soon_as_the_link_opens():
-    cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 10.0})
+    cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 10.0}, vehicle={"estimator_init_s": 0.0})
     gcs = await UdpGcs.open(local_port=0)
     try:
         async with Emulator(cfg, link_url=f"udpout://127.0.0.1:{gcs.port}?follow=1") as emu:
@@ -98,43 +64,16 @@ async def test_lockstep_sends_the_boot_heartbeat_as_soon_as_the_link_opens():
 
 
 @async_test
-async def test_lockstep_duplicated_setpoint_datagram_does_not_step_again():
-    async with Emulator(lockstep_config(clock={"lockstep_timeout_s": 10.0}), link_url="udpin://127.0.0.1:0") as emu:
-        gcs = await UdpGcs.open(emu.local_address)
-        try:
-            frame = mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3).pack(gcs.mav)
-            gcs.mav.seq += 1
-            for _ in range(3):
-                gcs.send_bytes(frame)
-            gcs.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3))  # new seq
-            await gcs.recv("ODOMETRY", timeout_s=30.0, where=lambda m: m.time_usec == 8000)
-            assert emu.vehicle.step_count == 2
-            assert emu.counters()["rx_duplicate_setpoints"] == 2
-        finally:
-            gcs.close()
-
-
-@async_test
-async def test_lockstep_keeps_stepping_on_timeouts_after_setpoints_stop():
-    cfg = lockstep_config(clock={"lockstep_timeout_s": 0.01})
-    async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
-        gcs = await UdpGcs.open(emu.local_address)
-        try:
-            for k in range(5):
-                gcs.send(mav.MAVLink_set_attitude_target_message(k, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.3))
-            await gcs.recv("ODOMETRY", timeout_s=30.0, where=lambda m: m.time_usec >= 20000)
-            assert await emu.wait_for(lambda v: v.step_count >= 40, timeout_s=60.0)
-            assert emu.vehicle.counters["rx_setpoints"] == 5
-        finally:
-            gcs.close()
-
-
-@async_test
-async def test_lockstep_steps_after_timeout_without_setpoints():
+async def test_lockstep_runs_the_estimator_start_up_without_waiting_and_then_paces_by_the_timeout():
+    # No state sample before the estimator initializes (1 s): nothing to wait for, virtual time runs free; then
+    # each unanswered sample (ODOMETRY at 30 Hz) costs one timeout.
     cfg = sim_config(clock={"mode": "lockstep", "lockstep_timeout_s": 0.01})
     async with Emulator(cfg, link_url="udpin://127.0.0.1:0") as emu:
-        assert await emu.wait_for(lambda v: v.step_count >= 20, timeout_s=30.0)
-        assert emu.time_s == pytest.approx(emu.vehicle.step_count * 0.004)
+        assert await emu.wait_for(lambda v: v.time_s >= 1.3, timeout_s=60.0)
+        assert emu.time_s == pytest.approx(emu.vehicle.step_count * emu.vehicle.dt_s)
+        c = emu.counters()
+        assert c["clock.unanswered"] >= 5 and c["clock.samples"] >= c["clock.unanswered"]
+        assert c.get("clock.answers", 0) == 0
 
 
 @async_test
@@ -150,10 +89,13 @@ async def test_paper_plant_odometry_round_trips_through_frames():
             controls = [0.02, -0.01, 0.015, 0.36, 0, 0, 0, 0]
             gcs.send(mav.MAVLink_set_actuator_control_target_message(0, 0, 1, 1, controls))
             gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
-            for k in range(30):
-                gcs.send(mav.MAVLink_set_actuator_control_target_message(0, 0, 1, 1, controls))
-                m = await gcs.recv("ODOMETRY", where=lambda m, k=k: m.time_usec == round((k + 2) * 1e4))
-            x = emu.vehicle.plant.x
+            t_us = -1
+            for _ in range(30):  # answer each sample; the clock waits at the newest one until it is answered
+                m = await gcs.recv("ODOMETRY", where=lambda m, t=t_us: m.time_usec > t)
+                t_us = m.time_usec
+                gcs.send(mav.MAVLink_set_actuator_control_target_message(t_us, 0, 1, 1, controls))
+            m = await gcs.recv("ODOMETRY", where=lambda m, t=t_us: m.time_usec > t)
+            x = emu.vehicle.plant.x  # the clock is waiting at the sample m for its answer
             f32 = np.float32
             assert (m.frame_id, m.child_frame_id) == (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED)
             np.testing.assert_array_equal([m.x, m.y, m.z], frames.paper_to_ned(x[0:3]).astype(f32))

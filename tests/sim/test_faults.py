@@ -113,3 +113,18 @@ async def test_downlink_outage_silences_telemetry_for_its_window():
             assert emu.counters()["downlink.outage_dropped"] > 0
         finally:
             gcs.close()
+
+
+def test_control_loop_traffic_meets_the_same_faults_whatever_other_traffic_goes_by():
+    from sim_bridge.faults import LOOP, OTHER
+
+    f = DirectionFaults(drop_probability=0.3, jitter_s=0.01, duplicate_probability=0.1)
+    quiet, busy = FaultInjector(f, 3, UPLINK), FaultInjector(f, 3, UPLINK)
+    loop_quiet, loop_busy = [], []
+    for i, p in enumerate(PACKETS[:500]):
+        loop_quiet.append(quiet(p, LOOP))
+        for _ in range(i % 3):  # heartbeats and commands in between, as many as the wall clock made
+            busy(b"other", OTHER)
+        loop_busy.append(busy(p, LOOP))
+    assert loop_quiet == loop_busy
+    assert sum(1 for o in loop_quiet if not o) > 100
