@@ -35,7 +35,8 @@ TARGET_LOCKSTEP_X = 20.0
 RATES_HZ = (100.0, 250.0, 1000.0)
 DURATION_S = 20.0
 RESULTS = REPO / "out" / "bench" / "latency.json"
-LABELS = {"echo": "pymavlink echo (floor)", "offboard": "offboard run", "mavsdk": "MAVSDK set_attitude + law",
+LABELS = {"raw": "asyncio echo, no decode", "echo": "pymavlink echo (floor)", "offboard": "offboard run",
+          "mavsdk": "MAVSDK set_attitude + law",
           "internal": "offboard run, arrival->send"}
 
 
@@ -168,7 +169,13 @@ def main(argv: list[str] | None = None) -> None:
         print(f"state-in -> setpoint-out, socket to socket on loopback, the same ODOMETRY stream, "
               f"{args.duration:g} s per row")
         rows = asyncio.run(bench_latency(tuple(args.rates), args.duration, tuple(args.clients)))
-    lock = bench_lockstep() if "lockstep" not in args.skip else None
+    lock = None
+    if "lockstep" not in args.skip:
+        try:
+            lock = bench_lockstep()
+        except Exception as exc:  # the emulator's flight must not take the latency figures down with it
+            print(f"lockstep: the demo flight failed: {exc!r}")
+            args.skip.append("lockstep")
     results = results_json(rows, command, lock)
     if rows:
         print_latency(results)

@@ -4,6 +4,10 @@
     The floor of this stack: a bare pymavlink asyncio echo on ``127.0.0.1:PORT`` that decodes each ODOMETRY with
     pymavlink and answers a fixed SET_ATTITUDE_TARGET (level, thrust 0.5), stamped with the sample's time
     (``time_boot_ms = time_usec / 1000``) so that the stimulus can match it. No law, no state conversion.
+``python -m bench.clients raw PORT``
+    What the event loop's wake-up and the sockets cost alone: an asyncio echo that decodes nothing, reads the
+    sample's time from the datagram's bytes and answers a SET_ATTITUDE_TARGET packed once (its time and CRC
+    patched in).
 ``python -m bench.clients mavsdk PORT DURATION_S``
     MAVSDK 4.x (``TelemetryAsync.subscribe_odometry`` → ``OffboardAsync.set_attitude``) with the project's law
     doing the work: each ODOMETRY becomes a state sample (``offboard.service.state.make_sample``), the control
@@ -58,9 +62,37 @@ class Echo(asyncio.DatagramProtocol):
                 self.transport.sendto(buf, addr)
 
 
-async def echo(port: int) -> None:
+class RawEcho(asyncio.DatagramProtocol):
+    """Answer each ODOMETRY datagram with a pre-packed SET_ATTITUDE_TARGET, no decoding."""
+
+    def __init__(self) -> None:
+        from pymavlink.generator.mavcrc import x25crc
+
+        self.crc = x25crc
+        mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        frame = mavlink2.MAVLink_set_attitude_target_message(
+            0xFFFFFFFF, 1, 1, 0b00000111, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5).pack(mav)
+        self.frame = bytearray(frame)  # time_boot_ms at bytes 10..13 (non-zero, so never trimmed)
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        if len(data) < 18 or data[0] != 0xFD or (data[7] | data[8] << 8 | data[9] << 16) != 331:
+            return
+        time_usec = int.from_bytes(data[10:18], "little")
+        f = self.frame
+        f[10:14] = (int(round(time_usec * 1e-3)) & 0xFFFFFFFF).to_bytes(4, "little")
+        f[-2:] = self.crc(bytes(f[1:-2]) + bytes((mavlink2.MAVLink_set_attitude_target_message.crc_extra,))
+                          ).crc.to_bytes(2, "little")
+        assert self.transport is not None
+        self.transport.sendto(bytes(f), addr)
+
+
+async def echo(port: int, protocol: type[asyncio.DatagramProtocol] = Echo) -> None:
     loop = asyncio.get_running_loop()
-    transport, _ = await loop.create_datagram_endpoint(Echo, local_addr=("127.0.0.1", port))
+    transport, _ = await loop.create_datagram_endpoint(protocol, local_addr=("127.0.0.1", port))
     try:
         await asyncio.Event().wait()  # until the harness ends the process
     finally:
@@ -110,13 +142,13 @@ async def mavsdk_client(port: int, duration_s: float) -> None:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) >= 2 and argv[0] == "echo":
-        asyncio.run(echo(int(argv[1])))
+    if len(argv) >= 2 and argv[0] in ("echo", "raw"):
+        asyncio.run(echo(int(argv[1]), Echo if argv[0] == "echo" else RawEcho))
         return 0
     if len(argv) >= 3 and argv[0] == "mavsdk":
         asyncio.run(mavsdk_client(int(argv[1]), float(argv[2])))
         return 0
-    print("usage: python -m bench.clients echo PORT | mavsdk PORT DURATION_S", file=sys.stderr)
+    print("usage: python -m bench.clients echo|raw PORT | mavsdk PORT DURATION_S", file=sys.stderr)
     return 2
 
 

@@ -6,6 +6,9 @@ service's reference trajectory at a fixed rate (absolute schedule). It stamps ea
 and matches the two by the sample's id (``time_boot_ms`` of the answer, or the id the MAVSDK client carries in
 the thrust). The clients, each in its own process:
 
+``raw``
+    ``python -m bench.clients raw``: an asyncio echo that decodes nothing: the event loop's wake-up and the
+    sockets alone.
 ``echo``
     ``python -m bench.clients echo``: pymavlink decodes ODOMETRY, a fixed SET_ATTITUDE_TARGET goes back: the floor
     of a Python/pymavlink/asyncio stack on this machine.
@@ -37,7 +40,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from bench._common import NAN21, OFFBOARD_MODE, REPO, free_udp_port
 from bench.clients import id_from_thrust
 
-CLIENTS = ("echo", "offboard", "mavsdk")
+CLIENTS = ("raw", "echo", "offboard", "mavsdk")
 WARMUP_S = 1.0  # answers are measured from this long after the client first answered
 
 
@@ -203,8 +206,8 @@ async def measure(client: str, rate_hz: float, duration_s: float, setup_timeout_
     port = free_udp_port()
     row = Row(client, rate_hz, duration_s)
     log_dir: Path | None = None
-    if client == "echo":
-        cmd = [sys.executable, "-m", "bench.clients", "echo", str(port)]
+    if client in ("echo", "raw"):
+        cmd = [sys.executable, "-m", "bench.clients", client, str(port)]
     elif client == "mavsdk":
         cmd = [sys.executable, "-m", "bench.clients", "mavsdk", str(port), str(duration_s + setup_timeout_s)]
     elif client == "offboard":

@@ -1,0 +1,120 @@
+"""Write the latency tables of README.md and docs/service.md from one run's figures.
+
+``python -m bench.tables [LATENCY_JSON]`` reads ``out/bench/latency.json`` (written by ``python -m bench`` or
+``python -m bench bench_service``) and ``out/bench/stages.json`` (``bench_stages``, when present), and replaces
+what lies between the ``<!-- bench:latency -->`` and ``<!-- /bench:latency -->`` markers (and the
+``bench:stages`` ones in docs/service.md) with tables made from them: both documents show the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from bench._common import REPO
+
+LATENCY_JSON = REPO / "out" / "bench" / "latency.json"
+STAGES_JSON = REPO / "out" / "bench" / "stages.json"
+NAMES = {"raw": "asyncio echo, no decode", "echo": "pymavlink echo (**floor**)", "offboard": "`offboard run`",
+         "mavsdk": "MAVSDK `set_attitude`, same law", "internal": "`offboard run` receipt → send (its CSV)"}
+
+
+def _us(x: float) -> str:
+    if not math.isfinite(x):
+        return "–"
+    return f"{x / 1000:.1f} ms" if x >= 10_000 else f"{x:.0f} µs"
+
+
+def _floor(results: dict[str, Any], rate_hz: float) -> dict[str, float] | None:
+    for r in results["rows"]:
+        if r["client"] == "echo" and r["rate_hz"] == rate_hz and r["round_trip_us"]["n"]:
+            return r["round_trip_us"]
+    return None
+
+
+def provenance(results: dict[str, Any]) -> str:
+    m = results["machine"]
+    return (f"Measured {results['date']} with `{results['command']}` on {m['cpu']} ({m['cores']} cores, "
+            f"shared with other work; load average {m['load_1min']:.1f} at the end), Python {m['python']}.")
+
+
+def latency_table(results: dict[str, Any], clients: tuple[str, ...] = ("raw", "echo", "offboard", "mavsdk"),
+                  internal: bool = True) -> str:
+    """Rate × client: p50 / p99 / max socket to socket, and the ratio of p50 and p99 to the floor."""
+    lines = ["| rate | client | p50 | p99 | max | p50 / floor | p99 / floor |", "|---|---|---|---|---|---|---|"]
+    for r in results["rows"]:
+        if r["client"] not in clients:
+            continue
+        floor = _floor(results, r["rate_hz"])
+        entries = [(NAMES[r["client"]], r["round_trip_us"])]
+        if internal and "internal_us" in r:
+            entries.append((NAMES["internal"], r["internal_us"]))
+        for name, s in entries:
+            if not s["n"]:
+                lines.append(f"| {r['rate_hz']:g} Hz | {name} | no answer ({r.get('error') or 'no data'}) "
+                             "| | | | |")
+                continue
+            ratio = (f"{s['p50'] / floor['p50']:.2f}× | {s['p99'] / floor['p99']:.2f}×" if floor else "– | –")
+            lines.append(f"| {r['rate_hz']:g} Hz | {name} | {_us(s['p50'])} | {_us(s['p99'])} | {_us(s['max'])} "
+                         f"| {ratio} |")
+    return "\n".join(lines)
+
+
+def verdict_line(results: dict[str, Any]) -> str:
+    t = results["targets"]
+    floor = _floor(results, t["rate_hz"])
+    for r in results["rows"]:
+        if r["client"] == "offboard" and r["rate_hz"] == t["rate_hz"] and r["round_trip_us"]["n"] and floor:
+            s = r["round_trip_us"]
+            ratio = s["p50"] / floor["p50"]
+            p50_ok, p99_ok = ratio <= t["p50_ratio"], s["p99"] <= t["p99_us"]
+            return (f"Targets at {t['rate_hz']:g} Hz: p50 ≤ {t['p50_ratio']:g}× the floor "
+                    f"({'met' if p50_ok else 'missed'}: {ratio:.2f}×), p99 ≤ {t['p99_us'] / 1000:g} ms "
+                    f"({'met' if p99_ok else 'missed'}: {_us(s['p99'])}).")
+    return "No verdict: the run has no `offboard run` or floor row at the target rate."
+
+
+def stages_table(stages: dict[str, Any]) -> str:
+    lines = ["| stage | paced at 250 Hz, p50 / p99 | back to back, p50 / p99 |", "|---|---|---|"]
+    for name, paced in stages["paced"].items():
+        hot = stages["hot"][name]
+        lines.append(f"| {name} | {_us(paced['p50'])} / {_us(paced['p99'])} | {_us(hot['p50'])} / "
+                     f"{_us(hot['p99'])} |")
+    return "\n".join(lines)
+
+
+def replace_block(text: str, name: str, body: str) -> str:
+    """``text`` with what lies between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` set to ``body``."""
+    pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(\n<!-- /bench:{name} -->)", re.S)
+    if not pattern.search(text):
+        raise SystemExit(f"no <!-- bench:{name} --> ... <!-- /bench:{name} --> block to fill")
+    return pattern.sub(lambda m: m.group(1) + body + m.group(2), text, count=1)
+
+
+def main(argv: list[str]) -> int:
+    path = Path(argv[0]) if argv else LATENCY_JSON
+    if not path.is_file():
+        print(f"python -m bench.tables: {path} not found (run python -m bench first)", file=sys.stderr)
+        return 2
+    results = json.loads(path.read_text())
+    readme = REPO / "README.md"
+    readme_body = "\n\n".join([provenance(results), latency_table(results, ("echo", "offboard", "mavsdk"),
+                                                                 internal=False), verdict_line(results)])
+    readme.write_text(replace_block(readme.read_text(), "latency", readme_body))
+    docs = REPO / "docs" / "service.md"
+    text = replace_block(docs.read_text(), "latency",
+                         "\n\n".join([provenance(results), latency_table(results), verdict_line(results)]))
+    if STAGES_JSON.is_file():
+        stages = json.loads(STAGES_JSON.read_text())
+        text = replace_block(text, "stages", f"{stages['date']}, same machine:\n\n" + stages_table(stages))
+    docs.write_text(text)
+    print(f"README.md and docs/service.md: tables of {results['date']} from {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
