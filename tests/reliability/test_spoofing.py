@@ -73,7 +73,8 @@ class _Spoofer:
 
 
 async def _fly_with_spoofer(tmp_path: Path, say) -> dict[str, Any]:
-    sim_cfg = load_sim_config(SIM_CONFIGS["attitude"], overrides={
+    # the ideal vehicle: the bound below is about the spoofer, not the default vehicle's wind and noise
+    sim_cfg = load_sim_config(SIM_CONFIGS["attitude"].with_name("ideal.yaml"), overrides={
         "clock": {"lockstep_timeout_s": 0.005}, "vehicle": {"estimator_init_s": 0.0}})
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
         arm=True, output="attitude", end_action="hold", hold_s=1.0, max_rate_hz=1.0 / sim_cfg.plant.dt_s,

@@ -27,7 +27,8 @@ def test_a_30_m_sideways_jump_saturates_for_seconds_and_the_altitude_holds(tmp_p
     rows = list(csv.DictReader((tmp_path / "logs" / "controller.csv").open()))
     flying = [r for r in rows if r["phase"] in ("trajectory", "hold")]
     saturated = [r for r in flying if r["saturated"] in ("1", "True")]
-    period_s = float(flying[1]["t_s"]) - float(flying[0]["t_s"])
+    # the mean sample period (100 Hz state samples on 4 ms vehicle steps come 8 or 12 ms apart)
+    period_s = (float(flying[-1]["t_s"]) - float(flying[0]["t_s"])) / (len(flying) - 1)
     assert len(saturated) * period_s > 2.0, f"saturated for {len(saturated) * period_s:.2f} s only"
     # the altitude stays within 0.3 m of the reference's (constant) altitude throughout
     worst = max(abs(up - START_ALTITUDE_M) for up in f.up_m)

@@ -40,12 +40,15 @@ def test_torque_mode_on_paper_plant_reproduces_the_offline_replication(tmp_path:
     assert diff.max() <= 0.01, f"max position difference {diff.max():.4f} m at t = {worst_t:.2f} s"
 
 
-def test_attitude_mode_on_rigid_body_tracks_within_5_cm_rms(tmp_path: Path) -> None:
+def test_attitude_mode_on_the_non_ideal_rigid_body_tracks_within_its_measured_rms(tmp_path: Path) -> None:
     report = fly_demo(tmp_path, output="attitude", figures=False, quiet=True)
     assert report["ok"], report["message"]
     for axis in "xyz":
-        assert report[f"rms_{axis}_m"] <= 0.05, f"RMS {axis} = {report[f'rms_{axis}_m']:.3f} m"
-    assert report["trajectory_samples"] >= 14000  # 60 s at 250 Hz
+        # about 3x the RMS measured on configs/sim/default.yaml (x 0.103, y 0.035, z 0.087 m: wind, gusts, +10 %
+        # mass, noise, estimator delay)
+        bound = {"x": 0.3, "y": 0.1, "z": 0.25}[axis]
+        assert report[f"rms_{axis}_m"] <= bound, f"RMS {axis} = {report[f'rms_{axis}_m']:.3f} m"
+    assert report["trajectory_samples"] >= 5900  # 60 s of the estimator's 100 Hz samples
     assert not report["armed_at_end"]  # landed and auto-disarmed
 
 
@@ -60,7 +63,8 @@ def test_link_loss_mid_flight_failsafes_and_resumes(tmp_path: Path) -> None:
     # the vehicle's own failsafe (COM_OBL_RC_ACT = 0: Position) took it out of OFFBOARD during the outage (the
     # service sees POSCTL, or, when its retried Hold lands before the next heartbeat, AUTO.LOITER) ...
     assert report["vehicle_offboard_losses"] >= 1
-    assert "vehicle left OFFBOARD for POSCTL" in text or "vehicle left OFFBOARD for AUTO.LOITER (our failsafe)" in text
+    # PX4's offboard-loss action without manual control is Hold (or the service's own failsafe got there first)
+    assert "vehicle left OFFBOARD for AUTO.LOITER" in text
     assert report["emulator"]["uplink.outage_dropped"] > 0 and report["emulator"]["downlink.outage_dropped"] > 0
     # ... and the service's: state lost (learning frozen, level hover), its own Hold attempt, state back, then
     # offboard re-engaged and the trajectory resumed from where the vehicle was, to the end point and a landing
@@ -126,7 +130,8 @@ def test_offboard_run_flies_offboard_sim_with_px4_default_gains_through_the_whol
     t = np.array([float(r["t"]) for r in rows])
     p = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows])
     ref = np.array([[float(r["xd"]), float(r["yd"]), float(r["zd"])] for r in rows])
-    assert t[-1] >= 60.0 and len(t) >= 60 * 240  # the whole trajectory, at the vehicle's 250 Hz
+    assert t[-1] >= 60.0 and len(t) >= 60 * 95  # the whole trajectory, at the estimator's 100 Hz
     err = np.linalg.norm(p - ref, axis=1)
-    assert err.max() <= 0.1, f"max tracking error {err.max():.3f} m at t = {t[err.argmax()]:.2f} s"
+    # the non-ideal default vehicle (wind, gusts, +10 % mass, noise): 0.48 m measured, at the start's transient
+    assert err.max() <= 1.0, f"max tracking error {err.max():.3f} m at t = {t[err.argmax()]:.2f} s"
     assert np.linalg.norm(p[-1] - (p[0] + [20.0, 5.0, 10.0])) < 0.1  # at the end point (start: where it stood)
