@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from offboard import frames
 from offboard.config import read_paper_plant
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.dynamics import paper_plant, rigid_body
+from sim_bridge import wire
 from sim_bridge.estimator import EstimatorConfig
 from sim_bridge.mixer import QuadXGeometry
 from sim_bridge.params import default_specs
@@ -498,10 +498,10 @@ def build_plant(pc: PlantConfig, airborne_altitude_m: float | None = None) -> Pl
         p0[2] = -float(airborne_altitude_m)
     if pc.model == "paper":
         x0 = np.zeros(paper_plant.STATE_SIZE)
-        x0[0:3] = frames.ned_to_paper(p0)
+        x0[0:3] = wire.ned_to_paper(p0)
         x0[6] = pc.initial_yaw_rad
         return PaperPlant(pc.paper, pc.limits, pc.nominal, x0, ground_contact=pc.ground_contact)
-    x0 = rigid_body.initial_state(p0, frames.quat_from_euler_zyx(0.0, 0.0, pc.initial_yaw_rad))
+    x0 = rigid_body.initial_state(p0, wire.quat_from_euler_zyx(0.0, 0.0, pc.initial_yaw_rad))
     if airborne_altitude_m is not None:
         x0[13] = min(pc.rigid_body.mass_kg * pc.rigid_body.gravity_m_s2, pc.limits.max_thrust_n)  # motor thrust
     return RigidBodyPlant(pc.rigid_body, pc.limits, pc.nominal, pc.wind, x0, ground_contact=pc.ground_contact,

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offboard import frames
 from offboard._jit import njit
 from offboard.mat3 import cross, mv
+from sim_bridge import wire
 
 
 @dataclass
@@ -72,7 +72,7 @@ def _sign(v: float) -> float:
 @njit(cache=True)
 def _attitude_rate(q: np.ndarray, q_sp: np.ndarray, p: np.ndarray, max_rate: np.ndarray, ff: np.ndarray,
                    use_ff: bool) -> np.ndarray:
-    q_err = frames.quat_multiply(frames.quat_conjugate(q), q_sp)
+    q_err = wire.quat_multiply(wire.quat_conjugate(q), q_sp)
     if q_err[0] < 0.0:
         q_err = -q_err
     out = np.empty(3)
@@ -281,21 +281,21 @@ def px4_attitude_rates(q: np.ndarray, q_sp: np.ndarray, gain: np.ndarray, yaw_we
     feed-forward ``yawspeed_sp`` (about the world's z axis, NaN: none) is added in body axes; each axis is clipped
     to ``rate_limit``.
     """
-    R = frames.rotation_from_quat(q)
-    R_sp = frames.rotation_from_quat(q_sp)
+    R = wire.rotation_from_quat(q)
+    R_sp = wire.rotation_from_quat(q_sp)
     e_z = R[:, 2].copy()
     e_z_d = R_sp[:, 2].copy()
     qd_red = _quat_between(e_z, e_z_d)
     if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
         qd_red = q_sp.copy()
     else:
-        qd_red = frames.quat_multiply(qd_red, q)
-    q_mix = _canonical(frames.quat_multiply(frames.quat_conjugate(qd_red), q_sp))
+        qd_red = wire.quat_multiply(qd_red, q)
+    q_mix = _canonical(wire.quat_multiply(wire.quat_conjugate(qd_red), q_sp))
     w = min(max(yaw_weight, 0.0), 1.0)
     c0 = min(max(q_mix[0], -1.0), 1.0)
     c3 = min(max(q_mix[3], -1.0), 1.0)
-    qd = frames.quat_multiply(qd_red, np.array([math.cos(w * math.acos(c0)), 0.0, 0.0, math.sin(w * math.asin(c3))]))
-    qe = _canonical(frames.quat_multiply(frames.quat_conjugate(q), qd))
+    qd = wire.quat_multiply(qd_red, np.array([math.cos(w * math.acos(c0)), 0.0, 0.0, math.sin(w * math.asin(c3))]))
+    qe = _canonical(wire.quat_multiply(wire.quat_conjugate(q), qd))
     out = np.empty(3)
     for k in range(3):
         g = gain[k]
@@ -348,7 +348,7 @@ def bodyz_to_attitude(body_z_ned: np.ndarray, yaw_rad: float) -> np.ndarray:
     R[:, 0] = x
     R[:, 1] = y
     R[:, 2] = z
-    return frames.quat_from_rotation(R)
+    return wire.quat_from_rotation(R)
 
 
 @dataclass

@@ -19,8 +19,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from offboard import frames
 from sim_bridge import mixer as mx
+from sim_bridge import wire
 from sim_bridge.control import (
     PositionController,
     PositionGains,
@@ -230,7 +230,7 @@ class InnerLoops:
         if landed:
             self.hte.invalidate()
             return
-        R = frames.rotation_from_quat(e.q_ned_frd)
+        R = wire.rotation_from_quat(e.q_ned_frd)
         acc_up = -(R @ e.specific_force_frd_m_s2)[2] - self.g
         thrust_allocated = self.thrust_sp - float(self.unallocated[3])
         thrust_up = thrust_allocated * R[2, 2]
@@ -277,4 +277,4 @@ class InnerLoops:
 
 def yaw_of(e: TrueState) -> float:
     """The estimate's heading (rad, ZYX Euler yaw)."""
-    return float(frames.euler_zyx_from_quat(e.q_ned_frd)[2])
+    return float(wire.euler_zyx_from_quat(e.q_ned_frd)[2])

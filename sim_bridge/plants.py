@@ -19,10 +19,10 @@ from typing import Protocol
 
 import numpy as np
 
-from offboard import frames
 from offboard._jit import njit
 from offboard.dynamics import paper_plant, rigid_body
 from offboard.dynamics.rk4 import RK4_STAGES, rk4_combine, rk4_stage_state
+from sim_bridge import wire
 
 # Each plant step is one compiled call (clip, RK4 over ``offboard.dynamics.rk4``'s stages in their order,
 # ground, the derivative at the new state): calling the compiled derivative from Python four times costs
@@ -82,8 +82,8 @@ def _rigid_body_step(
             x[2] = 0.0
             x[3:6] = 0.0
             x[10:13] = 0.0
-            yaw = frames.euler_zyx_from_quat(x[6:10].copy())[2]
-            x[6:10] = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
+            yaw = wire.euler_zyx_from_quat(x[6:10].copy())[2]
+            x[6:10] = wire.quat_from_euler_zyx(0.0, 0.0, yaw)
     xdot = rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p)
     return x, xdot, torque, rigid_body.specific_force_frd(x, xdot, p.gravity_m_s2)
 
@@ -96,7 +96,7 @@ def _paper_step(
     """``(x_next, xdot at x_next, clipped body torque)`` of :meth:`PaperPlant.step` (thrust already clipped)."""
     p = _unpack_paper(packed_params)
     tau_frd = _clip_torque(torque_frd_nm, max_torque_nm)
-    tau = frames.generalized_from_body_torque(x[6:9].copy(), tau_frd)
+    tau = wire.generalized_from_body_torque(x[6:9].copy(), tau_frd)
     k = np.empty((RK4_STAGES, x.size))
     for s in range(RK4_STAGES):
         k[s] = paper_plant.plant_derivative(rk4_stage_state(x, h_s, k[s - 1], s), thrust_n, tau, p)
@@ -165,10 +165,10 @@ class PaperPlant:
     """The paper's Lagrangian model (``offboard.dynamics.paper_plant``) in the paper frame, published in
     NED/FRD.
 
-    The body torque is mapped to the generalized torque on ``η`` with
-    ``frames.generalized_from_body_torque`` and
-    the published state with ``frames`` (``quat_from_paper_angles``, ``body_rates_from_paper_rates``,
-    ``paper_to_ned``), so that a client converting back with ``frames`` recovers the plant's state exactly.
+    The body torque is mapped to the generalized torque on ``η`` with ``wire.generalized_from_body_torque`` and
+    the published state with the emulator's wire conventions (``sim_bridge.wire``: ``quat_from_paper_angles``,
+    ``body_rates_from_paper_rates``, ``paper_to_ned``), written apart from the controller's ``offboard.frames``;
+    a client converting back with ``offboard.frames`` recovers the plant's state to rounding.
     """
 
     def __init__(
@@ -205,7 +205,7 @@ class PaperPlant:
 
     def step_generalized(self, h_s: float, thrust_n: float, tau_generalized_nm: np.ndarray) -> None:
         """Like :meth:`step` but with the generalized torque on ``η`` given directly (offline comparisons)."""
-        tau_frd = frames.body_torque_from_generalized(
+        tau_frd = wire.body_torque_from_generalized(
             self.x[6:9].copy(), np.asarray(tau_generalized_nm, float)
         )
         self.step(h_s, thrust_n, tau_frd)
@@ -215,16 +215,16 @@ class PaperPlant:
 
     def true_state(self) -> TrueState:
         eta, eta_dot = self.x[6:9].copy(), self.x[9:12].copy()
-        q = frames.quat_from_paper_angles(eta)
-        a_ned = np.zeros(3) if self.on_ground() else frames.paper_to_ned(self._last_xdot[3:6].copy())
+        q = wire.quat_from_paper_angles(eta)
+        a_ned = np.zeros(3) if self.on_ground() else wire.paper_to_ned(self._last_xdot[3:6].copy())
         a_ned[2] -= self.params.gravity_m_s2
-        f_frd = frames.rotation_from_quat(q).T @ a_ned
+        f_frd = wire.rotation_from_quat(q).T @ a_ned
         return TrueState(
             time_s=self.time_s,
-            position_ned_m=frames.paper_to_ned(self.x[0:3].copy()),
-            velocity_ned_m_s=frames.paper_to_ned(self.x[3:6].copy()),
+            position_ned_m=wire.paper_to_ned(self.x[0:3].copy()),
+            velocity_ned_m_s=wire.paper_to_ned(self.x[3:6].copy()),
             q_ned_frd=q,
-            omega_frd_rad_s=frames.body_rates_from_paper_rates(eta, eta_dot),
+            omega_frd_rad_s=wire.body_rates_from_paper_rates(eta, eta_dot),
             specific_force_frd_m_s2=f_frd,
             thrust_n=self._thrust_n,
             torque_frd_nm=self._tau_frd.copy(),
@@ -317,7 +317,7 @@ class RigidBodyPlant:
         else:  # the state was set from outside since the last step
             f = rigid_body.specific_force_frd(self.x, self._last_xdot, self.params.gravity_m_s2)
         if self.on_ground():  # at rest on the ground: a = 0, the accelerometer reads -g along the vertical
-            f = frames.rotation_from_quat(self.x[6:10].copy()).T @ np.array(
+            f = wire.rotation_from_quat(self.x[6:10].copy()).T @ np.array(
                 [0.0, 0.0, -self.params.gravity_m_s2]
             )
         x = self.x.copy()  # one copy; the fields are disjoint views of it
@@ -377,7 +377,7 @@ def _add_noise(position: np.ndarray, velocity: np.ndarray, q: np.ndarray, omega:
         dq[0] = 1.0
         dq[1:4] = 0.5 * stds[2] * r[6:9]
         dq = dq / math.sqrt(dq[0] ** 2 + dq[1] ** 2 + dq[2] ** 2 + dq[3] ** 2)
-        q = frames.quat_multiply(q, dq)
+        q = wire.quat_multiply(q, dq)
         if q[0] < 0.0:
             q = -q
     w = omega + stds[3] * r[9:12]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from offboard import frames
+from sim_bridge import wire
 from sim_bridge.control import PositionSetpoint
 
 MAX_RATE_SETPOINT_RAD_S = 30.0
@@ -117,7 +117,7 @@ def decode_position_target(m: mav.MAVLink_set_position_target_local_ned_message,
     yaw_rate = 0.0 if mask & 0x800 else float(m.yaw_rate)
     if not (math.isfinite(yaw) and math.isfinite(yaw_rate) and abs(yaw_rate) < MAX_RATE_SETPOINT_RAD_S):
         return "SET_POSITION_TARGET_LOCAL_NED: invalid yaw or yaw rate"
-    return PositionSetpoint(pos, vel, acc, float(frames.wrap_pi(yaw)), yaw_rate)
+    return PositionSetpoint(pos, vel, acc, float(wire.wrap_pi(yaw)), yaw_rate)
 
 
 def decode_actuator_target(m: mav.MAVLink_set_actuator_control_target_message, max_thrust_n: float,

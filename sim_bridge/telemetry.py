@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from offboard import frames
+from sim_bridge import wire
 from sim_bridge.config import Battery, Home
 from sim_bridge.plants import TrueState
 
@@ -74,7 +74,7 @@ def heartbeat(custom_mode: int, base_mode: int, armed: bool) -> mav.MAVLink_hear
 
 
 def attitude(p: Published) -> mav.MAVLink_attitude_message:
-    roll, pitch, yaw = frames.euler_zyx_from_quat(p.est.q_ned_frd)
+    roll, pitch, yaw = wire.euler_zyx_from_quat(p.est.q_ned_frd)
     w = p.est.omega_frd_rad_s
     return mav.MAVLink_attitude_message(_ms(p.time_s), roll, pitch, yaw, w[0], w[1], w[2])
 
@@ -107,7 +107,7 @@ def odometry(p: Published) -> mav.MAVLink_odometry_message:
 
 def highres_imu(p: Published) -> mav.MAVLink_highres_imu_message:
     a, w = p.est.specific_force_frd_m_s2, p.est.omega_frd_rad_s
-    m = frames.rotation_from_quat(p.est.q_ned_frd).T @ MAG_FIELD_NED_GAUSS
+    m = wire.rotation_from_quat(p.est.q_ned_frd).T @ MAG_FIELD_NED_GAUSS
     alt = p.home.altitude_m - float(p.est.position_ned_m[2])
     pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
     return mav.MAVLink_highres_imu_message(_us(p.time_s), a[0], a[1], a[2], w[0], w[1], w[2], m[0], m[1], m[2],
@@ -118,7 +118,7 @@ def global_position_int(p: Published) -> mav.MAVLink_global_position_int_message
     x, v = p.est.position_ned_m, p.est.velocity_ned_m_s
     lat, lon, alt = geodetic_from_ned(p.home, x)
     home_d = float(p.home_ned_m[2]) if p.home_ned_m is not None else 0.0
-    yaw = float(frames.euler_zyx_from_quat(p.est.q_ned_frd)[2])
+    yaw = float(wire.euler_zyx_from_quat(p.est.q_ned_frd)[2])
     hdg = round(float(math.degrees(yaw) * 100.0)) % 36000
     return mav.MAVLink_global_position_int_message(
         _ms(p.time_s), round(float(lat * 1e7)), round(float(lon * 1e7)), round(float(alt * 1e3)),
