@@ -282,3 +282,25 @@ def test_full_normalized_thrust_is_max_thrust_upward_and_zero_thrust_stays_down(
         (t1, v1, _), (t2, v2, _) = up[k0 + 10], up[k0 + 35]
         m, g = v.plant.params.mass_kg, v.plant.params.gravity_m_s2
         assert (v2 - v1) / (t2 - t1) == pytest.approx(v.plant.limits.max_thrust_n / m - g, rel=0.1)
+
+
+def test_no_module_of_the_emulator_imports_offboard_frames():
+    """The emulator's side of the link takes its conventions from ``sim_bridge.wire`` only (read from the sources,
+    so that a new module cannot bring the controller's conventions back unnoticed)."""
+    import ast
+    from pathlib import Path
+
+    import sim_bridge
+
+    offenders = []
+    for path in sorted(Path(sim_bridge.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module == "offboard" and any(
+                    a.name == "frames" for a in node.names):
+                offenders.append(path.name)
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("offboard.frames"):
+                offenders.append(path.name)
+            elif isinstance(node, ast.Import) and any(a.name.startswith("offboard.frames") for a in node.names):
+                offenders.append(path.name)
+    assert len(list(Path(sim_bridge.__file__).parent.glob("*.py"))) > 10
+    assert offenders == []
