@@ -4,6 +4,7 @@ helpers and hand-derived cases, never ``offboard.frames`` (the controller's side
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,11 +13,13 @@ from pymavlink.dialects.v20 import common as mav
 from pymavlink.quaternion import QuaternionBase
 
 from sim_bridge import wire
-from sim_bridge.config import Home
+from sim_bridge.config import Home, load_sim_config
 from sim_bridge.plants import TrueState
 from sim_bridge.telemetry import Published, attitude, attitude_quaternion, local_position_ned, odometry
 
-from .conftest import command, run, sim_config
+from .conftest import command, run
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "sim"
 
 ARM, SET_MODE = mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_CMD_DO_SET_MODE
 RNG = np.random.default_rng(2026)
@@ -233,12 +236,16 @@ def _attitude_target(q: np.ndarray, thrust: float) -> mav.MAVLink_message:
                                                                   thrust))
 
 
-@pytest.mark.parametrize("model", ["rigid_body", "paper"])
-def test_a_hand_built_20_degree_roll_right_tilts_the_vehicle_right_and_accelerates_it_east(model):
+def _vehicle(config: str):
     from sim_bridge.vehicle import Vehicle
 
+    return Vehicle(load_sim_config(CONFIGS / config, {"vehicle": {"estimator_init_s": 0.0}}))
+
+
+@pytest.mark.parametrize("config", ["ideal.yaml", "paper.yaml"])
+def test_a_hand_built_20_degree_roll_right_tilts_the_vehicle_right_and_accelerates_it_east(config):
     q = _pymavlink_euler_q(20 * DEG, 0.0, 0.0)  # roll right, heading north
-    v = Vehicle(sim_config(plant={"model": model}, vehicle={"estimator_init_s": 0.0}))
+    v = _vehicle(config)
     command(v, ARM, 1)
     send = lambda: v.handle(_attitude_target(q, 0.7))  # noqa: E731
     send()
@@ -248,7 +255,7 @@ def test_a_hand_built_20_degree_roll_right_tilts_the_vehicle_right_and_accelerat
     run(v, 1.0, send)
     s2 = v.true_state()
     roll, pitch, yaw = QuaternionBase(list(s2.q_ned_frd)).euler
-    # measured on the ideal vehicle: roll 19.92° (rigid body) / 19.97° (paper), pitch and yaw 0, east 3.2 / 7.2 m/s
+    # measured: roll 19.92° (ideal rigid body) / 20.15° (paper plant), pitch and yaw 0, east +3.2 / +9.7 m/s in 1 s
     assert roll == pytest.approx(20 * DEG, abs=0.5 * DEG) and abs(pitch) < 0.5 * DEG and abs(yaw) < 0.5 * DEG
     assert (wire.rotation_from_quat(s2.q_ned_frd) @ [0.0, 1.0, 0.0])[2] > 0.3  # the right side is down
     assert s2.position_ned_m[2] < -1.0  # it flew: 0.7 is above hover
@@ -259,12 +266,10 @@ def test_a_hand_built_20_degree_roll_right_tilts_the_vehicle_right_and_accelerat
 
 def test_full_normalized_thrust_is_max_thrust_upward_and_zero_thrust_stays_down():
     """SET_ATTITUDE_TARGET.thrust 1 at level is ``max_thrust_n`` along ``-z_frd``: the body climbs at
-    ``max_thrust_n / m - g`` (measured 9.84 against 10.19 m/s² on the ideal vehicle: motor lag and drag)."""
-    from sim_bridge.vehicle import Vehicle
-
+    ``max_thrust_n / m - g`` (measured 9.81 against 10.19 m/s² on the ideal vehicle: motor lag and drag)."""
     level = np.array([1.0, 0.0, 0.0, 0.0])
     for thrust in (1.0, 0.0):
-        v = Vehicle(sim_config(vehicle={"estimator_init_s": 0.0}))
+        v = _vehicle("ideal.yaml")
         command(v, ARM, 1)
         send = lambda thrust=thrust, v=v: v.handle(_attitude_target(level, thrust))  # noqa: E731
         send()
