@@ -65,11 +65,12 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", outp
         if k == 0:
             fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), dpi=110, sharex=True)
             for i, ax in enumerate(axes):
-                ax.plot(t, des[:, i], "k--", lw=1.8, label="desired")
-                ax.plot(t, pos[:, i], color=f"C{i}", lw=1.2, label="actual")
+                # actual wide and pale underneath, desired dashed on top: both stay visible where they coincide
+                (actual,) = ax.plot(t, pos[:, i], color=f"C{i}", lw=3.0, alpha=0.6, label="actual")
+                (desired,) = ax.plot(t, des[:, i], "k--", lw=1.2, label="desired")
                 ax.set_ylabel(f"{AXES[i]} (m)")
                 ax.grid(True, ls="-.", alpha=0.6)
-                ax.legend(loc="best", fontsize=8)
+                ax.legend(handles=[desired, actual], loc="best", fontsize=8)
             axes[0].set_title(title + title_suffix)
             axes[-1].set_xlabel("Time (s)")
         else:
