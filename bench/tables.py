@@ -26,7 +26,7 @@ NAMES = {"raw": "asyncio echo, no decode", "echo": "pymavlink echo (**floor**)",
 def _us(x: float) -> str:
     if not math.isfinite(x):
         return "–"
-    return f"{x / 1000:.1f} ms" if x >= 10_000 else f"{x:.0f} µs"
+    return f"{x / 1000:.1f} ms" if x >= 1000 else f"{x:.0f} µs"
 
 
 def _floor(results: dict[str, Any], rate_hz: float) -> dict[str, float] | None:
@@ -89,10 +89,10 @@ def stages_table(stages: dict[str, Any]) -> str:
 
 def replace_block(text: str, name: str, body: str) -> str:
     """``text`` with what lies between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` set to ``body``."""
-    pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(\n<!-- /bench:{name} -->)", re.S)
+    pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(<!-- /bench:{name} -->)", re.S)
     if not pattern.search(text):
         raise SystemExit(f"no <!-- bench:{name} --> ... <!-- /bench:{name} --> block to fill")
-    return pattern.sub(lambda m: m.group(1) + body + m.group(2), text, count=1)
+    return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text, count=1)
 
 
 def main(argv: list[str]) -> int:
