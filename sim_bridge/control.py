@@ -363,9 +363,15 @@ class Px4RateGains:
 
 
 @njit(cache=True)
-def _px4_rate_pid(rate_sp: np.ndarray, rate: np.ndarray, accel: np.ndarray, integral: np.ndarray, p: np.ndarray,
-                  i: np.ndarray, d: np.ndarray, ff: np.ndarray, lim: np.ndarray, sat_pos: np.ndarray,
-                  sat_neg: np.ndarray, landed: bool, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+def _px4_rate_pid(rate_sp: np.ndarray, rate: np.ndarray, prev_rate: np.ndarray, accel_prev: np.ndarray,
+                  alpha: float, has_prev: bool, integral: np.ndarray, p: np.ndarray, i: np.ndarray, d: np.ndarray,
+                  ff: np.ndarray, lim: np.ndarray, sat_pos: np.ndarray, sat_neg: np.ndarray, landed: bool,
+                  dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(normalized torque, new integral, new filtered rate derivative)`` of :meth:`Px4RateControl.update`."""
+    accel = accel_prev.copy()
+    if has_prev:
+        for k in range(3):
+            accel[k] += alpha * ((rate[k] - prev_rate[k]) / dt_s - accel[k])
     torque = np.empty(3)
     new_integral = integral.copy()
     for k in range(3):
@@ -383,7 +389,7 @@ def _px4_rate_pid(rate_sp: np.ndarray, rate: np.ndarray, accel: np.ndarray, inte
         value = integral[k] + i_factor * i[k] * e * dt_s
         if math.isfinite(value):
             new_integral[k] = _clip(value, -lim[k], lim[k])
-    return torque, new_integral
+    return torque, new_integral, accel
 
 
 class Px4RateControl:
@@ -413,12 +419,12 @@ class Px4RateControl:
 
     def update(self, rate_sp_frd: np.ndarray, rate_frd: np.ndarray, dt_s: float, landed: bool = False) -> np.ndarray:
         rate = np.array(rate_frd, dtype=float)
-        if self._prev_rate is not None and dt_s > 0.0:
-            alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * self.dgyro_cutoff_hz))
-            self._accel = self._accel + alpha * ((rate - self._prev_rate) / dt_s - self._accel)
+        has_prev = self._prev_rate is not None and dt_s > 0.0
+        alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * self.dgyro_cutoff_hz)) if has_prev else 0.0
+        prev = rate if self._prev_rate is None else self._prev_rate
         self._prev_rate = rate
         g = self.gains
-        torque, self.integral = _px4_rate_pid(np.asarray(rate_sp_frd, dtype=float), rate, self._accel, self.integral,
-                                              g.p, g.i, g.d, g.ff, g.integral_limit, self.saturated_positive,
-                                              self.saturated_negative, landed, float(dt_s))
+        torque, self.integral, self._accel = _px4_rate_pid(
+            np.asarray(rate_sp_frd, dtype=float), rate, prev, self._accel, alpha, has_prev, self.integral, g.p, g.i,
+            g.d, g.ff, g.integral_limit, self.saturated_positive, self.saturated_negative, landed, float(dt_s))
         return torque

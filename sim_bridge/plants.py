@@ -109,6 +109,26 @@ def _paper_step(
     return x, paper_plant.plant_derivative(x, thrust_n, tau, p), tau_frd
 
 
+class NormalDraws:
+    """Standard normal draws ``width`` at a time from a seeded generator, fetched in blocks of ``block`` rows
+    (one numpy call per block instead of per draw; the same numbers, in the same order, as one call per draw)."""
+
+    def __init__(self, rng: np.random.Generator, width: int, block: int = 256) -> None:
+        self._rng = rng
+        self._width = width
+        self._block = block
+        self._rows = np.empty((0, width))
+        self._i = 0
+
+    def next(self) -> np.ndarray:
+        if self._i >= len(self._rows):
+            self._rows = self._rng.standard_normal((self._block, self._width))
+            self._i = 0
+        row = self._rows[self._i]
+        self._i += 1
+        return row
+
+
 @dataclass(frozen=True)
 class VehicleLimits:
     """Actuator limits, also the normalization of SET_ACTUATOR_CONTROL_TARGET (see docs/emulator.md)."""
@@ -266,6 +286,7 @@ class RigidBodyPlant:
         self.x = rigid_body.initial_state() if initial_state is None else np.array(initial_state, float)
         self.time_s = 0.0
         self._rng = np.random.default_rng(wind.seed)
+        self._gust_draws = NormalDraws(self._rng, 3)
         self._gust = np.zeros(3)
         self._thrust_cmd = 0.0
         self._torque_cmd = np.zeros(3)
@@ -286,7 +307,7 @@ class RigidBodyPlant:
         a = math.exp(-h_s / self.wind.gust_time_constant_s)
         self._gust = a * self._gust + math.sqrt(
             1.0 - a * a
-        ) * self.wind.gust_std_m_s * self._rng.standard_normal(3)
+        ) * self.wind.gust_std_m_s * self._gust_draws.next()
 
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
         """Integrate ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held: RK4 steps of
@@ -351,6 +372,7 @@ class NoisySensors:
     def __init__(self, noise: SensorNoise) -> None:
         self.noise = noise
         self._rng = np.random.default_rng(noise.seed)
+        self._draws = NormalDraws(self._rng, 15)
         self._stds = np.array([noise.position_m, noise.velocity_m_s, noise.attitude_rad, noise.gyro_rad_s,
                                noise.accel_m_s2], dtype=float)
         self._active = bool(np.max(self._stds) > 0.0)
@@ -358,7 +380,7 @@ class NoisySensors:
     def measure(self, s: TrueState) -> TrueState:
         if not self._active:
             return s
-        r = self._rng.standard_normal(15)
+        r = self._draws.next()
         position, velocity, q, omega, force = _add_noise(s.position_ned_m, s.velocity_ned_m_s, s.q_ned_frd,
                                                          s.omega_frd_rad_s, s.specific_force_frd_m_s2, r,
                                                          self._stds)
