@@ -61,6 +61,7 @@ class Scenario:
     slow: bool = False                # the suite runs a shortened version
     must_complete: bool = True        # False: only safety is required (no crash, no drop, Hold on its own)
     expect_pass: bool = True          # False: beyond the law's margin, the flight is expected to fail its bounds
+    seed: int = 0                     # the fault injectors' seed (faults.seed)
 
     @property
     def rejects_expected(self) -> bool:
@@ -251,7 +252,7 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
     # Injectors exist from the start (a placeholder fault), and get the scenario's faults at trajectory start.
     placeholder = DirectionFaults(outages_s=((1e9, 1e9 + 1.0),))
     sim_cfg = dataclasses.replace(sim_cfg, faults=dataclasses.replace(
-        sim_cfg.faults, uplink=placeholder, downlink=placeholder))
+        sim_cfg.faults, seed=sc.seed, uplink=placeholder, downlink=placeholder))
     cfg = _service_config(sc)
     reference = _reference(quick)
     track = _Track()

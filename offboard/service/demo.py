@@ -29,6 +29,10 @@ CONTROLLER_CONFIGS = {"attitude": None, "torque": REPO_ROOT / "configs" / "paper
 LOCKSTEP_SAFETY = {"max_state_age_s": 1.0, "failsafe_after_s": 1.0}
 # The state stream the service asks for and answers sample by sample: PX4's estimator output rate (EKF2, 100 Hz).
 STATE_RATE_HZ = 100.0
+# The emulator's clock per demo vehicle. The paper's plant is simulated as the paper does (its torque applied at
+# the sample, no compute or link latency): it steps at 10 ms, so the default 4 ms latency would take effect one
+# whole step later, and with the paper's gains that delay makes the hold at the end point diverge.
+SIM_CLOCK = {"attitude": {}, "torque": {"controller_latency_s": 0.0}}
 
 
 async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[str, Any] | None = None,
@@ -37,8 +41,10 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
 
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    overrides: dict[str, Any] = {}
-    overrides.update(sim_overrides or {})
+    overrides: dict[str, Any] = {"clock": dict(SIM_CLOCK[output])} if SIM_CLOCK[output] else {}
+    for key, value in (sim_overrides or {}).items():
+        both = isinstance(value, dict) and isinstance(overrides.get(key), dict)
+        overrides[key] = {**overrides[key], **value} if both else value
     sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=overrides)
     # Every state sample answered: in lockstep the vehicle waits at each one for its answer.
     changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=STATE_RATE_HZ)
