@@ -17,7 +17,7 @@ CONFIGS = sorted((Path(__file__).resolve().parents[2] / "configs" / "sim").glob(
 
 
 def test_shipped_configs_exist():
-    assert {p.name for p in CONFIGS} >= {"default.yaml", "paper.yaml", "gusty.yaml"}
+    assert {p.name for p in CONFIGS} >= {"default.yaml", "ideal.yaml", "paper.yaml", "gusty.yaml"}
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
@@ -59,6 +59,14 @@ def test_defaults_without_a_file_are_the_rigid_body():
     ("faults:\n  uplink:\n    outages_s: [[2, 1]]\n", "faults.uplink.outages_s[0]", "end > start"),
     ("plant:\n  rigid_body:\n    inertia_kg_m2: [1, -1, 1]\n", "plant.rigid_body.inertia_kg_m2",
      "positive definite"),
+    ("plant:\n  dt_s: 0.004\n  physics_dt_s: 0.0015\n", "plant.physics_dt_s", "whole steps"),
+    ("plant:\n  physics_dt_s: 0.01\n", "plant.physics_dt_s", "must be <="),
+    ("plant:\n  model: paper\n  mixer: quad_x\n", "plant.mixer", "needs model rigid_body"),
+    ("plant:\n  mixer: hex\n", "plant.mixer", "must be one of"),
+    ("plant:\n  rigid_body:\n    thrust_curve_factor: 1.5\n", "plant.rigid_body.thrust_curve_factor", "must be <="),
+    ("estimator:\n  delay_s: -0.1\n", "estimator.delay_s", "must be >="),
+    ("estimator:\n  rate: 100\n", "estimator.rate", "unknown key"),
+    ("vehicle:\n  manual_control: 1\n", "vehicle.manual_control", ""),
 ])
 def test_bad_config_names_file_and_key(tmp_path, text, key, problem):
     p = tmp_path / "sim.yaml"
@@ -72,3 +80,21 @@ def test_bad_config_names_file_and_key(tmp_path, text, key, problem):
 def test_missing_config_file_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
         load_sim_config(tmp_path / "nope.yaml")
+
+
+def test_estimator_rate_above_the_vehicle_step_rate_is_one_sample_per_step():
+    cfg = load_sim_config(None, {"plant": {"dt_s": 0.004}, "estimator": {"rate_hz": 1000.0}})
+    assert cfg.estimator.rate_hz == pytest.approx(250.0)
+
+
+def test_offboard_sim_reports_a_bad_estimator_key_in_one_line(tmp_path):
+    import subprocess
+    import sys
+    bad = tmp_path / "sim.yaml"
+    bad.write_text("estimator:\n  delay_s: 5\n")
+    cli = Path(sys.executable).with_name("offboard")
+    proc = subprocess.run([str(cli), "sim", "--config", str(bad), "--duration", "1"], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "estimator.delay_s" in lines[0] and "Traceback" not in proc.stderr
