@@ -1,9 +1,10 @@
 """Tracking error against packet loss on the vehicle's own clock: ``python -m bench.loss_figure``.
 
-Flies ``offboard faults``' loss scenarios (the full trajectory, lockstep, the default non-ideal vehicle) at 0, 5,
-20 and 50 % loss each way, each with several fault seeds, and draws the maximum and RMS position error (true state
-against the reference) per loss rate into ``docs/figures/loss_errors.png`` (``--out``). Prints the figures, the
-command and the date. Not a ``bench_*`` module: ``python -m bench`` does not run it.
+Flies ``offboard faults``' clean scenario (the full trajectory, lockstep, the default non-ideal vehicle) with 0, 5,
+20, 50, 80 and 95 % of the datagrams lost each way, each with several fault seeds, and draws the maximum and RMS
+position error (true state against the reference) per loss rate into ``docs/figures/loss_errors.png``
+(``--out``). Prints the figures, the command and the date. Not a ``bench_*`` module: ``python -m bench``
+does not run it.
 """
 
 from __future__ import annotations
@@ -16,20 +17,21 @@ from pathlib import Path
 
 from bench._common import REPO
 
-LOSS_RATES = (0.0, 0.05, 0.20, 0.50)
+LOSS_RATES = (0.0, 0.05, 0.20, 0.50, 0.80, 0.95)
 
 
 def fly(rates: tuple[float, ...], seeds: int, quick: bool) -> dict[float, list[tuple[float, float, bool]]]:
     """(max error m, RMS error m, passed) per seed, per loss rate (each way)."""
-    from offboard.faults import Scenario, run_scenario, scenarios
+    from offboard.faults import run_scenario, scenarios
 
-    by_name = {s.name: s for s in scenarios()}
+    clean = next(s for s in scenarios() if s.name == "clean")
     out: dict[float, list[tuple[float, float, bool]]] = {}
     for p in rates:
-        base = by_name["clean"] if p == 0.0 else by_name[f"loss {p:.0%} each way"]
+        faults = {"drop_probability": p} if p > 0.0 else {}
         out[p] = []
         for seed in range(seeds):
-            sc: Scenario = dataclasses.replace(base, seed=seed)
+            sc = dataclasses.replace(clean, name=f"loss {p:.0%} each way", uplink=faults, downlink=dict(faults),
+                                     seed=seed)
             o = run_scenario(sc, quick=quick)
             out[p].append((o.max_error_m, o.rms_error_m, o.passed))
             print(f"  loss {p:4.0%} seed {seed}: max {o.max_error_m:.4f} m, RMS {o.rms_error_m:.4f} m, "
