@@ -39,12 +39,14 @@ class Streams:
     """The link's streams: rates from ``rates_hz`` (name → Hz), changed by SET_MESSAGE_INTERVAL."""
 
     def __init__(self, rates_hz: dict[str, float], build: Callable[[str], Message | None],
-                 has_news: Callable[[str], bool] | None = None) -> None:
+                 version: Callable[[str], int | None] | None = None) -> None:
         self.streams = {name: Stream(interval_of(hz), interval_of(hz), 0.0) for name, hz in rates_hz.items()}
         self._build = build
-        # A due stream is sent only if it has something new (PX4's streams send on a topic update): a state
-        # stream at most once per estimator sample. Forced messages are built regardless.
-        self._has_news = has_news if has_news is not None else _always
+        # A due stream is sent only if it has something new (PX4's streams send on a topic update): ``version``
+        # (e.g. the estimator's sample count for a state stream, None for a stream always worth sending) must
+        # have moved since this link last sent it. Forced messages are built regardless.
+        self._version = version if version is not None else _no_version
+        self._sent_version: dict[str, int] = {}
         # poll(): the earliest time a stream not in the last ``force`` is due (-inf: recompute)
         self._poll_force: tuple[str, ...] = ()
         self._next_due_s = -math.inf
@@ -87,7 +89,11 @@ class Streams:
             return out
         for name, s in self.streams.items():
             due = s.interval_s > 0.0 and now >= s.next_due_s - 1e-9
-            if (due and self._has_news(name)) or name in force:
+            version = self._version(name) if due else None
+            news = version is None or self._sent_version.get(name) != version
+            if (due and news) or name in force:
+                if version is not None:
+                    self._sent_version[name] = version
                 msg = self._build(name)
                 if msg is not None:
                     out.append(msg)
@@ -106,5 +112,5 @@ class Streams:
         return out
 
 
-def _always(name: str) -> bool:
-    return True
+def _no_version(name: str) -> int | None:
+    return None

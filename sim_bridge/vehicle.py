@@ -87,8 +87,7 @@ class Vehicle:
             for name in STATE_STREAMS:
                 if name in rates:
                     rates[name] = min(rates[name], cfg.estimator.rate_hz)
-        self._sent_sample: dict[str, int] = {}  # state stream -> the estimator sample it last carried
-        self.streams = Streams(rates, self._build, self._has_news)
+        self.streams = Streams(rates, self._build, self.stream_version)
         self.home_ned_m: np.ndarray | None = None
         self.consumed_mah = 0.0
         self.current_a = 0.0
@@ -473,14 +472,13 @@ class Vehicle:
         return tm.Published(self.estimator.sample_time_s, self.estimate, self.cfg.vehicle.home, self.home_ned_m,
                             self.position_valid, self.armed)
 
-    def _has_news(self, name: str) -> bool:
-        """A state stream has news once per estimator sample; the others always."""
-        return name not in STATE_STREAMS or self._sent_sample.get(name) != self.estimator.sample_count
+    def stream_version(self, name: str) -> int | None:
+        """What a link's :class:`Streams` compares to send a state stream once per estimator sample (the sample
+        count); None for the other streams (sent whenever due)."""
+        return self.estimator.sample_count if name in STATE_STREAMS else None
 
     def _build(self, name: str) -> Message | None:
         """One message of stream ``name`` now, or None when there is nothing valid to say yet."""
-        if name in STATE_STREAMS:
-            self._sent_sample[name] = self.estimator.sample_count
         if name == "ODOMETRY":  # every lockstep step: the short way
             return tm.odometry(self.published()) if self.position_valid else None
         if name in POSITION_STREAMS and not self.position_valid:
