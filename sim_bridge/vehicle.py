@@ -65,7 +65,9 @@ class Vehicle:
     of simulated time, 100 Hz by default). State messages (ODOMETRY, LOCAL_POSITION_NED, ATTITUDE_QUATERNION...)
     always carry the latest sample, stamped with the time it describes; a lockstep clock that answers each state
     sample should force ODOMETRY only after such steps. A stream of those messages asked faster than the estimator
-    is capped at its rate.
+    is capped at its rate. Another link's streams (a ground station's) send each sample once too when built as
+    ``Streams(rates_hz, vehicle._build, vehicle.stream_version)``. ``estimate`` (the latest sample) is read-only;
+    the inner loops' state lives in ``loops`` (``q_sp``, ``rate_sp``, ``thrust_sp`` stay readable here).
     """
 
     def __init__(self, cfg: SimConfig, plant: Plant | None = None) -> None:
