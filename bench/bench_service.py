@@ -8,7 +8,8 @@ datagram receipt) is printed beside it. The figures go to ``out/bench/latency.js
 writes the README's and docs/service.md's tables from that file. Lockstep: emulator + service over loopback UDP,
 the 60 s flight, simulated seconds per wall second.
 
-Targets at 250 Hz: ``offboard run`` p50 <= 1.2x the echo's in the same run, p99 <= 1 ms; lockstep >= 20x.
+Targets at 250 Hz: ``offboard run`` p50 <= 1.2x the echo's in the same run, p99 <= 1 ms; lockstep >= 30x (the
+demo's 60 s trajectory, service in the loop, on the vehicle's clock).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from bench.latency import CLIENTS, Row, measure
 TARGET_RATIO_P50 = 1.2
 TARGET_P99_US = 1000.0
 TARGET_RATE_HZ = 250.0
-TARGET_LOCKSTEP_X = 20.0
+TARGET_LOCKSTEP_X = 30.0
 RATES_HZ = (100.0, 250.0, 1000.0)
 DURATION_S = 20.0
 RESULTS = REPO / "out" / "bench" / "latency.json"
@@ -147,7 +148,8 @@ def print_lockstep(lock: dict[str, float] | None) -> None:
     if lock is None:
         print("lockstep: emulator demo not available in this tree")
         return
-    for output, plant in (("attitude", "rigid body, 250 Hz"), ("torque", "paper plant, 100 Hz")):
+    for output, plant in (("attitude", "rigid body: 1 kHz physics, 250 Hz loops, 100 Hz samples"),
+                          ("torque", "paper plant: 100 Hz steps and samples")):
         speed = lock[f"{output}_trajectory_x"]
         ok = "ok" if speed >= TARGET_LOCKSTEP_X else "MISSED"
         print(f"lockstep, {output} ({plant}): 60 s trajectory in {lock[f'{output}_trajectory_wall_s']:.2f} s "
