@@ -3,7 +3,8 @@
 Command line::
 
     offboard sim [--config configs/sim/default.yaml] [--udp-out HOST:PORT] [--udp-in [HOST]:PORT]
-                 [--lockstep | --realtime [--speed X]] [--duration S] [--airborne ALT_M] [--tlog PATH]
+                 [--lockstep [--controller-latency S] | --realtime [--speed X]] [--duration S] [--airborne ALT_M]
+                 [--gcs-udp-out HOST:PORT | --no-gcs] [--tlog PATH]
 
 In-process API (tests, ``offboard demo``)::
 
@@ -25,14 +26,16 @@ In-process API (tests, ``offboard demo``)::
     # leaving the block stops the clock and closes the socket (also on exceptions)
 
 ``Emulator(config=None, *, link_url=DEFAULT_LINK_URL, clock=None|"realtime"|"lockstep", speed=None,
-lockstep_timeout_s=None, tlog_path=None, faults=True, signing_key=None, airborne_altitude_m=None)``: arguments
+lockstep_timeout_s=None, controller_latency_s=None, tlog_path=None, faults=True, signing_key=None,
+airborne_altitude_m=None, gcs_link_url=None)``: arguments
 left None come from the config's ``clock`` section; ``airborne_altitude_m`` starts the vehicle armed and hovering
 that high (``vehicle.start: airborne``), as if a pilot had taken off. ``DEFAULT_LINK_URL`` is PX4 SITL's offboard link
 (``udpout://127.0.0.1:14540?local=0.0.0.0:14580&follow=1``).
 
-Lockstep: one simulated step per accepted setpoint (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED,
-SET_ACTUATOR_CONTROL_TARGET), or one per ``lockstep_timeout_s`` of silence; ODOMETRY (``time_usec`` =
-simulated time) goes out after every step. The pure core (:class:`Vehicle`) can be driven without sockets:
+Lockstep: the vehicle's clock runs as fast as the machine allows and waits (up to ``lockstep_timeout_s`` of wall
+time) at each state sample for the controller's answer, a setpoint stamped with the sample's time, applied at the
+sample + ``controller_latency_s``; a lost sample or answer costs no wait and leaves the last setpoint in force.
+The pure core (:class:`Vehicle`) can be driven without sockets:
 ``replies = vehicle.handle(msg); vehicle.step(); out = vehicle.poll()``.
 
 See ``docs/emulator.md`` for the wire behaviour, the configuration keys and the actuator normalization.
