@@ -50,13 +50,20 @@ def draw(results: dict[float, list[tuple[float, float, bool]]], path: Path, capt
     for ax, k, what in ((axes[0], 0, "maximum"), (axes[1], 1, "RMS")):
         for i, p in enumerate(rates):
             values = [r[k] * 100.0 for r in results[p]]
-            ax.plot([i] * len(values), values, "o", color="tab:blue", alpha=0.6)
-            ax.plot([i - 0.2, i + 0.2], [sum(values) / len(values)] * 2, "-", color="tab:red", lw=2)
+            passed = [r[k] * 100.0 for r in results[p] if r[2]]
+            failed = [r[k] * 100.0 for r in results[p] if not r[2]]
+            ax.plot([i] * len(passed), passed, "o", color="tab:blue", alpha=0.6,
+                    label="passed" if i == 0 else None)
+            ax.plot([i] * len(failed), failed, "x", color="tab:red", ms=8,
+                    label="failed its bounds" if i == len(rates) - 1 else None)
+            ax.plot([i - 0.25, i + 0.25], [sum(values) / len(values)] * 2, "-", color="black", lw=1.5)
         ax.set_xticks(range(len(rates)), [f"{p:.0%}" for p in rates])
+        ax.set_yscale("log")
         ax.set_xlabel("datagrams lost, each way")
         ax.set_ylabel(f"{what} position error (cm)")
-        ax.grid(alpha=0.3)
-    fig.suptitle("Tracking error vs packet loss (lockstep on the vehicle's clock; dots: seeds, bar: mean)",
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8, loc="upper left")
+    fig.suptitle("Tracking error vs packet loss (lockstep on the vehicle's clock; marks: seeds, bar: mean)",
                  fontsize=10)
     fig.text(0.5, -0.02, caption, ha="center", fontsize=7)
     path.parent.mkdir(parents=True, exist_ok=True)

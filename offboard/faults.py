@@ -12,9 +12,10 @@ simulation fails a flight when it should (their row says FAIL, as expected).
 
 Measured against the emulator's *true* state at every physics step:
 
-* maximum (and RMS) position error: ``|p_true - p_ref(t)|`` while the service flies a reference, in whatever mode
-  the vehicle is (a failsafe the service has not noticed yet counts; once it has, the phase is LEFT_OFFBOARD, and
-  after a loss the resumed reference starts where the vehicle is);
+* maximum (and RMS) position error: ``|p_true - p_ref(t)|`` while the service flies a reference (to the end of
+  its hold at the end point), in whatever mode the vehicle is (a failsafe the service has not noticed yet
+  counts; once it has, the phase is LEFT_OFFBOARD, and after a loss the resumed reference starts where the
+  vehicle is);
 * lowest altitude margin: ``min(up_true - up_path)``, where the path altitude is the reference's while the
   service flies the vehicle and, while the vehicle flies itself (its offboard-loss failsafe, Hold), the
   altitude at which it left the path. Negative: below the path.
@@ -183,9 +184,12 @@ class _Track:
             action, self.on_trajectory = self.on_trajectory, None
             action(vehicle)
         p = ned_to_paper(vehicle.true_state().position_ned_m)
-        # The service flies a reference (whatever mode the vehicle is in: one it has not noticed leaving counts)
+        # The service flies a reference (whatever mode the vehicle is in: one it has not noticed leaving counts),
+        # up to the end of its hold: not while its end command waits for an acknowledgement (wall time, longer in
+        # virtual time the more is lost), which would add more or fewer samples of a vehicle at rest.
         flying = (svc.phase in (Phase.TRAJECTORY, Phase.HOLD) and svc._active_reference is not None
-                  and svc._pending_reference is None)
+                  and svc._pending_reference is None
+                  and vehicle.time_s <= svc.trajectory_end_t + svc.cfg.hold_s + 1e-9)
         if flying:
             ref = svc._active_reference.sample(vehicle.time_s)[0]
             err = float(np.linalg.norm(p - ref))
