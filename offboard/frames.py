@@ -236,8 +236,10 @@ def generalized_from_body_torque(eta: np.ndarray, tau_frd: np.ndarray) -> np.nda
 def attitude_from_thrust_direction(force_ned: np.ndarray, yaw_rad: float) -> np.ndarray:
     """Attitude ``q_ned_frd`` whose thrust axis (``-z_frd``) points along ``force_ned``, heading ``yaw_rad``.
 
-    Built as PX4 builds its attitude setpoint from a thrust vector: body z opposite the force, body x as close
-    to the heading as the tilt allows. ``force_ned`` must be non-zero.
+    Body z opposite the force, body x the heading direction ``(cos ψ, sin ψ, 0)`` projected onto the plane
+    normal to body z (the construction of Lee, Leok and McClamroch's geometric controller). This is not PX4's
+    ``ControlMath::bodyzToAttitude``, which keeps body y horizontal instead; the two headings differ by up to
+    about 19° at 45° of tilt (the emulator flies PX4's, ``sim_bridge.control``). ``force_ned`` must be non-zero.
     """
     n = math.sqrt(force_ned[0] ** 2 + force_ned[1] ** 2 + force_ned[2] ** 2)
     z_b = -force_ned / n
