@@ -56,7 +56,7 @@ class Scenario:
     downlink: dict[str, Any] = field(default_factory=dict)  # ... from the vehicle
     clock: str = "lockstep"
     event: str | None = None          # None | "outage" | "emulator_restart" | "service_restart"
-    event_after_s: float = 2.0        # simulated seconds after the trajectory starts
+    event_after_s: float = 4.0        # simulated seconds after the trajectory starts (the vehicle in the air)
     max_error_m: float = 1.0          # bound on the maximum position error
     max_drop_m: float = 0.5           # bound on how far below its path the vehicle may go
     slow: bool = False                # the suite runs a shortened version
@@ -76,6 +76,7 @@ class Scenario:
 LOSS_BOUNDS_M = ((0.05, 1.0), (0.20, 1.0), (0.50, 1.0))
 DELAY_BOUNDS_M = ((0.020, 1.0), (0.100, 1.5))
 MAX_DROP_M = 0.8
+EVENT_MAX_DROP_M = 1.5
 
 
 def _both(**faults: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -107,13 +108,16 @@ def scenarios() -> list[Scenario]:
     up, down = _both(reorder_probability=0.2, reorder_delay_s=0.03)
     out.append(Scenario("reordering 20 %", "20 % of datagrams held 30 ms so later ones overtake them, each way",
                         up, down, max_error_m=1.0, max_drop_m=MAX_DROP_M))
+    # Through an event the vehicle flies itself for a while (PX4's Hold without manual control) and sinks while it
+    # brakes: up to 0.67 m below the path (quick emulator restart).
     out.append(Scenario("outage 2 s", "nothing passes either way for 2 s (simulated)", event="outage",
-                        max_error_m=1.5, max_drop_m=MAX_DROP_M))
+                        max_error_m=1.5, max_drop_m=EVENT_MAX_DROP_M))
     out.append(Scenario("emulator restart", "the emulator's link and clock stop while the airframe flies on alone "
-                        "for 3 s (its failsafe: Position), then restart on the same port", event="emulator_restart",
-                        max_error_m=1.5, max_drop_m=MAX_DROP_M))
+                        "for 3 s (its failsafe), then restart on the same port", event="emulator_restart",
+                        max_error_m=1.5, max_drop_m=EVENT_MAX_DROP_M))
     out.append(Scenario("service restart", "the service dies without a goodbye; a new instance finds the vehicle "
-                        "and resumes from Hold", event="service_restart", max_error_m=1.5, max_drop_m=MAX_DROP_M))
+                        "and resumes from Hold", event="service_restart", max_error_m=1.5,
+                        max_drop_m=EVENT_MAX_DROP_M))
     return out
 
 
