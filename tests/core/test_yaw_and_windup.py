@@ -211,36 +211,23 @@ def _warm(law: LawParams) -> NeuroAdaptiveBackstepping:
     return ctrl
 
 
+@pytest.mark.parametrize("output", ["force", "torque"])
 @pytest.mark.parametrize("axis", [0, 1, 2])
-def test_a_saturated_force_axis_holds_that_integral_of_r1_and_both_networks(paper_cfg, axis):
+def test_a_saturated_output_axis_holds_its_integral_and_both_networks(paper_cfg, output, axis):
+    """A saturated force axis holds that component of ∫r1, a saturated torque axis that of ∫r2; the other
+    integral components go on, and neither network learns."""
     ctrl = _warm(paper_cfg.law)
-    i1, i2 = ctrl.integrals
+    before = ctrl.integrals
     w1, w2 = ctrl.weights
     flags = [False, False, False]
     flags[axis] = True
-    ctrl.set_output_saturation(force_axes=flags)
+    ctrl.set_output_saturation(**{f"{output}_axes": flags})
     ctrl.update(0.02, _moving_state())
-    new_i1, new_i2 = ctrl.integrals
-    assert new_i1[axis] == i1[axis]
+    after = ctrl.integrals
+    held, free = (0, 1) if output == "force" else (1, 0)
+    assert after[held][axis] == before[held][axis]
     others = [i for i in range(3) if i != axis]
-    assert (new_i1[others] != i1[others]).all() and (new_i2 != i2).all()
-    np.testing.assert_array_equal(ctrl.weights[0], w1)
-    np.testing.assert_array_equal(ctrl.weights[1], w2)
-
-
-@pytest.mark.parametrize("axis", [0, 1, 2])
-def test_a_saturated_torque_axis_holds_that_integral_of_r2_and_both_networks(paper_cfg, axis):
-    ctrl = _warm(paper_cfg.law)
-    i1, i2 = ctrl.integrals
-    w1, w2 = ctrl.weights
-    flags = [False, False, False]
-    flags[axis] = True
-    ctrl.set_output_saturation(torque_axes=flags)
-    ctrl.update(0.02, _moving_state())
-    new_i1, new_i2 = ctrl.integrals
-    assert new_i2[axis] == i2[axis]
-    others = [i for i in range(3) if i != axis]
-    assert (new_i2[others] != i2[others]).all() and (new_i1 != i1).all()
+    assert (after[held][others] != before[held][others]).all() and (after[free] != before[free]).all()
     np.testing.assert_array_equal(ctrl.weights[0], w1)
     np.testing.assert_array_equal(ctrl.weights[1], w2)
 
