@@ -483,7 +483,7 @@ class Emulator:
                 # once rather than on the next 1 Hz slot.
                 self._greeted.append(peer)
                 self._send([v.heartbeat()])
-        delays, self._rx_delays = self._rx_delays, (0.0,)
+        delays = self._rx_delays  # the uplink's delays for this datagram (every message in it)
         now = v.time_s
         base = now
         key = answer_stamp_ms(msg)
