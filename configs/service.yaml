@@ -33,6 +33,7 @@ mission:
   trajectory_start: current   # current: the trajectory's displacement from where the vehicle is; config: as written
   end_action: land        # hold | land, after hold_s at the end point
   hold_s: 5.0
+  end_tolerance_m: 1.0    # farther than this from the end point after the hold: the flight is reported failed
   resume_after_loss: true # after an offboard loss, re-engage from where the vehicle is when state returns
   max_resumes: 2          # ... at most this many times per flight
   discovery_timeout_s: 30.0

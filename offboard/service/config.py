@@ -78,6 +78,7 @@ class ServiceConfig:
     trajectory_start: str = "current"  # current | config
     end_action: str = "land"
     hold_s: float = 5.0
+    end_tolerance_m: float = 1.0  # farther than this from the end point after the hold: the flight failed
     resume_after_loss: bool = True
     max_resumes: int = 2
     discovery_timeout_s: float = 30.0
@@ -170,6 +171,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         trajectory_start=mission.string("trajectory_start", "current", choices=("current", "config")),
         end_action=mission.string("end_action", "land", choices=ACTIONS),
         hold_s=mission.number("hold_s", 5.0, min_value=0.0),
+        end_tolerance_m=mission.number("end_tolerance_m", 1.0, positive=True),
         resume_after_loss=mission.boolean("resume_after_loss", True),
         max_resumes=mission.integer("max_resumes", 2, min_value=0),
         discovery_timeout_s=mission.number("discovery_timeout_s", 30.0, positive=True),

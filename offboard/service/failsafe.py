@@ -32,6 +32,9 @@ RESUME_FRESH_S = 0.5
 # An outage (ours, or announced by the vehicle) this recent explains a loss of OFFBOARD: PX4's COM_OF_LOSS_T
 # (1 s by default) plus its failsafe reaction and the link's latency.
 OUTAGE_WINDOW_S = 3.0
+# A jump of the vehicle's clock between two state samples this long is an outage (PX4's offboard loss needs
+# COM_OF_LOSS_T = 1 s without setpoints; in lockstep an outage costs vehicle time, not wall time).
+OUTAGE_GAP_S = 0.5
 _FAILSAFE_WORDS = ("offboard", "failsafe")
 RESUME_MAX_SPEED_M_S = 0.3  # the new move starts at rest: wait for the vehicle's Hold to brake
 
@@ -65,11 +68,19 @@ class FailsafeRules:
         if any(w in low for w in _FAILSAFE_WORDS):
             self.last_vehicle_failsafe_wall_s = wall_s
 
-    def outage_explains_loss(self, wall_s: float) -> bool:
-        """Whether the vehicle leaving OFFBOARD at ``wall_s`` is explained by an outage (then the flight may
-        resume); otherwise a pilot or a ground station switched the mode and the vehicle is theirs."""
-        return (self.stale or wall_s - self.last_trouble_wall_s <= OUTAGE_WINDOW_S
-                or wall_s - self.last_vehicle_failsafe_wall_s <= OUTAGE_WINDOW_S)
+    def sample_gap(self, gap_s: float, wall_s: float) -> None:
+        """Two state samples ``gap_s`` of vehicle time apart, the second received at ``wall_s``."""
+        if gap_s > OUTAGE_GAP_S:
+            self.last_trouble_wall_s = wall_s
+
+    def outage_explains_loss(self, left_wall_s: float) -> bool:
+        """Whether the vehicle leaving OFFBOARD at ``left_wall_s`` is explained by an outage (then the flight may
+        resume); otherwise a pilot or a ground station switched the mode and the vehicle is theirs.
+
+        The evidence may come just after the mode change (the first sample after an outage shows the jump of
+        the vehicle's clock): ask once a state sample newer than the mode change has arrived."""
+        return (self.stale or abs(left_wall_s - self.last_trouble_wall_s) <= OUTAGE_WINDOW_S
+                or abs(left_wall_s - self.last_vehicle_failsafe_wall_s) <= OUTAGE_WINDOW_S)
 
     # state freshness
     def state_lost(self, wall_s: float) -> bool:

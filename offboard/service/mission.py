@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -231,9 +232,7 @@ class Mission:
 
     async def _resume(self, end_m: np.ndarray) -> None:
         svc = self.svc
-        if svc.taken_by_pilot is not None:
-            raise ServiceError(f"a pilot or a ground station switched the vehicle to {svc.taken_by_pilot} while "
-                               "the setpoints were flowing: it is theirs, the flight ends here")
+        await self._raise_if_taken_by_pilot()
         refusal = svc.failsafe.resume_refused(svc.resumes)
         if refusal is not None:
             raise ServiceError(refusal)
@@ -255,6 +254,22 @@ class Mission:
         svc.trajectory_end_t = t0 + remaining
         svc.say(f"resumed at t = {t0:.2f} s: {remaining:.1f} s to the end point from where the vehicle is")
 
+    async def _raise_if_taken_by_pilot(self) -> None:
+        """After the vehicle left OFFBOARD: once a newer state sample shows whether an outage came first, end
+        the flight when a pilot or a ground station took the vehicle (it is theirs: no resumption, no mode
+        command)."""
+        svc = self.svc
+        if svc.left_offboard is None or svc.left_by_us:
+            return
+        left_t = svc.left_offboard[1]
+        with contextlib.suppress(ServiceError):  # no state at all is an outage: the resumption waits for it
+            await svc.until(lambda: svc.vehicle_time() > left_t, STATE_TIMEOUT_S, "a state sample")
+        mode = svc.taken_by_pilot()
+        if mode is not None:
+            raise ServiceError(f"a pilot or a ground station switched the vehicle to {mode} while the setpoints "
+                               "were flowing: it is theirs, the flight ends here")
+        svc.say("the vehicle's offboard-loss failsafe (an outage came first): the flight will resume")
+
     def _fresh_for_resume(self) -> bool:
         svc = self.svc
         s = svc.last_sample
@@ -270,9 +285,13 @@ class Mission:
         svc.say(f"holding at the end point for {svc.cfg.hold_s:g} s")
         await svc.until(lambda: svc.vehicle_time() >= t_hold + svc.cfg.hold_s or svc.offboard_lost, None,
                         "the end of the hold")
-        if svc.taken_by_pilot is not None:
-            raise ServiceError(f"a pilot or a ground station switched the vehicle to {svc.taken_by_pilot} during "
-                               "the hold: it is theirs, no end action commanded")
+        if svc.offboard_lost:
+            await self._raise_if_taken_by_pilot()
+        s = svc.last_sample
+        miss_m = float(np.linalg.norm(s.position_m - end)) if s is not None else math.inf
+        if miss_m > svc.cfg.end_tolerance_m:
+            raise ServiceError(f"the vehicle ended the hold {miss_m:.2f} m from the end point "
+                               f"(mission.end_tolerance_m = {svc.cfg.end_tolerance_m:g}): not a completed flight")
         action = svc.cfg.end_action
         svc.ending = True
         await svc.set_mode(action, "the mission's end action")

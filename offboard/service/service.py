@@ -126,7 +126,9 @@ class OffboardService:
         self.trajectory_end_t = math.inf
         self.engaged = False
         self.offboard_lost = False
-        self.taken_by_pilot: str | None = None  # the mode a pilot or ground station switched the vehicle to
+        # (wall s, vehicle s of the last step, mode name) when the vehicle last left OFFBOARD, and whether we did it
+        self.left_offboard: tuple[float, float, str] | None = None
+        self.left_by_us = False
         self.ending = False
         self.commanded_mode: tuple[int, str] | None = None  # (custom_mode, why) of the last mode we commanded
         self.resumes = 0
@@ -362,15 +364,11 @@ class OffboardService:
             self.engaged = False
             self.offboard_lost = True
             commanded = self.commanded_mode
+            self.left_offboard = (time.perf_counter(), self._last_step_t, self.view.mode_name())
             if commanded is not None and commanded[0] == self.custom_mode:
-                why = commanded[1]
-            elif self.failsafe.outage_explains_loss(time.perf_counter()):
-                why = "its offboard-loss failsafe"
+                why, self.left_by_us = commanded[1], True
             else:
-                # Setpoints were flowing and nothing failed: a pilot (an RC mode switch) or a ground station
-                # took the vehicle. It is theirs: no resumption, no mode command.
-                self.taken_by_pilot = self.view.mode_name()
-                why = "a pilot or a ground station: the vehicle is theirs, the service will not take it back"
+                why, self.left_by_us = "not commanded by this service", False
             self.say(f"vehicle left {self.flavor.offboard.name} for {self.view.mode_name()} ({why}): "
                      "the law is paused, learning frozen")
             self.phases.to(Phase.LEFT_OFFBOARD)
@@ -396,6 +394,8 @@ class OffboardService:
             self.stats.skipped_rate += 1
             return
         gap_s = s.t_s - self._last_step_t
+        if self._last_step_t > -math.inf:
+            self.failsafe.sample_gap(gap_s, s.arrival_s)
         if gap_s > self.cfg.max_state_age_s and self._active_reference is not None and self.phase in FLYING_PHASES:
             self._restart_law(gap_s)
         self._step(s)
@@ -522,6 +522,15 @@ class OffboardService:
             self.trajectory_t0 = s.t_s
         if self._reference_started is not None and not self._reference_started.done():
             self._reference_started.set_result(s.t_s)
+
+    def taken_by_pilot(self) -> str | None:
+        """After the vehicle left OFFBOARD without our command: the mode a pilot or a ground station switched
+        it to when no outage explains the loss (setpoints were flowing and nothing failed); None when an outage
+        explains it or we commanded it. Ask once a state sample newer than the mode change has arrived."""
+        if self.left_offboard is None or self.left_by_us:
+            return None
+        left_wall, _, mode = self.left_offboard
+        return None if self.failsafe.outage_explains_loss(left_wall) else mode
 
     def next_reference(self, build: Callable[[StateSample], MinimumJerk]) -> asyncio.Future[float]:
         """Install ``build(sample)`` as the law's reference at the next state sample; the future gets that

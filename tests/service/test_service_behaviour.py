@@ -523,3 +523,40 @@ def test_vehicle_telemetry_before_its_first_heartbeat_is_not_counted_as_rejected
     line = run(main())
     assert service.before_heartbeat == 5
     assert service.rejections()["other_component"] == 1 and "rejected 1:" in line
+
+
+def test_a_loss_seen_before_the_jump_of_the_vehicle_clock_is_still_an_outage(make_controller) -> None:
+    """In lockstep an outage costs vehicle time, not wall time: the heartbeat with the failsafe mode may come
+    before the first sample after the outage, which shows the clock's jump. The flight resumes."""
+    from .fake_vehicle import POSCTL
+
+    messages: list[str] = []
+    service = new_service(quick_config(), make_controller, None, messages)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        fake.publish = False
+        fake.mode = POSCTL  # the failsafe's mode, seen first
+        assert await until(lambda: service.phase == Phase.LEFT_OFFBOARD)
+        fake._t0 -= 2.0  # then the vehicle's clock: 2 s later than the last sample
+        fake.publish = True
+        result = await task
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert result.ok, result.message
+    assert service.resumes == 1 and service.stats.stale_events == 0
+
+
+def test_a_flight_that_ends_far_from_the_end_point_is_not_reported_complete(make_controller) -> None:
+    """The fake vehicle never moves: the hold ends 0.71 m from the end point of the 0.5 m move."""
+    service = new_service(quick_config(end_tolerance_m=0.2), make_controller)
+    fake = FakePx4()
+    result = run(_fly_to_the_end(service, fake))
+    assert not result.ok and "0.71 m from the end point (mission.end_tolerance_m = 0.2)" in result.message
+    assert fake.mode == HOLD  # left in the exit action, acknowledged
