@@ -56,7 +56,8 @@ class Scenario:
     downlink: dict[str, Any] = field(default_factory=dict)  # ... from the vehicle
     clock: str = "lockstep"
     event: str | None = None          # None | "outage" | "emulator_restart" | "service_restart"
-    event_after_s: float = 4.0        # simulated seconds after the trajectory starts (the vehicle in the air)
+    event_at_fraction: float = 0.5    # when, as a fraction of the trajectory's duration after its start: mid-flight,
+                                      # the vehicle well clear of the ground (half the climb done)
     max_error_m: float = 1.0          # bound on the maximum position error
     max_drop_m: float = 0.5           # bound on how far below its path the vehicle may go
     slow: bool = False                # the suite runs a shortened version
@@ -289,7 +290,8 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
         if sc.event is None:
             _set_faults(emu, sc)
         else:
-            track.at_times.append((vehicle.time_s + sc.event_after_s, on_event))
+            duration_s = reference.tf_s - reference.t0_s
+            track.at_times.append((vehicle.time_s + sc.event_at_fraction * duration_s, on_event))
         flying.set()
 
     def on_event(vehicle: Any) -> None:

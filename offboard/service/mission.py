@@ -223,8 +223,9 @@ class Mission:
                 f"({end_m[0]:.2f}, {end_m[1]:.2f}, {end_m[2]:.2f}) m")
         wall0 = time.perf_counter()
         while True:
-            await svc.until(lambda: svc.vehicle_time() >= svc.trajectory_end_t or svc.offboard_lost, None,
-                            "the end of the trajectory")
+            await svc.until(lambda: svc.vehicle_time() >= svc.trajectory_end_t or svc.offboard_lost
+                            or not svc.armed, None, "the end of the trajectory")
+            self._raise_if_disarmed()
             if not svc.offboard_lost:
                 svc.trajectory_timing = (svc.vehicle_time() - t0, time.perf_counter() - wall0)
                 return
@@ -238,7 +239,8 @@ class Mission:
             raise ServiceError(refusal)
         svc.resumes += 1
         svc.say(f"waiting for fresh state and the vehicle below {RESUME_MAX_SPEED_M_S:g} m/s to resume")
-        await svc.until(self._fresh_for_resume, None, "fresh state")
+        await svc.until(lambda: self._fresh_for_resume() or not svc.armed, None, "fresh state")
+        self._raise_if_disarmed()
         # The law restarts: its clock and integrals would otherwise jump over the gap in one step; what the
         # networks learned still holds for this vehicle, so the weights are kept.
         assert svc.controller is not None
@@ -253,6 +255,13 @@ class Mission:
         t0 = await self._start(build, Phase.TRAJECTORY)
         svc.trajectory_end_t = t0 + remaining
         svc.say(f"resumed at t = {t0:.2f} s: {remaining:.1f} s to the end point from where the vehicle is")
+
+    def _raise_if_disarmed(self) -> None:
+        """A vehicle that disarms in flight (PX4's land detector, a kill switch, a pilot) ends the flight."""
+        svc = self.svc
+        if not svc.armed:
+            said = f" (vehicle says: {svc.last_text})" if svc.last_text else ""
+            raise ServiceError(f"the vehicle disarmed during the flight{said}")
 
     async def _raise_if_taken_by_pilot(self) -> None:
         """After the vehicle left OFFBOARD: once a newer state sample shows whether an outage came first, end
@@ -283,8 +292,9 @@ class Mission:
         yaw = svc.active_reference.yaw_rad
         t_hold = await self._start(lambda s: hover(end, yaw), Phase.HOLD)
         svc.say(f"holding at the end point for {svc.cfg.hold_s:g} s")
-        await svc.until(lambda: svc.vehicle_time() >= t_hold + svc.cfg.hold_s or svc.offboard_lost, None,
-                        "the end of the hold")
+        await svc.until(lambda: svc.vehicle_time() >= t_hold + svc.cfg.hold_s or svc.offboard_lost
+                        or not svc.armed, None, "the end of the hold")
+        self._raise_if_disarmed()
         if svc.offboard_lost:
             await self._raise_if_taken_by_pilot()
         s = svc.last_sample

@@ -560,3 +560,25 @@ def test_a_flight_that_ends_far_from_the_end_point_is_not_reported_complete(make
     result = run(_fly_to_the_end(service, fake))
     assert not result.ok and "0.71 m from the end point (mission.end_tolerance_m = 0.2)" in result.message
     assert fake.mode == HOLD  # left in the exit action, acknowledged
+
+
+def test_a_vehicle_that_disarms_in_flight_ends_the_flight_as_failed(make_controller) -> None:
+    """PX4's land detector (or a kill switch) disarms the vehicle mid-trajectory: not a completed flight."""
+    service = new_service(quick_config(), make_controller)
+    fake = FakePx4()
+
+    async def main():
+        await _started(service, fake)
+        task = asyncio.get_running_loop().create_task(service.fly())
+        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        fake.link.send(mavlink2.MAVLink_statustext_message(mavlink2.MAV_SEVERITY_INFO, b"Disarmed by landing"))
+        await asyncio.sleep(0.05)
+        fake.armed = False
+        result = await task
+        await service.close()
+        await fake.stop()
+        return result
+
+    result = run(main())
+    assert not result.ok and result.message == "the vehicle disarmed during the flight (vehicle says: Disarmed by " \
+        "landing)"
