@@ -33,7 +33,7 @@ FLAG_TESTS: dict[str, str] = {
     "run --output": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --rate": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
     "run --arm": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
-    "run --takeover": "tests/service/test_takeover.py",
+    "run --takeover": "tests/service/test_takeover.py::test_takeover_flies_an_airborne_vehicle_without_a_thrust_drop",
     "run --end": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "run --target-system": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --log-dir": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
