@@ -1,4 +1,4 @@
-"""Controller-core benchmarks (issue 2): one controller step, and the 60 s faithful replication.
+"""Controller-core benchmarks: one controller step, and the 60 s faithful replication.
 
 Medians of repeated runs, after a warm-up that compiles (or loads from Numba's cache) every kernel.
 Targets on the project's 2-core machine: step <= 20 us median; replication simulation <= 0.25 s.

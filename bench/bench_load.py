@@ -1,4 +1,4 @@
-"""Load: a 1 kHz telemetry flood and a 1 kHz control loop for 60 s against ``offboard run`` (issue 5).
+"""Load: a 1 kHz telemetry flood and a 1 kHz control loop for 60 s against ``offboard run``.
 
 A PX4-looking peer (this process) sends ODOMETRY at 1 kHz along the service's reference, plus a flood of other
 telemetry (ATTITUDE, HIGHRES_IMU, LOCAL_POSITION_NED, each at 1 kHz: 4 000 datagrams/s in all), answers the

@@ -1,4 +1,4 @@
-"""The longer fuzz campaign (issue 5, item 1): ``python bench/fuzz_campaign.py [--inputs N] [--seed S]``.
+"""The longer fuzz campaign: ``python bench/fuzz_campaign.py [--inputs N] [--seed S]``.
 
 Feeds N hostile datagrams of every kind (random bytes, truncated, oversized, bad CRC, hostile payloads, wrong
 lengths, unknown ids, MAVLink 1) to a live service and a live emulator at their sockets' entry point, a good

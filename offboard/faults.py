@@ -85,7 +85,7 @@ def _both(**faults: Any) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def scenarios() -> list[Scenario]:
-    """Every scenario of issue 5, item 2 (and a clean reference flight)."""
+    """Every link-fault scenario (and a clean reference flight)."""
     out = [Scenario("clean", "no fault (reference)", max_error_m=1.0, max_drop_m=MAX_DROP_M)]
     for p, err in LOSS_BOUNDS_M:
         up, down = _both(drop_probability=p)

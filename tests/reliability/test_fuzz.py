@@ -1,4 +1,4 @@
-"""Bounded property tests of every input path (issue 5, item 1): bytes at the socket's entry point of a live
+"""Bounded property tests of every input path: bytes at the socket's entry point of a live
 service and a live emulator. Zero crashes, nothing non-finite reaches the controller or the plant, and every
 input decodes or is counted. The longer campaign is ``python bench/fuzz_campaign.py``."""
 

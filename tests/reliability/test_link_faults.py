@@ -1,4 +1,4 @@
-"""Loopback SITL flights under link faults (issue 5, item 2): the shortened flights of ``offboard faults``.
+"""Loopback SITL flights under link faults: the shortened flights of ``offboard faults``.
 
 Each scenario flies the rigid-body emulator with the service over real UDP sockets, in lockstep on the vehicle's
 own clock (a lost setpoint leaves the last one in force while time goes on; delays are virtual), and checks,

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing on both sides and target filtering (issue 5, items 4 and 5), over real loopback sockets."""
+"""MAVLink 2 signing on both sides and target filtering, over real loopback sockets."""
 
 from __future__ import annotations
 
