@@ -40,6 +40,19 @@ def _mode_commands(fake: FakePx4) -> list[int]:
     return [(int(p[1]) << 16) | (int(p[2]) << 24) for c, p in fake.commands if c == mavlink2.MAV_CMD_DO_SET_MODE]
 
 
+async def _fly_with(service, fake: FakePx4, during):
+    """Fly the mission; once the trajectory has started, ``await during()`` (what the vehicle does to the
+    flight); close both; the mission's result."""
+    await _started(service, fake)
+    task = asyncio.get_running_loop().create_task(service.fly())
+    assert await until(lambda: service.phase == Phase.TRAJECTORY)
+    await during()
+    result = await task
+    await service.close()
+    await fake.stop()
+    return result
+
+
 def test_flight_discovers_px4_requests_odometry_and_ends_in_hold(make_controller, tmp_path: Path) -> None:
     messages: list[str] = []
     service = new_service(quick_config(), make_controller, tmp_path, messages)
@@ -452,19 +465,14 @@ def test_a_pilot_mode_switch_while_setpoints_flow_is_respected(make_controller) 
     service = new_service(quick_config(), make_controller, None, messages)
     fake = FakePx4()
 
-    async def main():
-        await _started(service, fake)
-        task = asyncio.get_running_loop().create_task(service.fly())
-        assert await until(lambda: service.phase == Phase.TRAJECTORY)
-        commands_before = len(_mode_commands(fake))
-        fake.mode = POSCTL  # the pilot's RC mode switch
-        result = await task
-        await asyncio.sleep(0.3)
-        await service.close()
-        await fake.stop()
-        return result, _mode_commands(fake)[commands_before:]
+    before: list[int] = []
 
-    result, later = run(main())
+    async def pilot_switch() -> None:
+        before.extend(_mode_commands(fake))
+        fake.mode = POSCTL  # the pilot's RC mode switch
+
+    result = run(_fly_with(service, fake, pilot_switch))
+    later = _mode_commands(fake)[len(before):]
     assert not result.ok and "a pilot or a ground station switched the vehicle to POSCTL" in result.message
     assert later == [], f"the service sent mode commands to a vehicle a pilot had taken: {later}"
     assert fake.mode == POSCTL
@@ -478,20 +486,13 @@ def test_a_loss_of_offboard_announced_by_the_vehicle_is_resumed(make_controller)
     service = new_service(quick_config(), make_controller, None, messages)
     fake = FakePx4()
 
-    async def main():
-        await _started(service, fake)
-        task = asyncio.get_running_loop().create_task(service.fly())
-        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+    async def announced_failsafe() -> None:
         fake.link.send(mavlink2.MAVLink_statustext_message(mavlink2.MAV_SEVERITY_WARNING,
                                                            b"Failsafe activated: no offboard"))
         await asyncio.sleep(0.1)
         fake.mode = POSCTL
-        result = await task
-        await service.close()
-        await fake.stop()
-        return result
 
-    result = run(main())
+    result = run(_fly_with(service, fake, announced_failsafe))
     assert result.ok, result.message
     assert service.resumes == 1 and any("offboard-loss failsafe" in m for m in messages)
 
@@ -534,21 +535,14 @@ def test_a_loss_seen_before_the_jump_of_the_vehicle_clock_is_still_an_outage(mak
     service = new_service(quick_config(), make_controller, None, messages)
     fake = FakePx4()
 
-    async def main():
-        await _started(service, fake)
-        task = asyncio.get_running_loop().create_task(service.fly())
-        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+    async def outage_in_vehicle_time() -> None:
         fake.publish = False
         fake.mode = POSCTL  # the failsafe's mode, seen first
         assert await until(lambda: service.phase == Phase.LEFT_OFFBOARD)
         fake._t0 -= 2.0  # then the vehicle's clock: 2 s later than the last sample
         fake.publish = True
-        result = await task
-        await service.close()
-        await fake.stop()
-        return result
 
-    result = run(main())
+    result = run(_fly_with(service, fake, outage_in_vehicle_time))
     assert result.ok, result.message
     assert service.resumes == 1 and service.stats.stale_events == 0
 
@@ -567,18 +561,11 @@ def test_a_vehicle_that_disarms_in_flight_ends_the_flight_as_failed(make_control
     service = new_service(quick_config(), make_controller)
     fake = FakePx4()
 
-    async def main():
-        await _started(service, fake)
-        task = asyncio.get_running_loop().create_task(service.fly())
-        assert await until(lambda: service.phase == Phase.TRAJECTORY)
+    async def land_detector_disarms() -> None:
         fake.link.send(mavlink2.MAVLink_statustext_message(mavlink2.MAV_SEVERITY_INFO, b"Disarmed by landing"))
         await asyncio.sleep(0.05)
         fake.armed = False
-        result = await task
-        await service.close()
-        await fake.stop()
-        return result
 
-    result = run(main())
+    result = run(_fly_with(service, fake, land_detector_disarms))
     assert not result.ok and result.message == "the vehicle disarmed during the flight (vehicle says: Disarmed by " \
         "landing)"
