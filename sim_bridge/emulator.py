@@ -51,7 +51,7 @@ from sim_bridge.config import LINK_MODE_STREAMS_HZ, SimConfig, load_sim_config
 from sim_bridge.faults import DOWNLINK, LOOP, OTHER, UPLINK, FaultInjector
 from sim_bridge.plants import TrueState
 from sim_bridge.streams import Streams
-from sim_bridge.vehicle import Message, Vehicle
+from sim_bridge.vehicle import Message, PhysicsDivergedError, Vehicle
 
 log = logging.getLogger("sim_bridge")
 
@@ -143,6 +143,7 @@ class Emulator:
         self.tlog_path = tlog_path
         self._signing_key = signing_key  # MAVLink 2 signing: unsigned / badly signed / replayed frames rejected
         self.vehicle = Vehicle(self.config)
+        self.diverged: str | None = None  # why the clock stopped, when the vehicle's physics diverged
         fc = self.config.faults
         self.uplink_faults = (FaultInjector(fc.uplink, fc.seed, UPLINK, self._sim_time)
                               if faults and fc.uplink.active else None)
@@ -294,6 +295,18 @@ class Emulator:
             self._send_gcs(self._gcs_streams.poll(v.time_s))
 
     async def _run_lockstep(self) -> None:
+        try:
+            await self._lockstep_loop()
+        except PhysicsDivergedError as exc:
+            self._diverged(exc)
+
+    def _diverged(self, exc: PhysicsDivergedError) -> None:
+        """The vehicle is lost: say so once (log and a CRITICAL STATUSTEXT), stop the clock, keep the link open."""
+        self.diverged = str(exc)
+        log.error("sim_bridge: %s", exc)
+        self._send([mav.MAVLink_statustext_message(mav.MAV_SEVERITY_CRITICAL, b"Physics diverged: vehicle lost")])
+
+    async def _lockstep_loop(self) -> None:
         v = self.vehicle
         self._send(v.poll())
         if self.gcs_link is not None:
@@ -335,6 +348,12 @@ class Emulator:
                 _resolve(self._answer, True)
 
     async def _run_realtime(self) -> None:
+        try:
+            await self._realtime_loop()
+        except PhysicsDivergedError as exc:
+            self._diverged(exc)
+
+    async def _realtime_loop(self) -> None:
         loop = asyncio.get_running_loop()
         v = self.vehicle
         t0 = loop.time() - v.time_s / self.speed

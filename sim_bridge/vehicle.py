@@ -49,6 +49,10 @@ __all__ = ["STREAM_IDS", "STREAM_NAMES", "ActuatorSetpoint", "AttitudeSetpoint",
 
 log = logging.getLogger("sim_bridge")
 
+
+class PhysicsDivergedError(RuntimeError):
+    """The plant's state became non-finite: on a real vehicle, a crash. ``str()`` is one line saying when."""
+
 Message = mav.MAVLink_message
 
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: force (PX4)
@@ -425,6 +429,12 @@ class Vehicle:
         c.time_s = round((self.step_count + 1) * dt, 12)
         self.step_count += 1
         self.truth = self.plant.true_state()
+        p, q = self.truth.position_ned_m, self.truth.q_ned_frd
+        if not math.isfinite(p[0] + p[1] + p[2] + q[0] + q[1] + q[2] + q[3]):
+            raise PhysicsDivergedError(
+                f"the vehicle's physics diverged at t = {c.time_s:.3f} s (non-finite state; last command thrust "
+                f"{thrust_n:.3g} N, torque ({torque[0]:.3g}, {torque[1]:.3g}, {torque[2]:.3g}) N·m): the flight "
+                "is lost, the emulator's clock stops")
         self.state_sample_ready = self.estimator.update(c.time_s, self.truth)
         self.imu = self.estimator.imu(self.truth)
         c.land_detector(dt, self.plant.on_ground(), float(self.truth.velocity_ned_m_s[2]),

@@ -228,3 +228,28 @@ async def test_stream_disabled_then_interval_zero_comes_back_at_its_default_rate
             assert await _count_in_sim_time(gcs, "GLOBAL_POSITION_INT", 2.0) == pytest.approx(100, abs=2)
         finally:
             gcs.close()
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_a_diverging_plant_stops_the_clock_with_one_line_and_no_traceback(clock: str, caplog) -> None:
+    """A non-finite plant state (a crash, on a real vehicle) ends the emulator's clock cleanly: one error line
+    saying when, ``diverged`` set, a CRITICAL STATUSTEXT queued, and ``stop()`` does not raise."""
+    import logging
+
+    from sim_bridge import load_sim_config
+
+    async def main() -> Emulator:
+        emu = Emulator(load_sim_config(None), link_url="udpin://127.0.0.1:0", clock=clock)
+        await emu.start()
+        await asyncio.sleep(0.1)
+        emu.vehicle.plant.x[:] = np.nan
+        deadline = asyncio.get_running_loop().time() + 10.0
+        while emu.diverged is None and asyncio.get_running_loop().time() < deadline:
+            await asyncio.sleep(0.02)
+        await emu.stop()
+        return emu
+
+    with caplog.at_level(logging.ERROR, logger="sim_bridge"):
+        emu = asyncio.run(main())
+    assert emu.diverged is not None and "physics diverged at t = " in emu.diverged
+    assert any("physics diverged" in r.getMessage() for r in caplog.records)
