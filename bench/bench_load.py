@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bench._common import NAN21, OFFBOARD_MODE, REPO, free_udp_port
+from bench._common import NAN21, REPO, AcceptsCommands, free_udp_port
 
 RATE_HZ = 1000.0
 DURATION_S = 60.0
@@ -59,7 +59,7 @@ def proc_rss_mib(pid: int) -> float:
     return math.nan
 
 
-class Peer(asyncio.DatagramProtocol):
+class Peer(AcceptsCommands, asyncio.DatagramProtocol):
     """PX4-looking peer: 1 kHz ODOMETRY along the reference plus a telemetry flood; records answered states."""
 
     def __init__(self, dest: tuple[str, int]) -> None:
@@ -130,15 +130,7 @@ class Peer(asyncio.DatagramProtocol):
                         self.bad_replies += 1
                     self.lags.append((now, lag))
             elif mid == mavlink2.MAVLINK_MSG_ID_COMMAND_LONG:
-                if m.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
-                    self.armed = m.param1 == 1.0
-                elif m.command == mavlink2.MAV_CMD_DO_SET_MODE:
-                    self.mode = (int(m.param2) << 16) | (int(m.param3) << 24)
-                    if self.mode == OFFBOARD_MODE and self.offboard_k is None:
-                        self.offboard_k = self.k + 1
-                self._send(mavlink2.MAVLink_command_ack_message(m.command, mavlink2.MAV_RESULT_ACCEPTED, 0, 0,
-                                                                m.get_srcSystem(), m.get_srcComponent()))
-                self.heartbeat()
+                self.on_command(m)
 
 
 async def run_load(duration_s: float = DURATION_S, flood: bool = True) -> dict[str, object]:

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bench._common import NAN21, OFFBOARD_MODE, REPO, free_udp_port
+from bench._common import NAN21, REPO, AcceptsCommands, free_udp_port
 from bench.clients import id_from_thrust
 
 CLIENTS = ("raw", "echo", "offboard", "mavsdk")
@@ -52,7 +52,7 @@ def _service_reference():
     return load_config(load_service_config(DEFAULT_SERVICE_CONFIG).controller_config).reference
 
 
-class Stimulus(asyncio.DatagramProtocol):
+class Stimulus(AcceptsCommands, asyncio.DatagramProtocol):
     """A PX4-looking peer that streams ODOMETRY and times the setpoints that answer it."""
 
     def __init__(self, dest: tuple[str, int], rate_hz: float, id_in_thrust: bool, reference) -> None:
@@ -119,15 +119,7 @@ class Stimulus(asyncio.DatagramProtocol):
                 if sent is not None:
                     self.latency_us.append((t - sent) * 1e6)
             elif mid == mavlink2.MAVLINK_MSG_ID_COMMAND_LONG:
-                if m.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
-                    self.armed = m.param1 == 1.0
-                elif m.command == mavlink2.MAV_CMD_DO_SET_MODE:
-                    self.mode = (int(m.param2) << 16) | (int(m.param3) << 24)
-                    if self.mode == OFFBOARD_MODE and self.offboard_k is None:
-                        self.offboard_k = self.k + 1
-                self._send(mavlink2.MAVLink_command_ack_message(m.command, mavlink2.MAV_RESULT_ACCEPTED, 0, 0,
-                                                                m.get_srcSystem(), m.get_srcComponent()))
-                self.heartbeat()
+                self.on_command(m)
 
 
 @dataclass
