@@ -43,15 +43,9 @@ PLANT_DT_S = 0.002
 FLIGHT_S = 25.0
 HEADINGS_DEG = [0.0, 30.0, 60.0, 90.0, 180.0, -170.0]
 
-PAPER_RIGID_BODY = rigid_body.RigidBodyParams(
-    mass_kg=1.0,
-    inertia_kg_m2=np.diag([5.0, 5.0, 5.0]),
-    gravity_m_s2=9.81,
-    drag_linear_n_s_m=np.array([0.10, 0.10, 0.20]),
-    drag_quadratic_n_s2_m2=np.array([0.05, 0.05, 0.10]),
-    drag_angular_nm_s=np.array([0.003, 0.003, 0.003]),
-    motor_time_constant_s=0.0,
-)
+# the paper's 1 kg vehicle with J = 5·I as a rigid body: the default airframe's drag, instant motors
+PAPER_RIGID_BODY = rigid_body.default_params()._replace(mass_kg=1.0, inertia_kg_m2=np.diag([5.0, 5.0, 5.0]),
+                                                        motor_time_constant_s=0.0)
 QUADROTOR = rigid_body.default_params()
 PX4_ATTITUDE_GAINS = AttitudeGains(np.array([6.5, 6.5, 2.8]), np.radians([220.0, 220.0, 200.0]))
 PX4_RATE_GAINS = (18.0, 8.0, 0.05)  # P, I, D of the emulator's rate loop (rad/s² per rad/s, per rad, per rad/s²)
