@@ -51,3 +51,22 @@ def test_takeover_flies_an_airborne_vehicle_without_a_thrust_drop(tmp_path: Path
     # no drop at the switch; the leg (+1 m up) flown from where the vehicle was
     assert min(f.up_m) > START_ALTITUDE_M - 0.3, min(f.up_m)
     assert abs(f.up_m[-1] - (START_ALTITUDE_M + 1.0)) < 0.3, f.up_m[-1]
+
+
+def test_config_keys_takeover_and_end_tolerance_reach_the_flight(tmp_path: Path) -> None:
+    """``mission.takeover: true`` in the file takes the airborne vehicle over without the flag;
+    ``mission.end_tolerance_m: 0.001`` makes the same flight a failure (exit 1) naming the key."""
+    import yaml
+
+    from tests.service.emulated_run import CLI_DATA
+
+    cfg = yaml.safe_load((CLI_DATA / "service.yaml").read_text())
+    cfg["controller_config"] = str(CLI_DATA / "scenario.yaml")
+    cfg["vehicle"] = str((CLI_DATA / cfg["vehicle"]).resolve())
+    cfg["mission"].update(takeover=True, end_tolerance_m=0.001)
+    path = tmp_path / "service.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    f = asyncio.run(fly(tmp_path, config=path, airborne_altitude_m=START_ALTITUDE_M))
+    assert "taking it over" in f.out and Mode.OFFBOARD in f.modes, f.out
+    assert f.rc == 1 and "from the end point (mission.end_tolerance_m = 0.001)" in f.out, f.out
+    assert f.up_m[-1] > START_ALTITUDE_M + 0.5, f.out  # it flew the leg (+1 m up) before being judged
