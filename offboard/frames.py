@@ -7,6 +7,14 @@ paper
     Angles ``eta = (psi, theta, phi)`` (yaw, pitch, roll) in radians, in this order (the paper's order).
 NED / FRD
     PX4's world frame (north, east, down) and body frame (forward, right, down).
+ENU / FLU
+    ROS REP 103's world frame (east, north, up) and body frame (forward, left, up), used by most Python
+    simulators (z up). ``q_enu_flu`` is the attitude of FLU relative to ENU (``v_enu = R(q) v_flu``).
+
+Handedness: NED, FRD, ENU and FLU are right-handed; the paper frame (north, east, up) is **left-handed**
+(north × east = down, not up). Its position and velocity are NED's with the third axis negated, or ENU's with
+the first two swapped; both maps are reflections (determinant −1), so a cross product does not carry over: never
+build a rotation matrix in paper coordinates, go through NED/FRD (``rotation_from_paper_angles`` is ``R_ned_frd``).
 
 Attitude convention
 -------------------
@@ -50,6 +58,65 @@ def paper_to_ned(v_paper: np.ndarray) -> np.ndarray:
 def ned_to_paper(v_ned: np.ndarray) -> np.ndarray:
     """NED vector(s) (..., 3) → north-east-up (..., 3)."""
     out = v_ned.copy()
+    out[..., 2] = -out[..., 2]
+    return out
+
+
+@njit(cache=True)
+def enu_to_ned(v_enu: np.ndarray) -> np.ndarray:
+    """ENU vector(s) (..., 3) → NED (..., 3): ``(e, n, u) → (n, e, −u)``. The map is its own inverse."""
+    out = np.empty_like(v_enu)
+    out[..., 0] = v_enu[..., 1]
+    out[..., 1] = v_enu[..., 0]
+    out[..., 2] = -v_enu[..., 2]
+    return out
+
+
+@njit(cache=True)
+def ned_to_enu(v_ned: np.ndarray) -> np.ndarray:
+    """NED vector(s) (..., 3) → ENU (..., 3): ``(n, e, d) → (e, n, −d)``."""
+    out = np.empty_like(v_ned)
+    out[..., 0] = v_ned[..., 1]
+    out[..., 1] = v_ned[..., 0]
+    out[..., 2] = -v_ned[..., 2]
+    return out
+
+
+@njit(cache=True)
+def enu_to_paper(v_enu: np.ndarray) -> np.ndarray:
+    """ENU vector(s) (..., 3) → the paper's north-east-up (..., 3): ``(e, n, u) → (n, e, u)``. Its own inverse."""
+    out = np.empty_like(v_enu)
+    out[..., 0] = v_enu[..., 1]
+    out[..., 1] = v_enu[..., 0]
+    out[..., 2] = v_enu[..., 2]
+    return out
+
+
+@njit(cache=True)
+def paper_to_enu(v_paper: np.ndarray) -> np.ndarray:
+    """North-east-up vector(s) (..., 3) → ENU (..., 3): ``(n, e, u) → (e, n, u)``."""
+    out = np.empty_like(v_paper)
+    out[..., 0] = v_paper[..., 1]
+    out[..., 1] = v_paper[..., 0]
+    out[..., 2] = v_paper[..., 2]
+    return out
+
+
+@njit(cache=True)
+def flu_to_frd(v_flu: np.ndarray) -> np.ndarray:
+    """Body FLU vector(s) (..., 3) → FRD (..., 3): ``(f, l, u) → (f, −l, −u)`` (a half turn about x). Its own
+    inverse; rates and torques convert the same way."""
+    out = v_flu.copy()
+    out[..., 1] = -out[..., 1]
+    out[..., 2] = -out[..., 2]
+    return out
+
+
+@njit(cache=True)
+def frd_to_flu(v_frd: np.ndarray) -> np.ndarray:
+    """Body FRD vector(s) (..., 3) → FLU (..., 3): ``(f, r, d) → (f, −r, −d)``."""
+    out = v_frd.copy()
+    out[..., 1] = -out[..., 1]
     out[..., 2] = -out[..., 2]
     return out
 
@@ -171,6 +238,31 @@ def quat_from_paper_angles(eta: np.ndarray) -> np.ndarray:
 def paper_angles_from_quat(q_ned_frd: np.ndarray) -> np.ndarray:
     """``q_ned_frd`` → paper angles ``(ψ, θ, φ)`` rad."""
     return paper_angles_from_rotation(rotation_from_quat(q_ned_frd))
+
+
+@njit(cache=True)
+def q_ned_frd_from_q_enu_flu(q_enu_flu: np.ndarray) -> np.ndarray:
+    """Attitude of FLU in ENU ``(w, x, y, z)`` → attitude of FRD in NED (``w >= 0``).
+
+    ``R_ned_frd = M · R_enu_flu · D`` with ``M`` the ENU → NED map (swap x and y, negate z) and
+    ``D = diag(1, −1, −1)`` the FRD → FLU map. A vehicle level and pointing east has ``q_enu_flu = (1, 0, 0, 0)``
+    and a NED yaw of +90°.
+    """
+    R = rotation_from_quat(q_enu_flu)
+    out = np.empty((3, 3))
+    for j in range(3):
+        sign = 1.0 if j == 0 else -1.0
+        out[0, j] = sign * R[1, j]
+        out[1, j] = sign * R[0, j]
+        out[2, j] = -sign * R[2, j]
+    return quat_from_rotation(out)
+
+
+@njit(cache=True)
+def q_enu_flu_from_q_ned_frd(q_ned_frd: np.ndarray) -> np.ndarray:
+    """Attitude of FRD in NED → attitude of FLU in ENU (``w >= 0``); the inverse of ``q_ned_frd_from_q_enu_flu``
+    (the same formula: both maps are their own inverses)."""
+    return q_ned_frd_from_q_enu_flu(q_ned_frd)
 
 
 @njit(cache=True)

@@ -1,8 +1,9 @@
 """Vehicle state from MAVLink telemetry, in the controller's paper frame, with its timestamp and age.
 
 Sources: ODOMETRY (preferred: one message, one instant), or LOCAL_POSITION_NED + ATTITUDE_QUATERNION (whose body
-rates are used). Every frame conversion goes through ``offboard.frames``: NED → paper (north, east, up) for
-position and velocity, ``q_ned_frd`` → paper angles (ψ, θ, φ), body rates (p, q, r) → angle rates.
+rates are used). The conversion is the library's NED/FRD adapter (``offboard.adapters.paper_state_from_ned_frd``):
+NED → paper (north, east, up) for position and velocity, ``q_ned_frd`` → paper angles (ψ, θ, φ), body rates
+(p, q, r) → angle rates.
 """
 
 from __future__ import annotations
@@ -13,15 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard._jit import njit
-from offboard.frames import ned_to_paper, paper_angles_from_quat, paper_rates_from_body_rates, rotation_from_quat
-from offboard.mat3 import mv
+from offboard.adapters import paper_state_from_ned_frd as paper_state_from_ned
+from offboard.frames import ned_to_paper
 
 # Frames of ODOMETRY.child_frame_id in which the twist is expressed in body axes.
 _BODY_FRAMES = frozenset({mavlink2.MAV_FRAME_BODY_FRD, mavlink2.MAV_FRAME_BODY_NED,
                           getattr(mavlink2, "MAV_FRAME_BODY_OFFSET_NED", 9)})
 _LOCAL_FRAMES = frozenset({mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_FRD})
-_MIN_COS_PHI = 1e-3
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,39 +63,6 @@ class StateSample:
     def age_s(self, now_s: float) -> float:
         """Seconds since arrival."""
         return now_s - self.arrival_s
-
-
-@njit(cache=True)
-def paper_state_from_ned(raw: np.ndarray, velocity_in_body: bool) -> np.ndarray:
-    """Telemetry → paper frame in one compiled call, through ``offboard.frames``.
-
-    ``raw`` (13,) = position NED (3), velocity (3, NED or FRD), ``q_ned_frd`` (4), body rates FRD (3).
-    Returns (17,): ``valid`` (1.0 or 0.0), position, velocity (paper frame), η, η̇, then the normalized q (4).
-    Non-finite input, a quaternion far from unit norm, or an attitude at the Z-X-Y singularity (cos φ ≈ 0)
-    give ``valid = 0`` and NaN elsewhere.
-    """
-    out = np.full(17, np.nan)
-    out[0] = 0.0
-    for i in range(13):
-        if not math.isfinite(raw[i]):
-            return out
-    qn = math.sqrt(raw[6] ** 2 + raw[7] ** 2 + raw[8] ** 2 + raw[9] ** 2)
-    if not 0.5 < qn < 1.5:
-        return out
-    q = raw[6:10] / qn
-    eta = paper_angles_from_quat(q)
-    if abs(math.cos(eta[2])) <= _MIN_COS_PHI:
-        return out
-    v = raw[3:6].copy()
-    if velocity_in_body:
-        v = mv(rotation_from_quat(q), v)
-    out[0] = 1.0
-    out[1:4] = ned_to_paper(raw[0:3].copy())
-    out[4:7] = ned_to_paper(v)
-    out[7:10] = eta
-    out[10:13] = paper_rates_from_body_rates(eta, raw[10:13].copy())
-    out[13:17] = q
-    return out
 
 
 def _sample(t_s: float, arrival_s: float, raw: np.ndarray, velocity_in_body: bool, source: str) -> StateSample:
