@@ -48,8 +48,10 @@ class Factor:
 
 
 FACTORS: dict[str, Factor] = {f.name: f for f in (
-    Factor("mass_error", "fraction", 0.0, "vehicle mass and inertia relative to what the controller is told"),
-    Factor("wind_m_s", "m/s", 0.0, "steady horizontal wind speed; its direction is drawn from the run's seed"),
+    Factor("mass_error", "fraction", math.nan, "vehicle mass and inertia relative to what the controller is told "
+                                                "(the vehicle file's when not varied)"),
+    Factor("wind_m_s", "m/s", math.nan, "steady horizontal wind speed, its direction drawn from the run's seed "
+                                         "(the vehicle file's wind when not varied)"),
     Factor("gust_std_m_s", "m/s", math.nan, "gust standard deviation (the vehicle file's when not varied)"),
     Factor("noise_scale", "x", 1.0, "scale on every sensor noise standard deviation of the vehicle file (0: none)"),
     Factor("estimator_delay_s", "s", math.nan, "estimator output delay (the vehicle file's when not varied)"),
