@@ -1,0 +1,107 @@
+"""Running a campaign: every run once, a rerun resumes, the table is the same whatever executed it."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import pytest
+
+from offboard.evaluation.campaign import expand, load_campaign
+from offboard.evaluation.execute import RUN_COLUMNS, TABLE_NAME, run_campaign
+from offboard.evaluation.summary import summarize, write_figures, write_summary
+from tests.campaigns.stand_in_flight import fly
+from tests.campaigns.test_campaign_files import GRID, write_campaign
+
+
+def table_bytes(out: Path) -> bytes:
+    return (out / TABLE_NAME).read_bytes()
+
+
+def test_every_run_is_flown_once_in_run_order_and_a_failing_run_is_a_row(tmp_path: Path) -> None:
+    spec = load_campaign(write_campaign(tmp_path, GRID))
+    result = run_campaign(spec, tmp_path / "out", fly, jobs=1, progress=io.StringIO())
+    runs = expand(spec)
+    assert result.flown == len(runs) and result.reused == 0
+    assert [int(r["index"]) for r in result.rows] == list(range(len(runs)))
+    with (tmp_path / "out" / TABLE_NAME).open() as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == RUN_COLUMNS and len(rows) == len(runs)
+    failed = [r for r in rows if r["controller"] == "se3" and r["seed"] == "2"]
+    assert failed and all(r["ok"] == "0" and r["failure"] == "error: stand-in failure" for r in failed)
+    assert all(r["rms_m"] == "nan" for r in failed)
+
+
+def test_a_rerun_skips_what_the_table_holds_and_an_interrupted_table_is_completed(tmp_path: Path) -> None:
+    spec = load_campaign(write_campaign(tmp_path, GRID))
+    out = tmp_path / "out"
+    runs = expand(spec)
+    first = run_campaign(spec, out, fly, jobs=1, progress=io.StringIO(), runs=runs[:10])
+    assert first.flown == 10
+    # a crash mid-write leaves a partial last line: it is dropped and flown again
+    with (out / TABLE_NAME).open("a") as f:
+        f.write("deadbeef,99,m1.yaml")
+    second = run_campaign(spec, out, fly, jobs=1, progress=io.StringIO())
+    assert (second.reused, second.flown) == (10, len(runs) - 10)
+    reference = tmp_path / "reference"
+    run_campaign(spec, reference, fly, jobs=1, progress=io.StringIO())
+    assert table_bytes(out) == table_bytes(reference)
+    third = run_campaign(spec, out, fly, jobs=1, progress=io.StringIO())
+    assert third.flown == 0 and table_bytes(out) == table_bytes(reference)
+
+
+def test_rows_of_an_edited_mission_are_dropped_and_flown_again(tmp_path: Path) -> None:
+    path = write_campaign(tmp_path, GRID)
+    out = tmp_path / "out"
+    run_campaign(load_campaign(path), out, fly, jobs=1, progress=io.StringIO())
+    (tmp_path / "m2.yaml").write_text("reference: {}\n# edited\n")
+    again = run_campaign(load_campaign(path), out, fly, jobs=1, progress=io.StringIO())
+    half = len(expand(load_campaign(path))) // 2
+    assert (again.reused, again.flown, again.dropped) == (half, half, half)
+
+
+def test_worker_processes_give_the_same_table_as_one_process(tmp_path: Path) -> None:
+    spec = load_campaign(write_campaign(tmp_path, GRID))
+    run_campaign(spec, tmp_path / "one", fly, jobs=1, progress=io.StringIO())
+    run_campaign(spec, tmp_path / "pool", fly, jobs=2, progress=io.StringIO())
+    assert table_bytes(tmp_path / "one") == table_bytes(tmp_path / "pool")
+
+
+def test_the_progress_line_counts_runs_and_ends_done(tmp_path: Path) -> None:
+    spec = load_campaign(write_campaign(tmp_path, GRID))
+    stream = io.StringIO()
+    run_campaign(spec, tmp_path / "out", fly, jobs=1, progress=stream)
+    last = stream.getvalue().splitlines()[-1]
+    total = len(expand(spec))
+    assert f"{total}/{total} runs" in last and last.endswith("done")
+
+
+def test_the_summary_counts_failures_and_takes_statistics_over_the_flights_that_did_not_fail(tmp_path: Path) -> None:
+    spec = load_campaign(write_campaign(tmp_path, GRID))
+    result = run_campaign(spec, tmp_path / "out", fly, jobs=1, progress=io.StringIO())
+    cells = summarize(result.rows)
+    assert len(cells) == 2 * 6 * 2 and all(c.runs == 3 for c in cells)
+    for c in cells:
+        members = [r for r in result.rows if (r["mission"], r["scenario"], r["controller"]) ==
+                   (c.mission, c.scenario, c.controller)]
+        good = sorted(float(r["rms_m"]) for r in members if r["ok"] == "1")
+        assert c.failures == 3 - len(good)
+        if good:
+            assert c.rms_median_m == pytest.approx(good[len(good) // 2] if len(good) % 2 else
+                                                   0.5 * (good[len(good) // 2 - 1] + good[len(good) // 2]))
+    csv_path, md_path = write_summary(cells, tmp_path / "out")
+    assert len(csv_path.read_text().splitlines()) == len(cells) + 1
+    assert md_path.read_text().count("\n") == len(cells) + 2
+    figures = write_figures(result.rows, tmp_path / "out")
+    assert [p.name for p in figures] == ["rms_m1.png", "rms_m2.png", "rms_vs_mass_error.png"]
+    assert all(p.stat().st_size > 1000 for p in figures)
+
+
+def test_a_local_ray_runtime_gives_the_same_table_as_local_processes(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    spec = load_campaign(write_campaign(tmp_path, GRID))
+    runs = expand(spec)[:12]
+    run_campaign(spec, tmp_path / "local", fly, jobs=1, progress=io.StringIO(), runs=runs)
+    run_campaign(spec, tmp_path / "ray", fly, use_ray=True, progress=io.StringIO(), runs=runs)
+    assert table_bytes(tmp_path / "local") == table_bytes(tmp_path / "ray")
