@@ -1,0 +1,208 @@
+"""Controllers by name, from the law's configuration: ``nab``, ``nab-frozen``, ``se3``, ``se3-integral``.
+
+Every controller is told the same vehicle (mass and gravity of the configuration's ``controller`` section) and
+has the law's interface (``update``, ``set_reference``, ``restart``, ``set_output_saturation``,
+``freeze_learning``). Gains come from the configuration (the law's own) or from a gains file
+(``configs/baselines/*.yaml``, as :mod:`offboard.baselines.tuning` writes it)::
+
+    controllers:
+      se3:          {gains: {k_x_1_s2: [..], k_v_1_s: [..], k_r_1_s2: [..], k_omega_1_s: [..]}}
+      se3-integral: {gains: {..., k_i_1_s3: [..], integral_limit_m_s2: 2.0}}
+      nab:          {gains: {Lambda1: 1.0, K_r1: 3.0, K_i1: 0.5}}
+      nab-frozen:   {gains: {Lambda1: 1.0, K_r1: 3.0, K_i1: 0.5}}
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from offboard.baselines.frozen import FrozenNetworks
+from offboard.baselines.se3 import Se3Controller, Se3Gains, Se3Params
+from offboard.configtools import ConfigError, Section, load_yaml
+from offboard.control.controller import NeuroAdaptiveBackstepping
+from offboard.control.law import LawParams
+from offboard.control.types import Command, VehicleState
+
+CONTROLLER_NAMES = ("nab", "nab-frozen", "se3", "se3-integral")
+SE3_GAIN_KEYS = ("k_x_1_s2", "k_v_1_s", "k_r_1_s2", "k_omega_1_s", "k_i_1_s3")
+NAB_GAIN_KEYS = ("Lambda1", "K_r1", "K_i1")
+
+# The integral variant's default integral gain (1/s³): a pole near 0.5 rad/s with the default k_x, k_v.
+DEFAULT_K_I_1_S3 = (1.0, 1.0, 1.5)
+
+
+class TrackingController(Protocol):
+    """The interface every controller here has (the law's; what the service and the offline flight use)."""
+
+    freeze_learning: bool
+
+    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
+
+    def set_reference(self, reference: Any) -> None: ...
+
+    def restart(self) -> None: ...
+
+    def set_output_saturation(self, force_axes: Any = None, torque_axes: Any = None) -> None: ...
+
+
+@dataclass(frozen=True)
+class NabGains:
+    """The law's position-loop gains, each a scalar times the identity (units as in the configuration).
+
+    Attributes
+    ----------
+    lambda1 : float
+        Λ1, 1/s.
+    k_r1 : float
+        K_r1, N·s/m; Theorem 1 needs ``K_r1 − m Λ1 > 0``.
+    k_i1 : float
+        K_i1, N/m (on ∫r1).
+    """
+
+    lambda1: float
+    k_r1: float
+    k_i1: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"Lambda1": float(self.lambda1), "K_r1": float(self.k_r1), "K_i1": float(self.k_i1)}
+
+    def applied_to(self, law: LawParams) -> LawParams:
+        """``law`` with these position-loop gains (ValueError when Theorem 1's K_r1 − m Λ1 > 0 fails)."""
+        for name, v in (("Lambda1", self.lambda1), ("K_r1", self.k_r1), ("K_i1", self.k_i1)):
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be > 0, got {v}")
+        if self.k_r1 - law.mass_kg * self.lambda1 <= 0.0:
+            raise ValueError(f"Theorem 1 needs K_r1 - m*Lambda1 > 0 (K_r1 = {self.k_r1:g}, m = {law.mass_kg:g}, "
+                             f"Lambda1 = {self.lambda1:g})")
+        eye = np.eye(3)
+        return law._replace(lambda1=self.lambda1 * eye, k_r1=self.k_r1 * eye, k_i1=self.k_i1 * eye)
+
+
+Gains = Se3Gains | NabGains
+
+
+def nab_gains_of(law: LawParams) -> NabGains:
+    """The law's own position-loop gains (the mean of each diagonal)."""
+    return NabGains(float(np.mean(np.diag(law.lambda1))), float(np.mean(np.diag(law.k_r1))),
+                    float(np.mean(np.diag(law.k_i1))))
+
+
+def default_gains(name: str, law: LawParams) -> Gains:
+    """The gains a controller flies without a gains file: the law's own for ``nab``/``nab-frozen``,
+    :class:`Se3Gains`' defaults for ``se3`` (no integral) and ``se3-integral`` (``DEFAULT_K_I_1_S3``)."""
+    check_name(name)
+    if name in ("nab", "nab-frozen"):
+        return nab_gains_of(law)
+    if name == "se3":
+        return Se3Gains()
+    return Se3Gains(k_i_1_s3=np.array(DEFAULT_K_I_1_S3))
+
+
+def check_name(name: str) -> None:
+    """ValueError naming the known controllers when ``name`` is not one."""
+    if name not in CONTROLLER_NAMES:
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLER_NAMES)}")
+
+
+def make_controller(name: str, cfg: object, reference: Any, gains: Gains | None = None,
+                    inertia_kg_m2: np.ndarray | None = None) -> TrackingController:
+    """A controller by name, told the vehicle of ``cfg``'s ``controller`` section.
+
+    Parameters
+    ----------
+    name : str
+        One of ``CONTROLLER_NAMES``.
+    cfg : ScenarioConfig
+        From ``offboard.config.load_config``: mass, gravity, the law's parameters and (for ``nab`` and
+        ``nab-frozen``) its gains unless ``gains`` is given.
+    reference
+        What to follow: an ``offboard.references.base.Reference`` (the law takes what
+        ``NeuroAdaptiveBackstepping.set_reference`` takes).
+    gains : Se3Gains or NabGains, optional
+        Instead of :func:`default_gains`. ``se3`` flies :class:`Se3Gains` with the integral gain set to zero.
+    inertia_kg_m2 : ndarray (3,), optional
+        Diagonal body inertia the SE(3) torque output is computed for; default: the diagonal of the
+        configuration's plant ``sigma_kg_m2``.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, gains of the wrong kind for the controller, or gains that break Theorem 1.
+    """
+    check_name(name)
+    law = getattr(cfg, "law", None)
+    if not isinstance(law, LawParams):
+        raise TypeError(f"make_controller expects a ScenarioConfig, got {type(cfg).__name__}")
+    g = default_gains(name, law) if gains is None else gains
+    if name in ("nab", "nab-frozen"):
+        if not isinstance(g, NabGains):
+            raise ValueError(f"{name} takes NabGains (Lambda1, K_r1, K_i1), got {type(g).__name__}")
+        tuned = g.applied_to(law)
+        if name == "nab":
+            return NeuroAdaptiveBackstepping(tuned, reference)
+        return FrozenNetworks(tuned, reference)
+    if not isinstance(g, Se3Gains):
+        raise ValueError(f"{name} takes Se3Gains, got {type(g).__name__}")
+    if name == "se3" and g.has_integral:
+        g = Se3Gains(g.k_x_1_s2, g.k_v_1_s, g.k_r_1_s2, g.k_omega_1_s, np.zeros(3), g.integral_limit_m_s2)
+    if inertia_kg_m2 is None:
+        plant = getattr(cfg, "plant", None)
+        sigma = getattr(plant, "sigma_kg_m2", None)
+        inertia_kg_m2 = np.diag(sigma).copy() if sigma is not None else np.ones(3)
+    params = Se3Params(law.mass_kg, law.gravity_m_s2, np.asarray(inertia_kg_m2, dtype=float), g,
+                       law.min_vertical_force_n)
+    return Se3Controller(params, reference)
+
+
+def gains_from_mapping(name: str, section: Section) -> Gains:
+    """Gains of controller ``name`` from a ``gains`` mapping (ConfigError naming the key)."""
+    check_name(name)
+    if name in ("nab", "nab-frozen"):
+        values = [section.number(k, positive=True) for k in NAB_GAIN_KEYS]
+        section.close()
+        return NabGains(*values)
+    defaults = Se3Gains()
+    vectors = {}
+    for k in SE3_GAIN_KEYS:
+        v = section.vector(k, 3, getattr(defaults, k))
+        if not np.all(np.isfinite(v)) or np.any(v < 0.0) or (k != "k_i_1_s3" and np.any(v == 0.0)):
+            raise section.error(k, f"every gain must be {'>= 0' if k == 'k_i_1_s3' else '> 0'}, got {v.tolist()}")
+        vectors[k] = v
+    limit = section.number("integral_limit_m_s2", defaults.integral_limit_m_s2, positive=True)
+    section.close()
+    return Se3Gains(vectors["k_x_1_s2"], vectors["k_v_1_s"], vectors["k_r_1_s2"], vectors["k_omega_1_s"],
+                    vectors["k_i_1_s3"], limit)
+
+
+def load_gains(path: str | Path) -> dict[str, Gains]:
+    """Read a gains file: ``{controller name: gains}`` for the controllers it lists.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file and the key: an unknown controller, a missing or bad gain.
+    """
+    src = str(path)
+    root = Section(load_yaml(path), src)
+    root.expect(("tuning", "controllers"))
+    root.raw("tuning", None)
+    controllers = root.section("controllers", required=True)
+    out: dict[str, Gains] = {}
+    for name in list(controllers.data):
+        if name not in CONTROLLER_NAMES:
+            raise controllers.error(str(name), f"unknown controller: choose from {', '.join(CONTROLLER_NAMES)}")
+        entry = controllers.section(name, required=True)
+        for extra in ("score", "how", "evaluations"):
+            entry.raw(extra, None)
+        out[name] = gains_from_mapping(name, entry.section("gains", required=True))
+        entry.close()
+    controllers.close()
+    root.close()
+    if not out:
+        raise ConfigError(src, "controllers", "lists no controller")
+    return out
