@@ -5,8 +5,9 @@ as ``MAVLink_bad_data`` instead of raising) and sorts each rejection into a coun
 After a frame fails its CRC, parsing resumes at the byte after that frame's start marker, so a stray 0xFD in
 garbage does not swallow the genuine frame that follows it.
 
-Fast path: the state stream's ODOMETRY (received) and the setpoints' SET_ATTITUDE_TARGET (sent) are decoded and
-encoded by :func:`decode_fast` and :func:`encode_fast`, plain ``struct`` code planned once from pymavlink's own
+Fast path: the state stream's ODOMETRY and the setpoints' SET_ATTITUDE_TARGET, the two messages of the control
+loop, are decoded and encoded by :func:`decode_fast` and :func:`encode_fast` (the service decodes ODOMETRY and
+encodes SET_ATTITUDE_TARGET, the emulator the other way round), plain ``struct`` code planned once from pymavlink's own
 message tables, which builds the very same message objects and bytes as pymavlink (checked on fuzzed input in
 ``tests/link/test_fast_codec.py``) in a fraction of the time. It takes only an unsigned MAVLink 2 frame that is
 a whole datagram on a link that does not sign; anything else (signed frames, a signing link, several frames in a
@@ -182,10 +183,14 @@ def _header(msg_id: int, incompat_flags: int, compat_flags: int, mlen: int, seq:
     return h
 
 
-# The hot messages: decoded (ODOMETRY) and encoded (SET_ATTITUDE_TARGET) without pymavlink's generic code.
-FAST_DECODE: dict[int, _Plan] = {mavlink2.MAVLINK_MSG_ID_ODOMETRY: _plan(mavlink2.MAVLink_odometry_message)}
+# The hot messages, decoded and encoded without pymavlink's generic code: the service's ODOMETRY in and
+# SET_ATTITUDE_TARGET out, and their mirror on the emulator's side (SET_ATTITUDE_TARGET in, ODOMETRY out).
+FAST_DECODE: dict[int, _Plan] = {
+    mavlink2.MAVLINK_MSG_ID_ODOMETRY: _plan(mavlink2.MAVLink_odometry_message),
+    mavlink2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: _plan(mavlink2.MAVLink_set_attitude_target_message)}
 FAST_ENCODE: dict[type, _Plan] = {
-    mavlink2.MAVLink_set_attitude_target_message: _plan(mavlink2.MAVLink_set_attitude_target_message)}
+    mavlink2.MAVLink_set_attitude_target_message: _plan(mavlink2.MAVLink_set_attitude_target_message),
+    mavlink2.MAVLink_odometry_message: _plan(mavlink2.MAVLink_odometry_message)}
 
 
 def decode_fast(frame: bytes) -> mavlink2.MAVLink_message | None:

@@ -1,4 +1,4 @@
-"""The fast path of the codec (ODOMETRY in, SET_ATTITUDE_TARGET out) against pymavlink, on fuzzed input.
+"""The fast path of the codec (ODOMETRY and SET_ATTITUDE_TARGET, both ways) against pymavlink, on fuzzed input.
 
 pymavlink is the codec of record: every message the fast path builds must be the one pymavlink builds from the
 same bytes (fields, header, buffers, CRC), every frame it encodes the bytes pymavlink packs, and every datagram
@@ -77,24 +77,28 @@ def _reference_decode(frame: bytes) -> mavlink2.MAVLink_message:
     return msgs[0]
 
 
+def _copy(msg: mavlink2.MAVLink_message) -> mavlink2.MAVLink_message:
+    """A fresh message of the same type and fields (nothing packed on it yet)."""
+    return type(msg)(*[list(getattr(msg, name)) if isinstance(getattr(msg, name), list) else getattr(msg, name)
+                       for name in msg.fieldnames])
+
+
 @settings(max_examples=300, deadline=None)
-@given(odometry(), st.integers(1, 255), u8, u8)
+@given(st.one_of(odometry(), attitude_target()), st.integers(1, 255), u8, u8)
 def test_fast_decode_builds_the_message_pymavlink_builds(msg, system_id, component_id, seq) -> None:
     frame = _pack(msg, system_id, component_id, seq)
     fast = decode_fast(frame)
-    assert fast is not None  # an unsigned ODOMETRY datagram takes the fast path
+    assert fast is not None  # an unsigned ODOMETRY or SET_ATTITUDE_TARGET datagram takes the fast path
     assert_same_message(fast, _reference_decode(frame))
 
 
 @settings(max_examples=300, deadline=None)
-@given(attitude_target(), st.integers(1, 255), u8, u8)
+@given(st.one_of(attitude_target(), odometry()), st.integers(1, 255), u8, u8)
 def test_fast_encode_packs_the_bytes_pymavlink_packs(msg, system_id, component_id, seq) -> None:
     ours = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
     ours.seq = seq
+    ref_msg = _copy(msg)
     fast = encode_fast(ours, msg)
-    ref_msg = mavlink2.MAVLink_set_attitude_target_message(
-        msg.time_boot_ms, msg.target_system, msg.target_component, msg.type_mask, list(msg.q), msg.body_roll_rate,
-        msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)
     ref = _pack(ref_msg, system_id, component_id, seq)
     assert fast == ref
     assert_same_message(msg, ref_msg)  # the same _header, _payload, _msgbuf, _crc left on the message
@@ -102,8 +106,9 @@ def test_fast_encode_packs_the_bytes_pymavlink_packs(msg, system_id, component_i
 
 @st.composite
 def datagrams(draw: st.DrawFn) -> bytes:
-    """Valid ODOMETRY frames, cut, extended, corrupted, glued to others or to garbage."""
-    frame = bytearray(_pack(draw(odometry()), draw(st.integers(1, 255)), draw(u8), draw(u8)))
+    """Valid ODOMETRY and SET_ATTITUDE_TARGET frames, cut, extended, corrupted, glued to others or to garbage."""
+    msg = draw(st.one_of(odometry(), attitude_target()))
+    frame = bytearray(_pack(msg, draw(st.integers(1, 255)), draw(u8), draw(u8)))
     kind = draw(st.sampled_from(["whole", "flip", "cut", "extend", "two", "garbage", "random", "signed_flag",
                                  "length"]))
     if kind == "flip":
