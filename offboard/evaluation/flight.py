@@ -1,0 +1,369 @@
+"""One offline flight: any controller with the law's interface, on the emulator's vehicle, in one process.
+
+The plant is the one ``offboard sim`` flies (``sim_bridge.vehicle.Vehicle`` from a sim config: physics, wind,
+mass error, PX4-like inner loops, the late and noisy estimator), driven without sockets: the vehicle's clock is
+stepped here, each state sample the controller answers is its estimator's (stamped with the time it describes),
+the command goes through the service's own step (``offboard.service.step.law_setpoint``: tilt and thrust
+saturation, thrust normalization, anti-windup report) and reaches the vehicle as the MAVLink setpoint the
+service sends (SET_ATTITUDE_TARGET or SET_ACTUATOR_CONTROL_TARGET), ``controller_latency_s`` after the sample's
+delivery, as the emulator's lockstep clock applies it.
+
+The flight: the vehicle starts at the reference's start (plus ``start_offset_m``) — hovering there in Hold when
+the start is above the ground, else on the ground, armed once its estimate is valid — streams a hover setpoint
+for ``PRESTREAM_S``, switches to OFFBOARD, and follows the reference from ``reference.t0_s`` for its duration
+plus ``hold_s``. The controller's clock is the reference's (``t0_s`` at the engagement). A flight ends early
+when it fails: ``diverged`` (the physics became non-finite), ``crashed`` (ground contact in flight, disarmed, or
+the vehicle left OFFBOARD), ``error beyond bound`` (position error above ``max_error_m``), ``controller`` (no
+usable command for ``failsafe_after_s`` in a row). With the same inputs (the sim config holds the seeds) a
+flight is repeated exactly.
+
+Example
+-------
+>>> from offboard.baselines import make_controller
+>>> result = fly(make_controller("se3", cfg, reference), reference)   # doctest: +SKIP
+>>> result.metrics()["rms_m"]                                          # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import itertools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from offboard.frames import thrust_axis_ned
+from offboard.references.base import Reference
+from offboard.service.config import OUTPUTS, ServiceConfig, load_service_config
+from offboard.service.setpoints import AttitudeSetpoint
+from offboard.service.state import RateGate, StateSample, make_sample
+from offboard.service.step import Controller, law_setpoint, prestream_setpoint
+from sim_bridge.config import SimConfig, load_sim_config
+from sim_bridge.px4 import Mode
+from sim_bridge.vehicle import PhysicsDivergedError, Vehicle
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_SIM_CONFIG = REPO_ROOT / "configs" / "sim" / "default.yaml"
+DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
+PRESTREAM_S = 0.2  # hover setpoints streamed before OFFBOARD (PX4 wants a live setpoint stream first)
+MIN_AIRBORNE_START_M = 0.05  # a reference starting lower than this starts the vehicle on the ground
+GROUND_CLEARANCE_M = 0.3  # the reference above this and the vehicle on the ground: crashed
+ARM_TIMEOUT_S = 10.0
+
+FAILURES = ("diverged", "crashed", "error beyond bound", "controller", "not engaged")
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """What one flight measured (paper frame: north, east, up; SI units).
+
+    The errors are the reference minus the vehicle's *true* position at each control step from the engagement to
+    the end of the hold (or the failure).
+
+    Attributes
+    ----------
+    ok : bool
+        The flight ran to its end without failing.
+    failure : str
+        ``""`` when ok, else one of ``FAILURES`` followed by ``": "`` and what happened.
+    rms_m : ndarray (3,)
+        RMS position error per axis, m.
+    max_abs_m : ndarray (3,)
+        Largest absolute position error per axis, m.
+    max_error_m : float
+        Largest error norm, m.
+    max_tilt_deg : float
+        Largest tilt of the true thrust axis from vertical, degrees.
+    saturated_s : float
+        Vehicle time during which the setpoint was tilt- or thrust-saturated, s.
+    flown_s : float
+        Vehicle time from the engagement to the end (or the failure), s.
+    control_steps : int
+        Commands computed.
+    controller_errors : int
+        Steps at which the controller gave no usable command (the vehicle got a level hover setpoint).
+    """
+
+    ok: bool
+    failure: str
+    rms_m: np.ndarray
+    max_abs_m: np.ndarray
+    max_error_m: float
+    max_tilt_deg: float
+    saturated_s: float
+    flown_s: float
+    control_steps: int
+    controller_errors: int
+
+    @property
+    def rms_norm_m(self) -> float:
+        """RMS of the error norm, m."""
+        return float(math.sqrt(float(np.sum(self.rms_m ** 2))))
+
+    def metrics(self) -> dict[str, Any]:
+        """Flat metrics (the campaign table's columns ``ok``, ``failure``, ``rms_*``, ``max_*``, ``saturated_s``,
+        plus per-axis maxima and counters)."""
+        return {
+            "ok": self.ok, "failure": self.failure,
+            "rms_north_m": float(self.rms_m[0]), "rms_east_m": float(self.rms_m[1]), "rms_up_m": float(self.rms_m[2]),
+            "rms_m": self.rms_norm_m, "max_error_m": float(self.max_error_m),
+            "max_north_m": float(self.max_abs_m[0]), "max_east_m": float(self.max_abs_m[1]),
+            "max_up_m": float(self.max_abs_m[2]), "max_tilt_deg": float(self.max_tilt_deg),
+            "saturated_s": float(self.saturated_s), "flown_s": float(self.flown_s),
+            "control_steps": int(self.control_steps), "controller_errors": int(self.controller_errors),
+        }
+
+
+class _Errors:
+    """Running sum of squares and maxima of the position error, and the tilt maximum."""
+
+    def __init__(self) -> None:
+        self.sum_sq = np.zeros(3)
+        self.max_abs = np.zeros(3)
+        self.max_norm = 0.0
+        self.max_tilt_rad = 0.0
+        self.n = 0
+
+    def add(self, error_m: np.ndarray, tilt_rad: float) -> float:
+        self.sum_sq += error_m * error_m
+        np.maximum(self.max_abs, np.abs(error_m), out=self.max_abs)
+        norm = float(math.sqrt(float(error_m @ error_m)))
+        self.max_norm = max(self.max_norm, norm)
+        self.max_tilt_rad = max(self.max_tilt_rad, tilt_rad)
+        self.n += 1
+        return norm
+
+
+def _tilt_rad(q_ned_frd: np.ndarray) -> float:
+    return math.acos(max(-1.0, min(1.0, -float(thrust_axis_ned(q_ned_frd)[2]))))
+
+
+def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+    return out
+
+
+def flight_sim_config(reference: Reference, sim_config: str | Path = DEFAULT_SIM_CONFIG,
+                      sim_overrides: Mapping[str, Any] | None = None,
+                      start_offset_m: np.ndarray | None = None) -> SimConfig:
+    """The vehicle of a flight: ``sim_config`` with ``sim_overrides``, started at the reference's start.
+
+    The start (paper frame) is the reference's position at ``t0_s`` plus ``start_offset_m``; above
+    ``MIN_AIRBORNE_START_M`` the vehicle starts airborne (armed, hovering in Hold) there, else on the ground below
+    it. Its heading is the reference's yaw at ``t0_s``.
+    """
+    first = reference.sample(reference.t0_s)
+    start = np.asarray(first.position_m, dtype=float) + (np.zeros(3) if start_offset_m is None
+                                                           else np.asarray(start_offset_m, dtype=float))
+    yaw = float((float(first.yaw_rad) + math.pi) % (2.0 * math.pi) - math.pi)
+    start_over: dict[str, Any] = {"plant": {"initial_position_ned_m": [float(start[0]), float(start[1]), 0.0],
+                                            "initial_yaw_rad": yaw}}
+    if start[2] > MIN_AIRBORNE_START_M:
+        start_over["vehicle"] = {"start": "airborne", "start_altitude_m": float(start[2]), "start_mode": "hold"}
+    else:
+        start_over["vehicle"] = {"start": "ground"}
+    return load_sim_config(sim_config, overrides=_merge(dict(sim_overrides or {}), start_over))
+
+
+def service_config_for(vehicle: Vehicle, output: str, control_rate_hz: float,
+                       service_config: ServiceConfig | None = None) -> ServiceConfig:
+    """The service settings a flight normalizes and saturates with: ``service_config`` (default: the shipped
+    ``configs/service.yaml``) at ``control_rate_hz`` and ``output``, with the vehicle's own constants where the
+    service reads them from the vehicle (MPC_THR_HOVER; SIM_THR_MAX_N and SIM_TAU_MAX_* for torques)."""
+    if output not in OUTPUTS:
+        raise ValueError(f"output must be one of {', '.join(OUTPUTS)}, got {output!r}")
+    if not (math.isfinite(control_rate_hz) and control_rate_hz > 0.0):
+        raise ValueError(f"control_rate_hz must be > 0, got {control_rate_hz}")
+    cfg = service_config if service_config is not None else load_service_config(DEFAULT_SERVICE_CONFIG)
+    v = cfg.vehicle
+    p = vehicle.params
+    if output == "attitude" and v.thrust_model == "hover":
+        v = dataclasses.replace(v, hover_thrust=float(p["MPC_THR_HOVER"]))
+    elif output == "torque":
+        v = dataclasses.replace(v, max_thrust_n=float(p["SIM_THR_MAX_N"]), max_torque_nm=np.array(
+            [p["SIM_TAU_MAX_R"], p["SIM_TAU_MAX_P"], p["SIM_TAU_MAX_Y"]], dtype=float))
+    return cfg.with_overrides(output=output, max_rate_hz=float(control_rate_hz), vehicle=v)
+
+
+def _message(sp: Any, t_s: float, cfg: ServiceConfig) -> mav.MAVLink_message:
+    """The MAVLink setpoint the service sends for ``sp`` (see ``OffboardService._send_setpoint``)."""
+    if isinstance(sp, AttitudeSetpoint):
+        r, q = sp.body_rates_frd_rad_s, sp.q_ned_frd
+        return mav.MAVLink_set_attitude_target_message(
+            int(round(t_s * 1e3)) & 0xFFFFFFFF, cfg.target_system, cfg.target_component, sp.type_mask,
+            [float(q[0]), float(q[1]), float(q[2]), float(q[3])], float(r[0]), float(r[1]), float(r[2]),
+            float(sp.thrust))
+    tau = sp.torque
+    return mav.MAVLink_set_actuator_control_target_message(
+        int(round(t_s * 1e6)), 0, cfg.target_system, cfg.target_component,
+        [float(tau[0]), float(tau[1]), float(tau[2]), float(sp.thrust), 0.0, 0.0, 0.0, 0.0])
+
+
+class _Uplink:
+    """Setpoints on their way to the vehicle: each takes effect at its due vehicle time."""
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        self.vehicle = vehicle
+        self._queue: list[tuple[float, int, mav.MAVLink_message]] = []
+        self._seq = itertools.count()
+
+    def send(self, msg: mav.MAVLink_message, due_s: float) -> None:
+        heapq.heappush(self._queue, (due_s, next(self._seq), msg))
+
+    def deliver_due(self) -> None:
+        now = self.vehicle.time_s
+        while self._queue and self._queue[0][0] <= now + 1e-9:
+            _, _, msg = heapq.heappop(self._queue)
+            self.vehicle.handle(msg, now)
+
+
+def _sample_of(vehicle: Vehicle, t_s: float) -> StateSample:
+    est = vehicle.estimate
+    return make_sample(t_s, 0.0, est.position_ned_m, est.velocity_ned_m_s, est.q_ned_frd, est.omega_frd_rad_s,
+                       "odometry")
+
+
+def _result(ok: bool, failure: str, errors: _Errors, saturated_s: float, flown_s: float, steps: int,
+            controller_errors: int) -> FlightResult:
+    n = max(errors.n, 1)
+    rms = np.sqrt(errors.sum_sq / n) if errors.n else np.full(3, math.nan)
+    return FlightResult(ok, failure, rms, errors.max_abs.copy(), errors.max_norm, math.degrees(errors.max_tilt_rad),
+                        saturated_s, flown_s, steps, controller_errors)
+
+
+def fly(controller: Controller, reference: Reference, *, sim_config: str | Path = DEFAULT_SIM_CONFIG,
+        sim_overrides: Mapping[str, Any] | None = None, output: str = "attitude", control_rate_hz: float = 100.0,
+        hold_s: float = 5.0, start_offset_m: np.ndarray | None = None, max_error_m: float = 5.0,
+        controller_latency_s: float | None = None, service_config: ServiceConfig | None = None) -> FlightResult:
+    """Fly ``controller`` along ``reference`` on the emulator's vehicle, offline (see the module docstring).
+
+    Parameters
+    ----------
+    controller
+        Anything with the law's interface (``offboard.baselines.make_controller``); it is given ``reference``.
+    reference : Reference
+        ``offboard.references.base`` protocol, paper frame.
+    sim_config : path
+        The vehicle file (default ``configs/sim/default.yaml``: noise, estimator delay, wind, mass error).
+    sim_overrides : mapping, optional
+        Nested changes to it (``sim_bridge.config.load_sim_config``'s ``overrides``; a campaign's scenario).
+    output : str
+        ``attitude`` (SET_ATTITUDE_TARGET) or ``torque`` (SET_ACTUATOR_CONTROL_TARGET).
+    control_rate_hz : float
+        Commands per second at most, one per state sample (the service's ``loop.max_rate_hz``; 100 Hz).
+    hold_s : float
+        Time flown at the reference's end point after ``tf_s``, s.
+    start_offset_m : ndarray (3,), optional
+        Start relative to the reference's start (paper frame), m.
+    max_error_m : float
+        Position error norm beyond which the flight has failed, m.
+    controller_latency_s : float, optional
+        From a sample's delivery to its setpoint's effect, s (default: the sim config's ``clock`` value).
+    service_config : ServiceConfig, optional
+        Saturation and normalization settings (default ``configs/service.yaml``).
+
+    Returns
+    -------
+    FlightResult
+
+    Raises
+    ------
+    ValueError
+        Bad arguments (an unknown output, a non-positive rate, hold or bound).
+    """
+    if not (math.isfinite(hold_s) and hold_s >= 0.0):
+        raise ValueError(f"hold_s must be >= 0, got {hold_s}")
+    if not (math.isfinite(max_error_m) and max_error_m > 0.0):
+        raise ValueError(f"max_error_m must be > 0, got {max_error_m}")
+    sim = flight_sim_config(reference, sim_config, sim_overrides, start_offset_m)
+    vehicle = Vehicle(sim)
+    cfg = service_config_for(vehicle, output, control_rate_hz, service_config)
+    latency = sim.clock.controller_latency_s if controller_latency_s is None else float(controller_latency_s)
+    uplink = _Uplink(vehicle)
+    period = 1.0 / cfg.max_rate_hz
+    errors = _Errors()
+    t0, tf = float(reference.t0_s), float(reference.tf_s)
+    airborne = sim.vehicle.airborne
+
+    def step() -> None:
+        uplink.deliver_due()
+        vehicle.step()
+
+    # -- before OFFBOARD: a valid estimate, armed, a live setpoint stream
+    try:
+        while not vehicle.armed:
+            if vehicle.time_s > ARM_TIMEOUT_S:
+                return _result(False, "not engaged: the vehicle did not arm", errors, 0.0, 0.0, 0, 0)
+            if vehicle.position_valid:
+                vehicle.arm()
+            step()
+        stream_end = vehicle.time_s + PRESTREAM_S
+        while vehicle.time_s < stream_end - 1e-9:
+            if vehicle.state_sample_ready:
+                s = _sample_of(vehicle, vehicle.estimator.sample_time_s)
+                uplink.send(_message(prestream_setpoint(cfg, s, airborne), vehicle.time_s, cfg),
+                            vehicle.time_s + latency)
+            step()
+    except PhysicsDivergedError as exc:
+        return _result(False, f"diverged: {exc}", errors, 0.0, 0.0, 0, 0)
+    if vehicle.set_mode(Mode.OFFBOARD) != mav.MAV_RESULT_ACCEPTED or vehicle.mode is not Mode.OFFBOARD:
+        return _result(False, f"not engaged: OFFBOARD refused in {vehicle.mode.name}", errors, 0.0, 0.0, 0, 0)
+
+    # -- the flight
+    controller.set_reference(reference)
+    engaged_s = vehicle.time_s
+    end_s = engaged_s + (tf - t0) + hold_s
+    gate = RateGate(cfg.max_rate_hz)  # the service's cap on the samples' vehicle timestamps
+    saturated_s = 0.0
+    steps = 0
+    controller_errors = 0
+    failing_since: float | None = None
+    left_ground = airborne
+    failure = ""
+    try:
+        while vehicle.time_s < end_s - 1e-9:
+            now = vehicle.time_s
+            if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
+                t_ref = t0 + (vehicle.estimator.sample_time_s - engaged_s)
+                out = law_setpoint(cfg, _sample_of(vehicle, t_ref), controller, True)
+                uplink.send(_message(out.setpoint, t_ref, cfg), now + latency)
+                steps += 1
+                if out.saturated:
+                    saturated_s += period
+                if out.command is None:
+                    controller_errors += 1
+                    failing_since = now if failing_since is None else failing_since
+                    if now - failing_since >= cfg.failsafe_after_s:
+                        failure = f"controller: no usable command for {now - failing_since:.2f} s ({out.law_error})"
+                        break
+                else:
+                    failing_since = None
+                truth = vehicle.truth
+                ref = reference.sample(t0 + (now - engaged_s))
+                p = truth.position_ned_m
+                error = np.array([ref.position_m[0] - p[0], ref.position_m[1] - p[1], ref.position_m[2] + p[2]])
+                if errors.add(error, _tilt_rad(truth.q_ned_frd)) > max_error_m:
+                    failure = f"error beyond bound: {errors.max_norm:.2f} m > {max_error_m:g} m at t = {t_ref:.2f} s"
+                    break
+                on_ground = vehicle.plant.on_ground()
+                left_ground = left_ground or not on_ground
+                if left_ground and on_ground and float(ref.position_m[2]) > GROUND_CLEARANCE_M:
+                    failure = f"crashed: on the ground at t = {t_ref:.2f} s"
+                    break
+                if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
+                    what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
+                    failure = f"crashed: {what} at t = {t_ref:.2f} s"
+                    break
+            step()
+    except PhysicsDivergedError as exc:
+        failure = f"diverged: {exc}"
+    flown = vehicle.time_s - engaged_s
+    return _result(not failure, failure, errors, saturated_s, flown, steps, controller_errors)
