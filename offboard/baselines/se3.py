@@ -136,6 +136,13 @@ class Se3Params:
         object.__setattr__(self, "inertia_kg_m2", _vec3("inertia_kg_m2", self.inertia_kg_m2))
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` of two (3,) arrays (``np.cross`` costs ten times more at this size)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def _hat(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix of ``w`` (3,): ``hat(w) v = w × v``."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
@@ -180,11 +187,11 @@ def desired_attitude_and_rate(force_ned_n: np.ndarray, force_rate_ned_n_s: np.nd
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     b1c = np.array([c, s, 0.0])
     b1c_dot = yaw_rate_rad_s * np.array([-s, c, 0.0])
-    C = np.cross(b3, b1c)
+    C = _cross(b3, b1c)
     if float(C @ C) < 1e-12:  # thrust horizontal along the heading: the heading does not define R_d's rate
         return q, R_d, _ZERO3.copy()
-    b2, b2_dot = _unit_and_rate(C, np.cross(b3_dot, b1c) + np.cross(b3, b1c_dot))
-    b1_dot = np.cross(b2_dot, b3) + np.cross(b2, b3_dot)
+    b2, b2_dot = _unit_and_rate(C, _cross(b3_dot, b1c) + _cross(b3, b1c_dot))
+    b1_dot = _cross(b2_dot, b3) + _cross(b2, b3_dot)
     R_d_dot = np.column_stack((b1_dot, b2_dot, b3_dot))
     omega_hat = R_d.T @ R_d_dot
     return q, R_d, _vee(0.5 * (omega_hat - omega_hat.T))
@@ -342,13 +349,14 @@ class Se3Controller:
         e_R = 0.5 * _vee(R_d.T @ R - R.T @ R_d)
         RtRd_omega_d = R.T @ (R_d @ omega_d)
         e_omega = omega - RtRd_omega_d
-        torque = (J * (-g.k_r_1_s2 * e_R - g.k_omega_1_s * e_omega) + np.cross(omega, J * omega)
-                  - J * np.cross(omega, RtRd_omega_d))
+        torque = (J * (-g.k_r_1_s2 * e_R - g.k_omega_1_s * e_omega) + _cross(omega, J * omega)
+                  - J * _cross(omega, RtRd_omega_d))
         eta_d = paper_angles_from_rotation(R_d)
         eta_rate_d = paper_rates_from_body_rates(eta_d, omega_d)
         tau_generalized = generalized_from_body_torque(eta, torque)
-        outputs = (thrust_n, torque, q_d, omega_d, eta_rate_d, tau_generalized)
-        if not all(np.all(np.isfinite(o)) for o in outputs):
+        total = thrust_n + float(np.sum(torque) + np.sum(q_d) + np.sum(omega_d) + np.sum(eta_rate_d)
+                                 + np.sum(tau_generalized))
+        if not math.isfinite(total):  # NaN when any term is NaN or ±Inf
             raise NonFiniteError(f"the SE(3) controller produced a non-finite command at t={t:.3f} s")
 
         self._integral_m_s[:] = integral

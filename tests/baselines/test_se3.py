@@ -51,6 +51,7 @@ def test_one_metre_north_error_pushes_north_with_the_nose_pitched_down(min_jerk)
     alpha = math.atan2(4.0, G)
     np.testing.assert_allclose(cmd.q_ned_frd, [math.cos(alpha / 2), 0.0, -math.sin(alpha / 2), 0.0], atol=1e-12)
     roll, pitch, yaw = euler_zyx_from_quat(cmd.q_ned_frd)
+    assert yaw == pytest.approx(0.0, abs=1e-12)
     assert pitch == pytest.approx(-alpha) and roll == pytest.approx(0.0, abs=1e-12)
     assert cmd.thrust_n == pytest.approx(G)  # the force along the current (level) thrust axis
 
