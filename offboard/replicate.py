@@ -38,9 +38,8 @@ from offboard.control.law import (
     STATUS_OK,
     state_size,
 )
-from offboard.control.trajectory import min_jerk_sample
 from offboard.dynamics.paper_plant import STATE_SIZE
-from offboard.simulation import controls_on_grid, simulate
+from offboard.simulation import controls_on_grid, reference_table, simulate
 from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
 STATUS_TEXT = {STATUS_NO_UPWARD_FORCE: "desired force with no upward component (inverse kinematics degenerate)",
@@ -83,19 +82,24 @@ class ReplicationResult:
 
 
 def run_replication(cfg: ScenarioConfig) -> ReplicationResult:
-    """Simulate ``cfg`` (plant, law and reference) over its grid; compiled, a fraction of a second for 60 s."""
+    """Simulate ``cfg`` (plant, law and reference) over its grid; compiled, a fraction of a second for 60 s.
+
+    The reference (any ``offboard.references`` reference) is sampled once on the RK4 stage times
+    (``offboard.simulation.reference_table``); ``wall_s`` includes that sampling."""
     t_grid = cfg.time_grid()
     xz0 = np.zeros(STATE_SIZE + state_size(cfg.hidden_units))
     xz0[:STATE_SIZE] = cfg.initial_state
     status = np.zeros(2)
-    ref = cfg.reference.packed
     # compile (or load from Numba's cache) outside the timed section
-    simulate(t_grid[:2], xz0, cfg.plant, cfg.law, ref, np.zeros(2))
+    warm_table = reference_table(cfg.reference, t_grid[:2])
+    warm, warm_done = simulate(t_grid[:2], xz0, cfg.plant, cfg.law, warm_table, np.zeros(2))
+    controls_on_grid(t_grid[:2], warm, warm_done, cfg.law, warm_table)
     start = time.perf_counter()
-    XZ, n_done = simulate(t_grid, xz0, cfg.plant, cfg.law, ref, status)
-    outputs = controls_on_grid(t_grid, XZ, n_done, cfg.law, ref)
+    table = reference_table(cfg.reference, t_grid)
+    XZ, n_done = simulate(t_grid, xz0, cfg.plant, cfg.law, table, status)
+    outputs = controls_on_grid(t_grid, XZ, n_done, cfg.law, table)
     wall = time.perf_counter() - start
-    desired = np.array([min_jerk_sample(ref, t)[0:3] for t in t_grid])
+    desired = table[0::2, 0:3].copy()
     code = int(status[0])
     failure = None if code == STATUS_OK else f"{STATUS_TEXT.get(code, 'failed')} at t = {status[1]:.3f} s"
     return ReplicationResult(t_grid, XZ, outputs, desired, n_done, failure,
@@ -169,7 +173,7 @@ def _scenario_from_flags(args: argparse.Namespace) -> ScenarioConfig:
     for flag, value in (("--dt", args.dt), ("--duration", args.duration)):
         if value is not None and not (math.isfinite(value) and value > 0.0):
             raise UserError(f"{flag} must be finite and > 0, got {value:g}")
-    cfg = load_config(args.config)
+    cfg = load_config(args.config, output="torque")
     if args.mode:
         cfg = cfg.with_mode(args.mode)
     if args.seed is not None:
@@ -189,8 +193,24 @@ def _scenario_from_flags(args: argparse.Namespace) -> ScenarioConfig:
         raise UserError(f"{given}: {exc.key} (from {exc.source}) {exc.problem}") from None
 
 
+def _refuse_unstable(cfg: ScenarioConfig, args: argparse.Namespace) -> None:
+    """Refuse (``UserError``) a law whose torque loop on this plant is unstable at hover, unless ``--force``."""
+    import dataclasses
+
+    from offboard.analysis import check_controller, refusal
+    from offboard.cli import UserError
+
+    if args.force or cfg.controller is None:
+        return
+    report = check_controller(dataclasses.replace(cfg.controller, law=cfg.law), "torque", plant=cfg.plant)
+    message = refusal(report, str(args.config))
+    if message is not None:
+        raise UserError(message)
+
+
 def _handle(args: argparse.Namespace) -> int:
     cfg = _scenario_from_flags(args)
+    _refuse_unstable(cfg, args)
     result = run_replication(cfg)
     out = Path(args.out)
     m = write_outputs(result, cfg, out, figures=not args.no_figures)
@@ -215,4 +235,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="override simulation.duration_s")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--force", action="store_true",
+                   help="run even when the law linearized at hover on this plant is unstable (offboard check)")
     p.set_defaults(handler=_handle)

@@ -2,6 +2,10 @@
 
 The closed-loop state is ``(x (12), z (state_size(L)))`` — plant then controller, the listing's layout without its
 constant V — integrated with the project's RK4 on a given time grid.
+
+Any reference (``offboard.references``) flies here: ``reference_table(reference, t_grid)`` samples it once, with
+``sample_many``, at every time the RK4 stages evaluate the law (each grid time and each step's midpoint), and the
+compiled loop reads that table: row ``2i`` is ``t_grid[i]``, row ``2i + 1`` the midpoint of step ``i → i + 1``.
 """
 
 from __future__ import annotations
@@ -23,26 +27,54 @@ from offboard.control.law import (
     initialize_filter,
     uses_backward_difference,
 )
-from offboard.control.trajectory import min_jerk_sample
 from offboard.dynamics.paper_plant import STATE_SIZE, PaperPlantParams, plant_derivative
 from offboard.dynamics.rk4 import RK4_STAGES, rk4_combine, rk4_stage_state, rk4_stage_time
+from offboard.references.base import SAMPLE_SIZE, SAMPLE_YAW, Reference
+from offboard.references.segment import min_jerk_sample
+
+
+def reference_times(t_grid: np.ndarray) -> np.ndarray:
+    """(2N − 1,): the grid times interleaved with each step's RK4 midpoint ``t + h/2`` (as the stages compute it)."""
+    h = t_grid[1:] - t_grid[:-1]
+    times = np.empty(2 * t_grid.size - 1)
+    times[0::2] = t_grid
+    times[1::2] = t_grid[:-1] + 0.5 * h
+    return times
+
+
+def reference_table(reference: Reference, t_grid: np.ndarray) -> np.ndarray:
+    """``reference`` sampled at ``reference_times(t_grid)``: (2N − 1, SAMPLE_SIZE), the table ``simulate`` and
+    ``controls_on_grid`` read."""
+    return np.ascontiguousarray(reference.sample_many(reference_times(t_grid)), dtype=float)
 
 
 @njit(cache=True)
 def closed_loop_derivative(t: float, xz: np.ndarray, params: tuple) -> np.ndarray:
-    """``d/dt (x, z)`` of plant + law. ``params = (plant, law, reference (9,), memory, status (1,))``.
+    """``d/dt (x, z)`` of plant + law along a minimum-jerk segment: ``params = (plant, law, segment (9,) packed
+    as ``MinimumJerk.packed``, memory, status (2,))`` (for linearizations about a hover or Section V's segment;
+    ``closed_loop_derivative_at`` takes any reference's row)."""
+    plant, law, segment, memory, status = params
+    ref = np.zeros(SAMPLE_SIZE)
+    ref[:12] = min_jerk_sample(segment, t)
+    ref[SAMPLE_YAW] = segment[8]
+    return closed_loop_derivative_at(t, xz, ref, (plant, law, memory, status))
+
+
+@njit(cache=True)
+def closed_loop_derivative_at(t: float, xz: np.ndarray, ref: np.ndarray, params: tuple) -> np.ndarray:
+    """``d/dt (x, z)`` of plant + law at time ``t`` with the reference ``ref`` at ``t`` (a (14,) row of
+    ``sample_many``). ``params = (plant, law, memory, status (2,))``.
 
     A failed law evaluation (degenerate force, non-finite value) is recorded in ``status[0]`` and yields a zero
     derivative; the caller stops at the end of that step.
     """
-    plant, law, reference, memory, status = params
+    plant, law, memory, status = params
     x = xz[:STATE_SIZE]
     z = xz[STATE_SIZE:]
-    ref = min_jerk_sample(reference, t)
     out = np.empty(OUTPUT_SIZE)
     xz_dot = np.zeros(xz.shape[0])
     z_dot = np.empty(z.shape[0])
-    s = evaluate(t, x, ref, reference[8], z, memory, law, out, z_dot, True)
+    s = evaluate(t, x, ref, ref[SAMPLE_YAW], z, memory, law, out, z_dot, True)
     if s != STATUS_OK:
         if status[0] == STATUS_OK:
             status[0] = s
@@ -55,10 +87,12 @@ def closed_loop_derivative(t: float, xz: np.ndarray, params: tuple) -> np.ndarra
 
 @njit(cache=True)
 def simulate(
-    t_grid: np.ndarray, xz0: np.ndarray, plant: PaperPlantParams, law: LawParams, reference: np.ndarray,
+    t_grid: np.ndarray, xz0: np.ndarray, plant: PaperPlantParams, law: LawParams, ref_table: np.ndarray,
     status: np.ndarray,
 ) -> tuple[np.ndarray, int]:
-    """Integrate ``closed_loop_derivative`` on ``t_grid`` with RK4; returns ``(XZ (N, n), steps_done)``.
+    """Integrate ``closed_loop_derivative_at`` on ``t_grid`` with RK4; returns ``(XZ (N, n), steps_done)``.
+
+    ``ref_table`` is ``reference_table(reference, t_grid)`` (or its first ``2N − 1`` rows for a shorter grid).
 
 
     With the listing's backward difference (faithful mode, or paper mode's ``backward_difference`` rate source) the
@@ -71,11 +105,11 @@ def simulate(
     XZ = np.full((n_t, xz0.shape[0]), np.nan)
     memory = np.zeros(MEMORY_SIZE)
     xz = xz0.copy()
-    params = (plant, law, reference, memory, status)
+    params = (plant, law, memory, status)
     if uses_backward_difference(law):
-        closed_loop_derivative(t_grid[0], xz, params)
+        closed_loop_derivative_at(t_grid[0], xz, ref_table[0], params)
     else:
-        s = initialize_filter(t_grid[0], xz[:STATE_SIZE], min_jerk_sample(reference, t_grid[0]), reference[8],
+        s = initialize_filter(t_grid[0], xz[:STATE_SIZE], ref_table[0], ref_table[0, SAMPLE_YAW],
                               xz[STATE_SIZE:], law)
         if s != STATUS_OK:
             status[0] = s
@@ -89,7 +123,8 @@ def simulate(
         k = np.empty((RK4_STAGES, xz.size))
         for s in range(RK4_STAGES):
             ts = t_grid[i] if s == RK4_STAGES - 1 else rk4_stage_time(t, h, s)  # the grid's own end time
-            k[s] = closed_loop_derivative(ts, rk4_stage_state(xz, h, k[s - 1], s), params)
+            row = 2 * i if s == RK4_STAGES - 1 else 2 * (i - 1) + (0 if s == 0 else 1)
+            k[s] = closed_loop_derivative_at(ts, rk4_stage_state(xz, h, k[s - 1], s), ref_table[row], params)
         xz = rk4_combine(xz, h, k[0], k[1], k[2], k[3])
         XZ[i] = xz
         finite = True
@@ -107,7 +142,7 @@ def simulate(
 
 @njit(cache=True)
 def controls_on_grid(
-    t_grid: np.ndarray, XZ: np.ndarray, n_valid: int, law: LawParams, reference: np.ndarray
+    t_grid: np.ndarray, XZ: np.ndarray, n_valid: int, law: LawParams, ref_table: np.ndarray
 ) -> np.ndarray:
     """The law re-evaluated on the output grid, as the listing's main script does (``calculateControl``).
 
@@ -122,6 +157,7 @@ def controls_on_grid(
     for i in range(min(n_valid + 1, n_t)):
         x = XZ[i, :STATE_SIZE]
         z = XZ[i, STATE_SIZE:].copy()
-        evaluate(t_grid[i], x, min_jerk_sample(reference, t_grid[i]), reference[8], z, memory, law, out, z_dot, True)
+        ref = ref_table[2 * i]
+        evaluate(t_grid[i], x, ref, ref[SAMPLE_YAW], z, memory, law, out, z_dot, True)
         outputs[i] = out
     return outputs

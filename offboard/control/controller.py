@@ -61,9 +61,9 @@ from offboard.control.law import (
     initialize_filter,
     state_size,
 )
-from offboard.control.trajectory import MinimumJerk, min_jerk_sample
 from offboard.control.types import Command, VehicleState
 from offboard.frames import body_rates_from_paper_rates, body_torque_from_generalized, quat_from_paper_angles
+from offboard.references.base import SAMPLE_YAW, Reference
 
 
 class DegenerateDemandError(ValueError):
@@ -87,11 +87,13 @@ SATURATION_SIZE = 6  # force axes (north, east, up), then torque axes (ψ, θ, �
 
 @njit(cache=True)
 def _step(
-    t: float, dt: float, x: np.ndarray, reference: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
+    t: float, dt: float, x: np.ndarray, ref: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
     memory: np.ndarray, p: LawParams, learn: bool, saturated: np.ndarray, out: np.ndarray, extra: np.ndarray,
 ) -> int:
-    """One update (see ``_advance_and_evaluate``); the saturation flags are cleared whatever the outcome."""
-    status = _advance_and_evaluate(t, dt, x, reference, z, z_dot, memory, p, learn, saturated, out, extra)
+    """One update (see ``_advance_and_evaluate``); the saturation flags are cleared whatever the outcome.
+
+    ``ref`` is the reference at ``t``: one (14,) row of ``Reference.sample_many`` (ψ_d at 12, ψ̇_d at 13)."""
+    status = _advance_and_evaluate(t, dt, x, ref, z, z_dot, memory, p, learn, saturated, out, extra)
     for i in range(saturated.shape[0]):
         saturated[i] = 0.0
     return status
@@ -99,7 +101,7 @@ def _step(
 
 @njit(cache=True)
 def _advance_and_evaluate(
-    t: float, dt: float, x: np.ndarray, reference: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
+    t: float, dt: float, x: np.ndarray, ref: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
     memory: np.ndarray, p: LawParams, learn: bool, saturated: np.ndarray, out: np.ndarray, extra: np.ndarray,
 ) -> int:
     """Check the state, advance and evaluate; on any failure the controller state is restored."""
@@ -107,8 +109,7 @@ def _advance_and_evaluate(
         if not math.isfinite(v):
             return STATUS_STATE_NOT_FINITE
     saved_z, saved_z_dot, saved_memory = z.copy(), z_dot.copy(), memory.copy()
-    ref = min_jerk_sample(reference, t)
-    status = controller_step(t, dt, x, ref, reference[8], z, z_dot, memory, p, learn, saturated, out)
+    status = controller_step(t, dt, x, ref, ref[SAMPLE_YAW], z, z_dot, memory, p, learn, saturated, out)
     if status != STATUS_OK:
         z[:] = saved_z
         z_dot[:] = saved_z_dot
@@ -121,7 +122,7 @@ def _advance_and_evaluate(
     return STATUS_OK
 
 
-def check_flyable(law: LawParams, reference: MinimumJerk) -> None:
+def check_flyable(law: LawParams, reference: Reference) -> None:
     """Refuse a law and reference that are meant for offline replication only, not for a vehicle.
 
     ``faithful`` mode keeps the listing's inverse kinematics, which ignores the desired yaw: with ψ_d ≠ 0 its
@@ -131,17 +132,22 @@ def check_flyable(law: LawParams, reference: MinimumJerk) -> None:
     ----------
     law : LawParams
         The law as it would fly (``ScenarioConfig.law``).
-    reference : MinimumJerk
-        The reference it would follow; ``yaw_rad`` is ψ_d.
+    reference : Reference
+        The reference it would follow (ψ_d sampled over its interval).
 
     Raises
     ------
     ValueError
         With a one-line message naming the problem and what to fly instead.
     """
-    if law.mode == MODE_FAITHFUL and reference.yaw_rad != 0.0:
+    if law.mode != MODE_FAITHFUL:
+        return
+    n = 2001 if reference.tf_s > reference.t0_s else 1
+    yaw = reference.sample_many(np.linspace(reference.t0_s, reference.tf_s, n))[:, SAMPLE_YAW]
+    worst = float(yaw[np.argmax(np.abs(yaw))])
+    if worst != 0.0:
         raise ValueError(
-            f"faithful mode ignores the desired yaw (trajectory yaw_rad = {reference.yaw_rad:g}; the listing's "
+            f"faithful mode ignores the desired yaw (the reference's yaw reaches {worst:g} rad; the listing's "
             "inverse kinematics): fly with mode paper or yaw_rad: 0"
         )
 
@@ -153,8 +159,8 @@ class NeuroAdaptiveBackstepping:
     ----------
     law : LawParams
         Gains, network weights V and mode (see ``offboard.config.load_config``).
-    reference : MinimumJerk
-        Position reference (paper frame) and desired yaw.
+    reference : Reference
+        Position reference (paper frame) and desired yaw (any ``offboard.references`` reference).
 
     Attributes
     ----------
@@ -162,7 +168,7 @@ class NeuroAdaptiveBackstepping:
         When true, Ŵ1 and Ŵ2 stop adapting (the integrals go on). The service sets it on stale or bad state.
     """
 
-    def __init__(self, law: LawParams, reference: MinimumJerk) -> None:
+    def __init__(self, law: LawParams, reference: Reference) -> None:
         self.law = law
         self.freeze_learning = False
         self._reference = reference
@@ -180,7 +186,7 @@ class NeuroAdaptiveBackstepping:
     def from_config(cls, cfg: object, mode: str | None = None) -> NeuroAdaptiveBackstepping:
         """From a ``ScenarioConfig`` (``offboard.config.load_config``), optionally overriding its mode.
 
-        Any object with ``law`` (``LawParams``), ``reference`` (``MinimumJerk``) and, when ``mode`` is given,
+        Any object with ``law`` (``LawParams``), ``reference`` (a ``Reference``) and, when ``mode`` is given,
         ``with_mode(mode)`` returning such an object will do (this package does not import ``offboard.config``).
         """
         if mode is not None:
@@ -189,8 +195,8 @@ class NeuroAdaptiveBackstepping:
                 raise TypeError(f"from_config expects a ScenarioConfig; {type(cfg).__name__} has no with_mode")
             cfg = with_mode(mode)
         law, reference = getattr(cfg, "law", None), getattr(cfg, "reference", None)
-        if not isinstance(law, LawParams) or not isinstance(reference, MinimumJerk):
-            raise TypeError(f"from_config expects a ScenarioConfig (law: LawParams, reference: MinimumJerk); "
+        if not isinstance(law, LawParams) or not isinstance(reference, Reference):
+            raise TypeError(f"from_config expects a ScenarioConfig (law: LawParams, reference: a Reference); "
                             f"got {type(cfg).__name__}")
         return cls(law, reference)
 
@@ -199,10 +205,10 @@ class NeuroAdaptiveBackstepping:
         return next(name for name, code in MODES.items() if code == self.law.mode)
 
     @property
-    def reference(self) -> MinimumJerk:
+    def reference(self) -> Reference:
         return self._reference
 
-    def set_reference(self, reference: MinimumJerk) -> None:
+    def set_reference(self, reference: Reference) -> None:
         """Follow ``reference`` from the next update on (the controller's learned state is kept)."""
         self._reference = reference
 
@@ -311,12 +317,12 @@ class NeuroAdaptiveBackstepping:
             raise ValueError(f"state must have 12 elements, got shape {x.shape}")
         if not math.isfinite(t):
             raise NonFiniteError(f"non-finite time {t_s}: controller state kept, no command")
+        ref = self._reference.sample_many(np.array([t]))[0]
         if self._t_prev is None:
             dt = 0.0
             self._memory[MEM_T_OLD] = t
             if self.law.mode == MODE_PAPER and self.law.rate_source == RATE_COMMAND_FILTER:
-                status = initialize_filter(t, x, min_jerk_sample(self._reference.packed, t),
-                                           self._reference.yaw_rad, self._z, self.law)
+                status = initialize_filter(t, x, ref, ref[SAMPLE_YAW], self._z, self.law)
                 self._raise_for(status, t)
         else:
             dt = t - self._t_prev
@@ -324,7 +330,7 @@ class NeuroAdaptiveBackstepping:
                 raise ValueError(f"time went backwards: {t:.6f} s after {self._t_prev:.6f} s")
             if self._after_failure:
                 dt = 0.0  # the interval since the last good update had no command of ours: integrate nothing
-        status = _step(t, dt, x, self._reference.packed, self._z, self._z_dot, self._memory, self.law,
+        status = _step(t, dt, x, ref, self._z, self._z_dot, self._memory, self.law,
                        not self.freeze_learning, self._saturated, self._out, self._extra)
         if status != STATUS_OK:
             self._raise_for(status, t)

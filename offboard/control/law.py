@@ -34,6 +34,12 @@ Packed controller state ``z`` (``state_size(L)``,)::
 
 Plant state ``x`` (12,) as in ``offboard.dynamics.paper_plant``. All angles rad, forces N, torques N·m
 (generalized, on η).
+
+Reference ``ref``: a row in the layout of ``offboard.references.base`` (``sample_many``): position, velocity,
+acceleration, jerk (12), then ψ_d and ψ̇_d; the kernels take ψ_d as ``yaw_d`` and ψ̇_d from ``ref[13]``
+(``reference_yaw_rate``: 0 for a 12-element ``ref``, the position part only). ψ_d enters the inverse kinematics
+and e2; ψ̇_d the desired angle rates (η̇_d = (ψ̇_d, θ̇_d, φ̇_d), with the heading frame turning at ψ̇_d) and the
+command filter's start. With a constant ψ_d every number is the same as without it.
 """
 
 from __future__ import annotations
@@ -142,6 +148,12 @@ def _wrap(a: float) -> float:
 
 
 @njit(cache=True)
+def reference_yaw_rate(ref: np.ndarray) -> float:
+    """ψ̇_d (rad/s) of a reference row: ``ref[13]``, or 0 for a 12-element (position-only) row."""
+    return ref[13] if ref.shape[0] > 13 else 0.0
+
+
+@njit(cache=True)
 def position_loop(
     x: np.ndarray, ref: np.ndarray, z: np.ndarray, p: LawParams
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -205,12 +217,13 @@ def desired_angle_rates(
     x: np.ndarray, ref: np.ndarray, z: np.ndarray, p: LawParams, F: np.ndarray, u: float, yaw_d: float,
     r1: np.ndarray, mu1: np.ndarray, y1: np.ndarray,
 ) -> np.ndarray:
-    """``η̇_d = (0, θ̇_d, φ̇_d)`` (rad/s): the inverse kinematics differentiated along ``dF̂_d/dt`` (see module doc).
+    """``η̇_d = (ψ̇_d, θ̇_d, φ̇_d)`` (rad/s): the inverse kinematics differentiated along ``dF̂_d/dt`` (module doc).
 
     The model acceleration ``ζ̈ ≈ (u e(η) − Ŵ1ᵀμ1)/m − g e_z`` is taken in the paper frame (north, east, up):
     ``e(η)`` is eq. (5)'s thrust direction of the measured θ, φ in the heading frame, rotated by the measured
     ψ about the vertical (``R = Rz(ψ) Rx(φ) Ry(θ)``, ``offboard.frames``). ``dF̂_d/dt`` is then taken into the
-    desired heading frame (``yaw_d``, constant along the reference) as the inverse kinematics takes ``F̂_d``.
+    desired heading frame (``yaw_d``) as the inverse kinematics takes ``F̂_d``; that frame turns at ψ̇_d
+    (``ref[13]``), which adds ``ψ̇_d f_y`` to ``d f_x/dt`` and ``−ψ̇_d f_x`` to ``d f_y/dt``.
     """
     m = p.mass_kg
     psi, th, phi = x[6], x[7], x[8]
@@ -239,10 +252,14 @@ def desired_angle_rates(
     c, s = math.cos(yaw_d), math.sin(yaw_d)
     fx, fy, fz = c * F[0] + s * F[1], -s * F[0] + c * F[1], F[2]
     dfx, dfy, dfz = c * F_dot[0] + s * F_dot[1], -s * F_dot[0] + c * F_dot[1], F_dot[2]
+    yaw_rate = reference_yaw_rate(ref)
+    if yaw_rate != 0.0:  # the heading frame turns at ψ̇_d: d/dt (Rz(ψ_d)ᵀ F) = Rz(ψ_d)ᵀ dF/dt + ψ̇_d (f_y, −f_x)
+        dfx += yaw_rate * fy
+        dfy -= yaw_rate * fx
     a, b2 = -fx, fy * fy + fz * fz
     b = math.sqrt(b2)
     da, db = -dfx, (fy * dfy + fz * dfz) / b
-    return np.array([0.0, (b * da - a * db) / (a * a + b2), (fz * dfy - fy * dfz) / b2])
+    return np.array([yaw_rate, (b * da - a * db) / (a * a + b2), (fz * dfy - fy * dfz) / b2])
 
 
 @njit(cache=True)
@@ -342,7 +359,7 @@ def evaluate(
 
 @njit(cache=True)
 def initialize_filter(t: float, x: np.ndarray, ref: np.ndarray, yaw_d: float, z: np.ndarray, p: LawParams) -> int:
-    """Start the command filter at rest on the current command: ``η_c = η_d(t, x)``, ``η̇_c = 0``."""
+    """Start the command filter on the current command: ``η_c = η_d(t, x)``, ``η̇_c = (ψ̇_d, 0, 0)``."""
     L = p.v1.shape[1]
     o_f = _offsets(L)[4]
     F, _, _, _, _ = position_loop(x, ref, z, p)
@@ -353,6 +370,7 @@ def initialize_filter(t: float, x: np.ndarray, ref: np.ndarray, yaw_d: float, z:
     z[o_f + 1] = th_d
     z[o_f + 2] = phi_d
     z[o_f + 3 : o_f + 6] = 0.0
+    z[o_f + 3] = reference_yaw_rate(ref)  # ψ_c already turning with ψ_d
     return STATUS_OK
 
 
