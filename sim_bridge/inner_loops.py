@@ -4,7 +4,9 @@
 (collective thrust in N, torque in N·m) for one step, as PX4's multicopter stack does: ``mc_pos_control`` (with
 the hover thrust estimator) → ``mc_att_control`` (tilt priority, yaw-rate feed-forward) → ``mc_rate_control``
 (PID on normalized torques) → ``control_allocator`` (quad X, per-motor saturation, THR_MDL_FAC) → motors. The
-gains come from the vehicle's parameters (rebuilt when a parameter changes). Without a mixer (the paper's
+gains come from the vehicle's parameters (rebuilt when a parameter changes). With a mixer, the attitude loop, the
+rate loop and the allocation of a step are one compiled call (``_attitude_rates_mix``, the same functions in the
+same order as their Python composition, which ``InnerLoops.fused = False`` flies instead). Without a mixer (the paper's
 plant), a normalized torque is scaled by ``plant.max_torque_nm`` and the thrust by ``max_thrust_n``.
 
 It asks for a mode change only where PX4's flight tasks do (the takeoff has reached its altitude) through
@@ -19,6 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from offboard._jit import njit
 from sim_bridge import mixer as mx
 from sim_bridge import wire
 from sim_bridge.control import (
@@ -28,7 +31,9 @@ from sim_bridge.control import (
     Px4AttitudeGains,
     Px4RateControl,
     Px4RateGains,
+    _px4_rate_pid,
     px4_attitude_rate_setpoint,
+    px4_attitude_rates,
 )
 from sim_bridge.hover_thrust import HoverThrustEstimator
 from sim_bridge.params import ParamStore
@@ -38,6 +43,55 @@ from sim_bridge.setpoints import ActuatorSetpoint, AttitudeSetpoint, Setpoint
 
 _AXES = ("ROLL", "PITCH", "YAW")
 _INT_LIM = ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM")
+
+
+@njit(cache=True)
+def _attitude_rates_mix(
+    q_ned_frd: np.ndarray, q_sp_ned_frd: np.ndarray, attitude_gains: np.ndarray, yawspeed_sp_rad_s: float,
+    use_attitude: bool, rate_sp: np.ndarray, omega_frd_rad_s: np.ndarray, prev_rate: np.ndarray, has_prev: bool,
+    alpha: float, integral: np.ndarray, accel: np.ndarray, rate_gains: np.ndarray, sat_pos: np.ndarray,
+    sat_neg: np.ndarray, landed: bool, dt_s: float, thrust_norm: float, mix: np.ndarray, unmix: np.ndarray,
+    effectiveness: np.ndarray, model_factor: float, true_factor: float, torque_sp: np.ndarray,
+    unallocated: np.ndarray, wrench: np.ndarray,
+) -> None:
+    """One step of attitude P (when ``use_attitude``) → rate PID → clip → mixer, in one compiled call.
+
+    The same functions in the same order as the Python composition (``px4_attitude_rates``, ``_px4_rate_pid``,
+    ``np.clip`` to ±1, ``mixer.motors_to_wrench``, ``Px4RateControl.set_saturation``), so the same numbers.
+    Writes in place: ``rate_sp`` (rad/s, FRD; read as given when not ``use_attitude``), the rate loop's state
+    (``prev_rate`` becomes ``omega_frd_rad_s``, ``integral``, ``accel``, the saturation flags), ``torque_sp``
+    (normalized), ``unallocated`` and ``wrench`` (τx, τy, τz N·m, thrust N). ``attitude_gains``: MC_*_P (3),
+    MC_YAW_WEIGHT, MC_*RATE_MAX (3, rad/s); ``rate_gains``: rows P, I, D, FF, integral limit.
+    """
+    if use_attitude:
+        r = px4_attitude_rates(q_ned_frd, q_sp_ned_frd, attitude_gains[0:3], attitude_gains[3], yawspeed_sp_rad_s,
+                               attitude_gains[4:7])
+        for k in range(3):
+            rate_sp[k] = r[k]
+    rate = omega_frd_rad_s.copy()
+    torque, new_integral, new_accel = _px4_rate_pid(
+        rate_sp, rate, prev_rate, accel, alpha, has_prev, integral, rate_gains[0], rate_gains[1], rate_gains[2],
+        rate_gains[3], rate_gains[4], sat_pos, sat_neg, landed, dt_s)
+    control = np.empty(4)
+    for k in range(3):
+        prev_rate[k] = rate[k]
+        integral[k] = new_integral[k]
+        accel[k] = new_accel[k]
+        v = torque[k]
+        if v < -1.0:
+            v = -1.0
+        elif v > 1.0:
+            v = 1.0
+        torque_sp[k] = v
+        control[k] = v
+    control[3] = thrust_norm
+    w, u = mx.motors_to_wrench(mix, unmix, effectiveness, control, model_factor, true_factor)
+    for k in range(4):
+        wrench[k] = w[k]
+        unallocated[k] = u[k]
+    for k in range(3):
+        sat_pos[k] = u[k] > 1e-4
+        sat_neg[k] = u[k] < -1e-4
 
 
 class InnerLoops:
@@ -69,6 +123,13 @@ class InnerLoops:
             self._effectiveness = geometry.effectiveness()
             self._mix, self._unit_wrench = mx.normalized_mix(self._effectiveness)
             self._unmix = np.linalg.pinv(self._mix)
+        # One compiled call per step for attitude → rates → mixer (``_attitude_rates_mix``) when there is a mixer;
+        # False: the Python composition of the same functions (kept to check the compiled step against).
+        self.fused = geometry is not None
+        self._fused_rate_sp = np.zeros(3)
+        self._fused_torque_sp = np.zeros(3)
+        self._fused_unallocated = np.zeros(4)
+        self._fused_wrench = np.zeros(4)
         self._request_takeoff_done = request_mode
         self._gains_version = -1
         self._att_gains: Px4AttitudeGains | None = None
@@ -106,8 +167,13 @@ class InnerLoops:
             p["MPC_XY_P"], p["MPC_Z_P"], p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_P_ACC"],
             p["MPC_Z_VEL_I_ACC"], p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"],
             math.radians(p["MPC_TILTMAX_AIR"]), p["MPC_THR_MIN"], p["MPC_THR_MAX"], p["MPC_THR_HOVER"])
+        self._att_packed = np.concatenate((self._att_gains.p, [self._att_gains.yaw_weight],
+                                           self._att_gains.max_rate_rad_s)).astype(float)
+        rate_gains = self._rate_gains()
+        self._rate_packed = np.stack([rate_gains.p, rate_gains.i, rate_gains.d, rate_gains.ff,
+                                      rate_gains.integral_limit]).astype(float)
         if hasattr(self, "rate_ctrl"):
-            self.rate_ctrl.gains = self._rate_gains()
+            self.rate_ctrl.gains = rate_gains
 
     def _rate_gains(self) -> Px4RateGains:
         p = self.params
@@ -171,8 +237,7 @@ class InnerLoops:
             thrust = sp.thrust
             if sp.q_ned_frd is not None:
                 self.q_sp = sp.q_ned_frd
-                rate_sp = px4_attitude_rate_setpoint(imu.q_ned_frd, sp.q_ned_frd, self.attitude_gains(),
-                                                     sp.yaw_rate_rad_s)
+                return self._attitude_rates(sp.q_ned_frd, sp.yaw_rate_rad_s, thrust, imu, landed, dt)
             else:
                 lim = self.attitude_gains().max_rate_rad_s
                 rate_sp = np.clip(sp.rates_frd_rad_s, -lim, lim)
@@ -209,8 +274,7 @@ class InnerLoops:
             self.hover_thrust = self.pos_ctrl.gains.hover_thrust
         q_sp, thrust = self.pos_ctrl.update(pos_sp, e.position_ned_m, e.velocity_ned_m_s, dt)
         self.q_sp = q_sp
-        rate_sp = px4_attitude_rate_setpoint(imu.q_ned_frd, q_sp, self.attitude_gains(), pos_sp.yaw_rate_rad_s)
-        return self._rates(rate_sp, thrust, imu, landed, dt)
+        return self._attitude_rates(q_sp, pos_sp.yaw_rate_rad_s, thrust, imu, landed, dt)
 
     def _use_hte(self) -> bool:
         return int(self.params["MPC_USE_HTE"]) == 1
@@ -245,8 +309,45 @@ class InnerLoops:
         self.hold_sp = None
         return 0.0, np.zeros(3)
 
+    def _attitude_rates(self, q_sp: np.ndarray, yaw_rate_rad_s: float, thrust: float, imu: TrueState, landed: bool,
+                        dt: float) -> tuple[float, np.ndarray]:
+        """PX4's attitude controller towards ``q_sp`` (with the yaw-rate feed-forward), then the rate loop."""
+        if self.fused:
+            return self._fused(q_sp, yaw_rate_rad_s, None, thrust, imu, landed, dt)
+        rate_sp = px4_attitude_rate_setpoint(imu.q_ned_frd, q_sp, self.attitude_gains(), yaw_rate_rad_s)
+        return self._rates(rate_sp, thrust, imu, landed, dt)
+
+    def _fused(self, q_sp: np.ndarray | None, yaw_rate_rad_s: float, rate_sp: np.ndarray | None, thrust: float,
+               imu: TrueState, landed: bool, dt: float) -> tuple[float, np.ndarray]:
+        """:meth:`_attitude_rates` (``q_sp`` given) or :meth:`_rates` (``rate_sp`` given) in one compiled call."""
+        if self._gains_version != self.params.version:
+            self._refresh_gains()
+        rc = self.rate_ctrl
+        has_prev = rc._prev_rate is not None and dt > 0.0
+        alpha = dt / (dt + 1.0 / (2.0 * math.pi * rc.dgyro_cutoff_hz)) if has_prev else 0.0
+        if rc._prev_rate is None:
+            rc._prev_rate = np.zeros(3)  # not read (no previous rate); the call writes this step's rate into it
+        out_rate_sp = self._fused_rate_sp
+        if rate_sp is not None:
+            out_rate_sp[:] = rate_sp
+        self.thrust_sp = float(thrust)
+        wrench = self._fused_wrench
+        _attitude_rates_mix(
+            imu.q_ned_frd, _NO_ATTITUDE if q_sp is None else np.asarray(q_sp, dtype=float), self._att_packed,
+            float(yaw_rate_rad_s), q_sp is not None, out_rate_sp, imu.omega_frd_rad_s, rc._prev_rate, has_prev,
+            alpha, rc.integral, rc._accel, self._rate_packed, rc.saturated_positive, rc.saturated_negative,
+            bool(landed), float(dt), self.thrust_sp, self._mix, self._unmix, self._effectiveness,
+            float(self.params["THR_MDL_FAC"]), float(self.true_thrust_curve), self._fused_torque_sp,
+            self._fused_unallocated, wrench)
+        self.rate_sp = out_rate_sp
+        self.torque_sp = self._fused_torque_sp
+        self.unallocated = self._fused_unallocated
+        return float(wrench[3]), wrench[:3].copy()
+
     def _rates(self, rate_sp: np.ndarray, thrust: float, imu: TrueState, landed: bool,
                dt: float) -> tuple[float, np.ndarray]:
+        if self.fused:
+            return self._fused(None, math.nan, rate_sp, thrust, imu, landed, dt)
         self.rate_sp = rate_sp
         self.thrust_sp = float(thrust)
         if self._gains_version != self.params.version:
@@ -273,6 +374,9 @@ class InnerLoops:
         torque_norm = sp.torque_frd_nm / self._unit_wrench[:3]
         self.thrust_sp = sp.thrust_n / self.geometry.max_thrust_n
         return self._mix_normalized(torque_norm, self.thrust_sp)
+
+
+_NO_ATTITUDE = np.array([1.0, 0.0, 0.0, 0.0])  # the fused call's attitude setpoint when it flies rates only
 
 
 def yaw_of(e: TrueState) -> float:

@@ -30,10 +30,12 @@ def _from_gcs(msg: mav.MAVLink_message) -> mav.MAVLink_message:
     return msg
 
 
-def flight_trace(config_path: str | None, seconds: float = 40.0) -> tuple[str, str]:
-    """``(sha256 of the published bytes, sha256 of the true states)`` of the fixed flight on ``config_path``."""
+def flight_trace(config_path: str | None, seconds: float = 40.0, fused: bool = True) -> tuple[str, str]:
+    """``(sha256 of the published bytes, sha256 of the true states)`` of the fixed flight on ``config_path``;
+    ``fused=False`` flies the inner loops' Python composition instead of their compiled step."""
     cfg = load_sim_config(config_path, overrides={"vehicle": {"estimator_init_s": 0.5}})
     v = Vehicle(cfg)
+    v.loops.fused = fused and v.loops.fused
     enc = mav.MAVLink(None, srcSystem=1, srcComponent=1)
     out = hashlib.sha256()
     truth = hashlib.sha256()
