@@ -69,10 +69,13 @@ def _unpack_paper(a: np.ndarray) -> paper_plant.PaperPlantParams:
 @njit(cache=True)
 def _rigid_body_step(
     x: np.ndarray, h_s: float, substeps: int, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
-    wind_ned_m_s: np.ndarray, packed_params: np.ndarray, ground_contact: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(x_next, xdot at x_next, clipped torque, specific force at x_next)`` of :meth:`RigidBodyPlant.step`
-    (thrust already clipped): ``substeps`` RK4 steps of ``h_s / substeps``, the ground after each."""
+    wind_ned_m_s: np.ndarray, packed_params: np.ndarray, ground_contact: bool, xdot_out: np.ndarray,
+    torque_out: np.ndarray, specific_force_out: np.ndarray,
+) -> np.ndarray:
+    """``x_next`` of :meth:`RigidBodyPlant.step` (thrust already clipped): ``substeps`` RK4 steps of
+    ``h_s / substeps``, the ground after each; written in place: ``xdot_out`` (at ``x_next``), ``torque_out``
+    (the clipped torque) and ``specific_force_out`` (m/s², FRD, at ``x_next``). Out-arguments instead of returned
+    arrays: each array handed back to Python costs about as much as a derivative evaluation."""
     p = _unpack_rigid_body(packed_params)
     torque = _clip_torque(torque_frd_nm, max_torque_nm)
     h = h_s / substeps
@@ -85,7 +88,11 @@ def _rigid_body_step(
             yaw = wire.euler_zyx_from_quat(x[6:10].copy())[2]
             x[6:10] = wire.quat_from_euler_zyx(0.0, 0.0, yaw)
     xdot = rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p)
-    return x, xdot, torque, rigid_body.specific_force_frd(x, xdot, p.gravity_m_s2)
+    f = rigid_body.specific_force_frd(x, xdot, p.gravity_m_s2)
+    xdot_out[:] = xdot
+    torque_out[:] = torque
+    specific_force_out[:] = f
+    return x
 
 
 @njit(cache=True)
@@ -288,6 +295,8 @@ class RigidBodyPlant:
         self._rng = np.random.default_rng(wind.seed)
         self._gust_draws = NormalDraws(self._rng, 3)
         self._gust = np.zeros(3)
+        self._constant_wind = np.asarray(self.wind.constant_ned_m_s, float)
+        self._gust_coefficients: tuple[float, float, float] = (math.nan, 0.0, 0.0)  # (h_s, a, sqrt(1 - a²) σ)
         self._thrust_cmd = 0.0
         self._torque_cmd = np.zeros(3)
         self._calm_wind = self.wind_ned_m_s()  # the wind while there are no gusts (constant + zero gust)
@@ -304,10 +313,12 @@ class RigidBodyPlant:
     def _advance_gust(self, h_s: float) -> None:
         if self.wind.gust_std_m_s <= 0.0:
             return
-        a = math.exp(-h_s / self.wind.gust_time_constant_s)
-        self._gust = a * self._gust + math.sqrt(
-            1.0 - a * a
-        ) * self.wind.gust_std_m_s * self._gust_draws.next()
+        step_s, a, b = self._gust_coefficients
+        if step_s != h_s:  # the coefficients of this step length, computed once
+            a = math.exp(-h_s / self.wind.gust_time_constant_s)
+            b = math.sqrt(1.0 - a * a) * self.wind.gust_std_m_s
+            self._gust_coefficients = (h_s, a, b)
+        self._gust = a * self._gust + b * self._gust_draws.next()
 
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
         """Integrate ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held: RK4 steps of
@@ -315,19 +326,19 @@ class RigidBodyPlant:
         thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
         if self.wind.gust_std_m_s > 0.0:
             self._advance_gust(h_s)
-            wind = self.wind_ned_m_s()
+            wind = self._constant_wind + self._gust
         else:
             wind = self._calm_wind
         if self._packed_for is not self.params:
             self._packed, self._packed_for = _pack_rigid_body(self.params), self.params
         n = 1 if self.physics_dt_s is None else max(1, round(h_s / self.physics_dt_s))
-        self.x, self._last_xdot, torque, self._f_frd = _rigid_body_step(
+        self.x = _rigid_body_step(
             self.x, h_s, n, thrust, np.asarray(torque_frd_nm, dtype=float), self._torque_limit, wind,
-            self._packed, self.ground_contact,
+            self._packed, self.ground_contact, self._last_xdot, self._torque_cmd, self._f_frd,
         )
         self._f_of = self.x
         self.time_s += h_s
-        self._thrust_cmd, self._torque_cmd = thrust, torque
+        self._thrust_cmd = thrust
 
     def on_ground(self) -> bool:
         return self.ground_contact and self.x[2] >= -1e-9
@@ -381,17 +392,20 @@ class NoisySensors:
         if not self._active:
             return s
         r = self._draws.next()
-        position, velocity, q, omega, force = _add_noise(s.position_ned_m, s.velocity_ned_m_s, s.q_ned_frd,
-                                                         s.omega_frd_rad_s, s.specific_force_frd_m_s2, r,
-                                                         self._stds)
-        return TrueState(s.time_s, position, velocity, q, omega, force, s.thrust_n, s.torque_frd_nm)
+        out = _add_noise(s.position_ned_m, s.velocity_ned_m_s, s.q_ned_frd, s.omega_frd_rad_s,
+                         s.specific_force_frd_m_s2, r, self._stds)
+        return TrueState(s.time_s, out[0:3], out[3:6], out[6:10], out[10:13], out[13:16], s.thrust_n,
+                         s.torque_frd_nm)
 
 
 @njit(cache=True)
 def _add_noise(position: np.ndarray, velocity: np.ndarray, q: np.ndarray, omega: np.ndarray, force: np.ndarray,
-               r: np.ndarray, stds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The noisy copies: ``r`` (15 standard normals) scaled by ``stds`` (position, velocity, attitude, gyro,
-    accelerometer); the attitude turned by the small rotation ``(1, σ r/2)`` normalized (``w >= 0``)."""
+               r: np.ndarray, stds: np.ndarray) -> np.ndarray:
+    """The noisy copies, in one array (16,): position, velocity, attitude quaternion, body rates, specific force.
+
+    ``r`` (15 standard normals) scaled by ``stds`` (position, velocity, attitude, gyro, accelerometer); the attitude
+    turned by the small rotation ``(1, σ r/2)`` normalized (``w >= 0``). One array handed back to Python instead
+    of five (each costs about a microsecond of boxing)."""
     p = position + stds[0] * r[0:3]
     v = velocity + stds[1] * r[3:6]
     if stds[2] > 0.0:
@@ -404,4 +418,10 @@ def _add_noise(position: np.ndarray, velocity: np.ndarray, q: np.ndarray, omega:
             q = -q
     w = omega + stds[3] * r[9:12]
     f = force + stds[4] * r[12:15]
-    return p, v, q, w, f
+    out = np.empty(16)
+    out[0:3] = p
+    out[3:6] = v
+    out[6:10] = q
+    out[10:13] = w
+    out[13:16] = f
+    return out
