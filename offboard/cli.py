@@ -1,4 +1,4 @@
-"""``offboard`` command line: ``run | sim | demo | replicate | plot | faults``.
+"""``offboard`` command line: ``run | sim | demo | replicate | plot | faults | campaign | check``.
 
 Each subcommand lives with the package that owns it and registers itself here through a
 ``register(subparsers)`` function. Only the module of the subcommand being run is imported: ``offboard --help``
@@ -23,6 +23,8 @@ _REGISTRARS: tuple[str, ...] = (
     "offboard.replicate",
     "offboard.plots",
     "offboard.faults",
+    "offboard.check",
+    "offboard.evaluation.cli",
 )
 
 # Each subcommand: (name, registering module, one-line help as its module registers it). The top-level help is
@@ -35,6 +37,8 @@ _COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("replicate", "offboard.replicate", "offline replication of the paper's Section V (figures, metrics, CSV)"),
     ("plot", "offboard.plots", "draw the paper's Figures 1-6 from a replication or a flight log directory"),
     ("faults", "offboard.faults", "fly the link-fault scenarios against the emulator and print the table"),
+    ("check", "offboard.check", "Theorem 1's margins and the law's poles at hover for a controller config"),
+    ("campaign", "offboard.evaluation.cli", "fly a robustness campaign (controllers × missions × scenarios × seeds)"),
 )
 
 

@@ -1,8 +1,15 @@
 """Scenario configuration: YAML → validated ``ScenarioConfig`` (plant, law, reference, simulation).
 
-``load_config(path)`` reads a file such as ``configs/paper.yaml``. Every problem raises ``ConfigError`` with one
-line naming the file and the dotted key: unknown keys, wrong shapes, non-positive-definite gains, and Theorem 1's
-conditions (``K_r1 − mΛ1 > 0``; ``K_r2 − J(η)Λ2 > 0`` over the configured attitude envelope).
+``load_config(path)`` reads a file such as ``configs/paper.yaml``. ``load_controller_config(path)`` reads only its
+``controller:`` section, which is all a library user needs to build ``NeuroAdaptiveBackstepping`` (the plant and
+the simulation are needed only where a simulation runs). Every problem raises ``ConfigError`` with one line naming
+the file and the dotted key: unknown keys, wrong shapes, gains that are not positive (semi)definite, and Theorem
+1's conditions (``K_r1 − mΛ1 > 0``; ``K_r2 − J(η)Λ2 > 0`` over the configured attitude envelope, with the
+``J(η) = T(η)ᵀ Σ T(η)`` of the project's angle convention, ``offboard.frames.paper_rate_matrix``).
+
+Axis orders: vectors and matrices of the position loop (``Lambda1, K_r1, K_i1``) are in the paper frame's order
+(north, east, up); those of the attitude loop (``Lambda2, K_r2, K_i2``) in the angle order (ψ, θ, φ), which at
+hover is body z, y, x; ``sigma_kg_m2`` is the body inertia in body order (Ixx, Iyy, Izz), FRD axes.
 """
 
 from __future__ import annotations
@@ -16,17 +23,57 @@ import numpy as np
 
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.control.law import MODES, NN1_INPUTS, NN2_INPUTS, OUTPUT_SIZE, RATE_SOURCES, LawParams, state_size
-from offboard.control.trajectory import MinimumJerk
 from offboard.dynamics.paper_plant import (
     CORIOLIS_CHRISTOFFEL,
     CORIOLIS_LISTING,
     STATE_SIZE,
     PaperPlantParams,
-    inertia_matrix,
 )
+from offboard.frames import paper_rate_matrix
+from offboard.missions import check_tilt, read_reference
+from offboard.references.base import SAMPLE_SIZE
+from offboard.references.core import ReferenceBase
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.yaml"
 CORIOLIS_FORMS = {"listing": CORIOLIS_LISTING, "christoffel": CORIOLIS_CHRISTOFFEL}
+OUTPUTS = ("attitude", "torque")
+POSITION_GAINS = ("Lambda1", "K_r1", "K_i1")
+
+# What a zero (or singular) gain turns off, one line each.
+SWITCHED_OFF = {
+    "K_i1": "no integral of r1: a steady force the law does not model (wind, a mass error) leaves a position error",
+    "K_i2": "no integral of r2: a steady torque disturbance leaves an attitude error (torque output)",
+    "F1": "network 1 does not learn: W1 stays 0 and F_d has no estimate of A_xyz",
+    "F2": "network 2 does not learn: W2 stays 0 and tau has no estimate of nu_NN2",
+}
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """A validated ``controller:`` section: everything ``NeuroAdaptiveBackstepping`` needs but the reference.
+
+    Attributes
+    ----------
+    source : str
+        The file it came from (for messages).
+    law : LawParams
+        The law's parameters, with the position gains of ``output`` (see ``output_gains``).
+    output : str or None
+        ``"attitude"`` or ``"torque"``: the output whose position gains were chosen; None = the section's own.
+    sigma_kg_m2 : ndarray (3, 3)
+        Nominal body inertia Σ, body order (Ixx, Iyy, Izz) on the FRD axes, kg m².
+    envelope_max_tilt_rad : float
+        |θ| and |φ| bound over which Theorem 1's attitude condition is checked, rad.
+    switched_off : tuple of str
+        One line for each of K_i1, K_i2, F1, F2 that is zero (or singular): what that disables.
+    """
+
+    source: str
+    law: LawParams
+    output: str | None
+    sigma_kg_m2: np.ndarray
+    envelope_max_tilt_rad: float
+    switched_off: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -41,24 +88,28 @@ class ScenarioConfig:
         The simulated plant.
     law : LawParams
         The controller's parameters, mode included.
-    reference : MinimumJerk
-        The position reference and desired yaw.
+    reference : ReferenceBase
+        The reference (``offboard.references``): position and desired yaw, from the ``reference:`` (or older
+        ``trajectory:``) section, or a mission file (``with_reference``).
     duration_s, dt_s : float
         Simulated duration and the fixed step (also the output grid).
     initial_state : ndarray (12,)
         Plant state at t = 0 (layout of ``offboard.dynamics.paper_plant``).
     envelope_max_tilt_rad : float
         The tilt bound over which Theorem 1's condition was checked.
+    controller : ControllerConfig
+        The controller section as read (its nominal inertia, the output its gains were chosen for).
     """
 
     source: str
     plant: PaperPlantParams
     law: LawParams
-    reference: MinimumJerk
+    reference: ReferenceBase
     duration_s: float
     dt_s: float
     initial_state: np.ndarray
     envelope_max_tilt_rad: float
+    controller: ControllerConfig | None = None
 
     @property
     def mode(self) -> str:
@@ -90,6 +141,15 @@ class ScenarioConfig:
         check_timing(self.source, dt, duration, self.reference.tf_s - self.reference.t0_s, self.hidden_units)
         return dataclasses.replace(self, dt_s=dt, duration_s=duration)
 
+    def with_reference(self, reference: ReferenceBase, source: str, key: str = "reference") -> ScenarioConfig:
+        """The same scenario flying ``reference`` (from ``source``, e.g. a mission file; errors name it and
+        ``key``): refused when its acceleration needs more tilt than ``controller.attitude_envelope.max_tilt_rad``
+        of this scenario (``offboard.missions.check_tilt``) or when ``simulation.dt_s`` is too long for it."""
+        check_tilt(reference, self.envelope_max_tilt_rad, self.law.gravity_m_s2, source, key,
+                   f"controller.attitude_envelope.max_tilt_rad of {self.source}:")
+        check_timing(self.source, self.dt_s, self.duration_s, reference.tf_s - reference.t0_s, self.hidden_units)
+        return dataclasses.replace(self, reference=reference)
+
     def time_grid(self) -> np.ndarray:
         """Output grid ``0, dt, 2dt, …, duration`` (s): element i is ``i*dt`` (as Octave's ``0:dt:T`` range)."""
         n = int(round(self.duration_s / self.dt_s))
@@ -106,7 +166,7 @@ DT_KEY, DURATION_KEY = "simulation.dt_s", "simulation.duration_s"
 def max_steps(hidden_units: int) -> int:
     """The most steps a replication may take: ``MAX_HISTORY_BYTES`` of float64 histories (plant and
     controller state, the law's outputs and the trajectory table, per step) for ``hidden_units`` neurons."""
-    row_bytes = 8 * (STATE_SIZE + state_size(hidden_units) + OUTPUT_SIZE + 21)
+    row_bytes = 8 * (STATE_SIZE + state_size(hidden_units) + OUTPUT_SIZE + 21 + 2 * SAMPLE_SIZE)  # + the reference
     return MAX_HISTORY_BYTES // row_bytes
 
 
@@ -159,26 +219,55 @@ def random_input_weights(seed: int, hidden_units: int) -> tuple[np.ndarray, np.n
     return (v1.reshape(hidden_units, NN1_INPUTS).T.copy(), v2.reshape(hidden_units, NN2_INPUTS).T.copy())
 
 
+def controller_inertia(eta: np.ndarray, sigma_kg_m2: np.ndarray) -> np.ndarray:
+    """``J(η) = T(η)ᵀ Σ T(η)`` (3, 3), kg m², in angle order (ψ, θ, φ): the inertia on η of the project's angles.
+
+    ``T`` is ``offboard.frames.paper_rate_matrix`` (``ω_frd = T η̇``), the map the controller uses for body rates
+    and torques; it depends on θ and φ, not on ψ. At hover ``T`` is the permutation (ψ, θ, φ) → (z, y, x), so a
+    diagonal Σ = diag(Ixx, Iyy, Izz) gives ``J = diag(Izz, Iyy, Ixx)``. (The paper plant's printed ``T_η``, which
+    uses ψ where φ belongs, is the paper plant's only: ``offboard.dynamics.paper_plant``.)
+    """
+    T = paper_rate_matrix(np.asarray(eta, dtype=float))
+    return T.T @ sigma_kg_m2 @ T
+
+
 def theorem1_margins(
     k_r1: np.ndarray, lambda1: np.ndarray, mass_kg: float, k_r2: np.ndarray, lambda2: np.ndarray,
     sigma: np.ndarray, max_tilt_rad: float, n_grid: int = 25,
 ) -> tuple[float, float, tuple[float, float]]:
     """Smallest eigenvalues of the symmetric parts of ``K_r1 − mΛ1`` and of ``K_r2 − J(η)Λ2`` over the envelope.
 
-    ``J(η)`` is the plant's eq. (3) with Σ = ``sigma``, evaluated on a grid of ψ ∈ [−π, π] and
-    θ ∈ [−max_tilt, max_tilt] (``J`` does not depend on φ). Returns ``(margin1, margin2, (ψ, θ) of margin2)``.
+    ``J(η)`` is ``controller_inertia`` (the project's angle convention, with Σ = ``sigma`` in body order),
+    evaluated on a grid of θ, φ ∈ [−max_tilt, max_tilt] (``J`` does not depend on ψ). Units: N/(m/s) for the
+    first, N·m/(rad/s) for the second. Returns ``(margin1, margin2, (θ, φ) of margin2)``, angles in rad.
     """
     m1 = k_r1 - mass_kg * lambda1
     margin1 = float(np.min(np.linalg.eigvalsh(0.5 * (m1 + m1.T))))
     margin2, where = math.inf, (0.0, 0.0)
-    for psi in np.linspace(-math.pi, math.pi, n_grid):
-        for th in np.linspace(-max_tilt_rad, max_tilt_rad, n_grid):
-            J = inertia_matrix(np.array([psi, th, 0.0]), sigma)
+    for th in np.linspace(-max_tilt_rad, max_tilt_rad, n_grid):
+        for phi in np.linspace(-max_tilt_rad, max_tilt_rad, n_grid):
+            J = controller_inertia(np.array([0.0, th, phi]), sigma)
             m2 = k_r2 - J @ lambda2
             e = float(np.min(np.linalg.eigvalsh(0.5 * (m2 + m2.T))))
             if e < margin2:
-                margin2, where = e, (float(psi), float(th))
+                margin2, where = e, (float(th), float(phi))
     return margin1, margin2, where
+
+
+def check_theorem1(ctrl: ControllerConfig, key_prefix: str = "") -> None:
+    """Raise ``ConfigError`` naming ``controller.<prefix>K_r1`` or ``K_r2`` when Theorem 1's conditions fail."""
+    p = ctrl.law
+    margin1, margin2, (th_w, phi_w) = theorem1_margins(p.k_r1, p.lambda1, p.mass_kg, p.k_r2, p.lambda2,
+                                                      ctrl.sigma_kg_m2, ctrl.envelope_max_tilt_rad)
+    if margin1 <= 0.0:
+        raise ConfigError(ctrl.source, f"controller.{key_prefix}K_r1",
+                          f"Theorem 1 needs K_r1 - m*Lambda1 > 0 (smallest eigenvalue {margin1:.3g})")
+    if margin2 <= 0.0:
+        raise ConfigError(
+            ctrl.source, "controller.K_r2",
+            f"Theorem 1 needs K_r2 - J(eta)*Lambda2 > 0 over |theta|, |phi| <= {ctrl.envelope_max_tilt_rad:g} rad; "
+            f"fails at theta={th_w:.2f}, phi={phi_w:.2f} rad (smallest eigenvalue {margin2:.3g})",
+        )
 
 
 def read_paper_plant(section: Section, defaults: PaperPlantParams | None = None) -> PaperPlantParams:
@@ -198,31 +287,65 @@ def read_paper_plant(section: Section, defaults: PaperPlantParams | None = None)
     )
 
 
-def load_config(path: str | Path | None = None) -> ScenarioConfig:
-    """Load and validate a scenario file (default ``configs/paper.yaml``)."""
-    p = Path(path) if path is not None else DEFAULT_CONFIG
-    source = str(p)
-    root = Section(load_yaml(p), source)
-    root.expect(("plant", "controller", "trajectory", "simulation"))
-    base_dir = p.resolve().parent
+def _semidefinite(cs: Section, name: str, size: int) -> np.ndarray:
+    """A gain that may be zero (off): symmetric positive semidefinite."""
+    arr = cs.matrix(name, size)
+    scale = max(1.0, float(np.max(np.abs(arr))))
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-12 * scale) or np.min(np.linalg.eigvalsh(arr)) < -1e-12 * scale:
+        raise cs.error(name, "must be symmetric positive semidefinite (0 turns it off)")
+    return arr
 
-    # plant
-    ps = root.section("plant", required=True)
-    ps.string("model", "paper", choices=["paper"])
-    plant = read_paper_plant(ps)
-    ps.close()
 
-    # controller
-    cs = root.section("controller", required=True)
+def _switched_off(name: str, arr: np.ndarray) -> str | None:
+    """The line saying what a zero or singular ``arr`` disables, or None."""
+    eig = np.linalg.eigvalsh(arr)
+    if np.all(eig <= 0.0):
+        return f"{name} = 0: {SWITCHED_OFF[name]}"
+    if np.min(eig) <= 0.0:
+        return f"{name} is singular (zero along some directions): along those, {SWITCHED_OFF[name]}"
+    return None
+
+
+def read_controller(cs: Section, base_dir: Path, output: str | None = None,
+                    check_theorem: bool = True) -> ControllerConfig:
+    """Read and validate a ``controller:`` section (closes it).
+
+    Parameters
+    ----------
+    cs : Section
+        The section.
+    base_dir : Path
+        Where the weight files' relative paths start.
+    output : {"attitude", "torque"}, optional
+        Take the position gains (``Lambda1, K_r1, K_i1``) from ``output_gains.<output>`` where it gives them.
+    check_theorem : bool
+        Raise ``ConfigError`` when Theorem 1's conditions fail (for every gain set of ``output_gains`` too).
+    """
+    source = cs.source
+    if output is not None and output not in OUTPUTS:
+        raise ConfigError(source, "controller.output_gains", f"output must be one of {', '.join(OUTPUTS)}, "
+                                                             f"got {output!r}")
     mode = cs.string("mode", "paper", choices=MODES)
     mass = cs.number("mass_kg", positive=True)
     gravity = cs.number("gravity_m_s2", positive=True)
     sigma_nominal = cs.matrix("sigma_kg_m2", 3, positive_definite=True)
     L = cs.integer("hidden_units", min_value=1)
-    gains = {name: cs.matrix(name, 3, positive_definite=True)
-             for name in ("Lambda1", "Lambda2", "K_r1", "K_r2", "K_i1", "K_i2")}
-    F1 = cs.matrix("F1", L, positive_definite=True)
-    F2 = cs.matrix("F2", L, positive_definite=True)
+    gains = {name: cs.matrix(name, 3, positive_definite=True) for name in ("Lambda1", "Lambda2", "K_r1", "K_r2")}
+    gains.update({name: _semidefinite(cs, name, 3) for name in ("K_i1", "K_i2")})
+    F1 = _semidefinite(cs, "F1", L)
+    F2 = _semidefinite(cs, "F2", L)
+    per_output: dict[str, dict[str, np.ndarray]] = {}
+    og = cs.section("output_gains")
+    og.expect(OUTPUTS)
+    for name in OUTPUTS:
+        if og.has(name):
+            sec = og.section(name)
+            sec.expect(POSITION_GAINS)
+            per_output[name] = {k: (_semidefinite(sec, k, 3) if k == "K_i1" else
+                                    sec.matrix(k, 3, positive_definite=True))
+                                for k in POSITION_GAINS if sec.has(k)}
+            sec.close()
+    og.close()
     kappa = cs.number("kappa", positive=True)
     ws = cs.section("input_weights", required=True)
     seed = ws.raw("seed", None)
@@ -249,37 +372,87 @@ def load_config(path: str | Path | None = None) -> ScenarioConfig:
     es.close()
     cs.close()
 
-    margin1, margin2, (psi_w, th_w) = theorem1_margins(
-        gains["K_r1"], gains["Lambda1"], mass, gains["K_r2"], gains["Lambda2"], sigma_nominal, max_tilt
-    )
-    if margin1 <= 0.0:
-        raise cs.error("K_r1", f"Theorem 1 needs K_r1 - m*Lambda1 > 0 (smallest eigenvalue {margin1:.3g})")
-    if margin2 <= 0.0:
-        raise cs.error(
-            "K_r2",
-            f"Theorem 1 needs K_r2 - J(eta)*Lambda2 > 0 over |theta| <= {max_tilt:g} rad; fails at "
-            f"psi={psi_w:.2f}, theta={th_w:.2f} rad (smallest eigenvalue {margin2:.3g})",
+    def law_with(position_gains: dict[str, np.ndarray]) -> LawParams:
+        g = gains | position_gains
+        return LawParams(
+            mass_kg=mass, gravity_m_s2=gravity,
+            lambda1=g["Lambda1"], lambda2=g["Lambda2"], k_r1=g["K_r1"], k_r2=g["K_r2"],
+            k_i1=g["K_i1"], k_i2=g["K_i2"], gain1=F1, gain2=F2, kappa=kappa, v1=v1, v2=v2,
+            mode=MODES[mode], rate_source=RATE_SOURCES[rate_source], filter_bandwidth_rad_s=bandwidth,
+            filter_damping=damping, min_vertical_force_n=min_fz, weight_norm_max=wmax,
         )
 
-    law = LawParams(
-        mass_kg=mass, gravity_m_s2=gravity,
-        lambda1=gains["Lambda1"], lambda2=gains["Lambda2"], k_r1=gains["K_r1"], k_r2=gains["K_r2"],
-        k_i1=gains["K_i1"], k_i2=gains["K_i2"], gain1=F1, gain2=F2, kappa=kappa, v1=v1, v2=v2,
-        mode=MODES[mode], rate_source=RATE_SOURCES[rate_source], filter_bandwidth_rad_s=bandwidth,
-        filter_damping=damping, min_vertical_force_n=min_fz, weight_norm_max=wmax,
-    )
+    def config(out: str | None) -> ControllerConfig:
+        law = law_with(per_output.get(out, {}) if out is not None else {})
+        off = tuple(line for line in (_switched_off("K_i1", law.k_i1), _switched_off("K_i2", law.k_i2),
+                                      _switched_off("F1", F1), _switched_off("F2", F2)) if line is not None)
+        return ControllerConfig(source, law, out, sigma_nominal, max_tilt, off)
 
-    # reference
-    ts = root.section("trajectory", required=True)
-    ts.string("type", "minimum_jerk", choices=["minimum_jerk", "hover"])
-    start = ts.vector("start_m", 3)
-    end = ts.vector("end_m", 3, start) if ts.data.get("type", "minimum_jerk") == "minimum_jerk" else start
-    t0 = ts.number("t0_s", 0.0)
-    tf = ts.number("tf_s", t0)
-    if tf < t0:
-        raise ts.error("tf_s", f"must be >= t0_s ({t0:g} s), got {tf:g}")
-    reference = MinimumJerk(start, end, t0, tf, ts.number("yaw_rad", 0.0))
-    ts.close()
+    if check_theorem:
+        check_theorem1(config(None))
+        for name in per_output:
+            check_theorem1(config(name), f"output_gains.{name}.")
+    return config(output)
+
+
+def load_controller_config(path: str | Path, output: str | None = None,
+                           check_theorem: bool = True) -> ControllerConfig:
+    """Read only the ``controller:`` section of a file: enough to build the law for a user's own simulation.
+
+    The other sections (``plant``, ``trajectory``, ``simulation``) may be there; they are not read.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file.
+    output : {"attitude", "torque"}, optional
+        The output the law will drive (chooses ``output_gains``).
+    check_theorem : bool
+        Refuse gains that fail Theorem 1 (``offboard check`` reports them instead).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file and the key.
+    """
+    p = Path(path)
+    root = Section(load_yaml(p), str(p))
+    root.expect(("plant", "controller", "reference", "trajectory", "simulation"))
+    return read_controller(root.section("controller", required=True), p.resolve().parent, output, check_theorem)
+
+
+def load_config(path: str | Path | None = None, output: str | None = None) -> ScenarioConfig:
+    """Load and validate a scenario file (default ``configs/paper.yaml``).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        The file.
+    output : {"attitude", "torque"}, optional
+        The output the law will drive: its ``controller.output_gains`` entry, if any, replaces the position gains.
+    """
+    p = Path(path) if path is not None else DEFAULT_CONFIG
+    source = str(p)
+    root = Section(load_yaml(p), source)
+    root.expect(("plant", "controller", "reference", "trajectory", "simulation"))
+    base_dir = p.resolve().parent
+
+    # plant
+    ps = root.section("plant", required=True)
+    ps.string("model", "paper", choices=["paper"])
+    plant = read_paper_plant(ps)
+    ps.close()
+
+    # controller
+    ctrl = read_controller(root.section("controller", required=True), base_dir, output)
+    law, L, max_tilt = ctrl.law, ctrl.law.v1.shape[1], ctrl.envelope_max_tilt_rad
+
+    # reference: the reference section (offboard.missions), or the older trajectory section of the same schema
+    if root.has("reference") and root.has("trajectory"):
+        raise root.error("trajectory", "give either reference or trajectory (the older name), not both")
+    ref_key = "trajectory" if root.has("trajectory") else "reference"
+    reference = read_reference(root.section(ref_key, required=True), base_dir)
+    check_tilt(reference, max_tilt, law.gravity_m_s2, source, ref_key, "controller.attitude_envelope.max_tilt_rad")
 
     # simulation
     ss = root.section("simulation", required=True)
@@ -294,4 +467,4 @@ def load_config(path: str | Path | None = None) -> ScenarioConfig:
     ])
     ss.close()
     root.close()
-    return ScenarioConfig(source, plant, law, reference, duration, dt, x0, max_tilt)
+    return ScenarioConfig(source, plant, law, reference, duration, dt, x0, max_tilt, ctrl)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import time
@@ -39,6 +40,7 @@ from offboard.control.law import (
     state_size,
 )
 from offboard.dynamics.paper_plant import STATE_SIZE
+from offboard.missions import load_mission
 from offboard.simulation import controls_on_grid, reference_table, simulate
 from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
@@ -156,6 +158,9 @@ def write_outputs(result: ReplicationResult, cfg: ScenarioConfig, out_dir: Path,
     return m
 
 
+# With --mission and no --duration: the simulation runs to the mission's end and this much longer (its hold).
+MISSION_HOLD_S = 5.0
+
 # The options that override a key of the scenario file, for errors that name the option.
 _TIMING_FLAGS = {DT_KEY: "--dt", DURATION_KEY: "--duration"}
 
@@ -182,8 +187,19 @@ def _scenario_from_flags(args: argparse.Namespace) -> ScenarioConfig:
         L = cfg.hidden_units
         cfg = cfg.with_input_weights(load_input_weights(Path(args.v1), NN1_INPUTS, L, args.v1, "--v1"),
                                      load_input_weights(Path(args.v2), NN2_INPUTS, L, args.v2, "--v2"))
+    duration = args.duration
+    if args.mission is not None:
+        # the mission's reference, the plant at rest at its start, and (without --duration) time to its end + hold
+        reference, source = load_mission(args.mission)
+        cfg = cfg.with_reference(reference, source)
+        x0 = cfg.initial_state.copy()
+        x0[0:3] = reference.start_m
+        cfg = dataclasses.replace(cfg, initial_state=x0)
+        if duration is None:
+            dt = args.dt if args.dt is not None else cfg.dt_s
+            duration = math.ceil((reference.tf_s + MISSION_HOLD_S) / dt - 1e-9) * dt
     try:
-        return cfg.with_timing(dt_s=args.dt, duration_s=args.duration)
+        return cfg.with_timing(dt_s=args.dt, duration_s=duration)
     except ConfigError as exc:
         flag = _TIMING_FLAGS.get(exc.key)
         if flag is not None and getattr(args, flag[2:]) is not None:
@@ -233,6 +249,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="draw V1, V2 uniformly in [-1, 1] from this seed instead")
     p.add_argument("--dt", type=float, help="override simulation.dt_s")
     p.add_argument("--duration", type=float, help="override simulation.duration_s")
+    p.add_argument("--mission", type=Path, help="fly the reference of this mission file (configs/missions/*.yaml): "
+                                                "the plant starts at rest at its start, and runs to its end + "
+                                                f"{MISSION_HOLD_S:g} s unless --duration is given")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--force", action="store_true",

@@ -32,8 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--end", choices=("hold", "land"), default=None, help="what to do after the hold")
     run.add_argument("--target-system", type=int, default=None, help="system id of the vehicle to fly")
     run.add_argument("--log-dir", type=Path, default=None, help="logs directory (default logs/run-<time>)")
+    run.add_argument("--mission", type=Path, default=None, metavar="FILE",
+                     help="fly the reference of this mission file (a reference: section, e.g. configs/missions/"
+                          "figure8.yaml) instead of the controller config's")
     run.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                      help="MAVLink 2 signing key (32 bytes, chmod 600): sign, and reject unsigned frames")
+    run.add_argument("--force", action="store_true",
+                     help="fly even when the law linearized at hover is unstable for this output (offboard check)")
     run.set_defaults(handler=_run)
 
     demo = sub.add_parser("demo", help="emulator + service over loopback UDP: the paper's flight, end to end",
@@ -46,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                            " torque: the paper's plant)")
     demo.add_argument("--realtime", action="store_true", help="pace by the wall clock instead of lockstep")
     demo.add_argument("--no-figures", action="store_true", help="skip the figures")
+    demo.add_argument("--mission", type=Path, default=None, metavar="FILE",
+                      help="fly the reference of this mission file (configs/missions/*.yaml) instead of the paper's"
+                           " segment")
     demo.set_defaults(handler=_demo)
 
 
@@ -100,13 +108,17 @@ def _run(args: argparse.Namespace) -> int:
     key = signing_key_option(args.signing_key)
     cfg = _service_config(args)
     try:
-        scenario = load_config(cfg.controller_config)
+        scenario = load_config(cfg.controller_config, output=cfg.output)
     except ConfigError as exc:
         if args.controller_config is None:
             raise
         raise UserError(f"--controller-config: {exc}") from None
+    if not args.force:
+        message = _unstable(scenario, cfg.output, args.mode)
+        if message is not None:
+            raise UserError(message)
     log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
-    service = build_service(cfg, log_dir, scenario=scenario, mode=args.mode)
+    service = build_service(cfg, log_dir, scenario=scenario, mode=args.mode, mission=args.mission)
     service.signing_key = key
     law = service.make_controller()
     print(f"offboard run: {endpoint.url}{' (signed)' if key is not None else ''}, output {cfg.output}, up to "
@@ -121,7 +133,20 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
+def _unstable(scenario, output: str, mode: str | None) -> str | None:  # scenario: ScenarioConfig
+    """The one-line refusal of a law that is unstable at hover with ``output``, or None (``offboard.analysis``)."""
+    import dataclasses
+
+    from offboard.analysis import check_controller, refusal
+
+    if scenario.controller is None:
+        return None
+    law = scenario.with_mode(mode).law if mode is not None else scenario.law
+    return refusal(check_controller(dataclasses.replace(scenario.controller, law=law), output), scenario.source)
+
+
 def _demo(args: argparse.Namespace) -> int:
     from offboard.service.demo import run_demo
 
-    return run_demo(args.out, output=args.output, lockstep=not args.realtime, figures=not args.no_figures)
+    return run_demo(args.out, output=args.output, lockstep=not args.realtime, figures=not args.no_figures,
+                    mission=args.mission)

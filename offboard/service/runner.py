@@ -14,9 +14,10 @@ import numpy as np
 from offboard.config import ScenarioConfig, load_config
 from offboard.configtools import ConfigError
 from offboard.control.controller import NeuroAdaptiveBackstepping, check_flyable
-from offboard.control.trajectory import hover
 from offboard.control.types import VehicleState
 from offboard.link import Endpoint
+from offboard.missions import check_tilt, load_mission
+from offboard.references import hover
 from offboard.service.config import ServiceConfig
 from offboard.service.service import Controller, FlightResult, OffboardService
 from offboard.service.step import warm_up
@@ -35,11 +36,32 @@ def controller_factory(scenario: ScenarioConfig, mode: str | None = None) -> Cal
     return lambda: NeuroAdaptiveBackstepping.from_config(scenario, mode)
 
 
+def with_mission(scenario: ScenarioConfig, mission: Path | None) -> tuple[ScenarioConfig, str, str]:
+    """``scenario`` flying the reference of the mission file ``mission`` (None: its own), and the file and key
+    that reference came from (for messages)."""
+    if mission is None:
+        return scenario, scenario.source, "reference"
+    reference, source = load_mission(mission)
+    return scenario.with_reference(reference, source), source, "reference"
+
+
 def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str], None] = print,
-                  scenario: ScenarioConfig | None = None, mode: str | None = None) -> OffboardService:
-    """The service for ``cfg``, its controller from ``cfg.controller_config`` (or ``scenario``)."""
+                  scenario: ScenarioConfig | None = None, mode: str | None = None,
+                  mission: Path | None = None) -> OffboardService:
+    """The service for ``cfg``, its controller from ``cfg.controller_config`` (or ``scenario``), flying the
+    scenario's reference or that of the ``mission`` file.
+
+    Raises
+    ------
+    ConfigError
+        A bad mission file, or a reference whose acceleration needs more tilt than the service's
+        ``safety.max_tilt_deg`` (naming the file the reference came from).
+    """
     if scenario is None:
-        scenario = load_config(cfg.controller_config)
+        scenario = load_config(cfg.controller_config, output=cfg.output)
+    scenario, ref_source, ref_key = with_mission(scenario, mission)
+    check_tilt(scenario.reference, cfg.max_tilt_rad, scenario.law.gravity_m_s2, ref_source, ref_key,
+               f"safety.max_tilt_deg of {cfg.source}:")
     flown = scenario.with_mode(mode) if mode is not None else scenario
     try:
         check_flyable(flown.law, flown.reference)

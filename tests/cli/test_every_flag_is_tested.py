@@ -18,6 +18,7 @@ CMD = "tests/cli/test_commands.py::"
 BAD = "tests/cli/test_bad_input.py::"
 HELP = CMD + "test_help_of_each_subcommand_prints_its_usage"
 CLOCK = "tests/sim/test_clock.py::"
+CHECK = "tests/core/test_check.py::"
 GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the_flag_and_no_gcs_disables_it"
 
 FLAG_TESTS: dict[str, str] = {
@@ -38,6 +39,7 @@ FLAG_TESTS: dict[str, str] = {
     "run --target-system": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --log-dir": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "run --signing-key": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
+    "run --force": CHECK + "test_run_refuses_an_unstable_linearization_unless_force",
     # offboard demo
     "demo --help": HELP,
     "demo --out": CMD + "test_demo_writes_metrics_logs_and_figures_of_an_attitude_flight",
@@ -71,6 +73,12 @@ FLAG_TESTS: dict[str, str] = {
     "replicate --duration": CMD + "test_replicate_mode_dt_duration_and_no_figures",
     "replicate --out": CMD + "test_replicate_mode_dt_duration_and_no_figures",
     "replicate --no-figures": CMD + "test_replicate_mode_dt_duration_and_no_figures",
+    "replicate --force": CHECK + "test_replicate_refuses_an_unstable_linearization_unless_force",
+    # offboard check
+    "check --help": CHECK + "test_check_help_and_bad_input_are_one_line_errors",
+    "check CONFIG": CHECK + "test_check_prints_the_margins_the_poles_of_each_loop_and_an_ok_verdict",
+    "check --output": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
+    "check --inner-bandwidth": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
     # offboard plot
     "plot --help": HELP,
     "plot LOG_DIR": CMD + "test_plot_of_an_attitude_flight_says_its_torques_were_not_sent",

@@ -61,8 +61,10 @@ def test_wrong_shape_is_named(tmp_path):
 
 
 def test_gain_that_is_not_positive_definite_is_named(tmp_path):
+    msg = _error(tmp_path, lambda d: d["controller"].update(K_r2=[5.0, -1.0, 5.0]))
+    assert "controller.K_r2: must be symmetric positive definite" in msg
     msg = _error(tmp_path, lambda d: d["controller"].update(K_i2=[5.0, -1.0, 5.0]))
-    assert "controller.K_i2: must be symmetric positive definite" in msg
+    assert "controller.K_i2: must be symmetric positive semidefinite (0 turns it off)" in msg
 
 
 def test_theorem1_position_condition_is_checked(tmp_path):
@@ -71,7 +73,7 @@ def test_theorem1_position_condition_is_checked(tmp_path):
 
 
 def test_theorem1_attitude_condition_is_checked_over_the_envelope(tmp_path):
-    # 15 - 5 (1 + |sin theta|) 2 > 0 fails as soon as |sin theta| > 0.5
+    # J = 5 T^T T has eigenvalues 5 (1 +- sin phi) and 5: 15 - 5 (1 + |sin phi|) 2 > 0 fails once |sin phi| > 0.5
     msg = _error(tmp_path, lambda d: d["controller"].update(Lambda2=2.0))
     assert "controller.K_r2: Theorem 1 needs K_r2 - J(eta)*Lambda2 > 0" in msg
     load_config(_write(tmp_path, lambda d: (d["controller"].update(Lambda2=2.0),

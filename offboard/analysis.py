@@ -1,0 +1,456 @@
+"""What a gain set does before it flies: Theorem 1's margins and the law's poles linearized at hover.
+
+The law is linearized numerically (central differences of its own compiled kernels, as
+``tests/core/test_replication.py`` does for docs/seed-notes.md item 7) about hover at the origin of the paper frame
+(ζ = ζ_d = 0, η = η̇ = 0, ψ_d = 0, the integrals and the network weights at zero, hover thrust m g). Four loops:
+
+position loop
+    ζ̈ = (F̂_d − m g e_z)/m with the law's F̂_d applied exactly (a perfect attitude and thrust): states ζ, ζ̇,
+    ∫r1 and, with F1 ≠ 0, Ŵ1. For diagonal gains its poles are −Λ1 and the roots of
+    m s² + (K_r1 − mΛ1) s + K_i1.
+attitude loop
+    J₀ η̈ = τ with η_d held (J₀ the hover inertia on η, ``offboard.config.controller_inertia``): states η, η̇, ∫r2.
+torque output
+    The whole law on the nominal rigid body (the controller's m, g and Σ; the paper plant's equations, which at
+    hover agree with a rigid body to first order): the offline simulation's own closed loop
+    (``offboard.simulation.closed_loop_derivative``), every controller state included.
+attitude output
+    The vehicle's attitude loop modelled as first order, η̇ = ω_i (η_d − η) on all three angles, thrust u applied
+    at once along the actual thrust axis: states ζ, ζ̇, η, ∫r1 and Ŵ1.
+
+Pure: numpy and the law's kernels only. With the listing's backward difference (``faithful`` mode or
+``rate_source: backward_difference``) ė2 depends on the call history, not the state; the torque loop is then
+linearized in paper mode with the analytic η̇_d (a note says so).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from offboard.config import ControllerConfig, controller_inertia, theorem1_margins
+from offboard.control.law import (
+    MEMORY_SIZE,
+    MODE_PAPER,
+    NN1_INPUTS,
+    NN2_INPUTS,
+    RATE_ANALYTIC,
+    RATE_COMMAND_FILTER,
+    LawParams,
+    _offsets,
+    inverse_kinematics,
+    position_loop,
+    state_size,
+    uses_backward_difference,
+)
+from offboard.control.networks import hidden_layer, tuning_law
+from offboard.dynamics.paper_plant import CORIOLIS_CHRISTOFFEL, STATE_SIZE, PaperPlantParams
+from offboard.frames import ned_to_paper, quat_from_paper_angles, thrust_axis_ned
+from offboard.simulation import closed_loop_derivative
+
+DEFAULT_INNER_BANDWIDTH_RAD_S = 6.5  # PX4's default MC_ROLL_P = MC_PITCH_P (attitude error → rate, 1/s)
+STABILITY_MARGIN = 1e-6  # a pole with real part above −this (1/s) counts as unstable (numerical differentiation)
+_H = 1e-6
+
+
+@dataclass(frozen=True)
+class LoopPoles:
+    """The poles of one linearized loop.
+
+    Attributes
+    ----------
+    name : str
+        Which loop (``"position loop"``, ``"attitude loop"``, ``"torque output"``, ``"attitude output"``).
+    poles : ndarray (n,), complex
+        Eigenvalues of the loop's Jacobian, 1/s, sorted by real part (largest first).
+    flies : bool
+        Whether this loop is part of the output asked for (the verdict counts only those).
+    neutral : int
+        Zero eigenvalues left out of ``poles``: directions along which the loop has a family of equilibria (an
+        integral and a network output holding the same steady force between them), not a drift.
+    """
+
+    name: str
+    poles: np.ndarray
+    flies: bool
+    neutral: int = 0
+
+    @staticmethod
+    def of(name: str, poles_and_neutral: tuple[np.ndarray, int], flies: bool) -> LoopPoles:
+        """From a ``*_poles`` function's result."""
+        return LoopPoles(name, poles_and_neutral[0], flies, poles_and_neutral[1])
+
+    @property
+    def slowest(self) -> complex:
+        """The pole with the largest real part (1/s); −inf without poles."""
+        return complex(self.poles[0]) if self.poles.size else complex(-math.inf)
+
+    @property
+    def stable(self) -> bool:
+        """Every pole strictly in the left half plane."""
+        return self.slowest.real < -STABILITY_MARGIN
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """Theorem 1's margins and the hover poles of a controller for one output.
+
+    Attributes
+    ----------
+    output : str
+        ``"attitude"`` or ``"torque"``.
+    inner_bandwidth_rad_s : float
+        ω_i of the first-order attitude loop (attitude output), rad/s.
+    margin1 : float
+        Smallest eigenvalue of the symmetric part of K_r1 − mΛ1, N/(m/s).
+    margin2 : float
+        Smallest eigenvalue of the symmetric part of K_r2 − J(η)Λ2 over the envelope, N·m/(rad/s).
+    margin2_at_rad : tuple of float
+        (θ, φ) of ``margin2``, rad.
+    envelope_max_tilt_rad : float
+        The envelope's |θ|, |φ| bound, rad.
+    loops : tuple of LoopPoles
+    notes : tuple of str
+        What zero gains disable, and how the rate source was linearized.
+    """
+
+    output: str
+    inner_bandwidth_rad_s: float
+    margin1: float
+    margin2: float
+    margin2_at_rad: tuple[float, float]
+    envelope_max_tilt_rad: float
+    loops: tuple[LoopPoles, ...]
+    notes: tuple[str, ...]
+
+    @property
+    def theorem1_holds(self) -> bool:
+        return self.margin1 > 0.0 and self.margin2 > 0.0
+
+    @property
+    def unstable_loop(self) -> LoopPoles | None:
+        """The first flown loop with a pole in the closed right half plane, or None."""
+        return next((lp for lp in self.loops if lp.flies and not lp.stable), None)
+
+    @property
+    def ok(self) -> bool:
+        """Theorem 1 holds and every loop the output flies is stable."""
+        return self.theorem1_holds and self.unstable_loop is None
+
+    def verdict(self) -> str:
+        """One line: stable, or what fails (the loop and its pole)."""
+        bad = self.unstable_loop
+        if bad is not None:
+            return (f"UNSTABLE: the {bad.name} linearized at hover has a pole at {format_pole(bad.slowest)} 1/s "
+                    f"({self.output} output{self._inner()})")
+        if not self.theorem1_holds:
+            which = "K_r1 - m*Lambda1" if self.margin1 <= 0.0 else "K_r2 - J(eta)*Lambda2"
+            return f"FAILS Theorem 1: {which} is not positive definite (the linearized loops are stable)"
+        slowest = max(lp.slowest.real for lp in self.loops if lp.flies)
+        return (f"OK: Theorem 1 holds and the {self.output} output is stable at hover{self._inner()}, "
+                f"slowest pole {slowest:.3g} 1/s")
+
+    def _inner(self) -> str:
+        return f", inner loop {self.inner_bandwidth_rad_s:g} rad/s" if self.output == "attitude" else ""
+
+    def lines(self) -> list[str]:
+        """The report, one item per line (the verdict last)."""
+        out = [f"Theorem 1: K_r1 - m*Lambda1 smallest eigenvalue {self.margin1:.4g} N/(m/s) "
+               f"({'> 0' if self.margin1 > 0 else 'NOT > 0'})",
+               f"Theorem 1: K_r2 - J(eta)*Lambda2 smallest eigenvalue {self.margin2:.4g} N*m/(rad/s) over "
+               f"|theta|, |phi| <= {self.envelope_max_tilt_rad:g} rad, at theta={self.margin2_at_rad[0]:.2f}, "
+               f"phi={self.margin2_at_rad[1]:.2f} rad ({'> 0' if self.margin2 > 0 else 'NOT > 0'})"]
+        for lp in self.loops:
+            tag = "" if lp.flies else " (not flown with this output)"
+            neutral = (f" (and {lp.neutral} neutral: equilibria an integral and a network output share)"
+                       if lp.neutral else "")
+            out.append(f"{lp.name}{tag}: {'stable' if lp.stable else 'UNSTABLE'}, poles (1/s): "
+                       + ", ".join(format_pole(p) for p in _distinct(lp.poles)) + neutral)
+        out.extend(f"note: {n}" for n in self.notes)
+        out.append(self.verdict())
+        return out
+
+
+def format_pole(p: complex) -> str:
+    """``-1.71``, ``+0.168+6.91j``: a pole to three significant digits."""
+    if abs(p.imag) < 1e-9 * max(1.0, abs(p.real)):
+        return f"{p.real:+.3g}"
+    return f"{p.real:+.3g}{p.imag:+.3g}j"
+
+
+def _distinct(poles: np.ndarray) -> list[complex]:
+    """The poles with repeats (to 4 digits) listed once, conjugate pairs by their upper member."""
+    seen: list[complex] = []
+    for p in poles:
+        p = complex(p)
+        if p.imag < -1e-9:
+            continue
+        if not any(abs(p - q) <= 1e-4 * max(1.0, abs(q)) for q in seen):
+            seen.append(p)
+    return seen
+
+
+def _sorted_eigenvalues(A: np.ndarray) -> np.ndarray:
+    ev = np.linalg.eigvals(A) if A.size else np.zeros(0, dtype=complex)
+    return ev[np.argsort(-ev.real, kind="stable")]
+
+
+def _poles_and_neutral(A: np.ndarray) -> tuple[np.ndarray, int]:
+    """The eigenvalues of ``A`` without its semisimple zero ones, and how many those were.
+
+    A zero eigenvalue with as many independent eigenvectors as its multiplicity is a family of equilibria (an
+    integral and a network output that hold the same steady force between them), not a drift; a defective one
+    (a Jordan block: drift) stays among the poles.
+    """
+    ev = _sorted_eigenvalues(A)
+    if not A.size:
+        return ev, 0
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    zero = np.abs(ev) < 1e-8 * scale
+    n_zero = int(np.count_nonzero(zero))
+    if n_zero == 0:
+        return ev, 0
+    nullity = int(np.count_nonzero(np.linalg.svd(A, compute_uv=False) < 1e-8 * scale))
+    if nullity != n_zero:
+        return ev, 0
+    return ev[~zero], n_zero
+
+
+def linearizable(law: LawParams) -> LawParams:
+    """The law as linearized: with the listing's backward difference (a function of the call history, not of the
+    state), paper mode with the analytic η̇_d; every gain kept."""
+    if uses_backward_difference(law):
+        return law._replace(mode=MODE_PAPER, rate_source=RATE_ANALYTIC)
+    return law
+
+
+def nominal_plant(ctrl: ControllerConfig) -> PaperPlantParams:
+    """The rigid body the controller assumes: its m, g and Σ, no uncertainty terms, the textbook Coriolis matrix."""
+    p = ctrl.law
+    return PaperPlantParams(p.mass_kg, p.gravity_m_s2, np.asarray(ctrl.sigma_kg_m2, dtype=float), 0.0, 0.0,
+                            CORIOLIS_CHRISTOFFEL)
+
+
+def _range_basis(gain: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (3, k) of the range of a symmetric positive semidefinite gain (k = its rank)."""
+    eig, vec = np.linalg.eigh(gain)
+    return vec[:, eig > 1e-12 * max(1.0, float(np.max(np.abs(eig))))]
+
+
+class _Coordinates:
+    """The loop's minimal coordinates ``s`` and the maps to and from the packed ``(x (12), z)`` (``xz = E s``,
+    ``s = Π xz``).
+
+    An integral ∫r enters the law only through ``K_i ∫r``, so only its components in the range of K_i are states
+    (a zero K_i: none). A network's Ŵ (L×3) enters, to first order about Ŵ = 0, only through ``y = Ŵᵀμ₀`` (μ₀ the
+    hidden layer at hover), and its law moves Ŵ only along ``F μ₀``: the state is y, three per learning network.
+    The dropped directions are constant and act on nothing (the zero eigenvalues they would add say nothing about
+    stability).
+    """
+
+    def __init__(self, law: LawParams, plant_states: range, integrals: tuple[bool, bool], networks: tuple[bool, bool],
+                 command_filter: bool) -> None:
+        L = int(law.v1.shape[1])
+        o_i1, o_i2, o_w1, o_w2, o_f = _offsets(L)
+        n_full = STATE_SIZE + state_size(L)
+        cols: list[np.ndarray] = []
+        rows: list[np.ndarray] = []
+
+        def add(col: np.ndarray, row: np.ndarray) -> None:
+            cols.append(col)
+            rows.append(row)
+
+        for i in plant_states:
+            e = np.zeros(n_full)
+            e[i] = 1.0
+            add(e, e)
+        for on, off, gain in ((integrals[0], o_i1, law.k_i1), (integrals[1], o_i2, law.k_i2)):
+            if on:
+                U = _range_basis(gain)
+                for k in range(U.shape[1]):
+                    e = np.zeros(n_full)
+                    e[STATE_SIZE + off : STATE_SIZE + off + 3] = U[:, k]
+                    add(e, e)
+        mu0s = (hidden_layer(law.v1, np.zeros(NN1_INPUTS)), hidden_layer(law.v2, np.zeros(NN2_INPUTS)))
+        for on, off, gain, mu0 in ((networks[0], o_w1, law.gain1, mu0s[0]), (networks[1], o_w2, law.gain2, mu0s[1])):
+            f_mu = gain @ mu0
+            c = float(mu0 @ f_mu)
+            if on and c > 0.0:
+                for j in range(3):
+                    col, row = np.zeros(n_full), np.zeros(n_full)
+                    col[STATE_SIZE + off + j * L : STATE_SIZE + off + (j + 1) * L] = f_mu / c
+                    row[STATE_SIZE + off + j * L : STATE_SIZE + off + (j + 1) * L] = mu0
+                    add(col, row)
+        if command_filter:
+            for i in range(6):
+                e = np.zeros(n_full)
+                e[STATE_SIZE + o_f + i] = 1.0
+                add(e, e)
+        self.E = np.column_stack(cols)
+        self.P = np.vstack(rows)
+
+    def poles(self, derivative) -> tuple[np.ndarray, int]:
+        """Eigenvalues of the Jacobian at zero of ``derivative(xz) -> xz_dot`` in these coordinates (1/s), and the
+        number of neutral directions left out (``_poles_and_neutral``)."""
+        n = self.E.shape[1]
+        A = np.empty((n, n))
+        for j in range(n):
+            d = self.E[:, j] * _H
+            A[:, j] = self.P @ (derivative(d) - derivative(-d)) / (2.0 * _H)
+        return _poles_and_neutral(A)
+
+
+def _learns(gain: np.ndarray) -> bool:
+    return bool(np.any(gain != 0.0))
+
+
+def _network1_rate(law: LawParams, z: np.ndarray, mu1: np.ndarray, r1: np.ndarray, L: int) -> np.ndarray:
+    """dŴ1/dt of law (35) (packed, the whole controller state's length), with ‖r‖ = ‖r1‖."""
+    o_w1 = _offsets(L)[2]
+    out = np.zeros(z.shape[0])
+    tuning_law(law.gain1, mu1, r1, z, o_w1, law.kappa, float(np.linalg.norm(r1)), out, o_w1)
+    return out
+
+
+def position_loop_poles(law: LawParams) -> tuple[np.ndarray, int]:
+    """Poles (1/s) of the position loop with the law's F̂_d applied exactly: states ζ, ζ̇, ∫r1 (and network 1)."""
+    L = int(law.v1.shape[1])
+    ref = np.zeros(12)
+    m, g = law.mass_kg, law.gravity_m_s2
+    coords = _Coordinates(law, range(6), (True, False), (_learns(law.gain1), False), False)
+
+    def derivative(xz: np.ndarray) -> np.ndarray:
+        x, z = xz[:STATE_SIZE], xz[STATE_SIZE:]
+        F, _, r1, mu1, _ = position_loop(x, ref, z, law)
+        d = np.zeros_like(xz)
+        d[0:3] = x[3:6]
+        d[3:6] = F / m
+        d[5] -= g
+        d[STATE_SIZE:] = _network1_rate(law, z, mu1, r1, L)
+        d[STATE_SIZE : STATE_SIZE + 3] = r1
+        return d
+
+    return coords.poles(derivative)
+
+
+def attitude_loop_poles(law: LawParams, sigma_kg_m2: np.ndarray) -> tuple[np.ndarray, int]:
+    """Poles (1/s) of ``J₀ η̈ = τ``, ``τ = K_r2 r2 + K_i2 ∫r2``, ``r2 = ė2 + Λ2 e2``, with η_d held at 0 and network 2
+    at Ŵ2 = 0 (states η, η̇ and ∫r2 in the range of K_i2; angle order ψ, θ, φ)."""
+    J0 = controller_inertia(np.zeros(3), np.asarray(sigma_kg_m2, dtype=float))
+    Jinv = np.linalg.inv(J0)
+    U = _range_basis(law.k_i2)
+    k = U.shape[1]
+    Z, I3 = np.zeros((3, 3)), np.eye(3)
+    # e2 = −η, r2 = −η̇ − Λ2 η, τ = K_r2 r2 + K_i2 U s with s = Uᵀ ∫r2
+    A = np.block([
+        [Z, I3, np.zeros((3, k))],
+        [-Jinv @ law.k_r2 @ law.lambda2, -Jinv @ law.k_r2, Jinv @ law.k_i2 @ U],
+        [-U.T @ law.lambda2, -U.T, np.zeros((k, k))],
+    ])
+    return _poles_and_neutral(A)
+
+
+def torque_output_poles(law: LawParams, plant: PaperPlantParams) -> tuple[np.ndarray, int]:
+    """Poles (1/s) of the whole law on ``plant`` (torque output): the plant, both integrals, both networks and,
+    with that rate source, the command filter."""
+    law = linearizable(law)
+    coords = _Coordinates(law, range(STATE_SIZE), (True, True), (_learns(law.gain1), _learns(law.gain2)),
+                          law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER)
+    hover_segment = np.zeros(9)  # a minimum-jerk segment packed (start, end, t0, tf, yaw): hover at the origin
+    params = (plant, law, hover_segment, np.zeros(MEMORY_SIZE), np.zeros(2))
+    return coords.poles(lambda xz: closed_loop_derivative(0.0, xz, params))
+
+
+def attitude_output_poles(law: LawParams, inner_bandwidth_rad_s: float) -> tuple[np.ndarray, int]:
+    """Poles (1/s) of the law's attitude setpoint flown by a first-order attitude loop of ``inner_bandwidth_rad_s``:
+    states ζ, ζ̇, η, ∫r1 (and network 1); thrust ``u_d`` along the actual thrust axis."""
+    if not (math.isfinite(inner_bandwidth_rad_s) and inner_bandwidth_rad_s > 0.0):
+        raise ValueError(f"the inner-loop bandwidth must be finite and > 0 rad/s, got {inner_bandwidth_rad_s:g}")
+    L = int(law.v1.shape[1])
+    ref = np.zeros(12)
+    m, g, w = law.mass_kg, law.gravity_m_s2, inner_bandwidth_rad_s
+    coords = _Coordinates(law, range(9), (True, False), (_learns(law.gain1), False), False)
+
+    def derivative(xz: np.ndarray) -> np.ndarray:
+        x, z = xz[:STATE_SIZE], xz[STATE_SIZE:]
+        F, _, r1, mu1, _ = position_loop(x, ref, z, law)
+        u, th_d, phi_d, _ = inverse_kinematics(F, 0.0, law.min_vertical_force_n)
+        thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(x[6:9].copy())))
+        d = np.zeros_like(xz)
+        d[0:3] = x[3:6]
+        d[3:6] = u * thrust_dir / m
+        d[5] -= g
+        d[6:9] = w * (np.array([0.0, th_d, phi_d]) - x[6:9])
+        d[STATE_SIZE:] = _network1_rate(law, z, mu1, r1, L)
+        d[STATE_SIZE : STATE_SIZE + 3] = r1
+        return d
+
+    return coords.poles(derivative)
+
+
+def check_controller(ctrl: ControllerConfig, output: str = "torque",
+                     inner_bandwidth_rad_s: float = DEFAULT_INNER_BANDWIDTH_RAD_S,
+                     plant: PaperPlantParams | None = None) -> CheckReport:
+    """Theorem 1's margins and the hover poles of ``ctrl`` flying ``output``.
+
+    Parameters
+    ----------
+    ctrl : ControllerConfig
+        ``offboard.config.load_controller_config`` (with ``check_theorem=False`` to report a failing set).
+    output : {"torque", "attitude"}
+        The setpoint the law drives.
+    inner_bandwidth_rad_s : float
+        Bandwidth of the vehicle's attitude loop, modelled as first order (attitude output), rad/s.
+    plant : PaperPlantParams, optional
+        The plant of the torque-output loop (default: the controller's nominal rigid body, ``nominal_plant``).
+
+    Returns
+    -------
+    CheckReport
+    """
+    if output not in ("torque", "attitude"):
+        raise ValueError(f"output must be torque or attitude, got {output!r}")
+    law = ctrl.law
+    m1, m2, where = theorem1_margins(law.k_r1, law.lambda1, law.mass_kg, law.k_r2, law.lambda2, ctrl.sigma_kg_m2,
+                                     ctrl.envelope_max_tilt_rad)
+    torque = output == "torque"
+    loops = [LoopPoles.of("position loop", position_loop_poles(law), True),
+             LoopPoles.of("attitude loop", attitude_loop_poles(law, ctrl.sigma_kg_m2), torque)]
+    if torque:
+        loops.append(LoopPoles.of("torque output", torque_output_poles(law, plant or nominal_plant(ctrl)), True))
+    else:
+        loops.append(LoopPoles.of("attitude output", attitude_output_poles(law, inner_bandwidth_rad_s), True))
+    notes = list(ctrl.switched_off)
+    if uses_backward_difference(law) and torque:
+        notes.append("the listing's backward-difference e2_dot depends on the call history, not the state: the "
+                     "torque loop is linearized in paper mode with the analytic eta_d rate")
+    if any(_learns(g) for g in (law.gain1, law.gain2)):
+        notes.append("the networks learn from W = 0: each adds its output W^T mu as three states of the loops it is in")
+    return CheckReport(output, float(inner_bandwidth_rad_s), m1, m2, where, ctrl.envelope_max_tilt_rad,
+                       tuple(loops), tuple(notes))
+
+
+def refusal(report: CheckReport, config: str) -> str | None:
+    """One line refusing to fly ``report``'s controller when a loop it flies is unstable at hover, or None."""
+    bad = report.unstable_loop
+    if bad is None:
+        return None
+    return (f"the {bad.name} of {config} linearized at hover has a pole at {format_pole(bad.slowest)} 1/s (unstable;"
+            f" `offboard check {config} --output {report.output}` lists the poles); --force flies it anyway")
+
+
+__all__ = [
+    "DEFAULT_INNER_BANDWIDTH_RAD_S",
+    "CheckReport",
+    "LoopPoles",
+    "attitude_loop_poles",
+    "attitude_output_poles",
+    "check_controller",
+    "format_pole",
+    "nominal_plant",
+    "position_loop_poles",
+    "refusal",
+    "torque_output_poles",
+]

@@ -1,0 +1,53 @@
+"""``offboard check CONFIG``: Theorem 1's margins and the law's poles at hover, with a one-line verdict.
+
+Exit status 0 when every output checked passes (Theorem 1 holds and every loop it flies is stable at hover), 1 when
+one fails, 2 for a bad file or option. The math is ``offboard.analysis``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+
+def _handle(args: argparse.Namespace) -> int:
+    from offboard.analysis import DEFAULT_INNER_BANDWIDTH_RAD_S, check_controller
+    from offboard.cli import UserError
+    from offboard.config import load_controller_config
+
+    bandwidth = args.inner_bandwidth
+    if bandwidth is not None:
+        if not (math.isfinite(bandwidth) and bandwidth > 0.0):
+            raise UserError(f"--inner-bandwidth must be finite and > 0 rad/s, got {bandwidth:g}")
+        if args.output == "torque":
+            raise UserError("--inner-bandwidth models the vehicle's attitude loop: it goes with --output attitude")
+    outputs = [args.output] if args.output else ["attitude", "torque"]
+    ok = True
+    for output in outputs:
+        ctrl = load_controller_config(args.config, output=output, check_theorem=False)
+        w = DEFAULT_INNER_BANDWIDTH_RAD_S if bandwidth is None else bandwidth
+        report = check_controller(ctrl, output, w)
+        inner = (f", the vehicle's attitude loop modelled as first order at {w:g} rad/s"
+                 + (" (PX4's default MC_ROLL_P)" if bandwidth is None else "") if output == "attitude" else "")
+        print(f"{args.config}: {output} output{inner}; linearized at hover at the origin")
+        for line in report.lines():
+            print(f"  {line}")
+        ok = ok and report.ok
+    return 0 if ok else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``check`` to the ``offboard`` command."""
+    p = sub.add_parser("check", help="Theorem 1's margins and the law's poles at hover for a controller config",
+                       description="Print Theorem 1's margins (K_r1 - m Lambda1, K_r2 - J(eta) Lambda2 over the "
+                                   "attitude envelope) and the poles of the law linearized at hover: the position "
+                                   "loop, the attitude loop and the whole loop of the output, with a one-line "
+                                   "verdict. Exit status 0: passes; 1: fails.")
+    p.add_argument("config", type=Path, metavar="CONFIG", help="a YAML file with a controller: section")
+    p.add_argument("--output", choices=("attitude", "torque"), default=None,
+                   help="the setpoint the law drives (default: check both)")
+    p.add_argument("--inner-bandwidth", type=float, default=None, metavar="RAD_S",
+                   help="bandwidth of the vehicle's attitude loop, modelled as first order, for --output attitude "
+                        "(default 6.5 rad/s, PX4's MC_ROLL_P)")
+    p.set_defaults(handler=_handle)
