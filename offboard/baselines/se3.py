@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from offboard._jit import njit
 from offboard.control.controller import DegenerateDemandError, NonFiniteError
 from offboard.control.types import Command, VehicleState
 from offboard.frames import (
@@ -42,13 +43,9 @@ from offboard.frames import (
     paper_to_ned,
     rotation_from_paper_angles,
     rotation_from_quat,
-    wrap_pi,
 )
+from offboard.mat3 import cross, mm, mtv, mv
 from offboard.references.base import Reference
-
-_E3 = np.array([0.0, 0.0, 1.0])
-_ZERO3 = np.zeros(3)
-_ZERO3.setflags(write=False)
 
 
 def _vec3(name: str, value: Sequence[float] | float, allow_zero: bool = False) -> np.ndarray:
@@ -136,30 +133,21 @@ class Se3Params:
         object.__setattr__(self, "inertia_kg_m2", _vec3("inertia_kg_m2", self.inertia_kg_m2))
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a × b`` of two (3,) arrays (``np.cross`` costs ten times more at this size)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
-def _hat(w: np.ndarray) -> np.ndarray:
-    """Skew-symmetric matrix of ``w`` (3,): ``hat(w) v = w × v``."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
+@njit(cache=True)
 def _vee(S: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`_hat` for a skew-symmetric (3, 3)."""
-    return np.array([S[2, 1], S[0, 2], S[1, 0]])
+    """The vector of the skew-symmetric part of (3, 3) ``S``: ``(½ (S − Sᵀ))^∨``."""
+    return 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
 
 
+@njit(cache=True)
 def _unit_and_rate(v: np.ndarray, v_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``v / ‖v‖`` and its time derivative given ``v̇``."""
-    n = math.sqrt(float(v @ v))
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     u = v / n
-    return u, (v_dot - u * float(u @ v_dot)) / n
+    return u, (v_dot - u * (u[0] * v_dot[0] + u[1] * v_dot[1] + u[2] * v_dot[2])) / n
 
 
+@njit(cache=True)
 def desired_attitude_and_rate(force_ned_n: np.ndarray, force_rate_ned_n_s: np.ndarray, yaw_rad: float,
                               yaw_rate_rad_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lee et al.'s desired attitude for a force and a heading, and its angular velocity.
@@ -187,14 +175,104 @@ def desired_attitude_and_rate(force_ned_n: np.ndarray, force_rate_ned_n_s: np.nd
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     b1c = np.array([c, s, 0.0])
     b1c_dot = yaw_rate_rad_s * np.array([-s, c, 0.0])
-    C = _cross(b3, b1c)
-    if float(C @ C) < 1e-12:  # thrust horizontal along the heading: the heading does not define R_d's rate
-        return q, R_d, _ZERO3.copy()
-    b2, b2_dot = _unit_and_rate(C, _cross(b3_dot, b1c) + _cross(b3, b1c_dot))
-    b1_dot = _cross(b2_dot, b3) + _cross(b2, b3_dot)
-    R_d_dot = np.column_stack((b1_dot, b2_dot, b3_dot))
-    omega_hat = R_d.T @ R_d_dot
-    return q, R_d, _vee(0.5 * (omega_hat - omega_hat.T))
+    C = cross(b3, b1c)
+    if C[0] * C[0] + C[1] * C[1] + C[2] * C[2] < 1e-12:  # thrust horizontal along the heading: no defined rate
+        return q, R_d, np.zeros(3)
+    b2, b2_dot = _unit_and_rate(C, cross(b3_dot, b1c) + cross(b3, b1c_dot))
+    b1_dot = cross(b2_dot, b3) + cross(b2, b3_dot)
+    R_d_dot = np.empty((3, 3))
+    R_d_dot[:, 0] = b1_dot
+    R_d_dot[:, 1] = b2_dot
+    R_d_dot[:, 2] = b3_dot
+    return q, R_d, _vee(mm(R_d.T.copy(), R_d_dot))
+
+
+# Layout of the kernel's output.
+OUT_THRUST = 0
+OUT_TORQUE_FRD = 1  # 3
+OUT_Q = 4  # 4
+OUT_OMEGA_D = 8  # 3
+OUT_ETA_D = 11  # 3
+OUT_ETA_RATE_D = 14  # 3
+OUT_TAU_GENERALIZED = 17  # 3
+OUT_FORCE_PAPER = 20  # 3
+OUT_E1_PAPER = 23  # 3
+OUT_ATTITUDE_ERROR = 26  # 3
+OUT_INTEGRAL = 29  # 3, NED
+OUT_EX = 32  # 3, NED
+OUT_SIZE = 35
+# Rows of the packed gains: k_x, k_v, k_R, k_Ω, k_i (each per axis); model: m, g, min upward force, integral limit.
+STATUS_OK, STATUS_NO_UPWARD_FORCE, STATUS_NOT_FINITE = 0, 1, 2
+
+
+@njit(cache=True)
+def se3_step(x: np.ndarray, ref: np.ndarray, dt: float, integral: np.ndarray, e_prev: np.ndarray,
+             hold: np.ndarray, gains: np.ndarray, model: np.ndarray, inertia: np.ndarray, out: np.ndarray) -> int:
+    """One evaluation of the controller (the module docstring's equations), into ``out`` (``OUT_*`` layout).
+
+    ``x`` (12,) is the paper-frame state, ``ref`` (14,) a row of ``Reference.sample_many``; ``integral`` and
+    ``e_prev`` (NED) are the state before the call, ``hold`` (3,) > 0 marks the integral's held axes, ``gains``
+    (5, 3), ``model`` (4,) and ``inertia`` (3,) as packed by :class:`Se3Controller`. Returns a ``STATUS_*``.
+    """
+    m, grav, min_up, limit = model[0], model[1], model[2], model[3]
+    kx, kv, kR, kW, ki = gains[0], gains[1], gains[2], gains[3], gains[4]
+    x_d = paper_to_ned(ref[0:3].copy())
+    v_d = paper_to_ned(ref[3:6].copy())
+    a_d = paper_to_ned(ref[6:9].copy())
+    j_d = paper_to_ned(ref[9:12].copy())
+    psi_d, psi_rate_d = ref[12], ref[13]
+    pos, vel = paper_to_ned(x[0:3].copy()), paper_to_ned(x[3:6].copy())
+    eta, eta_rate = x[6:9].copy(), x[9:12].copy()
+    R = rotation_from_paper_angles(eta)
+    omega = body_rates_from_paper_rates(eta, eta_rate)
+    e_x, e_v = pos - x_d, vel - v_d
+    acc_int = integral.copy()
+    for i in range(3):
+        if ki[i] > 0.0:
+            if hold[i] <= 0.0:
+                acc_int[i] += dt * e_prev[i]
+            bound = limit / ki[i]
+            acc_int[i] = min(bound, max(-bound, acc_int[i]))
+    force = np.empty(3)
+    for i in range(3):
+        force[i] = m * (a_d[i] - kx[i] * e_x[i] - kv[i] * e_v[i] - ki[i] * acc_int[i])
+    force[2] -= m * grav
+    out[OUT_FORCE_PAPER : OUT_FORCE_PAPER + 3] = ned_to_paper(force)
+    if -force[2] <= min_up:
+        return STATUS_NO_UPWARD_FORCE
+    axis = -R[:, 2]
+    thrust = force[0] * axis[0] + force[1] * axis[1] + force[2] * axis[2]
+    force_rate = np.empty(3)
+    for i in range(3):
+        a_model = thrust / m * axis[i] + (grav if i == 2 else 0.0)  # the unmeasured acceleration, from the model
+        force_rate[i] = m * (j_d[i] - kx[i] * e_v[i] - kv[i] * (a_model - a_d[i]) - ki[i] * e_x[i])
+    q_d, R_d, omega_d = desired_attitude_and_rate(force, force_rate, psi_d, psi_rate_d)
+    e_R = _vee(mm(R_d.T.copy(), R))  # ½ (R_dᵀR − RᵀR_d)^∨
+    rel = mtv(R, mv(R_d, omega_d))  # Rᵀ R_d Ω_d
+    J_omega = inertia * omega
+    gyro = cross(omega, J_omega)
+    coupling = cross(omega, rel)
+    torque = np.empty(3)
+    for i in range(3):
+        torque[i] = inertia[i] * (-kR[i] * e_R[i] - kW[i] * (omega[i] - rel[i])) + gyro[i] - inertia[i] * coupling[i]
+    eta_d = paper_angles_from_rotation(R_d)
+    out[OUT_THRUST] = thrust
+    out[OUT_TORQUE_FRD : OUT_TORQUE_FRD + 3] = torque
+    out[OUT_Q : OUT_Q + 4] = q_d
+    out[OUT_OMEGA_D : OUT_OMEGA_D + 3] = omega_d
+    out[OUT_ETA_D : OUT_ETA_D + 3] = eta_d
+    out[OUT_ETA_RATE_D : OUT_ETA_RATE_D + 3] = paper_rates_from_body_rates(eta_d, omega_d)
+    out[OUT_TAU_GENERALIZED : OUT_TAU_GENERALIZED + 3] = generalized_from_body_torque(eta, torque)
+    out[OUT_E1_PAPER : OUT_E1_PAPER + 3] = ned_to_paper(-e_x)
+    for i in range(3):
+        d = eta_d[i] - eta[i]
+        out[OUT_ATTITUDE_ERROR + i] = (d + math.pi) % (2.0 * math.pi) - math.pi
+    out[OUT_INTEGRAL : OUT_INTEGRAL + 3] = acc_int
+    out[OUT_EX : OUT_EX + 3] = e_x
+    total = 0.0
+    for i in range(OUT_SIZE):
+        total += out[i]
+    return STATUS_OK if math.isfinite(total) else STATUS_NOT_FINITE
 
 
 class Se3Controller:
@@ -226,9 +304,14 @@ class Se3Controller:
         self._reference = reference
         self._integral_m_s = np.zeros(3)  # ∫ e_x dt, NED
         self._e_prev_ned_m = np.zeros(3)
-        self._hold_axes = np.zeros(3, dtype=bool)
+        self._hold_axes = np.zeros(3)  # > 0: the integral holds on that axis (NED index = paper index)
         self._t_prev: float | None = None
         self._after_failure = False
+        g = params.gains
+        self._gains = np.array([g.k_x_1_s2, g.k_v_1_s, g.k_r_1_s2, g.k_omega_1_s, g.k_i_1_s3])
+        self._model = np.array([params.mass_kg, params.gravity_m_s2, params.min_vertical_force_n,
+                                g.integral_limit_m_s2])
+        self._out = np.zeros(OUT_SIZE)
 
     # ------------------------------------------------------------------------------------------ interface
 
@@ -253,7 +336,7 @@ class Se3Controller:
         """Start again from the next update: clock and integral start afresh (nothing else is kept)."""
         self._integral_m_s[:] = 0.0
         self._e_prev_ned_m[:] = 0.0
-        self._hold_axes[:] = False
+        self._hold_axes[:] = 0.0
         self._t_prev = None
         self._after_failure = False
 
@@ -273,7 +356,7 @@ class Se3Controller:
             raise ValueError(f"force_axes must have 3 flags, got {force_axes!r}")
         if torque_axes is not None and len(tuple(torque_axes)) != 3:
             raise ValueError(f"torque_axes must have 3 flags, got {torque_axes!r}")
-        self._hold_axes[:] = [bool(f) for f in flags]  # north, east, up ↔ NED index 0, 1, 2
+        self._hold_axes[:] = [1.0 if f else 0.0 for f in flags]  # north, east, up ↔ NED index 0, 1, 2
 
     def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command:
         """Advance to ``t_s`` (s) and return the command for ``state`` (paper frame).
@@ -294,7 +377,7 @@ class Se3Controller:
                 self._after_failure = True
             raise
         finally:
-            self._hold_axes[:] = False
+            self._hold_axes[:] = 0.0
 
     # ------------------------------------------------------------------------------------------ the law
 
@@ -303,7 +386,7 @@ class Se3Controller:
         t = float(t_s)
         if x.shape != (12,):
             raise ValueError(f"state must have 12 elements, got shape {x.shape}")
-        if not math.isfinite(t) or not np.all(np.isfinite(x)):
+        if not math.isfinite(t) or not math.isfinite(float(np.sum(x))):
             raise NonFiniteError(f"non-finite time or state at t={t_s}: controller state kept, no command")
         if self._t_prev is None or self._after_failure:
             dt = 0.0
@@ -311,72 +394,37 @@ class Se3Controller:
             dt = t - self._t_prev
             if dt < 0.0:
                 raise ValueError(f"time went backwards: {t:.6f} s after {self._t_prev:.6f} s")
-        p, g = self.params, self.params.gains
-        m, grav = p.mass_kg, p.gravity_m_s2
-        ref = self._reference.sample(t)
-        x_d = paper_to_ned(np.asarray(ref.position_m, dtype=float))
-        v_d = paper_to_ned(np.asarray(ref.velocity_m_s, dtype=float))
-        a_d = paper_to_ned(np.asarray(ref.acceleration_m_s2, dtype=float))
-        j_d = paper_to_ned(np.asarray(ref.jerk_m_s3, dtype=float))
-        psi_d, psi_rate_d = float(ref.yaw_rad), float(ref.yaw_rate_rad_s)
-
-        pos, vel = paper_to_ned(x[0:3].copy()), paper_to_ned(x[3:6].copy())
-        eta, eta_rate = x[6:9].copy(), x[9:12].copy()
-        R = rotation_from_paper_angles(eta)
-        omega = body_rates_from_paper_rates(eta, eta_rate)
-        e_x, e_v = pos - x_d, vel - v_d
-
-        integral = self._integral_m_s.copy()
-        if g.has_integral:
-            grow = ~self._hold_axes
-            integral[grow] += dt * self._e_prev_ned_m[grow]
-            bound = np.divide(g.integral_limit_m_s2, g.k_i_1_s3, out=np.zeros(3), where=g.k_i_1_s3 > 0.0)
-            integral = np.clip(integral, -bound, bound)
-        a_cmd = a_d - grav * _E3 - g.k_x_1_s2 * e_x - g.k_v_1_s * e_v - g.k_i_1_s3 * integral
-        force = m * a_cmd
-        if -force[2] <= p.min_vertical_force_n:
-            f = ned_to_paper(force)
+        ref = np.asarray(self._reference.sample_many(np.array([t]))[0], dtype=float)
+        out = self._out
+        status = se3_step(x, ref, dt, self._integral_m_s, self._e_prev_ned_m, self._hold_axes, self._gains,
+                          self._model, self.params.inertia_kg_m2, out)
+        if status == STATUS_NO_UPWARD_FORCE:
+            f = out[OUT_FORCE_PAPER : OUT_FORCE_PAPER + 3]
             raise DegenerateDemandError(
                 f"desired force ({f[0]:.3g}, {f[1]:.3g}, {f[2]:.3g}) N at t={t:.3f} s has no upward component "
-                f"(> {p.min_vertical_force_n:g} N)")
-        thrust_axis = -R[:, 2]
-        thrust_n = float(force @ thrust_axis)
-        a_model = grav * _E3 + (thrust_n / m) * thrust_axis  # the unmeasured acceleration, from the model
-        force_rate = m * (j_d - g.k_x_1_s2 * e_v - g.k_v_1_s * (a_model - a_d) - g.k_i_1_s3 * e_x)
-        q_d, R_d, omega_d = desired_attitude_and_rate(force, force_rate, psi_d, psi_rate_d)
-
-        J = p.inertia_kg_m2
-        e_R = 0.5 * _vee(R_d.T @ R - R.T @ R_d)
-        RtRd_omega_d = R.T @ (R_d @ omega_d)
-        e_omega = omega - RtRd_omega_d
-        torque = (J * (-g.k_r_1_s2 * e_R - g.k_omega_1_s * e_omega) + _cross(omega, J * omega)
-                  - J * _cross(omega, RtRd_omega_d))
-        eta_d = paper_angles_from_rotation(R_d)
-        eta_rate_d = paper_rates_from_body_rates(eta_d, omega_d)
-        tau_generalized = generalized_from_body_torque(eta, torque)
-        total = thrust_n + float(np.sum(torque) + np.sum(q_d) + np.sum(omega_d) + np.sum(eta_rate_d)
-                                 + np.sum(tau_generalized))
-        if not math.isfinite(total):  # NaN when any term is NaN or ±Inf
+                f"(> {self.params.min_vertical_force_n:g} N)")
+        if status != STATUS_OK:
             raise NonFiniteError(f"the SE(3) controller produced a non-finite command at t={t:.3f} s")
-
-        self._integral_m_s[:] = integral
-        self._e_prev_ned_m[:] = e_x
+        o = out.copy()
+        self._integral_m_s[:] = o[OUT_INTEGRAL : OUT_INTEGRAL + 3]
+        self._e_prev_ned_m[:] = o[OUT_EX : OUT_EX + 3]
         self._t_prev = t
         self._after_failure = False
+        zeros = np.zeros(3)
         return Command(
             t_s=t,
-            thrust_n=thrust_n,
-            tau_generalized_nm=tau_generalized,
-            tau_body_frd_nm=torque,
-            q_ned_frd=q_d,
-            eta_desired_rad=eta_d,
-            force_desired_n=ned_to_paper(force),
-            position_error_m=ned_to_paper(-e_x),
-            r1=np.zeros(3),
-            r2=np.zeros(3),
-            attitude_error_rad=np.asarray(wrap_pi(eta_d - eta), dtype=float),
+            thrust_n=float(o[OUT_THRUST]),
+            tau_generalized_nm=o[OUT_TAU_GENERALIZED : OUT_TAU_GENERALIZED + 3],
+            tau_body_frd_nm=o[OUT_TORQUE_FRD : OUT_TORQUE_FRD + 3],
+            q_ned_frd=o[OUT_Q : OUT_Q + 4],
+            eta_desired_rad=o[OUT_ETA_D : OUT_ETA_D + 3],
+            force_desired_n=o[OUT_FORCE_PAPER : OUT_FORCE_PAPER + 3],
+            position_error_m=o[OUT_E1_PAPER : OUT_E1_PAPER + 3],
+            r1=zeros,
+            r2=zeros.copy(),
+            attitude_error_rad=o[OUT_ATTITUDE_ERROR : OUT_ATTITUDE_ERROR + 3],
             w1_norm=0.0,
             w2_norm=0.0,
-            eta_rate_desired_rad_s=eta_rate_d,
-            body_rates_desired_frd_rad_s=omega_d,
+            eta_rate_desired_rad_s=o[OUT_ETA_RATE_D : OUT_ETA_RATE_D + 3],
+            body_rates_desired_frd_rad_s=o[OUT_OMEGA_D : OUT_OMEGA_D + 3],
         )

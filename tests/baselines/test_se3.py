@@ -16,6 +16,7 @@ from offboard.config import load_config
 from offboard.control.controller import DegenerateDemandError
 from offboard.control.types import VehicleState
 from offboard.frames import euler_zyx_from_quat, rotation_from_quat
+from offboard.references import SAMPLE_YAW_RATE
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "airframe.yaml"
 G = 9.81
@@ -97,6 +98,11 @@ def test_yaw_rate_reference_is_the_body_yaw_rate_feedforward(min_jerk):
 
         def sample(self, t_s):
             return self.inner.sample(t_s)._replace(yaw_rate_rad_s=0.5)
+
+        def sample_many(self, t_s):
+            rows = self.inner.sample_many(t_s)
+            rows[:, SAMPLE_YAW_RATE] = 0.5
+            return rows
 
     cmd = se3(Turning(min_jerk([0, 0, 5], [0, 0, 5]))).update(0.0, state())
     np.testing.assert_allclose(cmd.body_rates_desired_frd_rad_s, [0.0, 0.0, 0.5], atol=1e-12)
