@@ -218,3 +218,21 @@ def test_attitude_setpoints_carry_one_attitude_and_one_rate_vector_in_both_conve
         # the thrust axis: −z of FRD in NED is +z of FLU in ENU
         up_flu_in_enu = frames.rotation_from_quat(enu.q) @ E3
         np.testing.assert_allclose(frames.enu_to_ned(up_flu_in_enu), frames.thrust_axis_ned(ned.q), atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------------- the library example
+
+
+def test_the_library_example_flies_its_own_enu_flu_simulator_from_a_controller_section():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, str(repo / "examples" / "own_simulator.py")], capture_output=True,
+                          text=True, timeout=600, cwd=repo, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr
+    line = proc.stdout.strip().splitlines()[-1]
+    assert line.startswith("RMS position error ") and line.endswith(" cm over 14 s"), line
+    rms_cm = float(line.split()[3])
+    assert rms_cm < 0.3  # measured 0.097 cm (a 2.7 m move with a 30 degree turn, torque output)
