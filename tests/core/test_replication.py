@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from offboard.analysis import torque_output_poles
 from offboard.config import load_config
-from offboard.control.law import MEMORY_SIZE, MODE_FAITHFUL, MODE_PAPER, RATE_SOURCES, state_size
+from offboard.control.law import MODE_FAITHFUL, MODE_PAPER, RATE_SOURCES
 from offboard.replicate import TRAJECTORY_COLUMNS, run_replication
-from offboard.simulation import closed_loop_derivative
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_YAML = ROOT / "configs" / "paper.yaml"
@@ -109,17 +109,11 @@ def test_faithful_mode_diverges_with_lambda_1_5_although_theorem_1_holds(paper_c
 
 
 def _hover_jacobian_max_real_eigenvalue(cfg, lam):
+    """The largest real part of the closed loop's poles at hover (``offboard.analysis``, as ``offboard check``)."""
     law = _lambda(cfg, lam)._replace(mode=MODE_PAPER, gain1=0 * cfg.law.gain1, gain2=0 * cfg.law.gain2)
     plant = cfg.plant._replace(uncertainty_xyz_gain=0.0, uncertainty_eta_gain=0.0, coriolis=1)
-    n = 12 + state_size(10)
-    params = (plant, law, np.zeros(9), np.zeros(MEMORY_SIZE), np.zeros(2))
-    A = np.zeros((18, 18))
-    h = 1e-6
-    for j in range(18):
-        e = np.zeros(n)
-        e[j] = h
-        A[:, j] = (closed_loop_derivative(0.0, e, params)[:18] - closed_loop_derivative(0.0, -e, params)[:18]) / (2 * h)
-    return np.linalg.eigvals(A).real.max()
+    poles, _ = torque_output_poles(law, plant)
+    return poles.real.max()
 
 
 def test_paper_mode_cannot_stay_bounded_at_lambda_1_5_because_the_law_itself_is_unstable(paper_cfg):
