@@ -11,33 +11,39 @@ plant:
   uncertainty_eta_gain: 1.0   # A_eta = (xdot phidot^2, ydot thetadot^2, zdot psidot^2), scaled
   coriolis: listing           # listing: eq. (4) as the listing computes it | christoffel: textbook C of J(eta)
 
-controller:
+controller:                   # alone enough for the law in your own simulation (offboard.config.load_controller_config)
+  # Axis orders. Position loop (Lambda1, K_r1, K_i1): the paper frame's (north, east, up). Attitude loop (Lambda2,
+  # K_r2, K_i2): the angle order (psi, theta, phi) = yaw, pitch, roll, i.e. body z, y, x at hover. sigma_kg_m2:
+  # body order (Ixx, Iyy, Izz) on the FRD axes; the law's inertia on the angles is J = T^T Sigma T, diag(Izz, Iyy,
+  # Ixx) at hover. Matrices: a scalar (times I), a diagonal list in that order, or a full matrix.
   mode: paper                 # paper: the equations as printed | faithful: the listing as it ran
-  mass_kg: 1.0                # m as the controller knows it
-  gravity_m_s2: 9.81
-  sigma_kg_m2: [5.0, 5.0, 5.0]  # nominal inertia, used to check Theorem 1 (K_r2 - J Lambda2 > 0)
-  hidden_units: 10            # L
-  Lambda1: 1.0                # diag(1)
-  Lambda2: 1.0
-  K_r1: 15.0                  # diag(15)
-  K_r2: 15.0
-  K_i1: 5.0                   # diag(5)
-  K_i2: 5.0
-  F1: 0.02                    # diag(.02), L x L
-  F2: 0.02
-  kappa: 0.01
+  mass_kg: 1.0                # m as the controller knows it, kg
+  gravity_m_s2: 9.81          # g, m/s^2
+  sigma_kg_m2: [5.0, 5.0, 5.0]  # nominal body inertia (Ixx, Iyy, Izz), kg m^2: Theorem 1 (K_r2 - J Lambda2 > 0)
+  hidden_units: 10            # L, neurons of each network
+  Lambda1: 1.0                # 1/s, (north, east, up): r1 = e1_dot + Lambda1 e1
+  Lambda2: 1.0                # 1/s, (psi, theta, phi): r2 = e2_dot + Lambda2 e2
+  K_r1: 15.0                  # N/(m/s), (north, east, up)
+  K_r2: 15.0                  # N m/(rad/s), (psi, theta, phi)
+  K_i1: 5.0                   # N/m, (north, east, up); 0 = off: no integral of r1 (steady force errors remain)
+  K_i2: 5.0                   # N m/rad, (psi, theta, phi); 0 = off: no integral of r2 (steady torque errors remain)
+  F1: 0.02                    # learning rate of network 1, L x L; 0 = off: W1 stays 0 (no estimate of A_xyz)
+  F2: 0.02                    # learning rate of network 2, L x L; 0 = off: W2 stays 0 (no estimate of nu_NN2)
+  kappa: 0.01                 # e-modification of laws (35)/(36), dimensionless
   input_weights:              # fixed hidden-layer weights V, uniform in [-1, 1]
     v1_csv: weights/v1.csv    # 12*L values, column-major (the listing's reshape); relative to this file
     v2_csv: weights/v2.csv    # 9*L values; these two are the Octave reference's (shared/reference)
     seed: null                # instead of the files: V = 2*rand - 1 from numpy's generator with this seed
   rate_source: analytic       # paper mode's e2dot: analytic | command_filter | backward_difference (the listing's)
   command_filter:
-    bandwidth_rad_s: 200.0    # only with rate_source: command_filter (below ~150 rad/s it destabilizes this law)
+    bandwidth_rad_s: 200.0    # rad/s, only with rate_source: command_filter (below ~150 rad/s it destabilizes this law)
     damping: 1.0
-  min_vertical_force_n: 1.0e-6  # below this upward force the inverse kinematics is degenerate (an error)
+  min_vertical_force_n: 1.0e-6  # N: below this upward force the inverse kinematics is degenerate (an error)
   weight_norm_max: null       # bound on ||W||_F (projection); null = unbounded, as in the paper
+  # output_gains:             # optional: position gains (Lambda1, K_r1, K_i1) for one output, chosen by the output
+  #   attitude: {K_r1: 3.0, K_i1: 0.5}   # flown (offboard run --output, load_controller_config(output=...))
   attitude_envelope:
-    max_tilt_rad: 1.2         # Theorem 1's K_r2 - J Lambda2 > 0 is checked for |theta| <= this, all psi
+    max_tilt_rad: 1.2         # rad: Theorem 1's K_r2 - J Lambda2 > 0 is checked for |theta|, |phi| <= this
 
 trajectory:
   type: minimum_jerk          # Section V's quintic, held after tf
