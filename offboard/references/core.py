@@ -119,25 +119,34 @@ class Moved(ReferenceBase):
 
 
 class Chain(ReferenceBase):
-    """References flown one after another: part ``i`` from its ``t0_s`` to the next part's ``t0_s``.
+    """References flown one after another: part ``i`` from its switch time to the next one's.
 
     Parameters
     ----------
     parts : sequence of ReferenceBase
-        Each part must start when the previous one ends (``parts[i].tf_s == parts[i + 1].t0_s`` to 1 µs).
+        The references in order.
+    switch_s : sequence of float, optional
+        When each part after the first takes over (``len(parts) - 1`` increasing times, s). Default: each
+        part's ``t0_s``, which must then be the previous part's ``tf_s`` (to 1 µs). With explicit times a part
+        may be entered after its own start (a reference rejoined part-way).
     """
 
-    def __init__(self, parts: Sequence[ReferenceBase]) -> None:
+    def __init__(self, parts: Sequence[ReferenceBase], switch_s: Sequence[float] | None = None) -> None:
         if not parts:
             raise ValueError("a chain needs at least one reference")
-        for a, b in itertools.pairwise(parts):
-            if abs(a.tf_s - b.t0_s) > 1e-6:
-                raise ValueError(f"chained references must meet in time: one ends at {a.tf_s:g} s, the next "
-                                 f"starts at {b.t0_s:g} s")
+        if switch_s is None:
+            for a, b in itertools.pairwise(parts):
+                if abs(a.tf_s - b.t0_s) > 1e-6:
+                    raise ValueError(f"chained references must meet in time: one ends at {a.tf_s:g} s, the next "
+                                     f"starts at {b.t0_s:g} s")
+            switch_s = [p.t0_s for p in parts[1:]]
+        starts = np.asarray(switch_s, dtype=float).reshape(-1)
+        if starts.size != len(parts) - 1 or np.any(np.diff(starts) < 0.0) or not np.all(np.isfinite(starts)):
+            raise ValueError(f"{len(parts)} chained references need {len(parts) - 1} increasing switch times")
         self.parts = list(parts)
         self.t0_s = parts[0].t0_s
         self.tf_s = parts[-1].tf_s
-        self._starts = np.array([p.t0_s for p in parts[1:]])
+        self._starts = starts
 
     def sample_many(self, t_s: np.ndarray) -> np.ndarray:
         t = as_times(t_s)

@@ -126,7 +126,8 @@ class TravelYaw(YawProfile):
         v = rows[:, 3:5]
         fast = np.hypot(v[:, 0], v[:, 1]) >= self.min_speed_m_s
         if not np.any(fast):
-            return TravelYaw(self.min_speed_m_s, self.yaw_rad, (), (t0_s, tf_s), (self.yaw_rad, self.yaw_rad))
+            return TravelYaw(self.min_speed_m_s, self.yaw_rad, ((t0_s, tf_s, self.yaw_rad, 0.0),), (t0_s, tf_s),
+                             (self.yaw_rad, self.yaw_rad))
         heading = np.arctan2(v[:, 1], v[:, 0])
         blends: list[tuple[float, float, float, float]] = []
         first, last = int(np.argmax(fast)), int(n - 1 - np.argmax(fast[::-1]))

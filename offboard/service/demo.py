@@ -36,7 +36,7 @@ SIM_CLOCK = {"attitude": {}, "torque": {"controller_latency_s": 0.0}}
 
 
 async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[str, Any] | None = None,
-               service_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+               service_overrides: dict[str, Any] | None = None, mission: Path | None = None) -> dict[str, Any]:
     from sim_bridge import Emulator, load_sim_config
 
     logs = out / "logs"
@@ -54,7 +54,7 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
         changes.update(LOCKSTEP_SAFETY)
     changes.update(service_overrides or {})
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(**changes)
-    service = build_service(cfg, logs, say)
+    service = build_service(cfg, logs, say, mission=mission)
     clock = "lockstep" if lockstep else "realtime"
     async with Emulator(sim_cfg, link_url="udpin://127.0.0.1:0", clock=clock,
                         tlog_path=logs / "emulator.tlog") as emu:
@@ -79,15 +79,19 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
 def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
              quiet: bool = False, sim_overrides: dict[str, Any] | None = None,
              service_overrides: dict[str, Any] | None = None,
-             say: Callable[[str], None] | None = None) -> dict[str, Any]:
+             say: Callable[[str], None] | None = None, mission: Path | None = None) -> dict[str, Any]:
     """Fly the demo into ``out``; returns the metrics written to ``out/metrics.json``.
 
-    ``say`` receives the service's progress lines (default: printed, or dropped when ``quiet``).
+    ``say`` receives the service's progress lines (default: printed, or dropped when ``quiet``). With a
+    ``mission`` file the vehicle flies its reference as written (``trajectory_start: config``: a join from the
+    ground to the mission's start, then the mission) instead of the paper's segment.
     """
     out.mkdir(parents=True, exist_ok=True)
     if say is None:
         say = (lambda _m: None) if quiet else (lambda m: print(f"  {m}", flush=True))
-    report = asyncio.run(_fly(out, output, lockstep, say, sim_overrides, service_overrides))
+    if mission is not None:
+        service_overrides = {"trajectory_start": "config", **(service_overrides or {})}
+    report = asyncio.run(_fly(out, output, lockstep, say, sim_overrides, service_overrides, mission))
     if figures:
         try:
             from offboard.plots import TableError, paper_figures, read_table
@@ -117,11 +121,12 @@ def format_length(length_m: float) -> str:
     return f"{length_m / 1e-9:.3g} nm"
 
 
-def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True) -> int:
+def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
+             mission: Path | None = None) -> int:
     """The CLI's ``offboard demo``; prints where everything is. Exit status 0 when the flight completed."""
     print(f"offboard demo: emulator + service over loopback UDP ({'lockstep' if lockstep else 'real time'}), "
-          f"{output} setpoints; writing {out}")
-    report = fly_demo(out, output=output, lockstep=lockstep, figures=figures)
+          f"{output} setpoints" + (f", mission {mission}" if mission is not None else "") + f"; writing {out}")
+    report = fly_demo(out, output=output, lockstep=lockstep, figures=figures, mission=mission)
     rms = ", ".join(f"{a} {format_length(report[f'rms_{k}_m'])}" for a, k in _AXES.items() if f"rms_{k}_m" in report)
     print(f"offboard demo: {report['message']}: {report['sim_time_s']:.1f} s flown in {report['flight_wall_s']:.1f} s"
           f" wall; RMS tracking error {rms or 'n/a'}")

@@ -1,10 +1,21 @@
 """The mission: the steps of one flight, as a coroutine over the service's runtime.
 
 discover → streams → (an armed vehicle: only with ``--takeover`` or ``--arm``) → prestream → arm → engage
-(the law first, then OFFBOARD) → trajectory (resumed after an outage) → hold → end action. Each step waits on
+(the law first, then OFFBOARD) → trajectory (rejoined after an outage) → hold → end action. Each step waits on
 conditions that the service's receive path resolves (``OffboardService.until``); it never polls. The phases it
 moves through are the table of ``offboard.service.phases``; the failsafe rules it consults are
 ``offboard.service.failsafe``.
+
+The reference flown (any ``offboard.references`` reference, the scenario's or a ``--mission`` file's):
+
+- ``trajectory_start: current``: the reference translated so that it starts where the vehicle is, when it is;
+- ``trajectory_start: config``: as written, after a join (a quintic from where the vehicle is, at its velocity,
+  to the reference's start: position, velocity and acceleration) of ``join_duration_s`` at ``JOIN_SPEED_M_S``;
+- after an offboard loss, the flight rejoins the reference where it was left: the reference's clock stops over
+  the outage (it is delayed by the time lost), and a join takes the vehicle from where it is to the reference's
+  state at the point of the loss. The whole path is flown (a figure-eight is not cut short, a waypoint not
+  skipped), and the join ends on the reference's own velocity and acceleration, so the law sees no step;
+- at the reference's end the vehicle holds its end point (``hold_s``), then the end action.
 """
 
 from __future__ import annotations
@@ -20,7 +31,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.control.trajectory import MinimumJerk, hover
+from offboard.references import Chain, LinearYaw, hover, join_duration_s, quintic_join
+from offboard.references.core import ReferenceBase
 from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST, result_name
 from offboard.service.commands import wait_future
 from offboard.service.failsafe import RESUME_MAX_SPEED_M_S
@@ -33,7 +45,25 @@ if TYPE_CHECKING:
 
 _ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
 STATE_TIMEOUT_S = 10.0
-_RESUME_MIN_DURATION_S = 5.0
+JOIN_SPEED_M_S = 1.0  # peak speed of a rest-to-rest join (to the reference's start, or back into it)
+JOIN_MIN_S = 2.0  # the shortest join
+
+
+def join_into(reference: ReferenceBase, at_s: float, s: StateSample) -> ReferenceBase:
+    """From the vehicle's sample ``s`` (position, velocity; at ``s.t_s``) a quintic join to ``reference``'s state at
+    its time ``at_s``, then ``reference`` from there on, delayed so that it reaches ``at_s`` at the join's end.
+
+    The join lasts ``join_duration_s(distance, JOIN_SPEED_M_S, JOIN_MIN_S)``; its heading turns (the shorter
+    way) from the vehicle's to the reference's at ``at_s`` at a constant rate."""
+    target = reference.sample(at_s)
+    distance = float(np.linalg.norm(target.position_m - s.position_m))
+    t_end = s.t_s + join_duration_s(distance, JOIN_SPEED_M_S, JOIN_MIN_S)
+    yaw_now = float(s.eta_rad[0])
+    turn = (target.yaw_rad - yaw_now + math.pi) % (2.0 * math.pi) - math.pi
+    join = quintic_join(s.t_s, np.array([s.position_m, s.velocity_m_s, np.zeros(3)]), t_end,
+                        np.array([target.position_m, target.velocity_m_s, target.acceleration_m_s2]),
+                        LinearYaw(yaw_now, yaw_now + turn))
+    return Chain([join, reference.moved(delay_s=t_end - at_s)], [t_end])
 
 
 class Mission:
@@ -172,7 +202,7 @@ class Mission:
         # after this switch and take the vehicle out of OFFBOARD again.
         if await svc.abandon_failsafe():
             svc.say("failsafe command abandoned: state is back and the flight resumes")
-        yaw = svc.reference_template.yaw_rad
+        yaw = svc.reference_template.start_yaw_rad
         sent = svc.law_setpoints_sent
         await self._start(lambda s: hover(s.position_m, yaw), Phase.ENGAGING)
         await svc.until(lambda: svc.law_setpoints_sent > sent, STATE_TIMEOUT_S, "the law's first setpoint")
@@ -194,7 +224,7 @@ class Mission:
                            + (f" (last vehicle message: {svc.last_text})" if svc.last_text else "")
                            + "; is the setpoint stream reaching the vehicle?")
 
-    async def _start(self, build: Callable[[StateSample], MinimumJerk], phase: Phase) -> float:
+    async def _start(self, build: Callable[[StateSample], ReferenceBase], phase: Phase) -> float:
         """Move to ``phase`` and install a reference on the next sample; return that sample's time."""
         svc = self.svc
         started = svc.next_reference(build)
@@ -207,19 +237,19 @@ class Mission:
     async def _fly_trajectory(self) -> None:
         svc = self.svc
         template = svc.reference_template
-        duration = template.tf_s - template.t0_s
         if svc.cfg.trajectory_start == "current":
-            build = lambda s: template.shifted(s.position_m, s.t_s)  # noqa: E731
+            build = lambda s: template.starting_at(s.position_m, s.t_s)  # noqa: E731
         else:
-            build = lambda s: template.shifted(template.start_m, s.t_s)  # noqa: E731
+            build = lambda s: join_into(template, template.t0_s, s)  # noqa: E731
         await self._engage_offboard()
         # A fresh law for the trajectory: what it integrated while the vehicle was not yet ours is dropped.
         svc.controller = svc.make_controller()
         t0 = await self._start(build, Phase.TRAJECTORY)
-        assert svc.active_reference is not None
-        end_m = svc.active_reference.end_m
-        svc.trajectory_end_t = t0 + duration
-        svc.say(f"trajectory started at t = {t0:.2f} s: {duration:g} s to N,E,Up = "
+        active = svc.active_reference
+        assert active is not None
+        end_m = active.end_m
+        svc.trajectory_end_t = active.tf_s
+        svc.say(f"trajectory started at t = {t0:.2f} s: {active.tf_s - t0:g} s to N,E,Up = "
                 f"({end_m[0]:.2f}, {end_m[1]:.2f}, {end_m[2]:.2f}) m")
         wall0 = time.perf_counter()
         while True:
@@ -229,10 +259,15 @@ class Mission:
             if not svc.offboard_lost:
                 svc.trajectory_timing = (svc.vehicle_time() - t0, time.perf_counter() - wall0)
                 return
-            await self._resume(end_m)
+            await self._resume()
 
-    async def _resume(self, end_m: np.ndarray) -> None:
+    async def _resume(self) -> None:
         svc = self.svc
+        # where the reference was left: its time at the last control step before the loss
+        flown = svc.active_reference
+        assert flown is not None
+        left_t = svc.left_offboard[1] if svc.left_offboard is not None else svc.vehicle_time()
+        at_s = min(max(left_t, flown.t0_s), flown.tf_s)
         await self._raise_if_taken_by_pilot()
         refusal = svc.failsafe.resume_refused(svc.resumes)
         if refusal is not None:
@@ -247,14 +282,12 @@ class Mission:
         svc.controller.restart()
         await self._engage_offboard()
         svc.controller.restart()
-        remaining = max(svc.trajectory_end_t - svc.vehicle_time(), _RESUME_MIN_DURATION_S)
-
-        def build(s: StateSample) -> MinimumJerk:
-            return MinimumJerk(s.position_m, end_m, s.t_s, s.t_s + remaining, svc.reference_template.yaw_rad)
-
-        t0 = await self._start(build, Phase.TRAJECTORY)
-        svc.trajectory_end_t = t0 + remaining
-        svc.say(f"resumed at t = {t0:.2f} s: {remaining:.1f} s to the end point from where the vehicle is")
+        t0 = await self._start(lambda s: join_into(flown, at_s, s), Phase.TRAJECTORY)
+        active = svc.active_reference
+        assert active is not None
+        svc.trajectory_end_t = active.tf_s
+        svc.say(f"resumed at t = {t0:.2f} s: rejoining the reference where it was left (at its t = {at_s:.2f} s), "
+                f"{svc.trajectory_end_t - t0:.1f} s to its end")
 
     def _raise_if_disarmed(self) -> None:
         """A vehicle that disarms in flight (PX4's land detector, a kill switch, a pilot) ends the flight."""
@@ -289,7 +322,7 @@ class Mission:
         svc = self.svc
         assert svc.active_reference is not None
         end = svc.active_reference.end_m
-        yaw = svc.active_reference.yaw_rad
+        yaw = svc.active_reference.end_yaw_rad
         t_hold = await self._start(lambda s: hover(end, yaw), Phase.HOLD)
         svc.say(f"holding at the end point for {svc.cfg.hold_s:g} s")
         await svc.until(lambda: svc.vehicle_time() >= t_hold + svc.cfg.hold_s or svc.offboard_lost

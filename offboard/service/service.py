@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.control.trajectory import MinimumJerk
+from offboard.references.core import ReferenceBase
 from offboard.control.types import Command
 from offboard.link import Endpoint, Link, open_link
 from offboard.link.signing import signature_problem
@@ -80,8 +80,9 @@ class OffboardService:
     cfg
         Service settings.
     reference
-        The trajectory as configured (``ScenarioConfig.reference``); flown from the vehicle's position when
-        ``cfg.trajectory_start == "current"``.
+        The reference as configured (``ScenarioConfig.reference``, any ``offboard.references`` reference); flown
+        from the vehicle's position when ``cfg.trajectory_start == "current"``, after a join to its start when
+        ``"config"`` (``offboard.service.mission``).
     make_controller
         Builds a fresh controller (``NeuroAdaptiveBackstepping.from_config(scenario, mode)``).
     log_dir
@@ -90,7 +91,7 @@ class OffboardService:
         One-line progress and warnings for the user.
     """
 
-    def __init__(self, cfg: ServiceConfig, reference: MinimumJerk, make_controller: Callable[[], Controller],
+    def __init__(self, cfg: ServiceConfig, reference: ReferenceBase, make_controller: Callable[[], Controller],
                  log_dir: Path | None = None, say: Callable[[str], None] = print) -> None:
         self.cfg = cfg
         self.reference_template = reference
@@ -120,8 +121,8 @@ class OffboardService:
         self._arrival = 0.0
         self.law_setpoints_sent = 0
         self.controller: Controller | None = None
-        self._active_reference: MinimumJerk | None = None
-        self._pending_reference: Callable[[StateSample], MinimumJerk] | None = None
+        self._active_reference: ReferenceBase | None = None
+        self._pending_reference: Callable[[StateSample], ReferenceBase] | None = None
         self._reference_started: asyncio.Future[float] | None = None
         self.trajectory_end_t = math.inf
         self.engaged = False
@@ -532,7 +533,7 @@ class OffboardService:
         left_wall, _, mode = self.left_offboard
         return None if self.failsafe.outage_explains_loss(left_wall) else mode
 
-    def next_reference(self, build: Callable[[StateSample], MinimumJerk]) -> asyncio.Future[float]:
+    def next_reference(self, build: Callable[[StateSample], ReferenceBase]) -> asyncio.Future[float]:
         """Install ``build(sample)`` as the law's reference at the next state sample; the future gets that
         sample's time."""
         assert self._loop is not None
@@ -541,7 +542,7 @@ class OffboardService:
         return self._reference_started
 
     @property
-    def active_reference(self) -> MinimumJerk | None:
+    def active_reference(self) -> ReferenceBase | None:
         """The reference the law follows now (None before the first)."""
         return self._active_reference
 
