@@ -1,0 +1,319 @@
+"""One tuning procedure for every controller: the same search, budget, mission, vehicles and constraints.
+
+Each controller's position-loop gains are searched (log scale, within the bounds of ``SPACES``) to minimize the
+mean RMS position error of an offline flight (``offboard.evaluation.flight``, attitude output at 100 Hz) of
+``TUNING_MISSION`` over ``SCENARIOS`` — the non-ideal default vehicle (``configs/sim/default.yaml``: 10 % heavier
+than told, wind with gusts, sensor noise, a 10 ms late estimator) and the same vehicle 20 % heavier than told,
+with twice the noise and a 20 ms estimator delay. A candidate is infeasible (score ``inf``) when any flight fails
+or when its setpoint is saturated (tilt beyond the service's ``max_tilt_deg`` or thrust beyond its limits) for
+more than ``MAX_SATURATED_FRACTION`` of a flight: a controller is not allowed to buy accuracy by living on its
+limits.
+
+The search (``search``): the starting gains (the controller's defaults) first; then half the budget of seeded
+log-uniform random samples over the box; then a coordinate search from the best point, each gain multiplied
+and divided by a step factor in turn (clipped to the box), the step halved after a sweep without improvement.
+The same budget (flight evaluations), seed and scenarios for every controller.
+
+Only the position loop is tuned: with attitude output the vehicle's own attitude loop (PX4's) flies the
+attitude, so SE(3)'s ``k_R``, ``k_Ω`` and the law's attitude-loop gains do not act.
+
+``python -m offboard.baselines.tuning --out configs/baselines/gains.yaml`` writes the gains and how they were
+found (search, budget, seed, scenarios, constraints, score per controller); :func:`offboard.baselines.load_gains`
+reads them back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from offboard.baselines.factory import CONTROLLER_NAMES, Gains, NabGains, default_gains, make_controller, nab_gains_of
+from offboard.baselines.se3 import Se3Gains
+from offboard.config import load_config
+from offboard.configtools import ConfigError, load_yaml
+from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, REPO_ROOT, fly
+from offboard.evaluation.scenario import vehicle_overrides
+from offboard.references import waypoints
+
+DEFAULT_CONTROLLER_CONFIG = REPO_ROOT / "configs" / "airframe.yaml"
+DEFAULT_BUDGET = 40
+DEFAULT_SEED = 1
+MAX_SATURATED_FRACTION = 0.02
+HOLD_S = 2.0
+# A square with a climb and a descent, flown through its corners (no stops) in 12 s: 3 m legs, 1.8 m/s and
+# 1.2 m/s² horizontally at the peaks, then 2 s of hold at the start point.
+TUNING_POINTS_M = ((0.0, 0.0, 5.0), (3.0, 0.0, 5.0), (3.0, 3.0, 6.5), (0.0, 3.0, 6.5), (0.0, 0.0, 5.0))
+TUNING_LEG_S = 3.0
+
+
+@dataclass(frozen=True)
+class TuningScenario:
+    """A vehicle the candidates are flown on: campaign factors over the default sim config (see
+    ``offboard.evaluation.scenario.vehicle_overrides``)."""
+
+    name: str
+    factors: Mapping[str, float]
+    seed: int = 0
+
+
+SCENARIOS = (
+    TuningScenario("default vehicle", {}, 0),
+    TuningScenario("+20 % mass, 2x noise, 20 ms estimator delay",
+                   {"mass_error": 0.2, "noise_scale": 2.0, "estimator_delay_s": 0.02}, 1),
+)
+
+
+@dataclass(frozen=True)
+class Param:
+    """One searched gain: searched on a log scale within ``[low, high]``."""
+
+    name: str
+    low: float
+    high: float
+
+
+_SE3 = (Param("k_x_horizontal_1_s2", 0.3, 30.0), Param("k_x_vertical_1_s2", 0.3, 30.0),
+        Param("k_v_horizontal_1_s", 0.3, 15.0), Param("k_v_vertical_1_s", 0.3, 15.0))
+_NAB = (Param("Lambda1", 0.1, 5.0), Param("K_r1_minus_m_Lambda1", 0.2, 20.0), Param("K_i1", 0.02, 10.0))
+SPACES: dict[str, tuple[Param, ...]] = {
+    "se3": _SE3,
+    "se3-integral": (*_SE3, Param("k_i_horizontal_1_s3", 0.02, 10.0), Param("k_i_vertical_1_s3", 0.02, 10.0)),
+    "nab": _NAB,
+    "nab-frozen": _NAB,
+}
+
+
+def tuning_mission() -> Any:
+    """The mission every candidate flies (paper frame; see ``TUNING_POINTS_M``)."""
+    return waypoints(np.array(TUNING_POINTS_M), durations_s=np.full(len(TUNING_POINTS_M) - 1, TUNING_LEG_S))
+
+
+def gains_from_values(name: str, values: Sequence[float], mass_kg: float) -> Gains:
+    """The gains of controller ``name`` for a point of its search space (``SPACES[name]`` order)."""
+    v = [float(x) for x in values]
+    if name in ("nab", "nab-frozen"):
+        lambda1, margin, k_i1 = v
+        return NabGains(lambda1, margin + mass_kg * lambda1, k_i1)
+    base = Se3Gains()
+    k_i = np.array([v[4], v[4], v[5]]) if name == "se3-integral" else np.zeros(3)
+    return Se3Gains(np.array([v[0], v[0], v[1]]), np.array([v[2], v[2], v[3]]), base.k_r_1_s2, base.k_omega_1_s,
+                    k_i, base.integral_limit_m_s2)
+
+
+def values_from_gains(name: str, gains: Gains, mass_kg: float) -> list[float]:
+    """Inverse of :func:`gains_from_values` (horizontal gains: the north axis')."""
+    if isinstance(gains, NabGains):
+        return [gains.lambda1, gains.k_r1 - mass_kg * gains.lambda1, gains.k_i1]
+    v = [gains.k_x_1_s2[0], gains.k_x_1_s2[2], gains.k_v_1_s[0], gains.k_v_1_s[2]]
+    if name == "se3-integral":
+        v += [gains.k_i_1_s3[0], gains.k_i_1_s3[2]]
+    return [float(x) for x in v]
+
+
+def search(evaluate: Callable[[np.ndarray], float], space: Sequence[Param], start: Sequence[float], budget: int,
+           seed: int, step_factor: float = 2.0) -> tuple[np.ndarray, float, list[tuple[list[float], float]]]:
+    """Minimize ``evaluate`` over the box of ``space`` with exactly ``budget`` evaluations (see the module
+    docstring). Returns the best point, its score and every evaluation in order."""
+    if budget < 1:
+        raise ValueError(f"the budget must be at least one evaluation, got {budget}")
+    box_low = np.array([p.low for p in space], dtype=float)
+    box_high = np.array([p.high for p in space], dtype=float)
+    low, high = np.log(box_low), np.log(box_high)
+    history: list[tuple[list[float], float]] = []
+
+    def run(log_point: np.ndarray) -> float:
+        point = np.clip(np.exp(log_point), box_low, box_high)  # exp(log(x)) may round past a bound
+        score = float(evaluate(point))
+        history.append(([float(x) for x in point], score))
+        return score
+
+    rng = np.random.default_rng(seed)
+    best = np.clip(np.log(np.asarray(start, dtype=float)), low, high)
+    best_score = run(best)
+    for _ in range(max(0, budget // 2 - 1)):
+        candidate = rng.uniform(low, high)
+        score = run(candidate)
+        if score < best_score:
+            best, best_score = candidate, score
+    step = math.log(step_factor)
+    improved_in_sweep = False
+    dim = 0
+    direction = 1.0
+    while len(history) < budget:
+        candidate = best.copy()
+        candidate[dim] = min(high[dim], max(low[dim], candidate[dim] + direction * step))
+        if candidate[dim] != best[dim]:
+            score = run(candidate)
+            if score < best_score:
+                best, best_score, improved_in_sweep = candidate, score, True
+                continue  # keep going the same way along this gain
+        if direction > 0.0:
+            direction = -1.0
+            continue
+        direction = 1.0
+        dim += 1
+        if dim == len(space):
+            dim = 0
+            if not improved_in_sweep:
+                step *= 0.5
+            improved_in_sweep = False
+    return np.clip(np.exp(best), box_low, box_high), best_score, history
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """How one controller was tuned."""
+
+    name: str
+    gains: Gains
+    score_m: float
+    start_gains: Gains
+    start_score_m: float
+    evaluations: int
+    feasible: int
+    per_scenario_rms_m: dict[str, float]
+    wall_s: float
+
+
+def evaluate_gains(name: str, gains: Gains, controller_config: str | Path = DEFAULT_CONTROLLER_CONFIG,
+                   sim_config: str | Path = DEFAULT_SIM_CONFIG) -> tuple[float, dict[str, float]]:
+    """Score of ``gains`` for controller ``name``: the mean RMS error (m) over ``SCENARIOS`` of the tuning mission,
+    ``inf`` when a flight fails or saturates more than ``MAX_SATURATED_FRACTION`` of its time; and the RMS of
+    each scenario (``inf`` for an infeasible one)."""
+    cfg = load_config(controller_config)
+    vehicle = load_yaml(sim_config)
+    mission = tuning_mission()
+    flight_s = mission.tf_s - mission.t0_s + HOLD_S
+    per: dict[str, float] = {}
+    for sc in SCENARIOS:
+        try:
+            ctrl = make_controller(name, cfg, mission, gains)
+        except ValueError:
+            return math.inf, {s.name: math.inf for s in SCENARIOS}
+        r = fly(ctrl, mission, sim_config=sim_config, sim_overrides=vehicle_overrides(vehicle, sc.factors, sc.seed),
+                hold_s=HOLD_S)
+        feasible = r.ok and r.saturated_s <= MAX_SATURATED_FRACTION * flight_s
+        per[sc.name] = r.rms_norm_m if feasible else math.inf
+    scores = list(per.values())
+    return (float(np.mean(scores)) if all(math.isfinite(s) for s in scores) else math.inf), per
+
+
+def tune(name: str, budget: int = DEFAULT_BUDGET, seed: int = DEFAULT_SEED,
+         controller_config: str | Path = DEFAULT_CONTROLLER_CONFIG,
+         sim_config: str | Path = DEFAULT_SIM_CONFIG) -> TuningResult:
+    """Tune controller ``name`` by the one procedure (module docstring), starting from its default gains."""
+    if name not in SPACES:
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLER_NAMES)}")
+    t0 = time.perf_counter()
+    law = load_config(controller_config).law
+    start_gains = default_gains(name, law) if name != "nab-frozen" else nab_gains_of(law)
+
+    def evaluate(point: np.ndarray) -> float:
+        return evaluate_gains(name, gains_from_values(name, point, law.mass_kg), controller_config, sim_config)[0]
+
+    best, score, history = search(evaluate, SPACES[name], values_from_gains(name, start_gains, law.mass_kg), budget,
+                                  seed)
+    gains = gains_from_values(name, best, law.mass_kg)
+    _, per = evaluate_gains(name, gains, controller_config, sim_config)
+    return TuningResult(name, gains, score, start_gains, history[0][1], len(history),
+                        sum(1 for _, s in history if math.isfinite(s)), per, time.perf_counter() - t0)
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def results_document(results: Sequence[TuningResult], budget: int, seed: int, command: str) -> dict[str, Any]:
+    """The gains file's content: how the gains were found, then each controller's gains and scores."""
+    return {
+        "tuning": {
+            "procedure": "offboard.baselines.tuning: the same search, budget, mission, vehicles and constraints for "
+                         "every controller",
+            "search": "start at the controller's default gains; seeded log-uniform random samples for half the "
+                      "budget; then coordinate search from the best (x/÷ 2, halved after a sweep without gain)",
+            "budget_evaluations": budget,
+            "seed": seed,
+            "objective": "mean RMS position error (m) over the scenarios, true position vs reference, offline "
+                         "flights at 100 Hz with attitude output",
+            "mission": f"waypoints {[list(p) for p in TUNING_POINTS_M]} m (north, east, up), {TUNING_LEG_S:g} s per "
+                       f"leg through the corners, then {HOLD_S:g} s hold",
+            "scenarios": [{"name": s.name, "factors": dict(s.factors), "seed": s.seed} for s in SCENARIOS],
+            "constraints": f"every flight ok (no crash, divergence, error over 5 m); setpoint saturated (tilt over "
+                           f"the service's max_tilt_deg or thrust limits) at most {MAX_SATURATED_FRACTION:.0%} of "
+                           "each flight",
+            "tuned": "position loop only (attitude output: the vehicle's attitude loop flies the attitude)",
+            "command": command,
+        },
+        "controllers": {
+            r.name: {
+                "gains": r.gains.as_dict(),
+                "score": _finite_or_none(r.score_m),
+                "per_scenario_rms_m": {k: _finite_or_none(v) for k, v in r.per_scenario_rms_m.items()},
+                "start_gains": r.start_gains.as_dict(),
+                "start_score": _finite_or_none(r.start_score_m),
+                "evaluations": r.evaluations,
+                "feasible_evaluations": r.feasible,
+                "wall_s": round(r.wall_s, 1),
+            } for r in results
+        },
+    }
+
+
+def _tune_args(args: tuple[str, int, int, str, str]) -> TuningResult:
+    return tune(*args)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m offboard.baselines.tuning``: tune the controllers and write the gains file."""
+    parser = argparse.ArgumentParser(prog="python -m offboard.baselines.tuning", description=__doc__.splitlines()[0])
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLER_NAMES), choices=CONTROLLER_NAMES,
+                        help="controllers to tune (default: all)")
+    parser.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
+                        help=f"flight evaluations per controller (default {DEFAULT_BUDGET})")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"search seed (default {DEFAULT_SEED})")
+    parser.add_argument("--workers", type=int, default=1, help="processes, one controller each (default 1)")
+    parser.add_argument("--config", default=str(DEFAULT_CONTROLLER_CONFIG),
+                        help="the law's configuration (mass, gravity, law parameters)")
+    parser.add_argument("--sim", default=str(DEFAULT_SIM_CONFIG), help="the emulator's vehicle file")
+    parser.add_argument("--out", required=True, help="gains file to write (YAML)")
+    args = parser.parse_args(argv)
+    if args.budget < 1:
+        parser.error(f"--budget must be >= 1, got {args.budget}")
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    try:
+        load_config(args.config)
+        load_yaml(args.sim)
+    except ConfigError as exc:
+        parser.error(str(exc))
+    jobs = [(name, args.budget, args.seed, args.config, args.sim) for name in args.controllers]
+    if args.workers > 1:
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            results = list(pool.map(_tune_args, jobs))
+    else:
+        results = [_tune_args(j) for j in jobs]
+    for r in results:
+        print(f"{r.name:13s} RMS {r.score_m:.4f} m (start {r.start_score_m:.4f} m) after {r.evaluations} evaluations "
+              f"({r.feasible} feasible), {r.wall_s:.0f} s: {r.gains.as_dict()}")
+    argv_text = " ".join(sys.argv[1:] if argv is None else argv)
+    doc = results_document(results, args.budget, args.seed, f"python -m offboard.baselines.tuning {argv_text}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("# Written by offboard.baselines.tuning; read by offboard.baselines.load_gains.\n"
+                   + yaml.safe_dump(doc, sort_keys=False, width=110))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,97 @@
+"""The one tuning procedure: the search on a known function, the gain spaces, and the command that writes a gains
+file the factory reads."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from offboard.baselines import CONTROLLER_NAMES, NabGains, Se3Gains, load_gains
+from offboard.baselines.tuning import SPACES, Param, gains_from_values, search, values_from_gains
+
+SPACE = (Param("a", 0.1, 10.0), Param("b", 0.1, 10.0))
+
+
+def _bowl(point: np.ndarray) -> float:
+    """Minimum 0 at (2, 0.5), measured in log space."""
+    return float((math.log(point[0] / 2.0)) ** 2 + (math.log(point[1] / 0.5)) ** 2)
+
+
+def test_the_search_finds_the_minimum_of_a_bowl_within_its_budget():
+    calls = []
+
+    def f(p):
+        calls.append(p.copy())
+        return _bowl(p)
+
+    best, score, history = search(f, SPACE, [1.0, 1.0], budget=40, seed=3)
+    assert len(calls) == len(history) == 40
+    np.testing.assert_allclose(history[0][0], [1.0, 1.0])  # the start is evaluated first
+    assert score == min(s for _, s in history) and score < 0.02
+    np.testing.assert_allclose(best, [2.0, 0.5], rtol=0.15)
+
+
+def test_the_search_is_repeated_exactly_for_a_seed_and_differs_for_another():
+    _, _, a = search(_bowl, SPACE, [1.0, 1.0], budget=12, seed=5)
+    _, _, b = search(_bowl, SPACE, [1.0, 1.0], budget=12, seed=5)
+    _, _, c = search(_bowl, SPACE, [1.0, 1.0], budget=12, seed=6)
+    assert a == b and a != c
+
+
+def test_the_search_stays_in_its_box_and_skips_infeasible_points():
+    def f(p):
+        assert all(q.low <= x <= q.high for q, x in zip(SPACE, p, strict=True))
+        return math.inf if p[0] > 3.0 else _bowl(p)
+
+    best, score, history = search(f, SPACE, [50.0, 0.01], budget=30, seed=1)
+    np.testing.assert_allclose(history[0][0], [10.0, 0.1])  # the start clipped into the box
+    assert math.isfinite(score) and best[0] <= 3.0
+
+
+def test_a_budget_below_one_is_refused():
+    with pytest.raises(ValueError, match="at least one evaluation"):
+        search(_bowl, SPACE, [1.0, 1.0], budget=0, seed=1)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_each_point_of_a_space_is_a_valid_gain_set_and_maps_back(name):
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        point = [math.exp(rng.uniform(math.log(p.low), math.log(p.high))) for p in SPACES[name]]
+        gains = gains_from_values(name, point, mass_kg=1.0)
+        assert isinstance(gains, NabGains if name.startswith("nab") else Se3Gains)
+        np.testing.assert_allclose(values_from_gains(name, gains, 1.0), point, rtol=1e-12)
+        if isinstance(gains, NabGains):
+            assert gains.k_r1 - 1.0 * gains.lambda1 > 0.0  # Theorem 1 by construction
+        else:
+            assert gains.has_integral == (name == "se3-integral")
+
+
+def test_the_tuning_command_writes_a_gains_file_with_how_they_were_found(tmp_path: Path):
+    out = tmp_path / "gains.yaml"
+    proc = subprocess.run([sys.executable, "-m", "offboard.baselines.tuning", "--controllers", "se3-integral",
+                           "--budget", "2", "--seed", "4", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    doc = yaml.safe_load(out.read_text())
+    how = doc["tuning"]
+    assert how["budget_evaluations"] == 2 and how["seed"] == 4 and len(how["scenarios"]) == 2
+    assert "--budget 2" in how["command"]
+    entry = doc["controllers"]["se3-integral"]
+    assert entry["evaluations"] == 2 and entry["score"] <= entry["start_score"]
+    gains = load_gains(out)["se3-integral"]
+    assert isinstance(gains, Se3Gains) and gains.has_integral
+
+
+def test_the_tuning_command_refuses_a_bad_budget_in_one_line(tmp_path: Path):
+    proc = subprocess.run([sys.executable, "-m", "offboard.baselines.tuning", "--budget", "0", "--out",
+                           str(tmp_path / "g.yaml")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert "--budget must be >= 1, got 0" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "g.yaml").exists()
