@@ -57,6 +57,14 @@ def test_one_metre_north_error_pushes_north_with_the_nose_pitched_down(min_jerk)
     assert cmd.thrust_n == pytest.approx(G)  # the force along the current (level) thrust axis
 
 
+def test_one_metre_below_the_reference_asks_weight_plus_the_vertical_gain(min_jerk):
+    # F_up = m (g + k_z * 1 m) with k_z = 6 1/s² (the default vertical gain), level attitude
+    cmd = se3(min_jerk([0, 0, 6], [0, 0, 6])).update(0.0, state())
+    np.testing.assert_allclose(cmd.force_desired_n, [0.0, 0.0, G + 6.0], atol=1e-12)
+    assert cmd.thrust_n == pytest.approx(G + 6.0)
+    np.testing.assert_allclose(cmd.q_ned_frd, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+
+
 def test_yaw_reference_of_ninety_degrees_points_the_nose_east(min_jerk):
     cmd = se3(min_jerk([0, 0, 5], [0, 0, 5], yaw_rad=math.pi / 2)).update(0.0, state())
     s = math.sqrt(0.5)

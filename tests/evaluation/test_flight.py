@@ -142,3 +142,12 @@ def test_the_result_is_frozen(cfg, min_jerk):
     r = fly(make_controller("se3", cfg, ref), ref, hold_s=0.2)
     with pytest.raises(dataclasses.FrozenInstanceError):
         r.ok = False  # type: ignore[misc]
+
+
+def test_the_metrics_have_every_column_of_a_campaign_row(cfg, min_jerk):
+    from offboard.evaluation.execute import METRICS, OUTCOME
+
+    ref = min_jerk([0, 0, 5], [0, 0, 5])
+    m = fly(make_controller("se3", cfg, ref), ref, hold_s=0.2).metrics()
+    assert set(METRICS) | set(OUTCOME) <= set(m)
+    assert all(isinstance(m[k], float) and math.isfinite(m[k]) for k in METRICS)
