@@ -6,8 +6,8 @@ The law is linearized numerically (central differences of its own compiled kerne
 
 position loop
     ζ̈ = (F̂_d − m g e_z)/m with the law's F̂_d applied exactly (a perfect attitude and thrust): states ζ, ζ̇,
-    ∫r1 and, with F1 ≠ 0, Ŵ1. For diagonal gains its poles are −Λ1 and the roots of
-    m s² + (K_r1 − mΛ1) s + K_i1.
+    ∫r1 and, with F1 ≠ 0, network 1's output (``_Coordinates``). For diagonal gains and F1 = 0 its poles are −Λ1
+    and the roots of m s² + (K_r1 − mΛ1) s + K_i1.
 attitude loop
     J₀ η̈ = τ with η_d held (J₀ the hover inertia on η, ``offboard.config.controller_inertia``): states η, η̇, ∫r2.
 torque output
@@ -16,7 +16,7 @@ torque output
     (``offboard.simulation.closed_loop_derivative``), every controller state included.
 attitude output
     The vehicle's attitude loop modelled as first order, η̇ = ω_i (η_d − η) on all three angles, thrust u applied
-    at once along the actual thrust axis: states ζ, ζ̇, η, ∫r1 and Ŵ1.
+    at once along the actual thrust axis: states ζ, ζ̇, η, ∫r1 and network 1's output.
 
 Pure: numpy and the law's kernels only. With the listing's backward difference (``faithful`` mode or
 ``rate_source: backward_difference``) ė2 depends on the call history, not the state; the torque loop is then
@@ -26,6 +26,7 @@ linearized in paper mode with the analytic η̇_d (a note says so).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -291,7 +292,7 @@ class _Coordinates:
         self.E = np.column_stack(cols)
         self.P = np.vstack(rows)
 
-    def poles(self, derivative) -> tuple[np.ndarray, int]:
+    def poles(self, derivative: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int]:
         """Eigenvalues of the Jacobian at zero of ``derivative(xz) -> xz_dot`` in these coordinates (1/s), and the
         number of neutral directions left out (``_poles_and_neutral``)."""
         n = self.E.shape[1]
