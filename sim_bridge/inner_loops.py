@@ -119,6 +119,7 @@ class InnerLoops:
         self.g = nominal.gravity_m_s2
         self.geometry = geometry
         self.true_thrust_curve = true_thrust_curve
+        self._true_thrust_curve = float(true_thrust_curve)
         if geometry is not None:
             self._effectiveness = geometry.effectiveness()
             self._mix, self._unit_wrench = mx.normalized_mix(self._effectiveness)
@@ -172,6 +173,7 @@ class InnerLoops:
         rate_gains = self._rate_gains()
         self._rate_packed = np.stack([rate_gains.p, rate_gains.i, rate_gains.d, rate_gains.ff,
                                       rate_gains.integral_limit]).astype(float)
+        self._thr_mdl_fac = float(p["THR_MDL_FAC"])
         if hasattr(self, "rate_ctrl"):
             self.rate_ctrl.gains = rate_gains
 
@@ -337,7 +339,7 @@ class InnerLoops:
             float(yaw_rate_rad_s), q_sp is not None, out_rate_sp, imu.omega_frd_rad_s, rc._prev_rate, has_prev,
             alpha, rc.integral, rc._accel, self._rate_packed, rc.saturated_positive, rc.saturated_negative,
             bool(landed), float(dt), self.thrust_sp, self._mix, self._unmix, self._effectiveness,
-            float(self.params["THR_MDL_FAC"]), float(self.true_thrust_curve), self._fused_torque_sp,
+            self._thr_mdl_fac, self._true_thrust_curve, self._fused_torque_sp,
             self._fused_unallocated, wrench)
         self.rate_sp = out_rate_sp
         self.torque_sp = self._fused_torque_sp

@@ -69,13 +69,22 @@ def _unpack_paper(a: np.ndarray) -> paper_plant.PaperPlantParams:
 @njit(cache=True)
 def _rigid_body_step(
     x: np.ndarray, h_s: float, substeps: int, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
-    wind_ned_m_s: np.ndarray, packed_params: np.ndarray, ground_contact: bool, xdot_out: np.ndarray,
+    constant_wind_ned_m_s: np.ndarray, gust_ned_m_s: np.ndarray, gust_draw: np.ndarray, gust_a: float,
+    gust_b: float, gusty: bool, packed_params: np.ndarray, ground_contact: bool, xdot_out: np.ndarray,
     torque_out: np.ndarray, specific_force_out: np.ndarray,
 ) -> np.ndarray:
-    """``x_next`` of :meth:`RigidBodyPlant.step` (thrust already clipped): ``substeps`` RK4 steps of
-    ``h_s / substeps``, the ground after each; written in place: ``xdot_out`` (at ``x_next``), ``torque_out``
-    (the clipped torque) and ``specific_force_out`` (m/s², FRD, at ``x_next``). Out-arguments instead of returned
-    arrays: each array handed back to Python costs about as much as a derivative evaluation."""
+    """``x_next`` of :meth:`RigidBodyPlant.step` (thrust already clipped): the gust advanced once
+    (``gust = a gust + b draw`` when ``gusty``, in place), then ``substeps`` RK4 steps of ``h_s / substeps`` in the
+    wind ``constant + gust``, the ground after each; written in place: ``xdot_out`` (at ``x_next``),
+    ``torque_out`` (the clipped torque) and ``specific_force_out`` (m/s², FRD, at ``x_next``). Out-arguments
+    instead of returned arrays: each array handed back to Python costs about as much as a derivative
+    evaluation."""
+    if gusty:
+        for i in range(3):
+            gust_ned_m_s[i] = gust_a * gust_ned_m_s[i] + gust_b * gust_draw[i]
+    wind_ned_m_s = np.empty(3)
+    for i in range(3):
+        wind_ned_m_s[i] = constant_wind_ned_m_s[i] + gust_ned_m_s[i]
     p = _unpack_rigid_body(packed_params)
     torque = _clip_torque(torque_frd_nm, max_torque_nm)
     h = h_s / substeps
@@ -296,10 +305,9 @@ class RigidBodyPlant:
         self._gust_draws = NormalDraws(self._rng, 3)
         self._gust = np.zeros(3)
         self._constant_wind = np.asarray(self.wind.constant_ned_m_s, float)
-        self._gust_coefficients: tuple[float, float, float] = (math.nan, 0.0, 0.0)  # (h_s, a, sqrt(1 - a²) σ)
+        self._step_constants: tuple[float, float, float, int] = (math.nan, 0.0, 0.0, 1)  # h_s, a, b, substeps
         self._thrust_cmd = 0.0
         self._torque_cmd = np.zeros(3)
-        self._calm_wind = self.wind_ned_m_s()  # the wind while there are no gusts (constant + zero gust)
         self._last_xdot = rigid_body.derivative(self.x, 0.0, np.zeros(3), self.wind_ned_m_s(), params)
         self._packed_for: rigid_body.RigidBodyParams | None = None
         self._packed = np.zeros(0)
@@ -310,31 +318,27 @@ class RigidBodyPlant:
         """Current wind (constant + gust), NED, m/s."""
         return np.asarray(self.wind.constant_ned_m_s, float) + self._gust
 
-    def _advance_gust(self, h_s: float) -> None:
-        if self.wind.gust_std_m_s <= 0.0:
-            return
-        step_s, a, b = self._gust_coefficients
-        if step_s != h_s:  # the coefficients of this step length, computed once
-            a = math.exp(-h_s / self.wind.gust_time_constant_s)
-            b = math.sqrt(1.0 - a * a) * self.wind.gust_std_m_s
-            self._gust_coefficients = (h_s, a, b)
-        self._gust = a * self._gust + b * self._gust_draws.next()
-
     def step(self, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray) -> None:
         """Integrate ``h_s`` seconds with commanded thrust (N) and body torque (N·m) held: RK4 steps of
-        ``physics_dt_s`` (one step of ``h_s`` when None), the wind's gust advanced once."""
+        ``physics_dt_s`` (one step of ``h_s`` when None), the wind's gust advanced once (first-order Gauss-Markov:
+        ``gust = a gust + sqrt(1 - a²) σ n`` with ``a = exp(-h_s / τ)`` and ``n`` a standard normal draw)."""
         thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
-        if self.wind.gust_std_m_s > 0.0:
-            self._advance_gust(h_s)
-            wind = self._constant_wind + self._gust
-        else:
-            wind = self._calm_wind
+        step_s, a, b, n = self._step_constants
+        if step_s != h_s:  # the gust's coefficients and the substeps of this step length, computed once
+            a = b = 0.0
+            if self.wind.gust_std_m_s > 0.0:
+                a = math.exp(-h_s / self.wind.gust_time_constant_s)
+                b = math.sqrt(1.0 - a * a) * self.wind.gust_std_m_s
+            n = 1 if self.physics_dt_s is None else max(1, round(h_s / self.physics_dt_s))
+            self._step_constants = (h_s, a, b, n)
+        gusty = self.wind.gust_std_m_s > 0.0
+        draw = self._gust_draws.next() if gusty else self._gust
         if self._packed_for is not self.params:
             self._packed, self._packed_for = _pack_rigid_body(self.params), self.params
-        n = 1 if self.physics_dt_s is None else max(1, round(h_s / self.physics_dt_s))
         self.x = _rigid_body_step(
-            self.x, h_s, n, thrust, np.asarray(torque_frd_nm, dtype=float), self._torque_limit, wind,
-            self._packed, self.ground_contact, self._last_xdot, self._torque_cmd, self._f_frd,
+            self.x, h_s, n, thrust, np.asarray(torque_frd_nm, dtype=float), self._torque_limit, self._constant_wind,
+            self._gust, draw, a, b, gusty, self._packed, self.ground_contact, self._last_xdot, self._torque_cmd,
+            self._f_frd,
         )
         self._f_of = self.x
         self.time_s += h_s

@@ -424,21 +424,22 @@ class Vehicle:
         thrust_n, torque = self.loops.update(c.mode, c.armed, c.landed, self.setpoint, self.estimate, self.imu, dt,
                                              self.estimator.sample_time_s)
         self.thrust_cmd_n, self.torque_cmd_nm = thrust_n, torque
-        if c.armed or self.cfg.plant.ground_contact or not c.landed:
+        ground_contact = self.cfg.plant.ground_contact
+        if c.armed or ground_contact or not c.landed:
             self.plant.step(dt, thrust_n, torque)
         c.time_s = round((self.step_count + 1) * dt, 12)
         self.step_count += 1
         self.truth = self.plant.true_state()
-        p, q = self.truth.position_ned_m, self.truth.q_ned_frd
-        if not math.isfinite(p[0] + p[1] + p[2] + q[0] + q[1] + q[2] + q[3]):
+        p0, p1, p2 = self.truth.position_ned_m.tolist()  # Python floats: the same sum, without numpy scalars
+        q0, q1, q2, q3 = self.truth.q_ned_frd.tolist()
+        if not math.isfinite(p0 + p1 + p2 + q0 + q1 + q2 + q3):
             raise PhysicsDivergedError(
                 f"the vehicle's physics diverged at t = {c.time_s:.3f} s (non-finite state; last command thrust "
                 f"{thrust_n:.3g} N, torque ({torque[0]:.3g}, {torque[1]:.3g}, {torque[2]:.3g}) N·m): the flight "
                 "is lost, the emulator's clock stops")
         self.state_sample_ready = self.estimator.update(c.time_s, self.truth)
         self.imu = self.estimator.imu(self.truth)
-        c.land_detector(dt, self.plant.on_ground(), float(self.truth.velocity_ned_m_s[2]),
-                        self.cfg.plant.ground_contact)
+        c.land_detector(dt, self.plant.on_ground(), float(self.truth.velocity_ned_m_s[2]), ground_contact)
         self._battery(dt)
         if self.home_ned_m is None and self.position_valid:
             self.home_ned_m = self.estimate.position_ned_m.copy()
