@@ -10,7 +10,8 @@ The reference flown (any ``offboard.references`` reference, the scenario's or a 
 
 - ``trajectory_start: current``: the reference translated so that it starts where the vehicle is, when it is;
 - ``trajectory_start: config``: as written, after a join (a quintic from where the vehicle is, at its velocity,
-  to the reference's start: position, velocity and acceleration) of ``join_duration_s`` at ``JOIN_SPEED_M_S``;
+  to the reference's start: position, velocity and acceleration) of ``join_duration_s`` at ``JOIN_SPEED_M_S``
+  (none when the vehicle is within ``START_WITHIN_M`` of the start);
 - after an offboard loss, the flight rejoins the reference where it was left: the reference's clock stops over
   the outage (it is delayed by the time lost), and a join takes the vehicle from where it is to the reference's
   state at the point of the loss. The whole path is flown (a figure-eight is not cut short, a waypoint not
@@ -47,16 +48,20 @@ _ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
 STATE_TIMEOUT_S = 10.0
 JOIN_SPEED_M_S = 1.0  # peak speed of a rest-to-rest join (to the reference's start, or back into it)
 JOIN_MIN_S = 2.0  # the shortest join
+START_WITHIN_M = 0.1  # trajectory_start config: a vehicle this close to the reference's start needs no join
 
 
-def join_into(reference: ReferenceBase, at_s: float, s: StateSample) -> ReferenceBase:
+def join_into(reference: ReferenceBase, at_s: float, s: StateSample, skip_within_m: float = 0.0) -> ReferenceBase:
     """From the vehicle's sample ``s`` (position, velocity; at ``s.t_s``) a quintic join to ``reference``'s state at
     its time ``at_s``, then ``reference`` from there on, delayed so that it reaches ``at_s`` at the join's end.
 
     The join lasts ``join_duration_s(distance, JOIN_SPEED_M_S, JOIN_MIN_S)``; its heading turns (the shorter
-    way) from the vehicle's to the reference's at ``at_s`` at a constant rate."""
+    way) from the vehicle's to the reference's at ``at_s`` at a constant rate. A vehicle within
+    ``skip_within_m`` of that point gets no join: the reference goes on from ``at_s`` at once."""
     target = reference.sample(at_s)
     distance = float(np.linalg.norm(target.position_m - s.position_m))
+    if distance < skip_within_m:
+        return reference.moved(delay_s=s.t_s - at_s)
     t_end = s.t_s + join_duration_s(distance, JOIN_SPEED_M_S, JOIN_MIN_S)
     yaw_now = float(s.eta_rad[0])
     turn = (target.yaw_rad - yaw_now + math.pi) % (2.0 * math.pi) - math.pi
@@ -240,7 +245,7 @@ class Mission:
         if svc.cfg.trajectory_start == "current":
             build = lambda s: template.starting_at(s.position_m, s.t_s)  # noqa: E731
         else:
-            build = lambda s: join_into(template, template.t0_s, s)  # noqa: E731
+            build = lambda s: join_into(template, template.t0_s, s, START_WITHIN_M)  # noqa: E731
         await self._engage_offboard()
         # A fresh law for the trajectory: what it integrated while the vehicle was not yet ours is dropped.
         svc.controller = svc.make_controller()

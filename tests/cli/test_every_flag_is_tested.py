@@ -20,6 +20,8 @@ HELP = CMD + "test_help_of_each_subcommand_prints_its_usage"
 CLOCK = "tests/sim/test_clock.py::"
 CHECK = "tests/core/test_check.py::"
 GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the_flag_and_no_gcs_disables_it"
+MISSION_FLIGHTS = "tests/references/test_mission_flights.py::"
+MISSIONS_CLI = "tests/references/test_missions_cli.py::"
 
 FLAG_TESTS: dict[str, str] = {
     # offboard run
@@ -39,6 +41,7 @@ FLAG_TESTS: dict[str, str] = {
     "run --target-system": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --log-dir": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "run --signing-key": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
+    "run --mission": MISSION_FLIGHTS + "test_run_mission_flies_the_missions_reference_against_the_emulator",
     "run --force": CHECK + "test_run_refuses_an_unstable_linearization_unless_force",
     # offboard demo
     "demo --help": HELP,
@@ -46,6 +49,7 @@ FLAG_TESTS: dict[str, str] = {
     "demo --output": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
     "demo --realtime": CMD + "test_demo_realtime_paces_the_vehicle_by_the_wall_clock",
     "demo --no-figures": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
+    "demo --mission": MISSION_FLIGHTS + "test_demo_mission_flies_the_square_from_the_ground_on_the_default_vehicle",
     # offboard sim
     "sim --help": HELP,
     "sim --config": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
@@ -73,6 +77,7 @@ FLAG_TESTS: dict[str, str] = {
     "replicate --duration": CMD + "test_replicate_mode_dt_duration_and_no_figures",
     "replicate --out": CMD + "test_replicate_mode_dt_duration_and_no_figures",
     "replicate --no-figures": CMD + "test_replicate_mode_dt_duration_and_no_figures",
+    "replicate --mission": MISSIONS_CLI + "test_replicate_mission_flies_the_missions_reference_offline_from_its_start",
     "replicate --force": CHECK + "test_replicate_refuses_an_unstable_linearization_unless_force",
     # offboard check
     "check --help": CHECK + "test_check_help_and_bad_input_are_one_line_errors",

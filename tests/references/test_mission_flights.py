@@ -1,0 +1,57 @@
+"""The figure-eight and the waypoint square flown end to end: ``offboard run --mission`` (the installed console
+script) against the in-process lockstep emulator, from the ground (``trajectory_start: config``: a join climbs to
+the mission's start)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.service.emulated_run import fly
+
+pytestmark = pytest.mark.sitl
+
+REPO = Path(__file__).resolve().parents[2]
+SERVICE = Path(__file__).resolve().parent / "data" / "service.yaml"
+
+
+# measured (tests/cli/data/scenario.yaml's gains, paper_quad, lockstep): figure8 RMS 2.2 cm and at most 4.9 cm;
+# square 1.7 cm and 4.9 cm. Bounds about 3x.
+@pytest.mark.parametrize("mission, rms_bound_m, north_span_m", [("figure8", 0.065, 6.0), ("square", 0.05, 4.0)])
+def test_run_mission_flies_the_missions_reference_against_the_emulator(tmp_path: Path, mission: str,
+                                                                      rms_bound_m: float, north_span_m: float) -> None:
+    f = asyncio.run(fly(tmp_path, "--arm", "--mission", str(REPO / "configs" / "missions" / f"{mission}.yaml"),
+                        config=SERVICE, timeout_s=300.0))
+    assert f.rc == 0, f.out
+    assert "flight complete" in f.out
+    m = json.loads((tmp_path / "logs" / "metrics.json").read_text())
+    print(f"{mission}: RMS {m['rms_norm_m'] * 100:.2f} cm, max {m['max_error_m'] * 100:.2f} cm over "
+          f"{m['trajectory_sim_s']:.1f} s")
+    assert m["rms_norm_m"] < rms_bound_m and m["max_error_m"] < 3 * 0.05
+    # the vehicle itself (the emulator's true state) went around the mission's path, at the mission's height
+    assert np.ptp(f.north_m) == pytest.approx(north_span_m, abs=0.2)
+    assert np.max(f.up_m) == pytest.approx(2.5, abs=0.15)
+
+
+def test_demo_mission_flies_the_square_from_the_ground_on_the_default_vehicle(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    r = subprocess.run([str(Path(sys.executable).with_name("offboard")), "demo", "--mission",
+                        str(REPO / "configs" / "missions" / "square.yaml"), "--no-figures", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=400)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "mission" in r.stdout.splitlines()[0] and "flight complete" in r.stdout
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    # measured on the non-ideal default vehicle (airframe gains): RMS 14 cm (most of it in the climb), max 42 cm
+    print(f"demo square: RMS {m['rms_norm_m'] * 100:.1f} cm, max {m['max_error_m'] * 100:.1f} cm")
+    assert m["ok"] and m["rms_norm_m"] < 0.4 and m["max_error_m"] < 1.2
+    # the reference it flew: the square's corners, at 2.5 m
+    rows = np.genfromtxt(tmp_path / "logs" / "trajectory.csv", delimiter=",", names=True)
+    for corner in ([4.0, 0.0], [4.0, 4.0], [0.0, 4.0]):
+        assert np.min(np.hypot(rows["xd"] - corner[0], rows["yd"] - corner[1])) < 1e-6
+    assert np.max(rows["zd"]) == pytest.approx(2.5, abs=1e-9)
