@@ -197,7 +197,7 @@ def load_gains(path: str | Path) -> dict[str, Gains]:
         if name not in CONTROLLER_NAMES:
             raise controllers.error(str(name), f"unknown controller: choose from {', '.join(CONTROLLER_NAMES)}")
         entry = controllers.section(name, required=True)
-        for extra in ("score", "per_scenario_rms_m", "start_gains", "start_score", "evaluations",
+        for extra in ("score", "fastest_pole_rad_s", "per_scenario_rms_m", "start_gains", "start_score", "evaluations",
                       "feasible_evaluations", "wall_s"):  # how the gains were found (offboard.baselines.tuning)
             entry.raw(extra, None)
         out[name] = gains_from_mapping(name, entry.section("gains", required=True))

@@ -9,10 +9,15 @@ or when its setpoint is saturated (tilt beyond the service's ``max_tilt_deg`` or
 more than ``MAX_SATURATED_FRACTION`` of a flight: a controller is not allowed to buy accuracy by living on its
 limits.
 
+Every candidate must also respect one bandwidth limit, the same for all: each axis of its position loop,
+linearized about hover with the mass it is told, has all poles in the left half plane and none faster than
+``MAX_POLE_RAD_S`` (PX4's default attitude gain MC_ROLL_P = MC_PITCH_P = 6.5 /s: a position loop faster than the
+attitude loop it commands is not a design, only a high gain). Candidates outside it are not flown.
+
 The search (``search``): the starting gains (the controller's defaults) first; then half the budget of seeded
-log-uniform random samples over the box; then a coordinate search from the best point, each gain multiplied
-and divided by a step factor in turn (clipped to the box), the step halved after a sweep without improvement.
-The same budget (flight evaluations), seed and scenarios for every controller.
+log-uniform random samples over the box (within the bandwidth limit); then a coordinate search from the best
+point, each gain multiplied and divided by a step factor in turn (clipped to the box), the step halved after a
+sweep without improvement. The same budget (flown evaluations), seed and scenarios for every controller.
 
 Only the position loop is tuned: with attitude output the vehicle's own attitude loop (PX4's) flies the
 attitude, so SE(3)'s ``k_R``, ``k_Ω`` and the law's attitude-loop gains do not act.
@@ -49,6 +54,8 @@ DEFAULT_CONTROLLER_CONFIG = REPO_ROOT / "configs" / "airframe.yaml"
 DEFAULT_BUDGET = 40
 DEFAULT_SEED = 1
 MAX_SATURATED_FRACTION = 0.02
+MAX_POLE_RAD_S = 6.5  # PX4's default MC_ROLL_P / MC_PITCH_P (1/s): no position-loop pole faster than the attitude loop
+MAX_DRAWS = 1000  # random draws per accepted sample before the search gives up on a box with no admissible point
 HOLD_S = 2.0
 # A square with a climb and a descent, flown through its corners (no stops) in 12 s: 3 m legs, 1.8 m/s and
 # 1.2 m/s² horizontally at the peaks, then 2 s of hold at the start point.
@@ -121,9 +128,12 @@ def values_from_gains(name: str, gains: Gains, mass_kg: float) -> list[float]:
 
 
 def search(evaluate: Callable[[np.ndarray], float], space: Sequence[Param], start: Sequence[float], budget: int,
-           seed: int, step_factor: float = 2.0) -> tuple[np.ndarray, float, list[tuple[list[float], float]]]:
+           seed: int, step_factor: float = 2.0, admissible: Callable[[np.ndarray], bool] | None = None,
+           ) -> tuple[np.ndarray, float, list[tuple[list[float], float]]]:
     """Minimize ``evaluate`` over the box of ``space`` with exactly ``budget`` evaluations (see the module
-    docstring). Returns the best point, its score and every evaluation in order."""
+    docstring); points that are not ``admissible`` are never evaluated (the start is evaluated regardless).
+    Returns the best point, its score and every evaluation in order. The coordinate search ends early when
+    its step has shrunk below 1 % without finding anything better."""
     if budget < 1:
         raise ValueError(f"the budget must be at least one evaluation, got {budget}")
     box_low = np.array([p.low for p in space], dtype=float)
@@ -137,11 +147,19 @@ def search(evaluate: Callable[[np.ndarray], float], space: Sequence[Param], star
         history.append(([float(x) for x in point], score))
         return score
 
+    def allowed(log_point: np.ndarray) -> bool:
+        return admissible is None or bool(admissible(np.clip(np.exp(log_point), box_low, box_high)))
+
     rng = np.random.default_rng(seed)
     best = np.clip(np.log(np.asarray(start, dtype=float)), low, high)
     best_score = run(best)
     for _ in range(max(0, budget // 2 - 1)):
-        candidate = rng.uniform(low, high)
+        for _draw in range(MAX_DRAWS):
+            candidate = rng.uniform(low, high)
+            if allowed(candidate):
+                break
+        else:
+            raise ValueError(f"no admissible point found in {MAX_DRAWS} draws: the box and the limit do not meet")
         score = run(candidate)
         if score < best_score:
             best, best_score = candidate, score
@@ -149,10 +167,10 @@ def search(evaluate: Callable[[np.ndarray], float], space: Sequence[Param], star
     improved_in_sweep = False
     dim = 0
     direction = 1.0
-    while len(history) < budget:
+    while len(history) < budget and step > math.log(1.01):
         candidate = best.copy()
         candidate[dim] = min(high[dim], max(low[dim], candidate[dim] + direction * step))
-        if candidate[dim] != best[dim]:
+        if candidate[dim] != best[dim] and allowed(candidate):
             score = run(candidate)
             if score < best_score:
                 best, best_score, improved_in_sweep = candidate, score, True
@@ -170,6 +188,29 @@ def search(evaluate: Callable[[np.ndarray], float], space: Sequence[Param], star
     return np.clip(np.exp(best), box_low, box_high), best_score, history
 
 
+def position_loop_poles(gains: Gains, mass_kg: float) -> np.ndarray:
+    """Poles (rad/s) of each axis' position loop linearized about hover with the told mass, all axes together.
+
+    SE(3): ``s² + k_v s + k_x`` (with the integral ``s³ + k_v s² + k_x s + k_i``). The law: ``−Λ1`` and the roots of
+    ``m s² + (K_r1 − m Λ1) s + K_i1`` (its position loop is ``m ṙ1 = −(K_r1 − m Λ1) r1 − K_i1 ∫r1``,
+    ``r1 = ė1 + Λ1 e1``; configs/airframe.yaml).
+    """
+    if isinstance(gains, NabGains):
+        rest = np.roots([mass_kg, gains.k_r1 - mass_kg * gains.lambda1, gains.k_i1])
+        return np.concatenate([[-gains.lambda1], rest])
+    poles = []
+    for i in range(3):
+        kx, kv, ki = gains.k_x_1_s2[i], gains.k_v_1_s[i], gains.k_i_1_s3[i]
+        poles.append(np.roots([1.0, kv, kx, ki] if ki > 0.0 else [1.0, kv, kx]))
+    return np.concatenate(poles)
+
+
+def within_bandwidth(gains: Gains, mass_kg: float, max_pole_rad_s: float = MAX_POLE_RAD_S) -> bool:
+    """Every position-loop pole stable and no faster than ``max_pole_rad_s`` (see :func:`position_loop_poles`)."""
+    poles = position_loop_poles(gains, mass_kg)
+    return bool(np.all(poles.real < 0.0) and np.all(np.abs(poles) <= max_pole_rad_s))
+
+
 @dataclass(frozen=True)
 class TuningResult:
     """How one controller was tuned."""
@@ -183,6 +224,7 @@ class TuningResult:
     feasible: int
     per_scenario_rms_m: dict[str, float]
     wall_s: float
+    mass_kg: float = 1.0
 
 
 def evaluate_gains(name: str, gains: Gains, controller_config: str | Path = DEFAULT_CONTROLLER_CONFIG,
@@ -221,12 +263,15 @@ def tune(name: str, budget: int = DEFAULT_BUDGET, seed: int = DEFAULT_SEED,
     def evaluate(point: np.ndarray) -> float:
         return evaluate_gains(name, gains_from_values(name, point, law.mass_kg), controller_config, sim_config)[0]
 
+    def admissible(point: np.ndarray) -> bool:
+        return within_bandwidth(gains_from_values(name, point, law.mass_kg), law.mass_kg)
+
     best, score, history = search(evaluate, SPACES[name], values_from_gains(name, start_gains, law.mass_kg), budget,
-                                  seed)
+                                  seed, admissible=admissible)
     gains = gains_from_values(name, best, law.mass_kg)
     _, per = evaluate_gains(name, gains, controller_config, sim_config)
     return TuningResult(name, gains, score, start_gains, history[0][1], len(history),
-                        sum(1 for _, s in history if math.isfinite(s)), per, time.perf_counter() - t0)
+                        sum(1 for _, s in history if math.isfinite(s)), per, time.perf_counter() - t0, law.mass_kg)
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -250,7 +295,8 @@ def results_document(results: Sequence[TuningResult], budget: int, seed: int, co
             "scenarios": [{"name": s.name, "factors": dict(s.factors), "seed": s.seed} for s in SCENARIOS],
             "constraints": f"every flight ok (no crash, divergence, error over 5 m); setpoint saturated (tilt over "
                            f"the service's max_tilt_deg or thrust limits) at most {MAX_SATURATED_FRACTION:.0%} of "
-                           "each flight",
+                           f"each flight; every linearized position-loop pole stable and at most {MAX_POLE_RAD_S:g} "
+                           "rad/s (PX4's default attitude gain)",
             "tuned": "position loop only (attitude output: the vehicle's attitude loop flies the attitude)",
             "command": command,
         },
@@ -258,6 +304,7 @@ def results_document(results: Sequence[TuningResult], budget: int, seed: int, co
             r.name: {
                 "gains": r.gains.as_dict(),
                 "score": _finite_or_none(r.score_m),
+                "fastest_pole_rad_s": round(float(np.max(np.abs(position_loop_poles(r.gains, r.mass_kg)))), 3),
                 "per_scenario_rms_m": {k: _finite_or_none(v) for k, v in r.per_scenario_rms_m.items()},
                 "start_gains": r.start_gains.as_dict(),
                 "start_score": _finite_or_none(r.start_score_m),

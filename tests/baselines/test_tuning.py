@@ -95,3 +95,30 @@ def test_the_tuning_command_refuses_a_bad_budget_in_one_line(tmp_path: Path):
     assert proc.returncode == 2
     assert "--budget must be >= 1, got 0" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "g.yaml").exists()
+
+
+def test_position_loop_poles_are_those_derived_by_hand():
+    from offboard.baselines.tuning import position_loop_poles, within_bandwidth
+
+    # the law with configs/airframe.yaml's gains: -Lambda1 and the roots of s² + 2 s + 0.5 (m = 1 kg)
+    law = np.sort(position_loop_poles(NabGains(1.0, 3.0, 0.5), 1.0).real)
+    np.testing.assert_allclose(law, [-1.0 - math.sqrt(0.5), -1.0, -1.0 + math.sqrt(0.5)])
+    # SE(3): s² + 4 s + 4 = (s + 2)² on every axis
+    se3 = Se3Gains(k_x_1_s2=np.full(3, 4.0), k_v_1_s=np.full(3, 4.0))
+    np.testing.assert_allclose(position_loop_poles(se3, 1.0), -2.0, atol=1e-6)
+    assert within_bandwidth(se3, 1.0, max_pole_rad_s=2.1) and not within_bandwidth(se3, 1.0, max_pole_rad_s=1.9)
+    # with the integral, Routh: k_v k_x > k_i for stability
+    unstable = Se3Gains(k_x_1_s2=np.full(3, 1.0), k_v_1_s=np.full(3, 1.0), k_i_1_s3=np.full(3, 2.0))
+    assert not within_bandwidth(unstable, 1.0, max_pole_rad_s=100.0)
+
+
+def test_the_search_never_evaluates_an_inadmissible_point():
+    seen = []
+
+    def f(p):
+        seen.append(p.copy())
+        return _bowl(p)
+
+    best, _, _ = search(f, SPACE, [1.0, 1.0], budget=30, seed=2, admissible=lambda p: p[0] <= 1.5)
+    assert all(p[0] <= 1.5 for p in seen)
+    assert 1.2 < best[0] <= 1.5  # the bowl's minimum (2) is outside: near the boundary
