@@ -196,7 +196,7 @@ class _Track:
                   and svc._pending_reference is None
                   and vehicle.time_s <= svc.trajectory_end_t + svc.cfg.hold_s + 1e-9)
         if flying:
-            ref = svc._active_reference.sample(vehicle.time_s)[0]
+            ref = svc._active_reference.sample(vehicle.time_s).position_m
             err = float(np.linalg.norm(p - ref))
             self.max_error_m = max(self.max_error_m, err)
             self.sum_sq_m2 += err * err
@@ -232,7 +232,7 @@ def _service_config(sc: Scenario, signing_key_file: Path | None = None) -> Any:
 
 
 def _reference(quick: bool) -> Any:
-    from offboard.control.trajectory import MinimumJerk
+    from offboard.references import MinimumJerk
 
     # The paper's move (20, 5, 10) m in 60 s, scaled: the same mean speed, a shorter flight.
     scale = 0.15 if quick else 0.3

@@ -40,7 +40,7 @@ from offboard.control.law import (
     state_size,
 )
 from offboard.dynamics.paper_plant import STATE_SIZE
-from offboard.missions import load_mission
+from offboard.missions import describe, load_mission
 from offboard.simulation import controls_on_grid, reference_table, simulate
 from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
@@ -224,6 +224,12 @@ def _refuse_unstable(cfg: ScenarioConfig, args: argparse.Namespace) -> None:
         raise UserError(message)
 
 
+def _has_yaw(reference: Any) -> bool:
+    """Whether ψ_d is anywhere non-zero over the reference (sampled at 2001 times)."""
+    t = np.linspace(reference.t0_s, reference.tf_s, 2001 if reference.tf_s > reference.t0_s else 1)
+    return bool(np.any(reference.sample_many(t)[:, 12] != 0.0))
+
+
 def _handle(args: argparse.Namespace) -> int:
     cfg = _scenario_from_flags(args)
     _refuse_unstable(cfg, args)
@@ -231,6 +237,11 @@ def _handle(args: argparse.Namespace) -> int:
     out = Path(args.out)
     m = write_outputs(result, cfg, out, figures=not args.no_figures)
     rms = m["rms_error_m"]
+    if args.mission is not None:
+        print(f"mission {args.mission}: {describe(cfg.reference)}")
+    if _has_yaw(cfg.reference):
+        print("note: the reference turns the heading; the paper's plant keeps eq. (5) in the world frame (valid for "
+              "psi = 0 only), so its thrust is misdirected by psi: fly it on the emulator (offboard demo --mission)")
     print(f"{cfg.mode} mode, dt = {cfg.dt_s:g} s, {m['simulated_s']:.2f} s simulated in {result.wall_s:.3f} s")
     print(f"RMS tracking error (m): x {rms['x']:.3e}  y {rms['y']:.3e}  z {rms['z']:.3e}")
     print(f"thrust (N): {m['thrust_n']['min']:.4f} .. {m['thrust_n']['max']:.4f}")

@@ -10,5 +10,5 @@ reference:
   laps: 1
   ramp_s: 5.0
   yaw: 0.0                  # psi_d (rad). To face the direction of travel: yaw: {type: travel, min_speed_m_s: 0.3}
-                            # (turns at up to 0.6 rad/s here: the emulator's vehicle follows it; the paper's plant
-                            # with the paper's gains does not: its tilt loop diverges offline above ~0.1 rad/s)
+                            # (the heading turns 4.7 rad, at up to 0.6 rad/s: the emulator's vehicle follows it;
+                            # offline, the paper's plant cannot: its eq. (5) ignores psi, see docs/missions.md)

@@ -125,7 +125,7 @@ def warm_up(cfg: ServiceConfig, controller: Controller) -> None:
     compilation mid-flight stalls the control loop for up to seconds on a cold cache."""
     from dataclasses import replace
 
-    from offboard.control.trajectory import hover
+    from offboard.references import hover
     from offboard.service.state import make_sample
 
     rest = make_sample(0.0, 0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),

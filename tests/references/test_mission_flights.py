@@ -55,3 +55,24 @@ def test_demo_mission_flies_the_square_from_the_ground_on_the_default_vehicle(tm
     for corner in ([4.0, 0.0], [4.0, 4.0], [0.0, 4.0]):
         assert np.min(np.hypot(rows["xd"] - corner[0], rows["yd"] - corner[1])) < 1e-6
     assert np.max(rows["zd"]) == pytest.approx(2.5, abs=1e-9)
+
+
+def test_run_mission_facing_the_direction_of_travel_turns_the_vehicle_with_the_figure_eight(tmp_path: Path) -> None:
+    import yaml
+
+    mission = yaml.safe_load((REPO / "configs" / "missions" / "figure8.yaml").read_text())
+    mission["reference"]["yaw"] = {"type": "travel", "min_speed_m_s": 0.3}
+    path = tmp_path / "figure8_travel.yaml"
+    path.write_text(yaml.safe_dump(mission))
+    f = asyncio.run(fly(tmp_path, "--arm", "--mission", str(path), config=SERVICE, timeout_s=300.0))
+    assert f.rc == 0, f.out
+    rows = np.genfromtxt(tmp_path / "logs" / "controller.csv", delimiter=",", names=True, dtype=None, encoding=None)
+    flying = rows[rows["phase"] == "trajectory"]
+    psi_d = np.unwrap(flying["psi_d_rad"])
+    error = np.angle(np.exp(1j * (flying["psi_d_rad"] - flying["psi_rad"])))
+    m = json.loads((tmp_path / "logs" / "metrics.json").read_text())
+    print(f"heading turned {np.ptp(psi_d):.2f} rad, yaw error RMS {np.sqrt(np.mean(error**2)):.3f} rad, "
+          f"position RMS {m['rms_norm_m'] * 100:.2f} cm")
+    # measured: ψ_d over 4.7 rad (a loop each way), yaw error RMS 0.16 rad, position RMS 2.2 cm
+    assert np.ptp(psi_d) > 4.0
+    assert np.sqrt(np.mean(error**2)) < 0.5 and m["rms_norm_m"] < 0.065
