@@ -357,7 +357,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("# Written by offboard.baselines.tuning; read by offboard.baselines.load_gains.\n"
-                   + yaml.safe_dump(doc, sort_keys=False, width=110))
+                   + yaml.safe_dump(doc, sort_keys=False, width=110, allow_unicode=True))
     print(f"wrote {out}")
     return 0
 
