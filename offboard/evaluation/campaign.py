@@ -79,9 +79,11 @@ class CampaignSpec:
     sampling: str = "grid"
     samples: int = 0
     sampling_seed: int = 0
-    duration_s: float | None = None
     rate_hz: float = 100.0
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)  # {min, max}: drawn uniformly (random)
+    gains: Path | None = None   # a gains file (offboard.baselines.load_gains) for the controllers it lists
+    hold_s: float = 3.0         # flown at the reference's end point after it ends, s
+    max_error_m: float = 5.0    # a position error beyond this fails the run, m
     fingerprint: str = field(default="", compare=False)
 
 
@@ -124,8 +126,8 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     root = Section(data, source)
     root.expect(("campaign",))
     c = root.section("campaign", required=True)
-    c.expect(("vehicle", "controller_config", "controllers", "missions", "seeds", "sampling", "samples",
-              "sampling_seed", "duration_s", "rate_hz", "factors"))
+    c.expect(("vehicle", "controller_config", "gains", "controllers", "missions", "seeds", "sampling", "samples",
+              "sampling_seed", "rate_hz", "hold_s", "max_error_m", "factors"))
     base = path.parent
     vehicle = _existing_file(c, "vehicle", base)
     controller_config = _existing_file(c, "controller_config", base)
@@ -149,14 +151,16 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     if sampling == "grid" and c.has("samples"):
         raise c.error("samples", "only for sampling: random")
     sampling_seed = c.integer("sampling_seed", 0, min_value=0)
-    duration = c.number("duration_s", None, positive=True) if c.has("duration_s") else None
+    gains = _existing_file(c, "gains", base) if c.has("gains") else None
     rate_hz = c.number("rate_hz", 100.0, positive=True)
+    hold_s = c.number("hold_s", 3.0, min_value=0.0)
+    max_error_m = c.number("max_error_m", 5.0, positive=True)
     factors, ranges = _factors(c.section("factors"), sampling)
     c.close()
     root.close()
     spec = CampaignSpec(source, vehicle, controller_config, controllers, tuple(missions), factors, seeds, sampling,
-                        samples, sampling_seed, duration, rate_hz, ranges)
-    return dataclasses.replace(spec, fingerprint=_fingerprint(spec, base))
+                        samples, sampling_seed, rate_hz, ranges, gains, hold_s, max_error_m)
+    return dataclasses.replace(spec, fingerprint=_fingerprint(spec))
 
 
 def _existing_file(s: Section, name: str, base: Path) -> Path:
@@ -221,10 +225,12 @@ def _digest(parts: Iterable[bytes]) -> str:
     return h.hexdigest()
 
 
-def _fingerprint(spec: CampaignSpec, base: Path) -> str:
-    """What every run of this campaign shares: the vehicle's and the gains' file contents, duration and rate."""
-    return _digest([spec.vehicle_config.read_bytes(), spec.controller_config.read_bytes(),
-                    json.dumps([spec.duration_s, spec.rate_hz]).encode()])
+def _fingerprint(spec: CampaignSpec) -> str:
+    """What every run of this campaign shares: the vehicle's, the law's and the gains' file contents, the rate,
+    the hold and the error bound."""
+    files = [spec.vehicle_config, spec.controller_config] + ([spec.gains] if spec.gains else [])
+    return _digest([p.read_bytes() for p in files]
+                   + [json.dumps([spec.rate_hz, spec.hold_s, spec.max_error_m]).encode()])
 
 
 def _mission_digest(spec: CampaignSpec, mission: Path) -> str:

@@ -11,6 +11,7 @@ import csv
 import itertools
 import math
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -140,6 +141,8 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, fly: FlightFunction, *, jobs
         ``ray_address`` (implies ``use_ray``).
     """
     started = time.monotonic()
+    if ray_address is not None:
+        check_reachable(ray_address)
     out_dir.mkdir(parents=True, exist_ok=True)
     table_path = out_dir / TABLE_NAME
     all_runs = runs if runs is not None else expand(spec)
@@ -193,6 +196,20 @@ def _run_on_processes(spec: CampaignSpec, todo: list[Run], fly: FlightFunction, 
             for fut in pending:
                 fut.cancel()
             raise
+
+
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Refuse a ``HOST:PORT`` Ray address that does not accept connections (Ray itself would wait minutes).
+
+    Other forms (``auto``, ``ray://…``) are left to Ray."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "/" in address:
+        return
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise RuntimeError(f"cannot reach the Ray cluster at {address} ({exc.strerror or exc})") from None
 
 
 def _run_on_ray(spec: CampaignSpec, todo: list[Run], fly: FlightFunction, address: str | None,

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 
+from offboard.cli import _COMMANDS
 from tests.cli.conftest import (
     DATA,
     FLIGHT_TIMEOUT_S,
@@ -27,7 +28,7 @@ from tests.cli.conftest import (
 # the first flight must not wait for two processes compiling the kernels at once
 pytestmark = pytest.mark.usefixtures("compiled_kernels")
 
-SUBCOMMANDS = ("run", "sim", "demo", "replicate", "plot", "faults")
+SUBCOMMANDS = tuple(name for name, _, _ in _COMMANDS)
 FIGURE_NAMES = ["fig1_trajectories.png", "fig2_errors.png", "fig3_thrust.png", "fig4_tau1.png", "fig5_tau2.png",
                 "fig6_tau3.png"]
 

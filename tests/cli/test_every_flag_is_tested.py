@@ -19,6 +19,7 @@ BAD = "tests/cli/test_bad_input.py::"
 HELP = CMD + "test_help_of_each_subcommand_prints_its_usage"
 CLOCK = "tests/sim/test_clock.py::"
 CHECK = "tests/core/test_check.py::"
+CAMPAIGN = "tests/campaigns/test_campaign_cli.py::"
 GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the_flag_and_no_gcs_disables_it"
 MISSION_FLIGHTS = "tests/references/test_mission_flights.py::"
 MISSIONS_CLI = "tests/references/test_missions_cli.py::"
@@ -94,6 +95,16 @@ FLAG_TESTS: dict[str, str] = {
     "faults --only": CMD + "test_faults_quick_only_out_verbose",
     "faults --out": CMD + "test_faults_quick_only_out_verbose",
     "faults --verbose": CMD + "test_faults_quick_only_out_verbose",
+    # offboard campaign
+    "campaign --help": HELP,
+    "campaign CAMPAIGN.YAML": CAMPAIGN + "test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes",
+    "campaign --out": CAMPAIGN + "test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes",
+    "campaign --jobs": CAMPAIGN + "test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes",
+    "campaign --limit": CAMPAIGN + "test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes",
+    "campaign --no-figures": CAMPAIGN + "test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes",
+    "campaign --quiet": CAMPAIGN + "test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes",
+    "campaign --ray": CAMPAIGN + "test_campaign_on_a_local_ray_runtime_gives_the_table_of_local_processes",
+    "campaign --ray-address": CAMPAIGN + "test_campaign_joins_a_ray_cluster_at_its_address",
 }
 
 
