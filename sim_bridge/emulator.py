@@ -39,6 +39,7 @@ import heapq
 import itertools
 import logging
 import struct
+import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -63,6 +64,7 @@ _MAX_CATCH_UP_S = 1.0
 _EPS_S = 1e-9
 _YIELD_EVERY_STEPS = 50      # lockstep: steps run without a wait before the event loop gets a turn (I/O)
 _SAMPLE_MEMORY = 256         # lockstep: delivered samples remembered for matching late answers
+_CLOCK_RESOLUTION_S = time.get_clock_info("monotonic").resolution  # asyncio's tolerance on a due timer
 
 _ID_ODOMETRY = mav.MAVLINK_MSG_ID_ODOMETRY
 _ID_LPN = mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED
@@ -177,6 +179,8 @@ class Emulator:
         self._answered_kinds: set[str] = set()
         self._awaited: int | None = None
         self._answer: asyncio.Future[bool] | None = None
+        self._wait_deadline = 0.0  # loop time at which the wait in progress times out
+        self._wait_timer: asyncio.TimerHandle | None = None
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -214,6 +218,9 @@ class Emulator:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
             self._task = None
+        if self._wait_timer is not None:
+            self._wait_timer.cancel()
+            self._wait_timer = None
         for link in (self.link, self.gcs_link):
             if link is not None:
                 await link.close()
@@ -330,15 +337,28 @@ class Emulator:
         assert loop is not None
         fut: asyncio.Future[bool] = loop.create_future()
         self._answer = fut
-        timer = loop.call_later(self.lockstep_timeout_s, _resolve, fut, False)
+        self._wait_deadline = loop.time() + self.lockstep_timeout_s
+        if self._wait_timer is None:  # one timer at a time, re-armed when it fires (not one per sample)
+            self._wait_timer = loop.call_at(self._wait_deadline, self._on_wait_timer)
         try:
             answered = await fut
         finally:
-            timer.cancel()
             self._answer = None
             self._awaited = None
         if not answered:
             self.clock_counters["unanswered"] += 1
+
+    def _on_wait_timer(self) -> None:
+        """The wait timer fired: the wait in progress times out if its deadline has come (asyncio's own test of
+        a due timer), or the timer is re-armed for it (it was set for an earlier wait that was answered)."""
+        self._wait_timer = None
+        fut, loop = self._answer, self._loop
+        if fut is None or fut.done() or loop is None:
+            return  # no wait in progress: the next one arms the timer
+        if self._wait_deadline <= loop.time() + _CLOCK_RESOLUTION_S:
+            _resolve(fut, False)
+        else:
+            self._wait_timer = loop.call_at(self._wait_deadline, self._on_wait_timer)
 
     def _end_wait(self, key: int, how: str) -> None:
         if self._awaited == key:

@@ -87,28 +87,32 @@ class Streams:
                 if msg is not None:
                     out.append(msg)
             return out
+        next_due_s = math.inf  # the earliest time a stream not forced is due again (after this poll)
         for name, s in self.streams.items():
-            due = s.interval_s > 0.0 and now >= s.next_due_s - 1e-9
-            version = self._version(name) if due else None
-            news = version is None or self._sent_version.get(name) != version
-            if (due and news) or name in force:
-                if version is not None:
-                    self._sent_version[name] = version
-                msg = self._build(name)
-                if msg is not None:
-                    out.append(msg)
+            on = s.interval_s > 0.0
+            due = on and now >= s.next_due_s - 1e-9
+            forced = name in force
+            if due or forced:
+                version = self._version(name) if due else None
+                if (due and (version is None or self._sent_version.get(name) != version)) or forced:
+                    if version is not None:
+                        self._sent_version[name] = version
+                    msg = self._build(name)
+                    if msg is not None:
+                        out.append(msg)
                 if due:
                     s.next_due_s += s.interval_s
                     if s.next_due_s <= now:
                         s.next_due_s = now + s.interval_s
+            if on and not forced and s.next_due_s < next_due_s:
+                next_due_s = s.next_due_s
         for name in force:
             if name not in self.streams:
                 msg = self._build(name)
                 if msg is not None:
                     out.append(msg)
         self._poll_force = force
-        self._next_due_s = min((s.next_due_s for name, s in self.streams.items()
-                                if s.interval_s > 0.0 and name not in force), default=math.inf)
+        self._next_due_s = next_due_s
         return out
 
 
