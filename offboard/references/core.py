@@ -19,6 +19,8 @@ from offboard.references.base import SAMPLE_POSITION, SAMPLE_SIZE, SAMPLE_YAW, R
 
 def as_times(t_s: np.ndarray | float) -> np.ndarray:
     """``t_s`` as a float (N,) array (a scalar becomes one element)."""
+    if isinstance(t_s, np.ndarray) and t_s.ndim == 1 and t_s.dtype == np.float64:
+        return t_s
     return np.atleast_1d(np.asarray(t_s, dtype=float)).reshape(-1)
 
 

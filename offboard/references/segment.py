@@ -63,10 +63,12 @@ def min_jerk_sample(packed: np.ndarray, t: float) -> np.ndarray:
 
 @njit(cache=True)
 def min_jerk_sample_many(packed: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """``min_jerk_sample`` at each of ``t`` (N,): (N, 12), the very same numbers."""
-    out = np.empty((t.shape[0], 12))
+    """``min_jerk_sample`` at each of ``t`` (N,) with the constant yaw ``packed[8]``: (N, SAMPLE_SIZE) rows
+    (ψ̇_d = 0), the very same numbers."""
+    out = np.zeros((t.shape[0], SAMPLE_SIZE))
     for i in range(t.shape[0]):
-        out[i] = min_jerk_sample(packed, t[i])
+        out[i, :12] = min_jerk_sample(packed, t[i])
+        out[i, SAMPLE_YAW] = packed[8]
     return out
 
 
@@ -100,6 +102,8 @@ class MinimumJerk(ReferenceBase):
         self.t0_s, self.tf_s, self.yaw_rad = float(t0_s), float(tf_s), float(yaw_rad)
         self.packed = np.concatenate([start, end, [self.t0_s, self.tf_s, self.yaw_rad]])
         self.yaw = (ConstantYaw(self.yaw_rad) if yaw is None else yaw).bind(self.t0_s, self.tf_s, self._path_many)
+        # ψ_d = packed[8] in the compiled rows unless a profile says otherwise
+        self._constant_yaw = isinstance(self.yaw, ConstantYaw) and self.yaw.yaw_rad == self.yaw_rad
 
     def __repr__(self) -> str:
         return (f"MinimumJerk(start_m={self._start_m.tolist()}, end_m={self._end_m.tolist()}, t0_s={self.t0_s:g}, "
@@ -114,21 +118,19 @@ class MinimumJerk(ReferenceBase):
         return self._end_m
 
     def _path_many(self, t: np.ndarray) -> np.ndarray:
-        out = np.zeros((t.size, SAMPLE_SIZE))
-        out[:, :12] = min_jerk_sample_many(self.packed, t)
-        return out
+        return min_jerk_sample_many(self.packed, t)
 
     def sample_many(self, t_s: np.ndarray) -> np.ndarray:
         t = as_times(t_s)
-        out = self._path_many(t)
-        assert self.yaw is not None
-        out[:, SAMPLE_YAW], out[:, SAMPLE_YAW_RATE] = self.yaw.yaw_many(t, out)
+        out = min_jerk_sample_many(self.packed, t)
+        if not self._constant_yaw:
+            out[:, SAMPLE_YAW], out[:, SAMPLE_YAW_RATE] = self.yaw.yaw_many(t, out)
         return out
 
     @property
     def constant_yaw(self) -> bool:
         """True when ψ_d is the constant ``yaw_rad``."""
-        return isinstance(self.yaw, ConstantYaw)
+        return self._constant_yaw
 
     def shifted(self, start_m: np.ndarray, t0_s: float) -> MinimumJerk:
         """The same move (same displacement and duration) started from ``start_m`` at ``t0_s``."""
