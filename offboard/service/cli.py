@@ -124,6 +124,11 @@ def _run(args: argparse.Namespace) -> int:
     print(f"offboard run: {endpoint.url}{' (signed)' if key is not None else ''}, output {cfg.output}, up to "
           f"{cfg.max_rate_hz:g} Hz, system {cfg.target_system}; law in {law.mode} mode from {scenario.source}; "
           f"logs in {log_dir}")
+    if args.mission is not None:
+        from offboard.missions import describe
+
+        print(f"offboard run: mission {args.mission}: {describe(service.reference_template)} "
+              f"(trajectory_start: {cfg.trajectory_start})")
     try:
         result = asyncio.run(run_flight(service, endpoint, handle_signals=True))
     except LinkError as exc:

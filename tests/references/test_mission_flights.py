@@ -27,7 +27,7 @@ def test_run_mission_flies_the_missions_reference_against_the_emulator(tmp_path:
     f = asyncio.run(fly(tmp_path, "--arm", "--mission", str(REPO / "configs" / "missions" / f"{mission}.yaml"),
                         config=SERVICE, timeout_s=300.0))
     assert f.rc == 0, f.out
-    assert "flight complete" in f.out
+    assert "flight complete" in f.out and f"mission {REPO / 'configs' / 'missions' / mission}.yaml: " in f.out
     m = json.loads((tmp_path / "logs" / "metrics.json").read_text())
     print(f"{mission}: RMS {m['rms_norm_m'] * 100:.2f} cm, max {m['max_error_m'] * 100:.2f} cm over "
           f"{m['trajectory_sim_s']:.1f} s")
