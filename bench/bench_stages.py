@@ -9,6 +9,12 @@ frame, which the link now does after the answer is sent. Paced: one sample per p
 back to back: the same code in a hot loop. The event loop's wake-up and the sockets' cost are the latency
 harness' ``raw`` row (an asyncio echo that decodes nothing). The figures go to ``out/bench/stages.json``
 (``python -m bench.tables`` puts them in docs/service.md).
+
+The emulator's side of the same loop, on the default vehicle (configs/sim/default.yaml) flying SET_ATTITUDE_TARGET
+in Offboard, back to back: a vehicle step (4 ms: inner loops, 1 kHz physics, wind, sensors) with the compiled
+inner loops and with their Python composition, building and encoding the ODOMETRY of a state sample (fast path and
+pymavlink), decoding the answer (fast path and pymavlink) and handing it to the vehicle; with the cost of one
+simulated second at 250 steps and 100 samples (``emulator`` in the same file).
 """
 
 from __future__ import annotations
@@ -123,6 +129,110 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     return {name: {"p50": float(np.median(v)), "p99": float(np.percentile(v, 99))} for name, v in times.items()}
 
 
+STEP_HZ = 250.0     # the default vehicle's inner-loop steps per simulated second
+SAMPLE_HZ = 100.0   # its state samples (ODOMETRY answered one by one in lockstep)
+N_EMULATOR = 3000
+
+
+def _flying_vehicle(fused: bool):
+    """The default vehicle armed in Offboard on attitude setpoints, 1 s into its climb."""
+    from sim_bridge.config import load_sim_config
+    from sim_bridge.vehicle import Vehicle
+
+    v = Vehicle(load_sim_config(REPO / "configs" / "sim" / "default.yaml",
+                                {"vehicle": {"estimator_init_s": 0.0}}))
+    v.loops.fused = fused and v.loops.fused
+    for msg in (mavlink2.MAVLink_command_long_message(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0,
+                                                      0, 0),
+                _attitude_target(0, 0.6),
+                mavlink2.MAVLink_command_long_message(1, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)):
+        msg._header = mavlink2.MAVLink_header(msg.id, srcSystem=255, srcComponent=190)  # from a ground station
+        v.handle(msg)
+    for k in range(round(1.0 / v.dt_s)):
+        if k % 5 in (0, 2):
+            v.handle(_attitude_target(k, 0.6))
+        v.step()
+    v.poll()
+    return v
+
+
+def _attitude_target(k: int, thrust: float) -> mavlink2.MAVLink_set_attitude_target_message:
+    roll = 0.05 * np.sin(0.01 * k)
+    msg = mavlink2.MAVLink_set_attitude_target_message(
+        4 * k, 1, 1, 7, [float(np.cos(roll / 2)), float(np.sin(roll / 2)), 0.0, 0.0], 0.0, 0.0, 0.0, thrust)
+    msg._header = mavlink2.MAVLink_header(msg.id, srcSystem=255, srcComponent=190)
+    return msg
+
+
+def measure_emulator(n: int = N_EMULATOR) -> dict[str, dict[str, float]]:
+    """Median and p99 (µs) of the emulator's stages over ``n`` steps of two identical flights (compiled and Python
+    inner loops, taking turns), and the cost of a simulated second (ms) from the medians."""
+    from offboard.link.codec import FrameParser, LinkStats, encode, new_codec
+    from sim_bridge import telemetry as tm
+
+    fast_v, slow_v = _flying_vehicle(True), _flying_vehicle(False)
+    tx, ref_tx = new_codec(1, 1), new_codec(1, 1)
+    service_tx = new_codec(255, 190)
+    fast = FrameParser(new_codec(1, 1), LinkStats())
+    slow = FrameParser(new_codec(1, 1), LinkStats(), fast=False)
+    names = ("vehicle step (compiled inner loops)", "vehicle step (Python inner loops)", "ODOMETRY build",
+             "ODOMETRY encode (fast path)", "ODOMETRY encode (pymavlink)", "SET_ATTITUDE_TARGET decode (fast path)",
+             "SET_ATTITUDE_TARGET decode (pymavlink)", "SET_ATTITUDE_TARGET into the vehicle")
+    times = {name: np.empty(n) for name in names}
+    clock = time.perf_counter
+    for k in range(n):
+        frame = encode(service_tx, _attitude_target(250 + k, 0.56))
+        for v, label in ((fast_v, names[0]), (slow_v, names[1]))[::1 if k % 2 == 0 else -1]:
+            t = clock()
+            v.step()
+            times[label][k] = (clock() - t) * 1e6
+        t = clock()
+        odometry = tm.odometry(fast_v.published())
+        times["ODOMETRY build"][k] = (clock() - t) * 1e6
+        encoders = [("ODOMETRY encode (fast path)", lambda m=odometry: encode(tx, m)),
+                    ("ODOMETRY encode (pymavlink)", lambda m=odometry: m.pack(ref_tx))][::1 if k % 2 == 0 else -1]
+        for label, fn in encoders:
+            t = clock()
+            fn()
+            times[label][k] = (clock() - t) * 1e6
+        decoded = {}
+        for label, parser in [("SET_ATTITUDE_TARGET decode (fast path)", fast),
+                              ("SET_ATTITUDE_TARGET decode (pymavlink)", slow)][::1 if k % 2 == 0 else -1]:
+            t = clock()
+            decoded[label] = parser.feed_datagram(frame)
+            times[label][k] = (clock() - t) * 1e6
+        msg = decoded["SET_ATTITUDE_TARGET decode (fast path)"][0]
+        t = clock()
+        fast_v.handle(msg)
+        times["SET_ATTITUDE_TARGET into the vehicle"][k] = (clock() - t) * 1e6
+        slow_v.handle(decoded["SET_ATTITUDE_TARGET decode (pymavlink)"][0])
+        fast_v.poll()
+        slow_v.poll()
+    if not np.array_equal(fast_v.true_state().position_ned_m, slow_v.true_state().position_ned_m):
+        raise RuntimeError("the compiled and the Python inner loops flew different flights")
+    out = {name: {"p50": float(np.median(v)), "p99": float(np.percentile(v, 99))} for name, v in times.items()}
+    per_sample = sum(out[name]["p50"] for name in ("ODOMETRY build", "ODOMETRY encode (fast path)",
+                                                   "SET_ATTITUDE_TARGET decode (fast path)",
+                                                   "SET_ATTITUDE_TARGET into the vehicle"))
+    out["per simulated second, compiled + fast paths"] = {
+        "ms": (STEP_HZ * out[names[0]]["p50"] + SAMPLE_HZ * per_sample) / 1e3}
+    per_sample_slow = sum(out[name]["p50"] for name in ("ODOMETRY build", "ODOMETRY encode (pymavlink)",
+                                                        "SET_ATTITUDE_TARGET decode (pymavlink)",
+                                                        "SET_ATTITUDE_TARGET into the vehicle"))
+    out["per simulated second, Python loops + pymavlink"] = {
+        "ms": (STEP_HZ * out[names[1]]["p50"] + SAMPLE_HZ * per_sample_slow) / 1e3}
+    return out
+
+
+def _print_emulator(stages: dict[str, dict[str, float]]) -> None:
+    print(f"  emulator, default vehicle in Offboard (attitude setpoints), back to back, {N_EMULATOR} steps:")
+    for name, s in stages.items():
+        if "ms" in s:
+            print(f"    {name:46s} {s['ms']:6.2f} ms ({STEP_HZ:g} steps, {SAMPLE_HZ:g} samples)")
+        else:
+            print(f"    {name:46s} p50 {s['p50']:7.1f} us   p99 {s['p99']:7.1f} us")
+
+
 def _print(title: str, stages: dict[str, dict[str, float]]) -> None:
     print(f"  {title}")
     for name, s in stages.items():
@@ -131,13 +241,17 @@ def _print(title: str, stages: dict[str, dict[str, float]]) -> None:
     print(f"    {'sum on the path (fast paths)':32s} p50 {sum(stages[n]['p50'] for n in on_path):7.1f} us")
 
 
-def main(run: Callable[[int, bool], dict[str, dict[str, float]]] = measure_stages) -> None:
+def main(run: Callable[[int, bool], dict[str, dict[str, float]]] = measure_stages,
+         emulator: Callable[[], dict[str, dict[str, float]]] = measure_emulator) -> None:
     paced, hot = run(N_PACED, True), run(N_HOT, False)
     _print(f"paced at {RATE_HZ:g} Hz (idle between samples), {N_PACED} samples:", paced)
     _print(f"back to back, {N_HOT} samples:", hot)
+    emu = emulator()
+    _print_emulator(emu)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps({"date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-                                   "rate_hz": RATE_HZ, "paced": paced, "hot": hot}, indent=1) + "\n")
+                                   "rate_hz": RATE_HZ, "paced": paced, "hot": hot, "emulator": emu}, indent=1)
+                       + "\n")
     print(f"  figures in {RESULTS}")
 
 
