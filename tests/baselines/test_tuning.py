@@ -122,3 +122,11 @@ def test_the_search_never_evaluates_an_inadmissible_point():
     best, _, _ = search(f, SPACE, [1.0, 1.0], budget=30, seed=2, admissible=lambda p: p[0] <= 1.5)
     assert all(p[0] <= 1.5 for p in seen)
     assert 1.2 < best[0] <= 1.5  # the bowl's minimum (2) is outside: near the boundary
+
+
+def test_gains_the_controller_refuses_score_infinity_on_every_scenario():
+    from offboard.baselines.tuning import SCENARIOS, evaluate_gains
+
+    score, per = evaluate_gains("nab", NabGains(3.0, 2.0, 0.5))  # K_r1 - m Lambda1 < 0: Theorem 1 fails
+    assert score == math.inf and set(per) == {s.name for s in SCENARIOS}
+    assert all(v == math.inf for v in per.values())
