@@ -39,9 +39,11 @@ from offboard.control.law import (
     NN2_INPUTS,
     RATE_ANALYTIC,
     RATE_COMMAND_FILTER,
+    RATE_OBSERVER,
     LawParams,
     _offsets,
     inverse_kinematics,
+    observer_offset,
     position_loop,
     state_size,
     uses_backward_difference,
@@ -252,7 +254,7 @@ class _Coordinates:
     """
 
     def __init__(self, law: LawParams, plant_states: range, integrals: tuple[bool, bool], networks: tuple[bool, bool],
-                 command_filter: bool) -> None:
+                 command_filter: bool, observer: bool = False) -> None:
         L = int(law.v1.shape[1])
         o_i1, o_i2, o_w1, o_w2, o_f = _offsets(L)
         n_full = STATE_SIZE + state_size(L)
@@ -289,6 +291,11 @@ class _Coordinates:
                 e = np.zeros(n_full)
                 e[STATE_SIZE + o_f + i] = 1.0
                 add(e, e)
+        if observer:
+            for i in range(6):
+                e = np.zeros(n_full)
+                e[STATE_SIZE + observer_offset(L) + i] = 1.0
+                add(e, e)
         self.E = np.column_stack(cols)
         self.P = np.vstack(rows)
 
@@ -311,7 +318,7 @@ def _network1_rate(law: LawParams, z: np.ndarray, mu1: np.ndarray, r1: np.ndarra
     """dŴ1/dt of law (35) (packed, the whole controller state's length), with ‖r‖ = ‖r1‖."""
     o_w1 = _offsets(L)[2]
     out = np.zeros(z.shape[0])
-    tuning_law(law.gain1, mu1, r1, z, o_w1, law.kappa, float(np.linalg.norm(r1)), out, o_w1)
+    tuning_law(law.gain1, mu1, r1, z, o_w1, law.kappa / law.weight_scale1, float(np.linalg.norm(r1)), out, o_w1)
     return out
 
 
@@ -355,10 +362,11 @@ def attitude_loop_poles(law: LawParams, sigma_kg_m2: np.ndarray) -> tuple[np.nda
 
 def torque_output_poles(law: LawParams, plant: PaperPlantParams) -> tuple[np.ndarray, int]:
     """Poles (1/s) of the whole law on ``plant`` (torque output): the plant, both integrals, both networks and,
-    with that rate source, the command filter."""
+    with those rate sources, the command filter or the velocity observer."""
     law = linearizable(law)
     coords = _Coordinates(law, range(STATE_SIZE), (True, True), (_learns(law.gain1), _learns(law.gain2)),
-                          law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER)
+                          law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER,
+                          law.mode == MODE_PAPER and law.rate_source == RATE_OBSERVER)
     hover_segment = np.zeros(9)  # a minimum-jerk segment packed (start, end, t0, tf, yaw): hover at the origin
     params = (plant, law, hover_segment, np.zeros(MEMORY_SIZE), np.zeros(2))
     return coords.poles(lambda xz: closed_loop_derivative(0.0, xz, params))

@@ -38,6 +38,12 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.yam
 CORIOLIS_FORMS = {"listing": CORIOLIS_LISTING, "christoffel": CORIOLIS_CHRISTOFFEL}
 OUTPUTS = ("attitude", "torque")
 POSITION_GAINS = ("Lambda1", "K_r1", "K_i1")
+LEARNING_RATE_UNITS = ("absolute", "normalized")
+NETWORK_POSITION_INPUTS = ("absolute", "relative")
+# The bound on each ||W||_F when weight_norm_max is not given (null turns it off), in the networks' units
+# (LawParams.weight_scale1/2: N and N m with absolute learning rates, m/s^2 and rad/s^2 normalized). With
+# mu in (0, 1)^L the network's output is at most this times sqrt(L): 0.65 g for L = 10 when normalized.
+DEFAULT_WEIGHT_NORM_MAX = 2.0
 
 # What a zero (or singular) gain turns off, one line each.
 SWITCHED_OFF = {
@@ -74,6 +80,16 @@ class ControllerConfig:
     sigma_kg_m2: np.ndarray
     envelope_max_tilt_rad: float
     switched_off: tuple[str, ...]
+
+
+def network_scales(mass_kg: float, sigma_kg_m2: np.ndarray) -> tuple[float, float]:
+    """The networks' natural units for normalized learning rates: ``(m, Ī)`` with ``Ī = trace(Σ)/3`` (kg, kg m²).
+
+    ``learning_rates: normalized`` multiplies F1 by m and F2 by Ī (and divides κ by them, and multiplies the weight
+    bound by them, network by network): Ŵ1ᵀμ1/m and Ŵ2ᵀμ2/Ī, the accelerations the networks estimate, then evolve
+    at the same rate for the same sliding errors on any vehicle.
+    """
+    return float(mass_kg), float(np.trace(np.asarray(sigma_kg_m2, dtype=float)) / 3.0)
 
 
 @dataclass(frozen=True)
@@ -364,9 +380,24 @@ def read_controller(cs: Section, base_dir: Path, output: str | None = None,
     bandwidth = fs.number("bandwidth_rad_s", 200.0, positive=True)
     damping = fs.number("damping", 1.0, positive=True)
     fs.close()
+    obs = cs.section("observer")
+    observer_bandwidth = obs.number("bandwidth_rad_s", 10.0, positive=True)
+    obs.close()
+    units = cs.string("learning_rates", "absolute", choices=LEARNING_RATE_UNITS)
+    scale1, scale2 = network_scales(mass, sigma_nominal) if units == "normalized" else (1.0, 1.0)
+    F1, F2 = F1 * scale1, F2 * scale2
+    ns = cs.section("network_inputs")
+    relative = ns.string("position", "absolute", choices=NETWORK_POSITION_INPUTS) == "relative"
+    length = ns.number("length_m", 1.0, positive=True)
+    speed = ns.number("speed_m_s", 1.0, positive=True)
+    ns.close()
     min_fz = cs.number("min_vertical_force_n", 1e-6, positive=True)
-    wmax_raw = cs.raw("weight_norm_max", None)
-    wmax = math.inf if wmax_raw is None else cs.number("weight_norm_max", positive=True)
+    if not cs.has("weight_norm_max"):
+        wmax = DEFAULT_WEIGHT_NORM_MAX
+    elif cs.raw("weight_norm_max") is None:
+        wmax = math.inf
+    else:
+        wmax = cs.number("weight_norm_max", positive=True)
     es = cs.section("attitude_envelope")
     max_tilt = es.number("max_tilt_rad", 1.2, positive=True, max_value=math.pi / 2 - 1e-3)
     es.close()
@@ -380,6 +411,8 @@ def read_controller(cs: Section, base_dir: Path, output: str | None = None,
             k_i1=g["K_i1"], k_i2=g["K_i2"], gain1=F1, gain2=F2, kappa=kappa, v1=v1, v2=v2,
             mode=MODES[mode], rate_source=RATE_SOURCES[rate_source], filter_bandwidth_rad_s=bandwidth,
             filter_damping=damping, min_vertical_force_n=min_fz, weight_norm_max=wmax,
+            weight_scale1=scale1, weight_scale2=scale2, nn_relative_position=relative, nn_length_m=length,
+            nn_speed_m_s=speed, observer_bandwidth_rad_s=observer_bandwidth,
         )
 
     def config(out: str | None) -> ControllerConfig:

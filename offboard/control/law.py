@@ -27,10 +27,28 @@ written once here and shared by the offline replication (``offboard.replicate``)
     ``RATE_BACKWARD_DIFFERENCE``
         The listing's backward difference of ``e2`` (as in faithful mode) with eq. (13)'s sign: the listing
         with the printed sign, i.e. the Octave reference's ``paper_sign`` variant (``uses_backward_difference``).
+    ``RATE_OBSERVER``
+        As ``RATE_ANALYTIC``, but ``ζ̈`` in ``dF̂_d/dt`` is the estimate of a velocity observer instead of the model
+        acceleration: ``v̂' = a_m + d̂ + 2ω_o (ζ̇ − v̂)``, ``d̂' = ω_o² (ζ̇ − v̂)``, ``ζ̈ ≈ a_m + d̂`` with
+        ``a_m = u e(η)/m − g e_z`` (ω_o = ``observer_bandwidth_rad_s``). ``d̂`` is every acceleration the thrust
+        does not explain (wind, a mass error, drag, the networks' A_xyz), measured through the velocity: a steady
+        unmodelled force no longer biases η̇_d. The controller starts ``v̂`` at the first measured velocity.
+
+Network inputs: ``X1 = (ζ, r1, η, η̇)`` and ``X2 = (η, r1, r2)`` as printed by default. With
+``nn_relative_position`` the position input is ``ζ − ζ_d`` instead of ``ζ`` (so the sigmoids do not saturate far
+from the origin); the position input is divided by ``nn_length_m`` and r1 (both networks) by ``nn_speed_m_s``
+(1 and 1: as printed).
+
+Units of the networks: ``weight_scale1`` (kg) and ``weight_scale2`` (kg m²) are the networks' natural units
+(1 and 1: absolute, as printed). The tuning laws use ``κ / weight_scale`` for each network, and the weight bound of
+each is ``weight_norm_max · weight_scale``; with the configuration's ``learning_rates: normalized`` (F1 = f1·m,
+F2 = f2·Ī, ``offboard.config``) the networks then learn an acceleration, whatever the vehicle's mass and inertia.
 
 Packed controller state ``z`` (``state_size(L)``,)::
 
-    z = (∫r1 (3), ∫r2 (3), Ŵ1 (3L, column-major L×3), Ŵ2 (3L), η_c (3), η̇_c (3))
+    z = (∫r1 (3), ∫r2 (3), Ŵ1 (3L, column-major L×3), Ŵ2 (3L), η_c (3), η̇_c (3), v̂ (3), d̂ (3))
+
+(v̂, d̂: the velocity observer of ``RATE_OBSERVER``, m/s and m/s², paper frame; zero and still otherwise.)
 
 Plant state ``x`` (12,) as in ``offboard.dynamics.paper_plant``. All angles rad, forces N, torques N·m
 (generalized, on η).
@@ -60,8 +78,9 @@ MODES = {"faithful": MODE_FAITHFUL, "paper": MODE_PAPER}
 RATE_ANALYTIC = 0
 RATE_COMMAND_FILTER = 1
 RATE_BACKWARD_DIFFERENCE = 2
+RATE_OBSERVER = 3
 RATE_SOURCES = {"analytic": RATE_ANALYTIC, "command_filter": RATE_COMMAND_FILTER,
-                "backward_difference": RATE_BACKWARD_DIFFERENCE}
+                "backward_difference": RATE_BACKWARD_DIFFERENCE, "observer": RATE_OBSERVER}
 
 STATUS_OK = 0
 STATUS_NO_UPWARD_FORCE = 1
@@ -76,7 +95,8 @@ MEM_E2_OLD = 0  # 3
 MEM_T_OLD = 3
 MEM_E2DOT_OLD = 4  # 3
 MEM_ETA_D_PREV = 7  # 3
-MEMORY_SIZE = 10
+MEM_OBSERVER_READY = 10  # 1 once the online controller has started the observer's v̂ on a measured velocity
+MEMORY_SIZE = 11
 
 # outputs of one law evaluation
 OUT_U = 0
@@ -97,7 +117,8 @@ class LawParams(NamedTuple):
     """Parameters of the law, in the form the kernels take (see ``offboard.config`` for the YAML keys).
 
     Matrices are (3, 3) unless noted; ``gain1``/``gain2`` are the paper's F1/F2 (L, L); ``v1`` (12, L) and
-    ``v2`` (9, L) the fixed input weights.
+    ``v2`` (9, L) the fixed input weights. The fields after ``weight_norm_max`` have defaults that leave the law
+    as printed (module docstring: network inputs, units of the networks, ``RATE_OBSERVER``).
     """
 
     mass_kg: float
@@ -119,11 +140,23 @@ class LawParams(NamedTuple):
     filter_damping: float
     min_vertical_force_n: float
     weight_norm_max: float
+    weight_scale1: float = 1.0
+    weight_scale2: float = 1.0
+    nn_relative_position: bool = False
+    nn_length_m: float = 1.0
+    nn_speed_m_s: float = 1.0
+    observer_bandwidth_rad_s: float = 10.0
 
 
 def state_size(hidden_units: int) -> int:
     """Length of the packed controller state for ``L`` hidden units."""
-    return 12 + 6 * hidden_units
+    return 18 + 6 * hidden_units
+
+
+@njit(cache=True)
+def observer_offset(L: int) -> int:
+    """Offset of the velocity observer's ``(v̂ (3), d̂ (3))`` in the packed state (after the command filter)."""
+    return 12 + 6 * L
 
 
 @njit(cache=True)
@@ -169,8 +202,10 @@ def position_loop(
     e1_dot = ref[3:6] - x[3:6]
     r1 = e1_dot + mv(p.lambda1, e1)
     X1 = np.empty(NN1_INPUTS)
-    X1[0:3] = x[0:3]
-    X1[3:6] = r1
+    for i in range(3):
+        pos = x[i] - ref[i] if p.nn_relative_position else x[i]
+        X1[i] = pos / p.nn_length_m
+        X1[3 + i] = r1[i] / p.nn_speed_m_s
     X1[6:12] = x[6:12]
     mu1 = hidden_layer(p.v1, X1)
     y1 = network_output(z, o_w1, L, NN_OUTPUTS, mu1)
@@ -221,7 +256,8 @@ def desired_angle_rates(
 
     The model acceleration ``ζ̈ ≈ (u e(η) − Ŵ1ᵀμ1)/m − g e_z`` is taken in the paper frame (north, east, up):
     ``e(η)`` is eq. (5)'s thrust direction of the measured θ, φ in the heading frame, rotated by the measured
-    ψ about the vertical (``R = Rz(ψ) Rx(φ) Ry(θ)``, ``offboard.frames``). ``dF̂_d/dt`` is then taken into the
+    ψ about the vertical (``R = Rz(ψ) Rx(φ) Ry(θ)``, ``offboard.frames``); with ``RATE_OBSERVER`` it is
+    ``u e(η)/m − g e_z + d̂`` (the observer's). ``dF̂_d/dt`` is then taken into the
     desired heading frame (``yaw_d``) as the inverse kinematics takes ``F̂_d``; that frame turns at ψ̇_d
     (``ref[13]``), which adds ``ψ̇_d f_y`` to ``d f_x/dt`` and ``−ψ̇_d f_x`` to ``d f_y/dt``.
     """
@@ -231,15 +267,21 @@ def desired_angle_rates(
     hy = math.cos(th) * math.sin(phi)
     cp, sp = math.cos(psi), math.sin(psi)
     thrust_dir = np.array([cp * hx - sp * hy, sp * hx + cp * hy, math.cos(th) * math.cos(phi)])
-    acc = (u * thrust_dir - y1) / m
+    L = p.v1.shape[1]
+    if p.rate_source == RATE_OBSERVER:
+        o_d = observer_offset(L) + 3
+        acc = u * thrust_dir / m + z[o_d : o_d + 3]
+    else:
+        acc = (u * thrust_dir - y1) / m
     acc[2] -= p.gravity_m_s2
     e1_dot = ref[3:6] - x[3:6]
     r1_dot = (ref[6:9] - acc) + mv(p.lambda1, e1_dot)
     X1_dot = np.zeros(NN1_INPUTS)
-    X1_dot[0:3] = x[3:6]
-    X1_dot[3:6] = r1_dot
+    for i in range(3):
+        vel = x[3 + i] - ref[3 + i] if p.nn_relative_position else x[3 + i]
+        X1_dot[i] = vel / p.nn_length_m
+        X1_dot[3 + i] = r1_dot[i] / p.nn_speed_m_s
     X1_dot[6:9] = x[9:12]
-    L = p.v1.shape[1]
     mu1_dot = mu1 * (1.0 - mu1) * mtv(p.v1, X1_dot)
     y1_dot = network_output(z, _offsets(L)[2], L, NN_OUTPUTS, mu1_dot)
     F_dot = (
@@ -301,7 +343,7 @@ def evaluate(
             memory[MEM_E2_OLD + i] = e2[i]
             memory[MEM_E2DOT_OLD + i] = e2_dot[i]
         memory[MEM_T_OLD] = t
-    elif p.rate_source == RATE_ANALYTIC:
+    elif p.rate_source == RATE_ANALYTIC or p.rate_source == RATE_OBSERVER:
         e2[0] = _wrap(yaw_d - eta[0])
         e2[1] = th_d - eta[1]
         e2[2] = phi_d - eta[2]
@@ -315,7 +357,8 @@ def evaluate(
     r2 = e2_dot + mv(p.lambda2, e2)
     X2 = np.empty(NN2_INPUTS)
     X2[0:3] = eta
-    X2[3:6] = r1
+    for i in range(3):
+        X2[3 + i] = r1[i] / p.nn_speed_m_s
     X2[6:9] = r2
     mu2 = hidden_layer(p.v2, X2)
     y2 = network_output(z, o_w2, L, NN_OUTPUTS, mu2)
@@ -326,8 +369,8 @@ def evaluate(
     z_dot[3:6] = r2
     if learn:
         r_norm = math.sqrt(np.sum(r1 * r1) + np.sum(r2 * r2))
-        tuning_law(p.gain1, mu1, r1, z, o_w1, p.kappa, r_norm, z_dot, o_w1)
-        tuning_law(p.gain2, mu2, r2, z, o_w2, p.kappa, r_norm, z_dot, o_w2)
+        tuning_law(p.gain1, mu1, r1, z, o_w1, p.kappa / p.weight_scale1, r_norm, z_dot, o_w1)
+        tuning_law(p.gain2, mu2, r2, z, o_w2, p.kappa / p.weight_scale2, r_norm, z_dot, o_w2)
     else:
         z_dot[o_w1 : o_f] = 0.0
     if p.mode == MODE_PAPER and p.rate_source == RATE_COMMAND_FILTER:
@@ -338,6 +381,19 @@ def evaluate(
             z_dot[o_f + 3 + i] = w * w * (cmd[i] - z[o_f + i]) - 2.0 * zeta * w * z[o_f + 3 + i]
     else:
         z_dot[o_f : o_f + 6] = 0.0
+    o_o = observer_offset(L)
+    if p.mode == MODE_PAPER and p.rate_source == RATE_OBSERVER:
+        w = p.observer_bandwidth_rad_s
+        c, s = math.cos(eta[0]), math.sin(eta[0])
+        hx, hy = -math.sin(eta[1]), math.cos(eta[1]) * math.sin(eta[2])
+        a_m = np.array([c * hx - s * hy, s * hx + c * hy, math.cos(eta[1]) * math.cos(eta[2])]) * (u / p.mass_kg)
+        a_m[2] -= p.gravity_m_s2
+        for i in range(3):
+            innovation = x[3 + i] - z[o_o + i]
+            z_dot[o_o + i] = a_m[i] + z[o_o + 3 + i] + 2.0 * w * innovation
+            z_dot[o_o + 3 + i] = w * w * innovation
+    else:
+        z_dot[o_o : o_o + 6] = 0.0
 
     out[OUT_U] = u
     out[OUT_TAU : OUT_TAU + 3] = tau
@@ -375,15 +431,18 @@ def initialize_filter(t: float, x: np.ndarray, ref: np.ndarray, yaw_d: float, z:
 
 
 @njit(cache=True)
-def bound_weights(z: np.ndarray, L: int, weight_norm_max: float) -> None:
-    """Project each Ŵ back onto the ball ``‖Ŵ‖_F <= weight_norm_max`` (no-op for an infinite bound)."""
+def bound_weights(z: np.ndarray, L: int, weight_norm_max: float, scale1: float = 1.0, scale2: float = 1.0) -> None:
+    """Project Ŵ1 back onto the ball ``‖Ŵ1‖_F <= weight_norm_max · scale1`` and Ŵ2 onto
+    ``‖Ŵ2‖_F <= weight_norm_max · scale2`` (the networks' units, ``LawParams.weight_scale*``; no-op for an
+    infinite bound)."""
     if not math.isfinite(weight_norm_max):
         return
     _, _, o_w1, o_w2, o_f = _offsets(L)
-    for lo, hi in ((o_w1, o_w2), (o_w2, o_f)):
+    for lo, hi, scale in ((o_w1, o_w2, scale1), (o_w2, o_f, scale2)):
+        bound = weight_norm_max * scale
         n = math.sqrt(np.sum(z[lo:hi] ** 2))
-        if n > weight_norm_max:
-            z[lo:hi] *= weight_norm_max / n
+        if n > bound:
+            z[lo:hi] *= bound / n
 
 
 @njit(cache=True)
@@ -414,8 +473,9 @@ def controller_step(
     """The online, sampled form: advance ``z`` over ``dt`` (s) then evaluate the law at ``t``.
 
     ∫r and Ŵ advance by forward Euler with the derivative of the previous sample (zero-order hold); the command
-    filter advances with its previous input held. Ŵ is then bounded (``weight_norm_max``). ``z_dot`` holds the
-    derivative between calls.
+    filter advances with its previous input held; the velocity observer (``RATE_OBSERVER``) by forward Euler,
+    whatever the learning and the saturation, and starts at the first call on the measured velocity. Ŵ is then
+    bounded (``weight_norm_max``). ``z_dot`` holds the derivative between calls.
 
     ``saturated`` (6,) says which outputs of the previous sample could not be applied in full over this
     interval (non-zero = saturated): entries 0-2 the force axes (north, east, up), entries 3-5 the torque axes
@@ -425,6 +485,15 @@ def controller_step(
     """
     L = p.v1.shape[1]
     o_f = _offsets(L)[4]
+    o_o = observer_offset(L)
+    observer = p.mode == MODE_PAPER and p.rate_source == RATE_OBSERVER
+    if observer and memory[MEM_OBSERVER_READY] == 0.0:
+        z[o_o : o_o + 3] = x[3:6]
+        z[o_o + 3 : o_o + 6] = 0.0
+        memory[MEM_OBSERVER_READY] = 1.0
+    elif observer and dt > 0.0:
+        for i in range(o_o, o_o + 6):
+            z[i] += dt * z_dot[i]
     if dt > 0.0:
         learn_now = learn
         for i in range(6):
@@ -440,7 +509,7 @@ def controller_step(
             prev = memory[MEM_ETA_D_PREV : MEM_ETA_D_PREV + 3].copy()
             prev[0] = z[o_f] + _wrap(prev[0] - z[o_f])
             _advance_filter(z, o_f, prev, dt, p.filter_bandwidth_rad_s, p.filter_damping)
-        bound_weights(z, L, p.weight_norm_max)
+        bound_weights(z, L, p.weight_norm_max, p.weight_scale1, p.weight_scale2)
     status = evaluate(t, x, ref, yaw_d, z, memory, p, out, z_dot, learn)
     if status == STATUS_OK:
         memory[MEM_ETA_D_PREV : MEM_ETA_D_PREV + 3] = out[OUT_ETA_D : OUT_ETA_D + 3]
