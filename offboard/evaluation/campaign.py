@@ -226,11 +226,14 @@ def _digest(parts: Iterable[bytes]) -> str:
 
 
 def _fingerprint(spec: CampaignSpec) -> str:
-    """What every run of this campaign shares: the vehicle's, the law's and the gains' file contents, the rate,
-    the hold and the error bound."""
+    """What every run of this campaign shares: the project's version, the vehicle's, the law's and the gains' file
+    contents, the rate, the hold and the error bound. (Files these files name, e.g. weight tables, are not read
+    here; nor is the code between two versions: start a new table after changing either.)"""
+    from offboard import __version__
+
     files = [spec.vehicle_config, spec.controller_config] + ([spec.gains] if spec.gains else [])
     return _digest([p.read_bytes() for p in files]
-                   + [json.dumps([spec.rate_hz, spec.hold_s, spec.max_error_m]).encode()])
+                   + [json.dumps([__version__, spec.rate_hz, spec.hold_s, spec.max_error_m]).encode()])
 
 
 def _mission_digest(spec: CampaignSpec, mission: Path) -> str:
