@@ -56,6 +56,8 @@ controller:                   # alone enough for the law in your own simulation 
   attitude_envelope:
     max_tilt_rad: 1.2         # rad: Theorem 1's K_r2 - J Lambda2 > 0 is checked for |theta|, |phi| <= this
 
+# The reference (also readable as reference:, the same schema: minimum_jerk, hover, waypoints, circle, lemniscate,
+# csv, with a yaw profile; see offboard/missions.py and docs/missions.md). --mission FILE replaces it.
 trajectory:
   type: minimum_jerk          # Section V's quintic, held after tf
   start_m: [0.0, 0.0, 0.0]
