@@ -109,6 +109,11 @@ class InnerLoops:
         The motors' true thrust-curve factor (the physics; the vehicle compensates with THR_MDL_FAC).
     request_mode
         Called to leave AUTO_TAKEOFF for AUTO_LOITER when the takeoff altitude is reached.
+
+    Notes
+    -----
+    ``rate_sp`` (rad/s, FRD), ``torque_sp`` (normalized) and ``unallocated`` are the last step's values; the
+    compiled step writes them in place, so a caller keeping one across steps takes a copy.
     """
 
     def __init__(self, params: ParamStore, nominal: NominalModel, limits: VehicleLimits,
