@@ -8,6 +8,8 @@ import math
 import time
 from pathlib import Path
 
+from offboard.service.config import CONTROLLERS
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``run`` and ``demo`` to the ``offboard`` command."""
@@ -23,6 +25,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--controller-config", type=Path, default=None,
                      help="the law's scenario file (default: controller_config of the service settings)")
     run.add_argument("--mode", choices=("paper", "faithful"), default=None, help="the law's mode")
+    run.add_argument("--controller", choices=CONTROLLERS, default=None,
+                     help="what flies the vehicle (default loop.controller of the service settings, nab): the law"
+                          " (nab), the law with frozen networks (nab-frozen), geometric SE(3) (se3, se3-integral),"
+                          " or the vehicle's own position controller fed the reference as SET_POSITION_TARGET_LOCAL_NED"
+                          " (px4-position)")
+    run.add_argument("--gains", type=Path, default=None, metavar="FILE",
+                     help="the controller's gains from this file (configs/baselines/gains.yaml; default loop.gains,"
+                          " else the controller's defaults)")
     run.add_argument("--output", choices=("attitude", "torque"), default=None, help="setpoint type")
     run.add_argument("--rate", type=float, default=None, metavar="HZ", help="maximum control rate")
     run.add_argument("--arm", action="store_true", help="arm the vehicle from here")
@@ -50,6 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="setpoint type (attitude: the rigid-body vehicle with its PX4-like inner loop;"
                            " torque: the paper's plant)")
     demo.add_argument("--realtime", action="store_true", help="pace by the wall clock instead of lockstep")
+    demo.add_argument("--controller", choices=CONTROLLERS, default="nab",
+                      help="what flies the vehicle (as offboard run --controller; default nab)")
     demo.add_argument("--no-figures", action="store_true", help="skip the figures")
     demo.add_argument("--mission", type=Path, default=None, metavar="FILE",
                       help="fly the reference of this mission file (configs/missions/*.yaml) instead of the paper's"
@@ -75,6 +87,10 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
         changes["takeover"] = True
     if args.end is not None:
         changes["end_action"] = args.end
+    if args.controller is not None:
+        changes["controller"] = args.controller
+    if args.gains is not None:
+        changes["gains"] = args.gains
     if args.target_system is not None:
         changes["target_system"] = args.target_system
     return cfg.with_overrides(**changes)
@@ -106,6 +122,8 @@ def _run(args: argparse.Namespace) -> int:
     from offboard.configtools import ConfigError
 
     key = signing_key_option(args.signing_key)
+    if args.gains is not None and not args.gains.is_file():
+        raise UserError(f"--gains: file not found: {args.gains}")
     cfg = _service_config(args)
     try:
         scenario = load_config(cfg.controller_config, output=cfg.output)
@@ -113,17 +131,15 @@ def _run(args: argparse.Namespace) -> int:
         if args.controller_config is None:
             raise
         raise UserError(f"--controller-config: {exc}") from None
-    if not args.force:
-        message = _unstable(scenario, cfg.output, args.mode)
+    if not args.force and cfg.controller in ("nab", "nab-frozen"):
+        message = _unstable(scenario, cfg.output, args.mode, cfg.controller, cfg.gains)
         if message is not None:
             raise UserError(message)
     log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
     service = build_service(cfg, log_dir, scenario=scenario, mode=args.mode, mission=args.mission)
     service.signing_key = key
-    law = service.make_controller()
-    print(f"offboard run: {endpoint.url}{' (signed)' if key is not None else ''}, output {cfg.output}, up to "
-          f"{cfg.max_rate_hz:g} Hz, system {cfg.target_system}; law in {law.mode} mode from {scenario.source}; "
-          f"logs in {log_dir}")
+    print(f"offboard run: {endpoint.url}{' (signed)' if key is not None else ''}, {_flown_by(service, cfg)}, up "
+          f"to {cfg.max_rate_hz:g} Hz, system {cfg.target_system}; {scenario.source}; logs in {log_dir}")
     if args.mission is not None:
         from offboard.missions import describe
 
@@ -138,15 +154,37 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
-def _unstable(scenario, output: str, mode: str | None) -> str | None:  # scenario: ScenarioConfig
-    """The one-line refusal of a law that is unstable at hover with ``output``, or None (``offboard.analysis``)."""
+def _flown_by(service, cfg) -> str:  # service: OffboardService, cfg: ServiceConfig
+    """What flies: the controller (and its gains' file), its mode for the law, and the setpoints it sends."""
+    from offboard.service.config import PX4_POSITION
+
+    if cfg.controller == PX4_POSITION:
+        return (f"controller {PX4_POSITION}: the reference as SET_POSITION_TARGET_LOCAL_NED to the vehicle's "
+                "position controller")
+    gains = f" (gains {cfg.gains})" if cfg.gains is not None else ""
+    mode = getattr(service.make_controller(), "mode", None)
+    law = f" in {mode} mode" if cfg.controller in ("nab", "nab-frozen") and mode else ""
+    return f"controller {cfg.controller}{law}{gains}, output {cfg.output}"
+
+
+def _unstable(scenario, output: str, mode: str | None, controller: str = "nab",
+              gains_file: Path | None = None) -> str | None:  # scenario: ScenarioConfig
+    """The one-line refusal of a law (``nab``, ``nab-frozen``, with the position gains of ``gains_file`` when
+    given) that is unstable at hover with ``output``, or None (``offboard.analysis``)."""
     import dataclasses
 
     from offboard.analysis import check_controller, refusal
+    from offboard.service.runner import controller_gains
 
     if scenario.controller is None:
         return None
     law = scenario.with_mode(mode).law if mode is not None else scenario.law
+    gains = controller_gains(controller, gains_file)
+    if gains is not None:
+        try:
+            law = gains.applied_to(law)
+        except ValueError as exc:
+            return f"{gains_file}: controllers.{controller}.gains: {exc}"
     return refusal(check_controller(dataclasses.replace(scenario.controller, law=law), output), scenario.source)
 
 
@@ -154,4 +192,4 @@ def _demo(args: argparse.Namespace) -> int:
     from offboard.service.demo import run_demo
 
     return run_demo(args.out, output=args.output, lockstep=not args.realtime, figures=not args.no_figures,
-                    mission=args.mission)
+                    mission=args.mission, controller=args.controller)

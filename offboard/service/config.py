@@ -18,6 +18,8 @@ from offboard.configtools import ConfigError, Section, load_yaml
 
 GRAVITY_M_S2 = 9.81
 OUTPUTS = ("attitude", "torque")
+PX4_POSITION = "px4-position"  # no law: the reference streamed to the vehicle's own position controller
+CONTROLLERS = ("nab", "nab-frozen", "se3", "se3-integral", PX4_POSITION)
 STATE_SOURCES = ("auto", "odometry", "local_position")
 ACTIONS = ("hold", "land")
 
@@ -63,6 +65,8 @@ class ServiceConfig:
     stream_rate_hz: float = 0.0  # 0: max_rate_hz
     state_source: str = "auto"
     output: str = "attitude"
+    controller: str = "nab"  # CONTROLLERS: what makes the setpoints (offboard.baselines, or the vehicle's own)
+    gains: Path | None = None  # a gains file (offboard.baselines.load_gains) for the controller; None: its defaults
     feedforward_rates: bool = False
     thrust_at_current_tilt: bool = True  # attitude output: thrust for the demanded vertical force at the current tilt
     read_vehicle_params: bool = True
@@ -129,6 +133,19 @@ def load_vehicle(path: str | Path) -> VehicleModel:
     return vehicle
 
 
+def _gains_path(loop: Section, base: Path) -> Path | None:
+    """``loop.gains``: a gains file relative to the service file (None when absent or null)."""
+    name = loop.raw("gains", None)
+    if name is None:
+        return None
+    if not isinstance(name, str) or not name:
+        raise loop.error("gains", "must be the path of a gains file (configs/baselines/*.yaml)")
+    path = base / name
+    if not path.is_file():
+        raise loop.error("gains", f"file not found: {path}")
+    return path
+
+
 def load_service_config(path: str | Path) -> ServiceConfig:
     """Read ``configs/service.yaml``; file references are relative to the file's directory."""
     src = str(path)
@@ -157,6 +174,8 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         stream_rate_hz=loop.number("stream_rate_hz", 0.0, min_value=0.0),
         state_source=loop.string("state_source", "auto", choices=STATE_SOURCES),
         output=loop.string("output", "attitude", choices=OUTPUTS),
+        controller=loop.string("controller", "nab", choices=CONTROLLERS),
+        gains=_gains_path(loop, base),
         feedforward_rates=loop.boolean("feedforward_rates", False),
         thrust_at_current_tilt=loop.boolean("thrust_at_current_tilt", True),
         read_vehicle_params=loop.boolean("read_vehicle_params", True),

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from offboard.baselines.factory import Gains, load_gains, make_controller
 from offboard.config import ScenarioConfig, load_config
 from offboard.configtools import ConfigError
 from offboard.control.controller import NeuroAdaptiveBackstepping, check_flyable
@@ -18,7 +19,8 @@ from offboard.control.types import VehicleState
 from offboard.link import Endpoint
 from offboard.missions import check_tilt, load_mission
 from offboard.references import hover
-from offboard.service.config import ServiceConfig
+from offboard.service.config import PX4_POSITION, ServiceConfig
+from offboard.service.position_target import PositionTargetStreamer
 from offboard.service.service import Controller, FlightResult, OffboardService
 from offboard.service.step import warm_up
 
@@ -26,14 +28,51 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
 
 
-def controller_factory(scenario: ScenarioConfig, mode: str | None = None) -> Callable[[], Controller]:
-    """A factory of fresh controllers for ``scenario``; compiles (or loads) the law's kernels once, now."""
-    warm = NeuroAdaptiveBackstepping.from_config(scenario, mode)
+def controller_gains(name: str, gains_file: Path | None, flag: str = "--gains") -> Gains | None:
+    """The gains of controller ``name`` in ``gains_file`` (None without a file: the controller's defaults).
+
+    Raises
+    ------
+    ConfigError
+        A bad gains file (naming its key), a file that lists no gains for ``name``, or gains given to
+        ``px4-position`` (its gains are the vehicle's own MPC_* parameters).
+    """
+    if gains_file is None:
+        return None
+    if name == PX4_POSITION:
+        raise ConfigError(flag, "", f"{PX4_POSITION} takes no gains: the vehicle's position controller flies "
+                                    "with its own MPC_* parameters")
+    table = load_gains(gains_file)
+    if name not in table:
+        raise ConfigError(str(gains_file), "controllers", f"lists no gains for {name} (it has "
+                                                           f"{', '.join(table)})")
+    return table[name]
+
+
+def controller_factory(scenario: ScenarioConfig, mode: str | None = None, name: str = "nab",
+                       gains: Gains | None = None) -> Callable[[], Controller]:
+    """A factory of fresh controllers ``name`` (``offboard.service.config.CONTROLLERS``) for ``scenario`` (the
+    law's mode ``mode``); compiles (or loads) the controller's kernels once, now.
+
+    ``nab`` without gains is the law exactly as configured (``NeuroAdaptiveBackstepping.from_config``); with
+    gains, or any other controller, ``offboard.baselines.make_controller`` builds it (``px4-position``: the
+    reference streamed as position targets, ``offboard.service.position_target``).
+    """
+    flown = scenario.with_mode(mode) if mode is not None else scenario
+    make: Callable[[], Controller]
+    if name == PX4_POSITION:
+        return PositionTargetStreamer
+    if name == "nab" and gains is None:
+        make = lambda: NeuroAdaptiveBackstepping.from_config(scenario, mode)  # noqa: E731
+    else:
+        start = hover(np.zeros(3))
+        make = lambda: make_controller(name, flown, start, gains)  # noqa: E731
+    warm = make()
     warm.set_reference(hover(np.zeros(3)))
     rest = VehicleState(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
     warm.update(0.0, rest)
     warm.update(0.01, rest)
-    return lambda: NeuroAdaptiveBackstepping.from_config(scenario, mode)
+    return make
 
 
 def with_mission(scenario: ScenarioConfig, mission: Path | None) -> tuple[ScenarioConfig, str, str]:
@@ -51,11 +90,14 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     """The service for ``cfg``, its controller from ``cfg.controller_config`` (or ``scenario``), flying the
     scenario's reference or that of the ``mission`` file.
 
+    The controller is ``cfg.controller`` with the gains of ``cfg.gains`` (``controller_factory``).
+
     Raises
     ------
     ConfigError
         A bad mission file, or a reference whose acceleration needs more tilt than the service's
-        ``safety.max_tilt_deg`` (naming the file the reference came from).
+        ``safety.max_tilt_deg`` (naming the file the reference came from); a bad gains file; ``px4-position``
+        with torque output.
     """
     if scenario is None:
         scenario = load_config(cfg.controller_config, output=cfg.output)
@@ -63,15 +105,24 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     check_tilt(scenario.reference, cfg.max_tilt_rad, scenario.law.gravity_m_s2, ref_source, ref_key,
                f"safety.max_tilt_deg of {cfg.source}:")
     flown = scenario.with_mode(mode) if mode is not None else scenario
-    try:
-        check_flyable(flown.law, flown.reference)
-    except ValueError as exc:
-        if mode is not None:  # the flag chose the mode: name the flag
-            raise ConfigError("--mode", "", str(exc)) from None
-        raise ConfigError(scenario.source, "controller.mode", str(exc)) from None
+    if cfg.controller == PX4_POSITION and cfg.output == "torque":
+        raise ConfigError(cfg.source, "loop.output", f"{PX4_POSITION} sends position targets (the vehicle's own "
+                                                     "controller makes attitude and thrust): torque output does "
+                                                     "not apply; use output attitude")
+    if cfg.controller in ("nab", "nab-frozen"):
+        try:
+            check_flyable(flown.law, flown.reference)
+        except ValueError as exc:
+            if mode is not None:  # the flag chose the mode: name the flag
+                raise ConfigError("--mode", "", str(exc)) from None
+            raise ConfigError(scenario.source, "controller.mode", str(exc)) from None
+    gains = controller_gains(cfg.controller, cfg.gains)
     # The hover thrust model scales the law's thrust by the weight the law itself assumes.
     cfg = cfg.with_overrides(vehicle=dataclasses.replace(cfg.vehicle, mass_kg=scenario.law.mass_kg))
-    factory = controller_factory(scenario, mode)
+    try:
+        factory = controller_factory(scenario, mode, cfg.controller, gains)
+    except ValueError as exc:  # gains that break Theorem 1
+        raise ConfigError(str(cfg.gains), f"controllers.{cfg.controller}.gains", str(exc)) from None
     warm_up(cfg, factory())  # every compiled path of the step, now rather than in flight
     return OffboardService(cfg, scenario.reference, factory, log_dir, say)
 

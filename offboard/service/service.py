@@ -30,10 +30,10 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.references.core import ReferenceBase
 from offboard.control.types import Command
 from offboard.link import Endpoint, Link, open_link
 from offboard.link.signing import signature_problem
+from offboard.references.core import ReferenceBase
 from offboard.service.autopilot import Flavor, command_name, result_name
 from offboard.service.commands import CommandClient, CommandTimeoutError, wait_future
 from offboard.service.config import ServiceConfig
@@ -44,7 +44,15 @@ from offboard.service.outcome import FlightResult, ServiceError
 from offboard.service.phases import FLYING_PHASES, Phase, PhaseMachine
 from offboard.service.setpoints import AttitudeSetpoint, TorqueSetpoint
 from offboard.service.state import PairAssembler, RateGate, StateSample, sample_from_odometry
-from offboard.service.step import Controller, StepOutput, TrackingErrors, control_step, hover_setpoint
+from offboard.service.step import (
+    Controller,
+    Setpoint,
+    StepOutput,
+    TrackingErrors,
+    control_step,
+    hover_setpoint,
+    setpoint_message,
+)
 from offboard.service.streams import StreamRequests
 from offboard.service.vehicle_view import VehicleView
 from offboard.trajectory_table import TRAJECTORY_COLUMNS
@@ -471,22 +479,10 @@ class OffboardService:
                      f"  |e| = {float(np.linalg.norm(cmd.position_error_m)):.3g} m  ‖W1‖ = {cmd.w1_norm:.3g}"
                      f"  ‖W2‖ = {cmd.w2_norm:.3g}")
 
-    def _send_setpoint(self, sp: AttitudeSetpoint | TorqueSetpoint, t_s: float) -> None:
+    def _send_setpoint(self, sp: Setpoint, t_s: float) -> None:
         assert self.link is not None
         target_comp = self.view.component or self.cfg.target_component
-        if isinstance(sp, AttitudeSetpoint):
-            r = sp.body_rates_frd_rad_s
-            q = sp.q_ned_frd
-            msg: mavlink2.MAVLink_message = mavlink2.MAVLink_set_attitude_target_message(
-                int(round(t_s * 1e3)) & 0xFFFFFFFF, self.cfg.target_system, target_comp, sp.type_mask,
-                [float(q[0]), float(q[1]), float(q[2]), float(q[3])], float(r[0]), float(r[1]), float(r[2]),
-                float(sp.thrust))
-        else:
-            tau = sp.torque
-            msg = mavlink2.MAVLink_set_actuator_control_target_message(
-                int(round(t_s * 1e6)), 0, self.cfg.target_system, target_comp,
-                [float(tau[0]), float(tau[1]), float(tau[2]), float(sp.thrust), 0.0, 0.0, 0.0, 0.0])
-        self.link.send(msg)
+        self.link.send(setpoint_message(sp, t_s, self.cfg.target_system, target_comp))
 
     def _log_row(self, s: StateSample, out: StepOutput, latency_us: float, jitter: float | None,
                  overrun: bool) -> None:
@@ -501,8 +497,10 @@ class OffboardService:
             law = (*nan3, *nan3, *nan3, *nan3, math.nan, math.nan, math.nan, *nan3, *nan3, *nan3, *nan3)
         if isinstance(sp, AttitudeSetpoint):
             sent = (*sp.q_ned_frd, sp.thrust, *nan3)
-        else:
+        elif isinstance(sp, TorqueSetpoint):
             sent = (math.nan, math.nan, math.nan, math.nan, sp.thrust, *sp.torque)
+        else:  # a position target: attitude and thrust are the vehicle's
+            sent = (math.nan, math.nan, math.nan, math.nan, math.nan, *nan3)
         assert self.csv is not None
         self.csv.write([s.t_s, self.phase.value, *s.position_m, *s.velocity_m_s, *s.eta_rad, *s.eta_rate_rad_s,
                         *law, *sent, (time.perf_counter() - s.arrival_s) * 1e3, latency_us,

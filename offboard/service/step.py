@@ -5,6 +5,11 @@ setpoint (idle on the ground, the vehicle's own attitude at hover thrust in the 
 law's command saturated and normalized (``offboard.service.setpoints``), with the saturation reported back to the
 law (anti-windup); while the vehicle flies itself, a level hover setpoint. :class:`TrackingErrors` accumulates
 the RMS tracking error of the flight.
+
+With ``cfg.controller == "px4-position"`` every setpoint is a position target
+(``offboard.service.position_target``): the reference's sample while the service flies, the vehicle's own position
+(zero velocity, its heading) before OFFBOARD and while the vehicle flies itself. :func:`setpoint_message` is the
+MAVLink message of any setpoint (what the service sends and the offline flight hands to the vehicle).
 """
 
 from __future__ import annotations
@@ -14,11 +19,13 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.control.types import Command, VehicleState
 from offboard.frames import euler_zyx_from_quat
-from offboard.service.config import ServiceConfig
+from offboard.service.config import PX4_POSITION, ServiceConfig
 from offboard.service.phases import HOVER_PHASES, LAW_PHASES, Phase
+from offboard.service.position_target import PositionTargetSetpoint, PositionTargetStreamer, hold_here
 from offboard.service.setpoints import (
     AttitudeSetpoint,
     TorqueSetpoint,
@@ -33,7 +40,7 @@ from offboard.service.setpoints import (
 )
 from offboard.service.state import StateSample
 
-Setpoint = AttitudeSetpoint | TorqueSetpoint
+Setpoint = AttitudeSetpoint | TorqueSetpoint | PositionTargetSetpoint
 
 
 class Controller(Protocol):
@@ -61,8 +68,16 @@ class StepOutput:
     law_error: str | None
 
 
+def streams_position(cfg: ServiceConfig) -> bool:
+    """The service streams position targets (``px4-position``) rather than a law's attitude or torques."""
+    return cfg.controller == PX4_POSITION
+
+
 def hover_setpoint(cfg: ServiceConfig, s: StateSample | None) -> Setpoint:
-    """Level at the vehicle's heading, hover thrust of the vehicle model (the failsafe setpoint)."""
+    """Level at the vehicle's heading, hover thrust of the vehicle model (the failsafe setpoint); with
+    ``px4-position``, a hold of the last sample's position (the vehicle's own controller holds it)."""
+    if streams_position(cfg) and s is not None and s.valid:
+        return hold_here(s.position_ned_m, s.q_ned_frd)
     if cfg.output == "torque":
         return level_hover_torque(cfg)
     yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2]) if s is not None and s.valid else 0.0
@@ -71,7 +86,10 @@ def hover_setpoint(cfg: ServiceConfig, s: StateSample | None) -> Setpoint:
 
 def prestream_setpoint(cfg: ServiceConfig, s: StateSample, airborne: bool) -> Setpoint:
     """Proof of life before OFFBOARD: on the ground idle (zero thrust); in the air the vehicle's current
-    attitude at hover thrust, so that the switch never hands a flying vehicle a zero-thrust setpoint."""
+    attitude at hover thrust, so that the switch never hands a flying vehicle a zero-thrust setpoint. With
+    ``px4-position``: where the vehicle is, on the ground or in the air."""
+    if streams_position(cfg):
+        return hold_here(s.position_ned_m, s.q_ned_frd)
     if cfg.output == "torque":
         return level_hover_torque(cfg) if airborne else idle_torque()
     if airborne:
@@ -90,6 +108,9 @@ def law_setpoint(cfg: ServiceConfig, s: StateSample, controller: Controller, lea
         cmd = controller.update(s.t_s, s.paper_state)  # packed (12,): no VehicleState to build and unpack
     except ValueError as exc:  # degenerate force demand, non-finite state or output
         return StepOutput(hover_setpoint(cfg, s), None, False, str(exc))
+    if isinstance(controller, PositionTargetStreamer):
+        assert controller.target is not None
+        return StepOutput(controller.target, cmd, False, None)  # saturation is the vehicle's, not seen here
     if not command_is_finite(cmd):
         return StepOutput(hover_setpoint(cfg, s), None, False, "non-finite command")
     sp: Setpoint
@@ -105,6 +126,29 @@ def law_setpoint(cfg: ServiceConfig, s: StateSample, controller: Controller, lea
     if force_axes is not None or torque_axes is not None:
         controller.set_output_saturation(force_axes=force_axes, torque_axes=torque_axes)
     return StepOutput(sp, cmd, saturated, None)
+
+
+def setpoint_message(sp: Setpoint, t_s: float, target_system: int, target_component: int) -> mavlink2.MAVLink_message:
+    """The MAVLink message of ``sp`` for vehicle ``target_system``/``target_component`` at vehicle time ``t_s``:
+    SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET (group 0) or SET_POSITION_TARGET_LOCAL_NED
+    (``MAV_FRAME_LOCAL_NED``)."""
+    if isinstance(sp, AttitudeSetpoint):
+        r = sp.body_rates_frd_rad_s
+        q = sp.q_ned_frd
+        return mavlink2.MAVLink_set_attitude_target_message(
+            int(round(t_s * 1e3)) & 0xFFFFFFFF, target_system, target_component, sp.type_mask,
+            [float(q[0]), float(q[1]), float(q[2]), float(q[3])], float(r[0]), float(r[1]), float(r[2]),
+            float(sp.thrust))
+    if isinstance(sp, PositionTargetSetpoint):
+        p, v, a = sp.position_ned_m, sp.velocity_ned_m_s, sp.acceleration_ned_m_s2
+        return mavlink2.MAVLink_set_position_target_local_ned_message(
+            int(round(t_s * 1e3)) & 0xFFFFFFFF, target_system, target_component, mavlink2.MAV_FRAME_LOCAL_NED,
+            sp.type_mask, float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]), float(v[2]),
+            float(a[0]), float(a[1]), float(a[2]), float(sp.yaw_rad), float(sp.yaw_rate_rad_s))
+    tau = sp.torque
+    return mavlink2.MAVLink_set_actuator_control_target_message(
+        int(round(t_s * 1e6)), 0, target_system, target_component,
+        [float(tau[0]), float(tau[1]), float(tau[2]), float(sp.thrust), 0.0, 0.0, 0.0, 0.0])
 
 
 def control_step(phase: Phase, cfg: ServiceConfig, s: StateSample, controller: Controller | None, *,
@@ -137,14 +181,17 @@ def warm_up(cfg: ServiceConfig, controller: Controller) -> None:
     far = controller.update(0.01, rest.paper_state)
     controller.set_output_saturation(force_axes=(True, True, False))
     controller.update(0.02, rest.paper_state)
-    for output in ("attitude", "torque"):
-        c = replace(cfg, output=output)
-        for command in (cmd, far):
-            attitude_setpoint(command, c, rest.q_ned_frd)
-            torque_setpoint(command, c)
-        hover_setpoint(c, rest)
-        prestream_setpoint(c, rest, airborne=True)
-        prestream_setpoint(c, rest, airborne=False)
+    commands = [c for c in (cmd, far) if command_is_finite(c)]  # px4-position's commands carry no thrust
+    for controller_name in {cfg.controller, "nab"}:
+        for output in ("attitude", "torque"):
+            c = replace(cfg, output=output, controller=controller_name)
+            for command in commands:
+                setpoint_message(attitude_setpoint(command, c, rest.q_ned_frd), 0.0, 1, 1)
+                setpoint_message(torque_setpoint(command, c), 0.0, 1, 1)
+            setpoint_message(hover_setpoint(c, rest), 0.0, 1, 1)
+            prestream_setpoint(c, rest, airborne=True)
+            prestream_setpoint(c, rest, airborne=False)
+            law_setpoint(c, rest, controller, True)
 
 
 class TrackingErrors:
