@@ -95,10 +95,6 @@ def _points(section: Section, name: str) -> np.ndarray:
     return pts
 
 
-def _numbers(section: Section, name: str, size: int) -> np.ndarray:
-    return section.vector(name, size)
-
-
 def read_reference(section: Section, base_dir: Path) -> ReferenceBase:
     """A reference from a ``reference:`` (or ``trajectory:``) section; closes the section.
 
@@ -128,11 +124,11 @@ def read_reference(section: Section, base_dir: Path) -> ReferenceBase:
         durations = None
         speed = accel = None
         if given[0] == "durations_s":
-            durations = _numbers(section, "durations_s", pts.shape[0] - 1)
+            durations = section.vector("durations_s", pts.shape[0] - 1)
             if np.any(durations <= 0.0):
                 raise section.error("durations_s", f"must all be > 0, got {durations.tolist()}")
         elif given[0] == "times_s":
-            times = _numbers(section, "times_s", pts.shape[0])
+            times = section.vector("times_s", pts.shape[0])
             steps = np.diff(times)
             if np.any(steps <= 0.0):
                 i = int(np.argmax(steps <= 0.0)) + 1
@@ -203,9 +199,9 @@ def check_tilt(reference: ReferenceBase, max_tilt_rad: float, gravity_m_s2: floa
     i = int(np.argmax(tilt))
     if tilt[i] > max_tilt_rad:
         raise ConfigError(source, key, f"needs a horizontal acceleration of {a_h[i]:.3g} m/s² at t = {t[i]:.2f} s, "
-                                       f"a tilt of {tilt[i]:.3g} rad > the {limit_source} {max_tilt_rad:g} rad "
-                                       f"(at most g tan(max tilt) = {gravity_m_s2 * math.tan(max_tilt_rad):.3g} m/s² "
-                                       "level): slow it down")
+                                       f"a tilt of {tilt[i]:.3g} rad > the {limit_source} {max_tilt_rad:.3g} rad "
+                                       f"({math.degrees(max_tilt_rad):.3g}°: at most g tan(max tilt) = "
+                                       f"{gravity_m_s2 * math.tan(max_tilt_rad):.3g} m/s² when level): slow it down")
 
 
 def load_mission(path: str | Path) -> tuple[ReferenceBase, str]:
