@@ -1,4 +1,4 @@
-"""``offboard`` command line: ``run | sim | demo | replicate | plot | faults | campaign | check``.
+"""``offboard`` command line: ``run | sim | demo | replicate | plot | faults | campaign | check | tune``.
 
 Each subcommand lives with the package that owns it and registers itself here through a
 ``register(subparsers)`` function. Only the module of the subcommand being run is imported: ``offboard --help``
@@ -24,6 +24,7 @@ _REGISTRARS: tuple[str, ...] = (
     "offboard.plots",
     "offboard.faults",
     "offboard.check",
+    "offboard.tune",
     "offboard.evaluation.cli",
 )
 
@@ -38,6 +39,7 @@ _COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("plot", "offboard.plots", "draw the paper's Figures 1-6 from a replication or a flight log directory"),
     ("faults", "offboard.faults", "fly the link-fault scenarios against the emulator and print the table"),
     ("check", "offboard.check", "Theorem 1's margins and the law's poles at hover for a controller config"),
+    ("tune", "offboard.tune", "write a controller config whose poles suit a vehicle description"),
     ("campaign", "offboard.evaluation.cli", "fly a robustness campaign (controllers × missions × scenarios × seeds)"),
 )
 

@@ -1,0 +1,353 @@
+"""``offboard tune VEHICLE.yaml``: a controller config from a vehicle description, its poles placed at hover.
+
+The vehicle description (``configs/vehicles/*_tune.yaml``; its keys below) gives mass, inertia and what limits the
+loops: the bandwidth of the vehicle's own attitude loop (attitude output) or its motors' time constant (torque
+output), and the control rate. The design, all of it at hover (``offboard.analysis``):
+
+position loop
+    ``Λ1 = ω_p``, ``K_r1 = 3 m ω_p``, ``K_i1 = m ω_p²`` per axis: the poles ``−Λ1`` and the roots of
+    ``m s² + (K_r1 − mΛ1) s + K_i1`` are all at ``−ω_p`` (critically damped, no overshoot from the integral);
+    Theorem 1's ``K_r1 − mΛ1 = 2 m ω_p > 0``.
+attitude loop
+    ``Λ2 = ω_a``, ``K_r2 = 3 ω_a J₀`` and ``K_i2 = ω_a² J₀`` per angle, J₀ the hover inertia on η
+    (``diag(Izz, Iyy, Ixx)``): the same triple pole at ``−ω_a``. K_r2 is raised where Theorem 1's
+    ``K_r2 − J(η)Λ2 > 0`` needs it over the envelope ``|θ|, |φ| <= ENVELOPE_MAX_TILT_RAD``.
+margins
+    Each loop is at least ``SEPARATION`` (3) times faster than the loop it drives: with attitude output
+    ``ω_p <= ω_i / 3`` (ω_i the vehicle's attitude bandwidth); with torque output ``ω_a = min(1/(3 τ_m),
+    2π f_c / 20)`` (τ_m the motor time constant, f_c the control rate: a pole at most a twentieth of the sampling
+    rate) and ``ω_p <= ω_a / 3``. The default ``ω_p`` is that largest one; a faster one asked for is refused.
+learning
+    ``learning_rates: normalized``: F1 = f1·m and F2 = f2·Ī (Ī = trace(Σ)/3), κ and the weight bound per unit
+    mass and inertia (``offboard.config.network_scales``), so that f1, f2, κ and the bound mean the same on a 30 g
+    and a 3 kg vehicle; the networks' position input is relative to the reference, scaled by a length and a
+    speed of the vehicle's motion (``LENGTH_PER_BANDWIDTH``).
+
+The written file is read back (``offboard.config.load_controller_config``) and checked
+(``offboard.analysis.check_controller``) before ``tune`` reports success. Pure but for the file I/O.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from offboard.configtools import ConfigError, Section, load_yaml
+
+SEPARATION = 3.0  # each loop at least this many times faster than the loop it drives
+SAMPLES_PER_POLE = 20.0  # torque output: the attitude poles at most 2π f_c / this
+ENVELOPE_MAX_TILT_RAD = 0.7  # Theorem 1's attitude envelope in the written config (40°; the service flies ≤ 35°)
+THEOREM1_RAISE = 1.1  # where Theorem 1 needs a larger K_r2, raise it to this times the smallest sufficient one
+DEFAULT_F1 = 0.02  # normalized learning rates (per kg, per kg m²): the paper's F1 = 0.02 on its 1 kg vehicle
+DEFAULT_F2 = 0.02
+DEFAULT_KAPPA = 0.01
+DEFAULT_HIDDEN_UNITS = 10
+DEFAULT_CONTROL_RATE_HZ = 100.0
+LENGTH_PER_BANDWIDTH = 1.0  # network input scales: speed 1 m/s, length (1 m/s) / ω_p, at least 0.5 m
+OUTPUTS = ("attitude", "torque")
+
+
+class BandwidthError(ValueError):
+    """A position bandwidth asked for (a flag or an argument) that the margins do not allow; one line."""
+
+
+@dataclass(frozen=True)
+class VehicleDescription:
+    """What ``offboard tune`` needs of a vehicle (SI units, FRD body axes).
+
+    Attributes
+    ----------
+    source : str
+        The file.
+    name : str
+    mass_kg : float
+    gravity_m_s2 : float
+    inertia_kg_m2 : ndarray (3, 3)
+        Body inertia, body order (Ixx, Iyy, Izz).
+    attitude_bandwidth_rad_s : float or None
+        The vehicle's attitude loop as a first-order lag (PX4: MC_ROLL_P), rad/s; needed for attitude output.
+    motor_time_constant_s : float or None
+        First-order motor lag, s (0: none); needed for torque output.
+    position_bandwidth_rad_s : float or None
+        The position bandwidth wanted (None: the largest the margins allow), rad/s.
+    control_rate_hz : float
+        The law's update rate, Hz.
+    """
+
+    source: str
+    name: str
+    mass_kg: float
+    gravity_m_s2: float
+    inertia_kg_m2: np.ndarray
+    attitude_bandwidth_rad_s: float | None
+    motor_time_constant_s: float | None
+    position_bandwidth_rad_s: float | None
+    control_rate_hz: float
+
+
+def load_vehicle_description(path: str | Path) -> VehicleDescription:
+    """Read a vehicle description; ``ConfigError`` naming the file and the key on any problem."""
+    src = str(path)
+    root = Section(load_yaml(path), src)
+    inner = root.raw("attitude_bandwidth_rad_s", None)
+    motor = root.raw("motor_time_constant_s", None)
+    wanted = root.raw("position_bandwidth_rad_s", None)
+    v = VehicleDescription(
+        source=src,
+        name=root.string("name", Path(path).stem),
+        mass_kg=root.number("mass_kg", positive=True),
+        gravity_m_s2=root.number("gravity_m_s2", 9.81, positive=True),
+        inertia_kg_m2=root.matrix("inertia_kg_m2", 3, positive_definite=True),
+        attitude_bandwidth_rad_s=None if inner is None else root.number("attitude_bandwidth_rad_s", positive=True),
+        motor_time_constant_s=None if motor is None else root.number("motor_time_constant_s", min_value=0.0),
+        position_bandwidth_rad_s=None if wanted is None else root.number("position_bandwidth_rad_s", positive=True),
+        control_rate_hz=root.number("control_rate_hz", DEFAULT_CONTROL_RATE_HZ, positive=True),
+    )
+    root.close()
+    return v
+
+
+@dataclass(frozen=True)
+class Design:
+    """A gain set for one output (units as in the ``controller:`` section; vectors per axis).
+
+    Attributes
+    ----------
+    output : str
+    position_bandwidth_rad_s, attitude_bandwidth_rad_s : float
+        ω_p and ω_a, rad/s.
+    limit : str
+        What set the largest ω_p allowed (for the file's comments).
+    lambda1, k_r1, k_i1 : ndarray (3,)
+        North, east, up.
+    lambda2, k_r2, k_i2 : ndarray (3,)
+        ψ, θ, φ.
+    theorem1_raised : bool
+        K_r2 was raised above ``3 ω_a J₀`` for Theorem 1 over the envelope.
+    """
+
+    output: str
+    position_bandwidth_rad_s: float
+    attitude_bandwidth_rad_s: float
+    limit: str
+    lambda1: np.ndarray
+    k_r1: np.ndarray
+    k_i1: np.ndarray
+    lambda2: np.ndarray
+    k_r2: np.ndarray
+    k_i2: np.ndarray
+    theorem1_raised: bool
+
+
+def _bandwidths(v: VehicleDescription, output: str, wanted_rad_s: float | None, wanted_key: str) -> tuple[float, float,
+                                                                                                         str]:
+    if output == "attitude":
+        if v.attitude_bandwidth_rad_s is None:
+            raise ConfigError(v.source, "attitude_bandwidth_rad_s", "missing: attitude output needs the bandwidth of "
+                                                                     "the vehicle's attitude loop (PX4: MC_ROLL_P)")
+        w_a = v.attitude_bandwidth_rad_s
+        limit = f"the vehicle's attitude loop, {w_a:g} rad/s, / {SEPARATION:g}"
+    else:
+        if v.motor_time_constant_s is None:
+            raise ConfigError(v.source, "motor_time_constant_s", "missing: torque output needs the motors' time "
+                                                                  "constant (0 for none)")
+        sampling = 2.0 * math.pi * v.control_rate_hz / SAMPLES_PER_POLE
+        motor = math.inf if v.motor_time_constant_s == 0.0 else 1.0 / (SEPARATION * v.motor_time_constant_s)
+        w_a = min(sampling, motor)
+        why = (f"the motors (1/({SEPARATION:g} x {v.motor_time_constant_s:g} s))" if motor < sampling else
+               f"the control rate (2 pi x {v.control_rate_hz:g} Hz / {SAMPLES_PER_POLE:g})")
+        limit = f"the attitude loop, {w_a:.3g} rad/s, set by {why}, / {SEPARATION:g}"
+    w_max = w_a / SEPARATION
+    if wanted_rad_s is None:
+        return w_max, w_a, limit
+    problem = None
+    if not (math.isfinite(wanted_rad_s) and wanted_rad_s > 0.0):
+        problem = f"must be finite and > 0 rad/s, got {wanted_rad_s:g}"
+    elif wanted_rad_s > w_max * (1.0 + 1e-9):
+        problem = (f"{wanted_rad_s:g} rad/s is faster than {output} output allows on this vehicle: at most "
+                   f"{w_max:.3g} rad/s ({limit})")
+    if problem is not None:
+        if wanted_key == "position_bandwidth_rad_s":
+            raise ConfigError(v.source, wanted_key, problem)
+        raise BandwidthError(f"{wanted_key}: {problem}")
+    return wanted_rad_s, w_a, limit
+
+
+def design(v: VehicleDescription, output: str = "attitude", position_bandwidth_rad_s: float | None = None,
+           bandwidth_key: str = "--bandwidth") -> Design:
+    """The gains of the module docstring for ``v`` flying ``output``.
+
+    Parameters
+    ----------
+    v : VehicleDescription
+    output : {"attitude", "torque"}
+    position_bandwidth_rad_s : float, optional
+        ω_p (default: the vehicle file's ``position_bandwidth_rad_s``, else the largest allowed).
+    bandwidth_key : str
+        How errors name ``position_bandwidth_rad_s`` when it was given here (a flag).
+
+    Raises
+    ------
+    ConfigError
+        A key the output needs is missing, or the file's ω_p is beyond the margin.
+    BandwidthError
+        ``position_bandwidth_rad_s`` given here is not > 0 or beyond the margin (the message names ``bandwidth_key``).
+    """
+    from offboard.config import controller_inertia, theorem1_margins
+
+    if output not in OUTPUTS:
+        raise ValueError(f"output must be one of {', '.join(OUTPUTS)}, got {output!r}")
+    key = bandwidth_key
+    if position_bandwidth_rad_s is None and v.position_bandwidth_rad_s is not None:
+        position_bandwidth_rad_s, key = v.position_bandwidth_rad_s, "position_bandwidth_rad_s"
+    w_p, w_a, limit = _bandwidths(v, output, position_bandwidth_rad_s, key)
+    m = v.mass_kg
+    ones = np.ones(3)
+    lambda1, k_r1, k_i1 = w_p * ones, 3.0 * m * w_p * ones, m * w_p**2 * ones
+    j0 = np.diag(controller_inertia(np.zeros(3), v.inertia_kg_m2))
+    lambda2, k_r2, k_i2 = w_a * ones, 3.0 * w_a * j0, w_a**2 * j0
+    raised = False
+    margin2 = theorem1_margins(np.diag(k_r1), np.diag(lambda1), m, np.diag(k_r2), np.diag(lambda2),
+                               v.inertia_kg_m2, ENVELOPE_MAX_TILT_RAD)[1]
+    if margin2 <= 0.0:
+        # K_r2 + c I - J(eta) Lambda2 > 0 for c > -margin2: raise every entry by that (times THEOREM1_RAISE)
+        k_r2 = k_r2 + THEOREM1_RAISE * (-margin2) + 1e-12
+        raised = True
+    return Design(output, w_p, w_a, limit, lambda1, k_r1, k_i1, lambda2, k_r2, k_i2, raised)
+
+
+def _vec(a: np.ndarray) -> str:
+    return "[" + ", ".join(f"{float(x):.6g}" for x in a) + "]"
+
+
+def controller_yaml(v: VehicleDescription, d: Design, f1: float = DEFAULT_F1, f2: float = DEFAULT_F2,
+                    kappa: float = DEFAULT_KAPPA, rate_source: str = "analytic") -> str:
+    """The ``controller:`` section of ``d`` for ``v``, with comments (units, axis orders, the rules)."""
+    inertia = np.diag(v.inertia_kg_m2) if np.allclose(v.inertia_kg_m2, np.diag(np.diag(v.inertia_kg_m2))) else None
+    sigma = _vec(inertia) if inertia is not None else str(v.inertia_kg_m2.tolist())
+    i_bar = float(np.trace(v.inertia_kg_m2) / 3.0)
+    speed = 1.0
+    length = max(0.5, LENGTH_PER_BANDWIDTH * speed / d.position_bandwidth_rad_s)
+    raised = (" (raised for Theorem 1 over the envelope)" if d.theorem1_raised else "")
+    if d.output == "attitude":
+        inner = f"the vehicle's attitude loop ({v.attitude_bandwidth_rad_s:g} rad/s, first order)"
+        check = f"--output attitude --inner-bandwidth {v.attitude_bandwidth_rad_s:g}"
+    else:
+        inner = f"the attitude loop ({d.attitude_bandwidth_rad_s:.4g} rad/s)"
+        check = "--output torque"
+    w_p, w_a = d.position_bandwidth_rad_s, d.attitude_bandwidth_rad_s
+    return f"""\
+# Generated by `offboard tune {v.source} --output {d.output}` for {v.name} (m = {v.mass_kg:g} kg).
+# Check it: `offboard check <this file> {check}`.
+# Design at hover (offboard/tune.py):
+#   position loop: Lambda1 = w_p, K_r1 = 3 m w_p, K_i1 = m w_p^2: a triple pole at -w_p = -{w_p:.4g} rad/s
+#   attitude loop: Lambda2 = w_a, K_r2 = 3 w_a J0, K_i2 = w_a^2 J0 (J0 = diag(Izz, Iyy, Ixx)): a triple pole at
+#   -w_a = -{w_a:.4g} rad/s
+# Margins: the position loop at least {SEPARATION:g}x slower than {inner}: at most {w_a / SEPARATION:.4g} rad/s
+# ({d.limit}); Theorem 1: K_r1 - m Lambda1 = 2 m w_p > 0 and K_r2 - J(eta) Lambda2 > 0 for
+# |theta|, |phi| <= {ENVELOPE_MAX_TILT_RAD:g} rad.
+# Learning rates are normalized: F1 = f1 m and F2 = f2 I_bar (I_bar = trace(Sigma)/3 = {i_bar:.4g} kg m^2), kappa
+# and the weight bound per unit mass and inertia: the same numbers mean the same on any vehicle.
+controller:
+  # Axis orders. Position loop (Lambda1, K_r1, K_i1): north, east, up. Attitude loop (Lambda2, K_r2, K_i2): psi,
+  # theta, phi (body z, y, x at hover). sigma_kg_m2: body (Ixx, Iyy, Izz), FRD. Lists are diagonals.
+  mode: paper
+  mass_kg: {v.mass_kg:.6g}               # kg
+  gravity_m_s2: {v.gravity_m_s2:.6g}
+  sigma_kg_m2: {sigma}   # body inertia (Ixx, Iyy, Izz), kg m^2
+  hidden_units: {DEFAULT_HIDDEN_UNITS}
+  Lambda1: {_vec(d.lambda1)}     # 1/s (north, east, up)
+  K_r1: {_vec(d.k_r1)}        # N/(m/s)
+  K_i1: {_vec(d.k_i1)}        # N/m
+  Lambda2: {_vec(d.lambda2)}     # 1/s (psi, theta, phi)
+  K_r2: {_vec(d.k_r2)}        # N m/(rad/s){raised}
+  K_i2: {_vec(d.k_i2)}        # N m/rad
+  learning_rates: normalized  # F1 in (N/kg)/(m/s)/s per unit mu, i.e. multiplied by m; F2 multiplied by I_bar
+  F1: {f1:g}                    # 0 = off (network 1 does not learn)
+  F2: {f2:g}                    # 0 = off (network 2 does not learn)
+  kappa: {kappa:g}                 # e-modification, per unit mass (network 1) and inertia (network 2)
+  weight_norm_max: 2.0        # ||W1||_F <= 2 m N and ||W2||_F <= 2 I_bar N m (null: unbounded)
+  network_inputs:             # the sigmoids see the error to the reference, not the absolute position
+    position: relative        # zeta - zeta_d (absolute: zeta, as printed)
+    length_m: {length:.3g}           # position input divided by this (m)
+    speed_m_s: {speed:g}            # r1 divided by this (m/s)
+  input_weights:
+    seed: 1                   # V = 2*rand - 1 (numpy's generator)
+  rate_source: {rate_source:<14s}# e2dot's acceleration: analytic (model) | observer (velocity)
+  observer:
+    bandwidth_rad_s: 10.0     # rad/s, only with rate_source: observer
+  attitude_envelope:
+    max_tilt_rad: {ENVELOPE_MAX_TILT_RAD:g}         # Theorem 1 checked for |theta|, |phi| <= this (rad)
+"""
+
+
+def tune(vehicle_path: str | Path, out_path: str | Path, output: str = "attitude",
+         position_bandwidth_rad_s: float | None = None) -> tuple[Design, list[str]]:
+    """Design, write ``out_path``, read it back and check it; returns the design and ``offboard check``'s lines.
+
+    Raises
+    ------
+    ConfigError
+        A bad vehicle file (one line naming the key).
+    BandwidthError
+        ``position_bandwidth_rad_s`` not allowed (the message names ``--bandwidth``).
+    RuntimeError
+        The written config fails its own check (a bug of the design, never expected).
+    """
+    from offboard.analysis import check_controller
+    from offboard.config import load_controller_config
+
+    v = load_vehicle_description(vehicle_path)
+    d = design(v, output, position_bandwidth_rad_s)
+    out = Path(out_path)
+    text = controller_yaml(v, d)
+    out.write_text(text, encoding="utf-8")
+    ctrl = load_controller_config(out, output=output)
+    inner = v.attitude_bandwidth_rad_s if output == "attitude" else d.attitude_bandwidth_rad_s
+    report = check_controller(ctrl, output, float(inner))
+    if not report.ok:
+        raise RuntimeError(f"the tuned config {out} fails its check: {report.verdict()}")
+    lines = report.lines()
+    checked = "".join(f"#   {line}\n" for line in lines)
+    out.write_text(text.replace("controller:\n", f"# What `offboard check` finds at hover:\n{checked}controller:\n", 1),
+                   encoding="utf-8")
+    return d, lines
+
+
+def _handle(args: argparse.Namespace) -> int:
+    from offboard.cli import UserError
+
+    if args.out.is_dir():
+        raise UserError(f"--out: {args.out} is a directory; give the controller file to write")
+    if not args.out.parent.is_dir():
+        raise UserError(f"--out: directory not found: {args.out.parent}")
+    try:
+        d, lines = tune(args.vehicle, args.out, args.output, args.bandwidth)
+    except BandwidthError as exc:
+        raise UserError(str(exc)) from None
+    print(f"wrote {args.out}: {d.output} output, position loop {d.position_bandwidth_rad_s:.4g} rad/s, attitude loop "
+          f"{d.attitude_bandwidth_rad_s:.4g} rad/s")
+    for line in lines:
+        print(f"  {line}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``tune`` to the ``offboard`` command."""
+    p = sub.add_parser("tune", help="write a controller config whose poles suit a vehicle description",
+                       description="From a vehicle description (mass, inertia, the attitude loop's bandwidth or the "
+                                   "motors' time constant), write a controller: section whose linearized poles at "
+                                   "hover are placed at the position bandwidth asked for (default: the largest that "
+                                   "keeps the attitude loop 3x faster), with Theorem 1 satisfied and learning rates "
+                                   "normalized by mass and inertia; the file is checked as `offboard check` does.")
+    p.add_argument("vehicle", type=Path, metavar="VEHICLE", help="a vehicle description (configs/vehicles/*_tune.yaml)")
+    p.add_argument("--output", choices=OUTPUTS, default="attitude",
+                   help="the setpoint the law will drive (default attitude)")
+    p.add_argument("--bandwidth", type=float, default=None, metavar="RAD_S",
+                   help="the position loop's bandwidth (rad/s; default: the vehicle file's, else the largest allowed)")
+    p.add_argument("--out", type=Path, required=True, metavar="CONTROLLER", help="the controller config to write")
+    p.set_defaults(handler=_handle)
