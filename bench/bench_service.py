@@ -154,7 +154,8 @@ def print_lockstep(lock: dict[str, float] | None) -> None:
         ok = "ok" if speed >= TARGET_LOCKSTEP_X else "MISSED"
         print(f"lockstep, {output} ({plant}): 60 s trajectory in {lock[f'{output}_trajectory_wall_s']:.2f} s "
               f"wall = {speed:.1f}x (target >= {TARGET_LOCKSTEP_X:g}x) [{ok}]; whole flight "
-              f"{lock[f'{output}_flight_sim_s']:.0f} s at {lock[f'{output}_flight_x']:.1f}x")
+              f"{lock[f'{output}_flight_sim_s']:.0f} s at {lock[f'{output}_flight_x']:.1f}x "
+              f"(machine load {machine()['load_1min']:.1f}: other processes on the cores slow it down)")
 
 
 def main(argv: list[str] | None = None) -> None:
