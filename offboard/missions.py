@@ -20,6 +20,8 @@ the scenario's reference with it. The schema (every key in SI units, paper frame
       # lemniscate:   center_m [n, e], height_m, radius_m, period_s, laps (1), ramp_s (period/2)
       # csv:          file (relative to this file), derivatives: spline | finite_difference, smoothing (0),
       #               rate_hz (100, finite_difference)
+      allow_saturation: false        # true: fly it even where its acceleration needs more tilt than the limit
+                                     # (a saturation test); false: refused (check_tilt)
 
 The older ``trajectory:`` section is read with the same schema. Every problem is a ``ConfigError`` naming the
 file and the key (or the CSV's file and line), including a reference whose acceleration the attitude envelope
@@ -174,6 +176,7 @@ def read_reference(section: Section, base_dir: Path) -> ReferenceBase:
                                            yaw=yaw)
         except TableError as exc:
             raise section.error("file", str(exc)) from None
+    ref.allow_saturation = section.boolean("allow_saturation", False)
     section.close()
     return ref
 
@@ -184,8 +187,11 @@ def check_tilt(reference: ReferenceBase, max_tilt_rad: float, gravity_m_s2: floa
 
     The thrust that gives an acceleration ``a`` (paper frame, up positive) tilts by ``atan2(|a_h|, g + a_up)``;
     with ``a_up = 0`` the limit reads ``|a_h| <= g tan(max_tilt)``. Checked on 4001 times over the reference
-    (and every 10 ms for a longer one). Raises ``ConfigError`` naming ``source`` and ``key``.
+    (and every 10 ms for a longer one). Raises ``ConfigError`` naming ``source`` and ``key``; a reference whose
+    ``allow_saturation`` is true (the section's key of that name) is not checked.
     """
+    if reference.allow_saturation:
+        return
     n = int(min(200_001, max(4001, math.ceil(reference.duration_s / 0.01) + 1)))
     t = np.linspace(reference.t0_s, reference.tf_s, n) if reference.duration_s > 0.0 else np.array([reference.t0_s])
     rows = reference.sample_many(t)

@@ -33,6 +33,8 @@ class ReferenceBase(ABC):
 
     t0_s: float
     tf_s: float
+    # True: meant to ask for more than the vehicle can do (a saturation test); the missions' tilt check skips it
+    allow_saturation: bool = False
 
     @abstractmethod
     def sample_many(self, t_s: np.ndarray) -> np.ndarray:

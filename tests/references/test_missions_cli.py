@@ -122,3 +122,13 @@ def test_a_csv_mission_replicates_from_its_table(tmp_path: Path) -> None:
     assert float(at_10["xd"]) == pytest.approx(0.0, abs=1e-6) and float(at_10["zd"]) == pytest.approx(1.0, abs=1e-6)
     m = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert m["failure"] is None and max(m["max_abs_error_m"].values()) < 0.05
+
+
+def test_allow_saturation_lets_a_reference_beyond_the_tilt_limit_through(tmp_path: Path) -> None:
+    text = ("reference:\n  type: circle\n  center_m: [0, 0]\n  height_m: 2\n  radius_m: 3\n  period_s: 2\n"
+            "  laps: 0.5\n  ramp_s: 0.5\n  allow_saturation: true\n")
+    (tmp_path / "mission.yaml").write_text(text)
+    r = offboard("replicate", "--mission", tmp_path / "mission.yaml", "--out", tmp_path / "out", "--no-figures",
+                 "--duration", "2")
+    assert r.returncode in (0, 1), r.stdout + r.stderr  # simulated (the paper's plant may not follow it)
+    assert (tmp_path / "out" / "metrics.json").exists()

@@ -29,6 +29,7 @@ trajectory:
   end_m: [30.0, 0.0, 0.0]
   t0_s: 0.0
   tf_s: 0.5
+  allow_saturation: true    # far beyond the tilt limit on purpose: the test is about saturation
 simulation:
   duration_s: 0.5
   dt_s: 0.01
