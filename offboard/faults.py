@@ -158,55 +158,8 @@ class Outcome:
 
 
 # ---------------------------------------------------------------------------------------------- the flight
-
-
-class _Track:
-    """Records, at every physics step, the true position against the path the service flies; runs the scenario's
-    actions at virtual times (so that a flight is the same from run to run, whatever the wall clock does)."""
-
-    def __init__(self) -> None:
-        self.service: Any = None
-        # once, at the first step the service flies its trajectory: action(vehicle); then at virtual times
-        self.on_trajectory: Callable[[Any], None] | None = None
-        self.at_times: list[tuple[float, Callable[[Any], None]]] = []
-        self.max_error_m = 0.0
-        self.sum_sq_m2 = 0.0
-        self.min_margin_m = math.inf
-        self._hold_up_m: float | None = None
-        self.samples = 0
-
-    def __call__(self, vehicle: Any) -> None:
-        from offboard.frames import ned_to_paper
-        from offboard.service.service import Phase
-
-        svc = self.service
-        if self.at_times and vehicle.time_s >= self.at_times[0][0] - 1e-9:
-            self.at_times.pop(0)[1](vehicle)
-        if svc is None or not vehicle.armed:
-            return
-        if (self.on_trajectory is not None and svc.phase == Phase.TRAJECTORY
-                and svc._active_reference is not None):
-            action, self.on_trajectory = self.on_trajectory, None
-            action(vehicle)
-        p = ned_to_paper(vehicle.true_state().position_ned_m)
-        # The service flies a reference (whatever mode the vehicle is in: one it has not noticed leaving counts),
-        # up to the end of its hold: not while its end command waits for an acknowledgement (wall time, longer in
-        # virtual time the more is lost), which would add more or fewer samples of a vehicle at rest.
-        flying = (svc.phase in (Phase.TRAJECTORY, Phase.HOLD) and svc._active_reference is not None
-                  and svc._pending_reference is None
-                  and vehicle.time_s <= svc.trajectory_end_t + svc.cfg.hold_s + 1e-9)
-        if flying:
-            ref = svc._active_reference.sample(vehicle.time_s).position_m
-            err = float(np.linalg.norm(p - ref))
-            self.max_error_m = max(self.max_error_m, err)
-            self.sum_sq_m2 += err * err
-            self.min_margin_m = min(self.min_margin_m, float(p[2] - ref[2]))
-            self._hold_up_m = None
-            self.samples += 1
-        elif self._hold_up_m is not None or self.samples:
-            if self._hold_up_m is None:
-                self._hold_up_m = float(p[2])
-            self.min_margin_m = min(self.min_margin_m, float(p[2]) - self._hold_up_m)
+# The pieces every link flight shares (the true-state track, the emulator on loopback, the service) are
+# offboard.evaluation.sitl's.
 
 
 def _sim_config(sc: Scenario, quick: bool) -> Any:
@@ -247,17 +200,8 @@ def _set_faults(emu: Any, sc: Scenario) -> None:
             inj.faults = DirectionFaults(**spec)
 
 
-def _build_service(cfg: Any, reference: Any, log_dir: Path, say: Callable[[str], None]) -> Any:
-    from offboard.config import load_config
-    from offboard.service.runner import build_service
-
-    scenario = load_config(cfg.controller_config)
-    scenario = dataclasses.replace(scenario, reference=reference)
-    return build_service(cfg, log_dir, say, scenario=scenario)
-
-
 async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], None]) -> Outcome:
-    from sim_bridge import Emulator
+    from offboard.evaluation.sitl import TrueTrack, link_service, open_emulator
     from sim_bridge.config import DirectionFaults
 
     outcome = Outcome(sc)
@@ -268,18 +212,15 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
         sim_cfg.faults, seed=sc.seed, uplink=placeholder, downlink=placeholder))
     cfg = _service_config(sc)
     reference = _reference(quick)
-    track = _Track()
+    track = TrueTrack()
     wall0 = time.perf_counter()
-    emu = Emulator(sim_cfg, link_url="udpin://127.0.0.1:0", clock=sc.clock, tlog_path=out_dir / "emulator.tlog")
-    emu.on_step(track)
-    await emu.start()
-    port = emu.local_address[1]
+    emu, port = await open_emulator(sim_cfg, out_dir / "emulator.tlog", track, clock=sc.clock)
     services: list[Any] = []
     flying = asyncio.Event()
     event_due = asyncio.Event()
 
     def new_service(index: int) -> Any:
-        svc = _build_service(cfg, reference, out_dir / f"service{index}", lambda m: say(f"[service{index}] {m}"))
+        svc = link_service(cfg, reference, out_dir / f"service{index}", lambda m: say(f"[service{index}] {m}"))
         services.append(svc)
         track.service = svc
         return svc
@@ -350,11 +291,11 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
     return outcome
 
 
-async def _restart_emulator(emu: Any, port: int, sim_cfg: Any, sc: Scenario, out_dir: Path, track: _Track) -> Any:
+async def _restart_emulator(emu: Any, port: int, sim_cfg: Any, sc: Scenario, out_dir: Path, track: Any) -> Any:
     """Stop the emulator's link and clock; fly the airframe on, alone, for 3 s (its offboard-loss failsafe takes
     over after COM_OF_LOSS_T and brakes to a hover); restart it on the same port."""
+    from offboard.evaluation.sitl import open_emulator
     from offboard.service.demo import LOCKSTEP_SAFETY
-    from sim_bridge import Emulator
 
     vehicle = emu.vehicle
     await emu.stop()
@@ -364,11 +305,8 @@ async def _restart_emulator(emu: Any, port: int, sim_cfg: Any, sc: Scenario, out
     vehicle.poll()
     # A restart takes wall time: longer than the service's (lockstep) state age, so it sees the state go stale.
     await asyncio.sleep(1.5 * LOCKSTEP_SAFETY["max_state_age_s"])
-    new = Emulator(sim_cfg, link_url=f"udpin://127.0.0.1:{port}", clock=sc.clock,
-                   tlog_path=out_dir / "emulator-2.tlog")
-    new.vehicle = vehicle
-    new.on_step(track)
-    await new.start()
+    new, _ = await open_emulator(sim_cfg, out_dir / "emulator-2.tlog", track, port=port, clock=sc.clock,
+                                 vehicle=vehicle)
     return new
 
 

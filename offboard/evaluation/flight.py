@@ -5,8 +5,9 @@ mass error, PX4-like inner loops, the late and noisy estimator), driven without 
 stepped here, each state sample the controller answers is its estimator's (stamped with the time it describes),
 the command goes through the service's own step (``offboard.service.step.law_setpoint``: tilt and thrust
 saturation, thrust normalization, anti-windup report) and reaches the vehicle as the MAVLink setpoint the
-service sends (SET_ATTITUDE_TARGET or SET_ACTUATOR_CONTROL_TARGET), ``controller_latency_s`` after the sample's
-delivery, as the emulator's lockstep clock applies it.
+service sends (SET_ATTITUDE_TARGET or SET_ACTUATOR_CONTROL_TARGET; SET_POSITION_TARGET_LOCAL_NED for
+``px4-position``, whose vehicle-side position controller then flies it), ``controller_latency_s`` after the
+sample's delivery, as the emulator's lockstep clock applies it. :func:`flight_controller` builds any of them by name.
 
 The flight: the vehicle starts at the reference's start (plus ``start_offset_m``) — hovering there in Hold when
 the start is above the ground, else on the ground, armed once its estimate is valid — streams a hover setpoint
@@ -38,12 +39,13 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from offboard.baselines.factory import CONTROLLER_NAMES, make_controller
 from offboard.frames import thrust_axis_ned
 from offboard.references.base import Reference
-from offboard.service.config import OUTPUTS, ServiceConfig, load_service_config
-from offboard.service.setpoints import AttitudeSetpoint
+from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config
+from offboard.service.position_target import PositionTargetStreamer
 from offboard.service.state import RateGate, StateSample, make_sample
-from offboard.service.step import Controller, law_setpoint, prestream_setpoint
+from offboard.service.step import Controller, law_setpoint, prestream_setpoint, setpoint_message
 from sim_bridge.config import SimConfig, load_sim_config
 from sim_bridge.px4 import Mode
 from sim_bridge.vehicle import PhysicsDivergedError, Vehicle
@@ -194,17 +196,29 @@ def service_config_for(vehicle: Vehicle, output: str, control_rate_hz: float,
 
 
 def _message(sp: Any, t_s: float, cfg: ServiceConfig) -> mav.MAVLink_message:
-    """The MAVLink setpoint the service sends for ``sp`` (see ``OffboardService._send_setpoint``)."""
-    if isinstance(sp, AttitudeSetpoint):
-        r, q = sp.body_rates_frd_rad_s, sp.q_ned_frd
-        return mav.MAVLink_set_attitude_target_message(
-            int(round(t_s * 1e3)) & 0xFFFFFFFF, cfg.target_system, cfg.target_component, sp.type_mask,
-            [float(q[0]), float(q[1]), float(q[2]), float(q[3])], float(r[0]), float(r[1]), float(r[2]),
-            float(sp.thrust))
-    tau = sp.torque
-    return mav.MAVLink_set_actuator_control_target_message(
-        int(round(t_s * 1e6)), 0, cfg.target_system, cfg.target_component,
-        [float(tau[0]), float(tau[1]), float(tau[2]), float(sp.thrust), 0.0, 0.0, 0.0, 0.0])
+    """The MAVLink setpoint the service sends for ``sp`` (``offboard.service.step.setpoint_message``)."""
+    return setpoint_message(sp, t_s, cfg.target_system, cfg.target_component)
+
+
+FLIGHT_CONTROLLERS = (*CONTROLLER_NAMES, PX4_POSITION)
+
+
+def flight_controller(name: str, cfg: Any, reference: Reference, gains: Any = None) -> Controller:
+    """A controller by name for :func:`fly`: ``offboard.baselines.make_controller``'s, or ``px4-position`` (the
+    reference streamed to the vehicle's own position controller as SET_POSITION_TARGET_LOCAL_NED; no gains).
+
+    Raises
+    ------
+    ValueError
+        An unknown name, gains for ``px4-position``, or what ``make_controller`` refuses.
+    """
+    if name == PX4_POSITION:
+        if gains is not None:
+            raise ValueError(f"{PX4_POSITION} takes no gains (the vehicle's MPC_* parameters are its gains)")
+        return PositionTargetStreamer(reference)
+    if name not in CONTROLLER_NAMES:
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(FLIGHT_CONTROLLERS)}")
+    return make_controller(name, cfg, reference, gains)
 
 
 class _Uplink:
@@ -248,7 +262,9 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     Parameters
     ----------
     controller
-        Anything with the law's interface (``offboard.baselines.make_controller``); it is given ``reference``.
+        Anything with the law's interface (:func:`flight_controller`, ``offboard.baselines.make_controller``); it is
+        given ``reference``. A ``PositionTargetStreamer`` (``px4-position``) streams position targets from the
+        prestream on, and its flight's ``saturated_s`` is 0 (the vehicle's controller saturates unseen).
     reference : Reference
         ``offboard.references.base`` protocol, paper frame.
     sim_config : path
@@ -286,6 +302,8 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     sim = flight_sim_config(reference, sim_config, sim_overrides, start_offset_m)
     vehicle = Vehicle(sim)
     cfg = service_config_for(vehicle, output, control_rate_hz, service_config)
+    if isinstance(controller, PositionTargetStreamer):  # position targets from the prestream on
+        cfg = cfg.with_overrides(controller=PX4_POSITION)
     latency = sim.clock.controller_latency_s if controller_latency_s is None else float(controller_latency_s)
     uplink = _Uplink(vehicle)
     period = 1.0 / cfg.max_rate_hz

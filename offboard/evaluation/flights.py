@@ -52,12 +52,11 @@ def fly_campaign_run(spec: CampaignSpec, run: Run) -> Mapping[str, Any]:
         from offboard.evaluation.sitl import fly_over_link
 
         return fly_over_link(spec, run, reference, overrides, offset)
-    from offboard.baselines.factory import make_controller
-    from offboard.evaluation.flight import fly
+    from offboard.evaluation.flight import flight_controller, fly
 
     cfg = _law_config(str(spec.controller_config))
     gains = _gains(str(spec.gains)).get(run.controller) if spec.gains is not None else None
-    controller = make_controller(run.controller, cfg, reference, gains)
+    controller = flight_controller(run.controller, cfg, reference, gains)
     result = fly(controller, reference, sim_config=spec.vehicle_config, sim_overrides=overrides,
                  control_rate_hz=spec.rate_hz, hold_s=spec.hold_s, start_offset_m=offset,
                  max_error_m=spec.max_error_m)
