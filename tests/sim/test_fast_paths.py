@@ -6,9 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mav
 
 from sim_bridge.config import load_sim_config
+from sim_bridge.vehicle import Vehicle
 
+from .conftest import attitude_sp, command
 from .flight_trace import flight_trace
 
 
@@ -33,3 +36,24 @@ def test_compiled_gust_is_the_gauss_markov_recursion_on_the_seeded_draws():
         gust = a * gust + math.sqrt(1.0 - a * a) * 0.8 * draws[k]
         np.testing.assert_array_equal(plant.wind_ned_m_s(), np.array([1.5, -0.5, 0.2]) + gust)
     assert np.abs(gust).max() > 0.1  # the gusts are there
+
+
+def test_compiled_inner_loops_fly_body_rate_setpoints_as_the_python_loops():
+    # attitude ignored (type_mask 128): the rate loop and the mixer alone, from the setpoint's rates
+    def fly(fused: bool) -> np.ndarray:
+        v = Vehicle(load_sim_config("configs/sim/default.yaml", {"vehicle": {"estimator_init_s": 0.0}}))
+        v.loops.fused = fused
+        command(v, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        attitude_sp(v, 0.6, type_mask=128, rates=(0.0, 0.0, 0.0))
+        command(v, mav.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+        states = []
+        for k in range(500):
+            attitude_sp(v, 0.6, type_mask=128, rates=(0.3 * math.sin(0.02 * k), -0.2, 0.1))
+            v.step()
+            states.append(np.concatenate((v.true_state().position_ned_m, v.true_state().q_ned_frd,
+                                          v.loops.torque_sp, v.loops.rate_ctrl.integral)))
+        return np.array(states)
+
+    compiled, python = fly(True), fly(False)
+    assert np.abs(compiled[-1, :3]).max() > 0.1  # it flew
+    np.testing.assert_array_equal(compiled, python)
