@@ -23,6 +23,7 @@ CAMPAIGN = "tests/campaigns/test_campaign_cli.py::"
 GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the_flag_and_no_gcs_disables_it"
 MISSION_FLIGHTS = "tests/references/test_mission_flights.py::"
 MISSIONS_CLI = "tests/references/test_missions_cli.py::"
+CONTROLLERS = "tests/service/test_controllers.py::"
 
 FLAG_TESTS: dict[str, str] = {
     # offboard run
@@ -44,12 +45,15 @@ FLAG_TESTS: dict[str, str] = {
     "run --signing-key": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
     "run --mission": MISSION_FLIGHTS + "test_run_mission_flies_the_missions_reference_against_the_emulator",
     "run --force": CHECK + "test_run_refuses_an_unstable_linearization_unless_force",
+    "run --controller": CONTROLLERS + "test_run_controller_px4_position_streams_the_reference_as_position_targets",
+    "run --gains": CONTROLLERS + "test_gains_flag_and_loop_keys_choose_the_controller_and_its_gains",
     # offboard demo
     "demo --help": HELP,
     "demo --out": CMD + "test_demo_writes_metrics_logs_and_figures_of_an_attitude_flight",
     "demo --output": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
     "demo --realtime": CMD + "test_demo_realtime_paces_the_vehicle_by_the_wall_clock",
     "demo --no-figures": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
+    "demo --controller": CONTROLLERS + "test_demo_controller_px4_position_flies_position_targets",
     "demo --mission": MISSION_FLIGHTS + "test_demo_mission_flies_the_square_from_the_ground_on_the_default_vehicle",
     # offboard sim
     "sim --help": HELP,
