@@ -14,9 +14,11 @@ attitude loop
     ``K_r2 − J(η)Λ2 > 0`` needs it over the envelope ``|θ|, |φ| <= ENVELOPE_MAX_TILT_RAD``.
 margins
     Each loop is at least ``SEPARATION`` (3) times faster than the loop it drives: with attitude output
-    ``ω_p <= ω_i / 3`` (ω_i the vehicle's attitude bandwidth); with torque output ``ω_a = min(1/(3 τ_m),
-    2π f_c / 20)`` (τ_m the motor time constant, f_c the control rate: a pole at most a twentieth of the sampling
-    rate) and ``ω_p <= ω_a / 3``. The default ``ω_p`` is that largest one; a faster one asked for is refused.
+    ``ω_p <= ω_i / 3`` (ω_i the vehicle's attitude bandwidth); with torque output ``ω_a = 1 / (4 (τ_m + 1/f_c))``
+    (τ_m the motor time constant, f_c the control rate: the attitude loop's crossover, about 3 ω_a, loses at most
+    3/4 rad of phase to the motors and to one control period of delay) and ``ω_p <= ω_a / 3``. The default ``ω_p``
+    is that largest one; a faster one asked for is refused. With the first-order attitude loop, the cascade's
+    slowest pole is slower than ω_p (about 0.65 ω_p at ω_p = ω_i/3): ``tune`` prints and writes those poles.
 learning
     ``learning_rates: normalized``: F1 = f1·m and F2 = f2·Ī (Ī = trace(Σ)/3), κ and the weight bound per unit
     mass and inertia (``offboard.config.network_scales``), so that f1, f2, κ and the bound mean the same on a 30 g
@@ -39,7 +41,7 @@ import numpy as np
 from offboard.configtools import ConfigError, Section, load_yaml
 
 SEPARATION = 3.0  # each loop at least this many times faster than the loop it drives
-SAMPLES_PER_POLE = 20.0  # torque output: the attitude poles at most 2π f_c / this
+DELAY_FACTOR = 4.0  # torque output: ω_a = 1 / (this · (τ_m + 1/f_c)), the motor lag and one control period
 ENVELOPE_MAX_TILT_RAD = 0.7  # Theorem 1's attitude envelope in the written config (40°; the service flies ≤ 35°)
 THEOREM1_RAISE = 1.1  # where Theorem 1 needs a larger K_r2, raise it to this times the smallest sufficient one
 DEFAULT_F1 = 0.02  # normalized learning rates (per kg, per kg m²): the paper's F1 = 0.02 on its 1 kg vehicle
@@ -155,12 +157,10 @@ def _bandwidths(v: VehicleDescription, output: str, wanted_rad_s: float | None, 
         if v.motor_time_constant_s is None:
             raise ConfigError(v.source, "motor_time_constant_s", "missing: torque output needs the motors' time "
                                                                   "constant (0 for none)")
-        sampling = 2.0 * math.pi * v.control_rate_hz / SAMPLES_PER_POLE
-        motor = math.inf if v.motor_time_constant_s == 0.0 else 1.0 / (SEPARATION * v.motor_time_constant_s)
-        w_a = min(sampling, motor)
-        why = (f"the motors (1/({SEPARATION:g} x {v.motor_time_constant_s:g} s))" if motor < sampling else
-               f"the control rate (2 pi x {v.control_rate_hz:g} Hz / {SAMPLES_PER_POLE:g})")
-        limit = f"the attitude loop, {w_a:.3g} rad/s, set by {why}, / {SEPARATION:g}"
+        period = 1.0 / v.control_rate_hz
+        w_a = 1.0 / (DELAY_FACTOR * (v.motor_time_constant_s + period))
+        limit = (f"the attitude loop, 1/({DELAY_FACTOR:g} x ({v.motor_time_constant_s:g} s motor + {period:g} s "
+                 f"control period)) = {w_a:.4g} rad/s, / {SEPARATION:g}")
     w_max = w_a / SEPARATION
     if wanted_rad_s is None:
         return w_max, w_a, limit

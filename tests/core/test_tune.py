@@ -1,0 +1,164 @@
+"""``offboard tune``: gains from a vehicle description, their hover poles where asked, Theorem 1, the learning rates
+normalized by mass and inertia, the written file accepted by ``offboard check``, and each vehicle flown with them."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from offboard.analysis import check_controller, nominal_plant, position_loop_poles, torque_output_poles
+from offboard.config import load_controller_config, network_scales
+from offboard.control.controller import NeuroAdaptiveBackstepping
+from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
+from offboard.missions import load_mission
+from offboard.service.config import load_service_config, load_vehicle
+from offboard.tune import ENVELOPE_MAX_TILT_RAD, SEPARATION, BandwidthError, design, load_vehicle_description, tune
+
+ROOT = Path(__file__).resolve().parents[2]
+VEHICLES = ROOT / "configs" / "vehicles"
+OFFBOARD = str(Path(sys.executable).with_name("offboard"))
+NAMES = ("paper_1kg", "micro_30g", "x500_2kg")
+
+
+def offboard(*args: object) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([OFFBOARD, *map(str, args)], capture_output=True, text=True, timeout=120)
+
+
+def description(name: str) -> Path:
+    return VEHICLES / f"{name}_tune.yaml"
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("output", ["attitude", "torque"])
+def test_tuned_gains_put_the_position_loop_at_the_bandwidth_and_satisfy_theorem_1(tmp_path, name, output):
+    d, _ = tune(description(name), tmp_path / "c.yaml", output)
+    ctrl = load_controller_config(tmp_path / "c.yaml", output=output)  # Theorem 1 is checked on loading
+    # the margin: the attitude loop at least 3x the position loop
+    assert d.attitude_bandwidth_rad_s >= SEPARATION * d.position_bandwidth_rad_s * (1 - 1e-9)
+    # with F1 = 0 the position loop's poles are -Lambda1 and the roots of m s^2 + (K_r1 - m Lambda1) s + K_i1:
+    # all three at -w_p (a triple pole, which numerical eigenvalues split by ~1e-2 relative)
+    poles, _ = position_loop_poles(ctrl.law._replace(gain1=0.0 * ctrl.law.gain1))
+    assert np.allclose(poles.real, -d.position_bandwidth_rad_s, rtol=0.05)
+    report = check_controller(ctrl, output, d.attitude_bandwidth_rad_s)
+    assert report.ok, report.verdict()
+    assert report.margin1 > 0.0 and report.margin2 > 0.0
+    assert ctrl.envelope_max_tilt_rad == ENVELOPE_MAX_TILT_RAD
+
+
+def test_the_attitude_loop_triple_pole_sits_at_its_bandwidth_with_torque_output(tmp_path):
+    d, _ = tune(description("x500_2kg"), tmp_path / "c.yaml", "torque")
+    # 1/(4 (0.02 s motor + 0.01 s period)) = 8.33 rad/s; the position loop a third of it
+    assert d.attitude_bandwidth_rad_s == pytest.approx(1.0 / (4.0 * 0.03))
+    assert d.position_bandwidth_rad_s == pytest.approx(d.attitude_bandwidth_rad_s / 3.0)
+    ctrl = load_controller_config(tmp_path / "c.yaml", output="torque")
+    law = ctrl.law._replace(gain1=0.0 * ctrl.law.gain1, gain2=0.0 * ctrl.law.gain2)
+    poles, _ = torque_output_poles(law, nominal_plant(ctrl))
+    # the whole torque loop at hover: stable, no pole slower than half the position bandwidth
+    assert poles[0].real < -0.5 * d.position_bandwidth_rad_s
+
+
+def test_one_setting_means_the_same_on_a_30_g_and_a_2_kg_vehicle(tmp_path):
+    micro, _ = tune(description("micro_30g"), tmp_path / "micro.yaml", "attitude")
+    x500, _ = tune(description("x500_2kg"), tmp_path / "x500.yaml", "attitude")
+    a = load_controller_config(tmp_path / "micro.yaml", output="attitude")
+    b = load_controller_config(tmp_path / "x500.yaml", output="attitude")
+    # the same poles, the gains in proportion to the mass
+    assert micro.position_bandwidth_rad_s == x500.position_bandwidth_rad_s
+    assert np.allclose(a.law.k_r1 / a.law.mass_kg, b.law.k_r1 / b.law.mass_kg)
+    # the same normalized learning rate in the file; the law's F1 = f1 m, F2 = f2 trace(Sigma)/3
+    fa = yaml.safe_load((tmp_path / "micro.yaml").read_text())["controller"]
+    assert fa["learning_rates"] == "normalized"
+    assert np.allclose(a.law.gain1, fa["F1"] * 0.03 * np.eye(10))
+    assert np.allclose(a.law.gain2, fa["F2"] * network_scales(0.03, a.sigma_kg_m2)[1] * np.eye(10))
+    assert np.allclose(a.law.gain1 / a.law.mass_kg, b.law.gain1 / b.law.mass_kg)
+    # kappa and the weight bound per unit mass and inertia
+    assert a.law.weight_scale1 == pytest.approx(0.03) and b.law.weight_scale1 == pytest.approx(2.0)
+    assert a.law.weight_scale2 == pytest.approx(np.trace(a.sigma_kg_m2) / 3.0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_offboard_tune_writes_a_config_offboard_check_accepts(tmp_path, name):
+    out = tmp_path / f"{name}.yaml"
+    r = offboard("tune", description(name), "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(f"wrote {out}: attitude output, position loop 2.167 rad/s")
+    assert r.stdout.splitlines()[-1].strip().startswith("OK: Theorem 1 holds")
+    text = out.read_text()
+    assert "Theorem 1" in text and "Margins" in text and "#   OK: Theorem 1 holds" in text
+    for output in ("attitude", "torque"):
+        c = offboard("check", out, "--output", output)
+        assert c.returncode == 0, c.stdout + c.stderr
+
+
+def test_tune_output_torque_and_bandwidth_reach_the_file(tmp_path):
+    out = tmp_path / "t.yaml"
+    r = offboard("tune", description("x500_2kg"), "--output", "torque", "--bandwidth", "2.0", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert "torque output, position loop 2 rad/s, attitude loop 8.333 rad/s" in r.stdout
+    ctrl = load_controller_config(out, output="torque")
+    assert np.allclose(np.diag(ctrl.law.lambda1), 2.0) and np.allclose(np.diag(ctrl.law.lambda2), 1 / 0.12)
+
+
+def _one_line(r: subprocess.CompletedProcess[str]) -> str:
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+def test_tune_refuses_bad_input_in_one_line_naming_the_key(tmp_path):
+    fast = _one_line(offboard("tune", description("micro_30g"), "--bandwidth", "5", "--out", tmp_path / "c.yaml"))
+    assert "--bandwidth" in fast and "at most 2.17 rad/s" in fast
+    zero = _one_line(offboard("tune", description("micro_30g"), "--bandwidth", "0", "--out", tmp_path / "c.yaml"))
+    assert "--bandwidth" in zero and "> 0" in zero
+    bad = tmp_path / "v.yaml"
+    bad.write_text("mass_kg: 0.03\ninertia_kg_m2: [1, 1]\nattitude_bandwidth_rad_s: 6.5\n")
+    assert "inertia_kg_m2" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
+    bad.write_text("mass_kg: -1\ninertia_kg_m2: 1e-5\nattitude_bandwidth_rad_s: 6.5\n")
+    assert "mass_kg: must be > 0" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
+    bad.write_text("mass_kg: 1\ninertia_kg_m2: 1e-2\nattitude_bandwith_rad_s: 6.5\n")
+    assert "attitude_bandwith_rad_s: unknown key" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
+    bad.write_text("mass_kg: 1\ninertia_kg_m2: 1e-2\nattitude_bandwidth_rad_s: 6.5\n")
+    missing = _one_line(offboard("tune", bad, "--output", "torque", "--out", tmp_path / "c.yaml"))
+    assert "motor_time_constant_s: missing" in missing
+    bad.write_text("mass_kg: 1\ninertia_kg_m2: 1e-2\nattitude_bandwidth_rad_s: 6.5\nposition_bandwidth_rad_s: 9\n")
+    assert "position_bandwidth_rad_s: 9 rad/s is faster" in _one_line(offboard("tune", bad, "--out",
+                                                                              tmp_path / "c.yaml"))
+    assert "--out" in _one_line(offboard("tune", description("micro_30g"), "--out", tmp_path / "no" / "c.yaml"))
+    assert "file not found" in _one_line(offboard("tune", tmp_path / "none.yaml", "--out", tmp_path / "c.yaml"))
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_the_vehicle_file_bandwidth_is_used_and_a_faster_argument_is_refused():
+    v = load_vehicle_description(description("x500_2kg"))
+    assert design(v).position_bandwidth_rad_s == pytest.approx(6.5 / 3)
+    assert design(v, position_bandwidth_rad_s=1.0).position_bandwidth_rad_s == 1.0
+    with pytest.raises(BandwidthError, match="--bandwidth: 3 rad/s is faster"):
+        design(v, position_bandwidth_rad_s=3.0)
+
+
+# Flown offline on each vehicle's emulator (no wind, told the true mass), figure-eight, tuned attitude output.
+# Measured RMS: paper 1 kg (the paper's plant) 0.31 cm, 30 g 0.20 cm, 2 kg 0.18 cm; max 0.67, 0.39, 0.41 cm.
+FLIGHTS = [("paper_1kg", "paper", "paper_quad", 0.01), ("micro_30g", "micro_30g", "micro_30g", 0.006),
+           ("x500_2kg", "x500_2kg", "x500_2kg", 0.006)]
+
+
+@pytest.mark.parametrize("name, sim, service_vehicle, rms_bound_m", FLIGHTS)
+def test_each_tuned_vehicle_tracks_the_figure_eight_within_2_cm_on_its_emulator(tmp_path, name, sim, service_vehicle,
+                                                                              rms_bound_m):
+    tune(description(name), tmp_path / "c.yaml", "attitude")
+    ctrl = load_controller_config(tmp_path / "c.yaml", output="attitude")
+    reference, _ = load_mission(ROOT / "configs" / "missions" / "figure8.yaml")
+    svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
+        vehicle=load_vehicle(VEHICLES / f"{service_vehicle}.yaml"))
+    m = fly(NeuroAdaptiveBackstepping(ctrl.law, reference), reference,
+            sim_config=ROOT / "configs" / "sim" / f"{sim}.yaml", output="attitude", hold_s=2.0,
+            service_config=svc).metrics()
+    print(f"{name}: RMS {m['rms_m'] * 100:.2f} cm, max {m['max_error_m'] * 100:.2f} cm")
+    assert m["ok"], m["failure"]
+    assert m["rms_m"] < rms_bound_m < 0.02
+    assert m["max_error_m"] < 3 * rms_bound_m and m["saturated_s"] == 0.0
