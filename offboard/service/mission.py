@@ -76,6 +76,7 @@ class Mission:
 
     def __init__(self, service: OffboardService) -> None:
         self.svc = service
+        self._trajectory: ReferenceBase | None = None  # the reference of the trajectory phase (not the engage hover)
 
     async def _vehicle_params(self) -> None:
         """Normalize outputs with the vehicle's own constants when it publishes them: PX4's MPC_THR_HOVER
@@ -250,7 +251,7 @@ class Mission:
         # A fresh law for the trajectory: what it integrated while the vehicle was not yet ours is dropped.
         svc.controller = svc.make_controller()
         t0 = await self._start(build, Phase.TRAJECTORY)
-        active = svc.active_reference
+        active = self._trajectory = svc.active_reference
         assert active is not None
         end_m = active.end_m
         svc.trajectory_end_t = active.tf_s
@@ -269,7 +270,7 @@ class Mission:
     async def _resume(self) -> None:
         svc = self.svc
         # where the reference was left: its time at the last control step before the loss
-        flown = svc.active_reference
+        flown = self._trajectory
         assert flown is not None
         left_t = svc.left_offboard[1] if svc.left_offboard is not None else svc.vehicle_time()
         at_s = min(max(left_t, flown.t0_s), flown.tf_s)
@@ -288,7 +289,7 @@ class Mission:
         await self._engage_offboard()
         svc.controller.restart()
         t0 = await self._start(lambda s: join_into(flown, at_s, s), Phase.TRAJECTORY)
-        active = svc.active_reference
+        active = self._trajectory = svc.active_reference
         assert active is not None
         svc.trajectory_end_t = active.tf_s
         svc.say(f"resumed at t = {t0:.2f} s: rejoining the reference where it was left (at its t = {at_s:.2f} s), "
