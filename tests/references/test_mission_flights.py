@@ -76,3 +76,25 @@ def test_run_mission_facing_the_direction_of_travel_turns_the_vehicle_with_the_f
     # measured: ψ_d over 4.7 rad (a loop each way), yaw error RMS 0.16 rad, position RMS 2.2 cm
     assert np.ptp(psi_d) > 4.0
     assert np.sqrt(np.mean(error**2)) < 0.5 and m["rms_norm_m"] < 0.065
+
+
+def test_after_an_offboard_loss_the_figure_eight_is_rejoined_where_it_was_left_and_flown_to_its_end(
+        tmp_path: Path) -> None:
+    from offboard.service.demo import fly_demo
+
+    messages: list[str] = []
+    outage = [[14.0, 15.5]]  # simulated s, both ways: PX4's offboard-loss failsafe (Hold) in the first loop
+    sim = {"faults": {"seed": 3, "uplink": {"outages_s": outage}, "downlink": {"outages_s": outage}}}
+    report = fly_demo(tmp_path, figures=False, sim_overrides=sim, service_overrides={"hold_s": 1.0},
+                      say=messages.append, mission=REPO / "configs" / "missions" / "figure8.yaml")
+    text = "\n".join(messages)
+    assert report["ok"], report["message"] + "\n" + text
+    assert report["vehicle_offboard_losses"] >= 1 and "rejoining the reference where it was left" in text
+    rows = np.genfromtxt(tmp_path / "logs" / "trajectory.csv", delimiter=",", names=True)
+    resumed = rows["t"] > rows["t"][np.argmax(np.diff(rows["t"]) > 1.0) + 1] - 1e-9  # after the gap in the log
+    before, after = rows["xd"][~resumed], rows["xd"][resumed]
+    print(f"log gap at t = {rows['t'][~resumed][-1]:.2f} s; desired north before {before.min():.2f} .. "
+          f"{before.max():.2f} m, after {after.min():.2f} .. {after.max():.2f} m")
+    # the rest of the path was flown after the loss: the second loop's far (south) tip, then back to the centre
+    assert rows["xd"][resumed].min() < -2.9 and rows["xd"][~resumed].min() > -1.0
+    np.testing.assert_allclose([rows["x"][-1], rows["y"][-1], rows["z"][-1]], [0.0, 0.0, 2.5], atol=0.5)
