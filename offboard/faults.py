@@ -201,13 +201,13 @@ def _set_faults(emu: Any, sc: Scenario) -> None:
 
 
 async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], None]) -> Outcome:
-    from offboard.evaluation.sitl import TrueTrack, link_service, open_emulator
+    from offboard.evaluation.sitl import DORMANT_FAULTS_KW, TrueTrack, link_service, open_emulator
     from sim_bridge.config import DirectionFaults
 
     outcome = Outcome(sc)
     sim_cfg = _sim_config(sc, quick)
     # Injectors exist from the start (a placeholder fault), and get the scenario's faults at trajectory start.
-    placeholder = DirectionFaults(outages_s=((1e9, 1e9 + 1.0),))
+    placeholder = DirectionFaults(**DORMANT_FAULTS_KW)
     sim_cfg = dataclasses.replace(sim_cfg, faults=dataclasses.replace(
         sim_cfg.faults, seed=sc.seed, uplink=placeholder, downlink=placeholder))
     cfg = _service_config(sc)

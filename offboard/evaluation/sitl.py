@@ -6,8 +6,10 @@ the same pieces: :func:`open_emulator`, :func:`link_service` and :class:`TrueTra
 
 A link flight is the service a user runs (``offboard.service``: discovery, streams, arm, prestream, OFFBOARD,
 trajectory, hold, end action) against the emulator's vehicle (``sim_bridge``) with the run's scenario applied to
-the vehicle file (mass, wind, noise, estimator delay, link faults on both directions from the start: the handshake
-retries through them). The vehicle starts at the reference's start plus the run's offset, as offline
+the vehicle file (mass, wind, noise, estimator delay; the link faults are switched on when the trajectory starts, as
+``offboard faults`` does: the handshake runs on a clean link, so that a lossy one does not lengthen the hover
+before the flight, which lets the vehicle's integrators settle and would make the flight look better than a clean
+one). The vehicle starts at the reference's start plus the run's offset, as offline
 (``offboard.evaluation.flight.flight_sim_config``). The service flies the reference as written
 (``trajectory_start: config``): a vehicle more than 10 cm from the start is first joined to it (the offline
 flight starts the reference at once).
@@ -148,6 +150,26 @@ async def open_emulator(sim_cfg: Any, tlog_path: Path | None, track: Callable[[A
     return emu, int(emu.local_address[1])
 
 
+# An injector that exists (so that faults can be switched on later) and does nothing until then.
+DORMANT_FAULTS_KW = {"outages_s": ((1e9, 1e9 + 1.0),)}
+
+
+def faults_at_trajectory(sim_cfg: Any) -> tuple[Any, Callable[[Any], None]]:
+    """``sim_cfg`` with dormant link-fault injectors, and ``switch_on(emulator)``: its faults, from now on."""
+    from sim_bridge.config import DirectionFaults
+
+    faults = sim_cfg.faults
+    dormant = DirectionFaults(**DORMANT_FAULTS_KW)
+    quiet = dataclasses.replace(sim_cfg, faults=dataclasses.replace(faults, uplink=dormant, downlink=dormant))
+
+    def switch_on(emu: Any) -> None:
+        for inj, real in ((emu.uplink_faults, faults.uplink), (emu.downlink_faults, faults.downlink)):
+            if inj is not None:
+                inj.faults = real
+
+    return quiet, switch_on
+
+
 def link_service(cfg: Any, reference: Any, log_dir: Path | None, say: Callable[[str], None],
                  scenario: Any = None) -> Any:
     """The service of ``cfg`` flying ``reference`` (its controller from ``cfg.controller``, ``cfg.gains`` and the
@@ -190,13 +212,15 @@ async def _fly_link(spec: Any, run: Any, reference: Any, overrides: Mapping[str,
                     start_offset_m: np.ndarray) -> dict[str, Any]:
     from offboard.evaluation.flight import flight_sim_config
 
-    sim_cfg = flight_sim_config(reference, spec.vehicle_config, overrides, start_offset_m)
+    sim_cfg, switch_on = faults_at_trajectory(flight_sim_config(reference, spec.vehicle_config, overrides,
+                                                                  start_offset_m))
     cfg = _link_service_config(spec, run.controller)
     track = TrueTrack(at_samples=True)
     svc = link_service(cfg, reference, None, lambda _m: None)
     track.service = svc
     duration_s = float(reference.tf_s - reference.t0_s) + float(spec.hold_s)
     emu, port = await open_emulator(sim_cfg, None, track, lockstep_timeout_s=LOCKSTEP_TIMEOUT_S)
+    track.on_trajectory = lambda _vehicle: switch_on(emu)
     diverged = None
     try:
         await svc.open(f"udpout://127.0.0.1:{port}")
