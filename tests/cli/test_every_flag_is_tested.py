@@ -19,6 +19,7 @@ BAD = "tests/cli/test_bad_input.py::"
 HELP = CMD + "test_help_of_each_subcommand_prints_its_usage"
 CLOCK = "tests/sim/test_clock.py::"
 CHECK = "tests/core/test_check.py::"
+TUNE = "tests/core/test_tune.py::"
 CAMPAIGN = "tests/campaigns/test_campaign_cli.py::"
 GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the_flag_and_no_gcs_disables_it"
 MISSION_FLIGHTS = "tests/references/test_mission_flights.py::"
@@ -89,6 +90,12 @@ FLAG_TESTS: dict[str, str] = {
     "check CONFIG": CHECK + "test_check_prints_the_margins_the_poles_of_each_loop_and_an_ok_verdict",
     "check --output": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
     "check --inner-bandwidth": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
+    # offboard tune
+    "tune --help": TUNE + "test_tune_help_names_the_vehicle_and_its_options",
+    "tune VEHICLE": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",
+    "tune --output": TUNE + "test_tune_output_torque_and_bandwidth_reach_the_file",
+    "tune --bandwidth": TUNE + "test_tune_output_torque_and_bandwidth_reach_the_file",
+    "tune --out": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",
     # offboard plot
     "plot --help": HELP,
     "plot LOG_DIR": CMD + "test_plot_of_an_attitude_flight_says_its_torques_were_not_sent",

@@ -3,6 +3,7 @@ normalized by mass and inertia, the written file accepted by ``offboard check``,
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -95,6 +96,13 @@ def test_offboard_tune_writes_a_config_offboard_check_accepts(tmp_path, name):
         assert c.returncode == 0, c.stdout + c.stderr
 
 
+def test_tune_help_names_the_vehicle_and_its_options():
+    r = offboard("tune", "--help")
+    assert r.returncode == 0
+    for word in ("VEHICLE", "--output", "--bandwidth", "--out"):
+        assert word in r.stdout
+
+
 def test_tune_output_torque_and_bandwidth_reach_the_file(tmp_path):
     out = tmp_path / "t.yaml"
     r = offboard("tune", description("x500_2kg"), "--output", "torque", "--bandwidth", "2.0", "--out", out)
@@ -162,3 +170,34 @@ def test_each_tuned_vehicle_tracks_the_figure_eight_within_2_cm_on_its_emulator(
     assert m["ok"], m["failure"]
     assert m["rms_m"] < rms_bound_m < 0.02
     assert m["max_error_m"] < 3 * rms_bound_m and m["saturated_s"] == 0.0
+
+
+def test_offboard_run_flies_the_tuned_30_g_vehicle_against_offboard_sim_within_2_cm(tmp_path):
+    # the console scripts: `offboard tune`, then `offboard run --mission figure8 --arm` against `offboard sim
+    # --lockstep --config configs/sim/micro_30g.yaml`, the service told the 30 g vehicle
+    # (configs/vehicles/micro_30g.yaml). Measured: RMS 0.29 cm, max 0.76 cm (the climb to the start included).
+    from tests.cli.conftest import SERVICE_YAML
+    from tests.cli.conftest import fly as fly_against_sim
+
+    tuned = tmp_path / "micro_30g.yaml"
+    assert offboard("tune", description("micro_30g"), "--out", tuned).returncode == 0
+    mission = ROOT / "configs" / "missions" / "figure8.yaml"
+    # `offboard run` reads a scenario file: the tuned controller: section with the reference, a plant and a
+    # simulation section beside it (only the controller and the reference are flown)
+    scenario = {"controller": yaml.safe_load(tuned.read_text())["controller"],
+                "plant": {"mass_kg": 0.03, "gravity_m_s2": 9.81, "sigma_kg_m2": [1.43e-5, 1.43e-5, 2.89e-5]},
+                "reference": yaml.safe_load(mission.read_text())["reference"],
+                "simulation": {"duration_s": 30.0, "dt_s": 0.01}}
+    (tmp_path / "scenario.yaml").write_text(yaml.safe_dump(scenario))
+    service = yaml.safe_load(SERVICE_YAML.read_text())
+    service.update(controller_config=str(tmp_path / "scenario.yaml"), vehicle=str(VEHICLES / "micro_30g.yaml"))
+    service["mission"]["trajectory_start"] = "config"
+    (tmp_path / "service.yaml").write_text(yaml.safe_dump(service))
+    f = fly_against_sim(tmp_path, ["--arm", "--mission", mission],
+                        sim_config=ROOT / "configs" / "sim" / "micro_30g.yaml", config=tmp_path / "service.yaml",
+                        timeout_s=300.0)
+    assert f.run.returncode == 0, f.output
+    assert "flight complete" in f.output
+    m = json.loads((f.log_dir / "metrics.json").read_text())
+    print(f"micro 30 g through offboard run: RMS {m['rms_norm_m'] * 100:.2f} cm, max {m['max_error_m'] * 100:.2f} cm")
+    assert m["rms_norm_m"] < 0.009 and m["max_error_m"] < 0.025
