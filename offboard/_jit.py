@@ -129,11 +129,14 @@ def warm_up(work: Callable[[], object], name: str, say: Callable[[str], None] | 
 
 
 def service_kernels() -> None:
-    """The service's control step, every compiled path (``offboard.service.step.warm_up``)."""
+    """The service's control step, every compiled path (``offboard.service.step.warm_up``), with the law and with
+    the geometric SE(3) controller (``offboard.baselines.se3``' kernel, which ``se3`` and ``se3-integral`` share)."""
     from offboard.service.config import load_service_config
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
 
-    build_service(load_service_config(DEFAULT_SERVICE_CONFIG), None, say=lambda _: None)
+    cfg = load_service_config(DEFAULT_SERVICE_CONFIG)
+    for controller in ("nab", "se3-integral"):
+        build_service(cfg.with_overrides(controller=controller), None, say=lambda _: None)
 
 
 def replication_kernels() -> None:
