@@ -188,3 +188,45 @@ def test_the_services_warm_up_loads_the_se3_kernel_before_any_flight() -> None:
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=FLIGHT_TIMEOUT_S)
     assert r.returncode == 0, r.stderr
     assert int(r.stdout.split()[-1]) >= 1, r.stdout
+
+
+@pytest.mark.parametrize("controller", ["se3-integral", "px4-position"])
+@pytest.mark.parametrize("event", ["outage 2 s", "emulator restart"])
+def test_baselines_fly_through_an_outage_and_a_vehicle_clock_jump_as_the_law(tmp_path: Path, controller: str,
+                                                                              event: str) -> None:
+    """``offboard faults``' shortened outage and emulator-restart flights with a baseline: it completes within the
+    scenario's bounds, resuming after the loss (or restarting over the vehicle's clock jump) as the law does."""
+    import dataclasses
+
+    from offboard.faults import run_scenario, scenarios
+
+    sc = dataclasses.replace(next(s for s in scenarios() if s.name == event), controller=controller)
+    messages: list[str] = []
+    o = run_scenario(sc, tmp_path, quick=True, say=messages.append)
+    detail = f"{o.message}; problems {o.log_problems}; last messages {messages[-8:]}"
+    print(f"{controller} {event}: max error {o.max_error_m:.3f} m, margin {o.min_altitude_margin_m:+.3f} m")
+    assert o.ok and not o.crashed and o.logs_complete, detail
+    assert o.max_error_m <= sc.max_error_m and o.min_altitude_margin_m >= -sc.max_drop_m, detail
+    m = o.results[-1].metrics
+    assert m["resumes"] + m["loop"]["time_gaps"] >= 1, detail
+    # it was the baseline that flew: position targets reached the vehicle, or no network ever learned (the law's
+    # weights grow from the first second of a trajectory)
+    rows = np.genfromtxt(tmp_path / "service1" / "controller.csv", delimiter=",", names=True, dtype=None,
+                         encoding="utf-8")
+    flown = rows[rows["phase"] == "trajectory"]
+    if controller == "px4-position":
+        kinds = {m.get_type() for m in _received(tmp_path / "emulator.tlog")}
+        assert "SET_POSITION_TARGET_LOCAL_NED" in kinds and "SET_ATTITUDE_TARGET" not in kinds
+    else:
+        assert len(flown) > 100 and np.all(flown["w1_norm"] == 0.0) and np.all(np.isfinite(flown["u_n"]))
+
+
+def _received(tlog: Path) -> list:
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog))
+    out = []
+    while (m := log.recv_match()) is not None:
+        if m.get_srcComponent() == 191:
+            out.append(m)
+    return out
