@@ -230,3 +230,18 @@ def _received(tlog: Path) -> list:
         if m.get_srcComponent() == 191:
             out.append(m)
     return out
+
+
+def test_takeover_with_px4_position_prestreams_where_the_airborne_vehicle_is(tmp_path: Path) -> None:
+    start_up_m = 3.0
+    f = asyncio.run(fly(tmp_path, "--takeover", "--controller", "px4-position", airborne_altitude_m=start_up_m,
+                        timeout_s=FLIGHT_TIMEOUT_S))
+    assert f.rc == 0 and "taking it over" in f.out and "flight complete" in f.out, f.out
+    received = _received(tmp_path / "emulator.tlog")
+    i_mode = next(i for i, m in enumerate(received) if m.get_type() == "COMMAND_LONG"
+                  and m.command == mav.MAV_CMD_DO_SET_MODE and int(m.param2) == 6)
+    before = [m for m in received[:i_mode] if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    # a flying vehicle is only ever asked to stay where it is before the switch (never the ground)
+    assert before and all(abs(-m.z - start_up_m) < 0.2 for m in before), [m.z for m in before[:5]]
+    # no drop at the switch; the leg (+1 m up) flown from where the vehicle was
+    assert min(f.up_m) > start_up_m - 0.3 and abs(f.up_m[-1] - (start_up_m + 1.0)) < 0.3, (min(f.up_m), f.up_m[-1])
