@@ -178,8 +178,9 @@ def _service_config(sc: Scenario, signing_key_file: Path | None = None) -> Any:
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG
 
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        arm=True, output="attitude", controller=sc.controller, end_action="hold", hold_s=1.0, max_rate_hz=STATE_RATE_HZ, prestream_s=0.5,
-        discovery_timeout_s=20.0, command_timeout_s=1.0, command_retries=5)
+        arm=True, output="attitude", controller=sc.controller, end_action="hold", hold_s=1.0,
+        max_rate_hz=STATE_RATE_HZ, prestream_s=0.5, discovery_timeout_s=20.0, command_timeout_s=1.0,
+        command_retries=5)
     if sc.clock == "lockstep":
         cfg = cfg.with_overrides(**LOCKSTEP_SAFETY)
     return cfg
