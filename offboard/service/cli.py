@@ -125,6 +125,9 @@ def _run(args: argparse.Namespace) -> int:
     if args.gains is not None and not args.gains.is_file():
         raise UserError(f"--gains: file not found: {args.gains}")
     cfg = _service_config(args)
+    if args.mode is not None and cfg.controller not in ("nab", "nab-frozen"):
+        raise UserError(f"--mode {args.mode}: a mode of the law (nab, nab-frozen); controller {cfg.controller} has "
+                        "none")
     try:
         scenario = load_config(cfg.controller_config, output=cfg.output)
     except ConfigError as exc:

@@ -128,6 +128,7 @@ def test_demo_controller_px4_position_flies_position_targets(tmp_path: Path) -> 
      "px4-position takes no gains"),
     (("--controller", "px4-position", "--output", "torque"), "loop.output: px4-position sends position targets"),
     (("--controller", "nab", "--gains", str(HERE / "data" / "gains_se3.yaml")), "lists no gains for nab"),
+    (("--controller", "se3", "--mode", "faithful"), "--mode faithful: a mode of the law (nab, nab-frozen)"),
 ])
 def test_run_refuses_a_controller_it_cannot_fly_in_one_line(flags: tuple[str, ...], words: str) -> None:
     err = one_line_error(offboard("run", "--udp-out", "127.0.0.1:9", "--config", CLI_DATA / "service.yaml", *flags))
