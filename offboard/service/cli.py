@@ -8,7 +8,7 @@ import math
 import time
 from pathlib import Path
 
-from offboard.service.config import CONTROLLERS
+from offboard.service.names import CONTROLLERS, PX4_POSITION
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -141,8 +141,10 @@ def _run(args: argparse.Namespace) -> int:
     log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
     service = build_service(cfg, log_dir, scenario=scenario, mode=args.mode, mission=args.mission)
     service.signing_key = key
-    print(f"offboard run: {endpoint.url}{' (signed)' if key is not None else ''}, {_flown_by(service, cfg)}, up "
-          f"to {cfg.max_rate_hz:g} Hz, system {cfg.target_system}; {scenario.source}; logs in {log_dir}")
+    sends = "position targets" if cfg.controller == PX4_POSITION else f"output {cfg.output}"
+    print(f"offboard run: {endpoint.url}{' (signed)' if key is not None else ''}, {sends}, up to "
+          f"{cfg.max_rate_hz:g} Hz, system {cfg.target_system}; {_flown_by(service, cfg, scenario.source)}; "
+          f"logs in {log_dir}")
     if args.mission is not None:
         from offboard.missions import describe
 
@@ -157,17 +159,15 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
-def _flown_by(service, cfg) -> str:  # service: OffboardService, cfg: ServiceConfig
-    """What flies: the controller (and its gains' file), its mode for the law, and the setpoints it sends."""
-    from offboard.service.config import PX4_POSITION
-
+def _flown_by(service, cfg, source: str) -> str:  # service: OffboardService, cfg: ServiceConfig
+    """What flies: the controller, the law's mode and file, the gains' file."""
+    gains = f", gains {cfg.gains}" if cfg.gains is not None else ""
     if cfg.controller == PX4_POSITION:
-        return (f"controller {PX4_POSITION}: the reference as SET_POSITION_TARGET_LOCAL_NED to the vehicle's "
-                "position controller")
-    gains = f" (gains {cfg.gains})" if cfg.gains is not None else ""
-    mode = getattr(service.make_controller(), "mode", None)
-    law = f" in {mode} mode" if cfg.controller in ("nab", "nab-frozen") and mode else ""
-    return f"controller {cfg.controller}{law}{gains}, output {cfg.output}"
+        return f"controller {PX4_POSITION} (the vehicle's own position controller flies the reference)"
+    if cfg.controller in ("nab", "nab-frozen"):
+        mode = getattr(service.make_controller(), "mode", None)
+        return f"controller {cfg.controller} (law in {mode} mode from {source}{gains})"
+    return f"controller {cfg.controller} (the vehicle of {source}{gains})"
 
 
 def _unstable(scenario, output: str, mode: str | None, controller: str = "nab",

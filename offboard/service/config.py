@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from offboard.configtools import ConfigError, Section, load_yaml
+from offboard.service.names import CONTROLLERS, PX4_POSITION
+
+__all__ = ["ACTIONS", "CONTROLLERS", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "ServiceConfig", "VehicleModel",
+           "load_service_config", "load_vehicle"]
 
 GRAVITY_M_S2 = 9.81
 OUTPUTS = ("attitude", "torque")
-PX4_POSITION = "px4-position"  # no law: the reference streamed to the vehicle's own position controller
-CONTROLLERS = ("nab", "nab-frozen", "se3", "se3-integral", PX4_POSITION)
 STATE_SOURCES = ("auto", "odometry", "local_position")
 ACTIONS = ("hold", "land")
 

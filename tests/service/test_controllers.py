@@ -49,7 +49,7 @@ def test_run_controller_se3_integral_flies_the_mission_offboard_with_attitude_ta
     f = asyncio.run(fly(tmp_path, "--arm", "--controller", "se3-integral", "--mission", str(MISSION),
                         timeout_s=FLIGHT_TIMEOUT_S))
     assert f.rc == 0, f.out
-    assert "controller se3-integral, output attitude" in f.out and "flight complete" in f.out
+    assert "output attitude" in f.out and "controller se3-integral (" in f.out and "flight complete" in f.out
     assert Mode.OFFBOARD in f.modes
     kinds = {m.get_type() for m in f.received(tmp_path / "emulator.tlog")}
     assert "SET_ATTITUDE_TARGET" in kinds and "SET_POSITION_TARGET_LOCAL_NED" not in kinds
@@ -64,7 +64,7 @@ def test_run_controller_px4_position_streams_the_reference_as_position_targets(t
     f = asyncio.run(fly(tmp_path, "--arm", "--controller", "px4-position", "--mission", str(MISSION),
                         timeout_s=FLIGHT_TIMEOUT_S))
     assert f.rc == 0, f.out
-    assert "controller px4-position" in f.out and "flight complete" in f.out
+    assert "position targets" in f.out and "controller px4-position (" in f.out and "flight complete" in f.out
     assert Mode.OFFBOARD in f.modes
     received = f.received(tmp_path / "emulator.tlog")
     assert not [m for m in received if m.get_type() in ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")]
@@ -103,8 +103,8 @@ def test_gains_flag_and_loop_keys_choose_the_controller_and_its_gains(tmp_path: 
         d.mkdir()
         f = asyncio.run(fly(d, "--arm", "--mission", str(MISSION), *flags, config=config,
                             timeout_s=FLIGHT_TIMEOUT_S))
-        assert f.rc == 0 and "controller se3" in f.out and "output attitude" in f.out, f.out
-        assert (f"(gains {gains})" in f.out) == (name != "default")
+        assert f.rc == 0 and "controller se3 (" in f.out and "output attitude" in f.out, f.out
+        assert (f", gains {gains})" in f.out) == (name != "default")
         rms[name] = _metrics(d)["rms_norm_m"]
     print({k: f"{v * 100:.2f} cm" for k, v in rms.items()})
     # soft gains track worse than the defaults, whether from the flag or from the file's keys
