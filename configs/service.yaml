@@ -15,6 +15,9 @@ loop:
   stream_rate_hz: 0       # state stream requested with SET_MESSAGE_INTERVAL; 0 = max_rate_hz
   state_source: auto      # auto (ODOMETRY, else LOCAL_POSITION_NED + ATTITUDE_QUATERNION) | odometry | local_position
   output: attitude        # attitude (SET_ATTITUDE_TARGET) | torque (SET_ACTUATOR_CONTROL_TARGET)
+  controller: nab         # what flies (--controller): nab | nab-frozen | se3 | se3-integral | px4-position (the
+                          # reference as SET_POSITION_TARGET_LOCAL_NED to the vehicle's own position controller)
+  gains: null             # the controller's gains from a file (--gains; e.g. baselines/gains.yaml); null: its defaults
   feedforward_rates: false
   thrust_at_current_tilt: true  # attitude output: the thrust that gives the demanded vertical force at the vehicle's
                           # current tilt (the attitude loop lags; PX4 puts the vertical force first); false: |F|
