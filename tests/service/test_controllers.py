@@ -246,3 +246,12 @@ def test_takeover_with_px4_position_prestreams_where_the_airborne_vehicle_is(tmp
     assert before and all(abs(-m.z - start_up_m) < 0.2 for m in before), [m.z for m in before[:5]]
     # no drop at the switch; the leg (+1 m up) flown from where the vehicle was
     assert min(f.up_m) > start_up_m - 0.3 and abs(f.up_m[-1] - (start_up_m + 1.0)) < 0.3, (min(f.up_m), f.up_m[-1])
+
+
+@pytest.mark.parametrize(("loop", "words"), [
+    ({"controller": "pid"}, "loop.controller"),
+    ({"gains": "missing.yaml"}, "loop.gains: file not found"),
+])
+def test_bad_loop_controller_keys_are_one_line_errors_naming_the_key(tmp_path: Path, loop: dict, words: str) -> None:
+    err = one_line_error(offboard("run", "--udp-out", "127.0.0.1:9", "--config", _service_yaml(tmp_path, **loop)))
+    assert words in err, err
