@@ -19,11 +19,14 @@ margins
     3/4 rad of phase to the motors and to one control period of delay) and ``ω_p <= ω_a / 3``. The default ``ω_p``
     is that largest one; a faster one asked for is refused. With the first-order attitude loop, the cascade's
     slowest pole is slower than ω_p (about 0.65 ω_p at ω_p = ω_i/3): ``tune`` prints and writes those poles.
+rate source
+    ``rate_source: observer``: the desired angle rates from a velocity observer's acceleration, not the model's
+    (under wind and a mass error the model's biases them; docs/library.md has the measurements).
 learning
-    ``learning_rates: normalized``: F1 = f1·m and F2 = f2·Ī (Ī = trace(Σ)/3), κ and the weight bound per unit
-    mass and inertia (``offboard.config.network_scales``), so that f1, f2, κ and the bound mean the same on a 30 g
-    and a 3 kg vehicle; the networks' position input is relative to the reference, scaled by a length and a
-    speed of the vehicle's motion (``LENGTH_PER_BANDWIDTH``).
+    ``learning_rates: normalized`` with ``f1 = f2 = 1`` (``DEFAULT_F1``): F1 = f1·m and F2 = f2·Ī
+    (Ī = trace(Σ)/3), κ and the weight bound per unit mass and inertia (``offboard.config.network_scales``), so
+    that f1, f2, κ and the bound mean the same on a 30 g and a 3 kg vehicle; the networks' position input is
+    relative to the reference, scaled by a length and a speed of the vehicle's motion (``LENGTH_PER_BANDWIDTH``).
 
 The written file is read back (``offboard.config.load_controller_config``) and checked
 (``offboard.analysis.check_controller``) before ``tune`` reports success. Pure but for the file I/O.
@@ -44,8 +47,12 @@ SEPARATION = 3.0  # each loop at least this many times faster than the loop it d
 DELAY_FACTOR = 4.0  # torque output: ω_a = 1 / (this · (τ_m + 1/f_c)), the motor lag and one control period
 ENVELOPE_MAX_TILT_RAD = 0.7  # Theorem 1's attitude envelope in the written config (40°; the service flies ≤ 35°)
 THEOREM1_RAISE = 1.1  # where Theorem 1 needs a larger K_r2, raise it to this times the smallest sufficient one
-DEFAULT_F1 = 0.02  # normalized learning rates (per kg, per kg m²): the paper's F1 = 0.02 on its 1 kg vehicle
-DEFAULT_F2 = 0.02
+# Normalized learning rates (per kg, per kg m²). Measured on the 30 g and the 2 kg vehicles (docs/library.md): f = 1
+# takes a fifth off the figure-eight's RMS under 2 m/s wind and +20 % mass; f = 5 already degrades the attitude
+# output without wind (the weights run into their bound), f = 20 diverges with torque output. The paper's 0.02
+# learns almost nothing (0.6 %).
+DEFAULT_F1 = 1.0
+DEFAULT_F2 = 1.0
 DEFAULT_KAPPA = 0.01
 DEFAULT_HIDDEN_UNITS = 10
 DEFAULT_CONTROL_RATE_HZ = 100.0
@@ -225,7 +232,7 @@ def _vec(a: np.ndarray) -> str:
 
 
 def controller_yaml(v: VehicleDescription, d: Design, f1: float = DEFAULT_F1, f2: float = DEFAULT_F2,
-                    kappa: float = DEFAULT_KAPPA, rate_source: str = "analytic") -> str:
+                    kappa: float = DEFAULT_KAPPA, rate_source: str = "observer") -> str:
     """The ``controller:`` section of ``d`` for ``v``, with comments (units, axis orders, the rules)."""
     inertia = np.diag(v.inertia_kg_m2) if np.allclose(v.inertia_kg_m2, np.diag(np.diag(v.inertia_kg_m2))) else None
     sigma = _vec(inertia) if inertia is not None else str(v.inertia_kg_m2.tolist())

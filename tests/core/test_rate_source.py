@@ -102,11 +102,11 @@ class _Recorder:
 
 
 # Measured (2 kg X500-like, tuned torque output, figure-eight, 2 m/s wind from the north and 20 % heavier than
-# told; means after t = 10 s): analytic theta_dot_d - theta_dot -0.136 rad/s and a pitch error of 0.94 deg, position RMS
-# 1.53 cm; observer 0.0014 rad/s, -0.010 deg, 1.50 cm. Without wind: RMS 0.30 cm (analytic), 0.15 cm (observer).
+# told; means after t = 10 s): analytic theta_dot_d - theta_dot -0.088 rad/s and a pitch error of 0.61 deg, position
+# RMS 1.31 cm; observer 0.0016 rad/s, -0.011 deg, 1.30 cm. Without wind: RMS 0.19 cm (analytic), 0.12 cm (observer).
 @pytest.mark.parametrize("rate_source, rate_bound, pitch_bound_deg, rms_bound_m", [
-    ("analytic", (0.05, 0.4), (0.3, 3.0), 0.045),
-    ("observer", (0.0, 0.005), (0.0, 0.05), 0.045),
+    ("analytic", (0.03, 0.3), (0.2, 2.0), 0.04),
+    ("observer", (0.0, 0.005), (0.0, 0.04), 0.04),
 ])
 def test_under_wind_and_mass_error_the_observer_removes_the_bias_of_the_desired_rates(tmp_path, rate_source,
                                                                                        rate_bound, pitch_bound_deg,

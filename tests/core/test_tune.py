@@ -150,9 +150,9 @@ def test_the_vehicle_file_bandwidth_is_used_and_a_faster_argument_is_refused():
 
 
 # Flown offline on each vehicle's emulator (no wind, told the true mass), figure-eight, tuned attitude output.
-# Measured RMS: paper 1 kg (the paper's plant) 0.31 cm, 30 g 0.20 cm, 2 kg 0.18 cm; max 0.67, 0.39, 0.41 cm.
-FLIGHTS = [("paper_1kg", "paper", "paper_quad", 0.01), ("micro_30g", "micro_30g", "micro_30g", 0.006),
-           ("x500_2kg", "x500_2kg", "x500_2kg", 0.006)]
+# Measured RMS: paper 1 kg (the paper's plant) 0.24 cm, 30 g 0.15 cm, 2 kg 0.14 cm; max 0.52, 0.31, 0.32 cm.
+FLIGHTS = [("paper_1kg", "paper", "paper_quad", 0.0075), ("micro_30g", "micro_30g", "micro_30g", 0.0045),
+           ("x500_2kg", "x500_2kg", "x500_2kg", 0.0045)]
 
 
 @pytest.mark.parametrize("name, sim, service_vehicle, rms_bound_m", FLIGHTS)
@@ -175,7 +175,7 @@ def test_each_tuned_vehicle_tracks_the_figure_eight_within_2_cm_on_its_emulator(
 def test_offboard_run_flies_the_tuned_30_g_vehicle_against_offboard_sim_within_2_cm(tmp_path):
     # the console scripts: `offboard tune`, then `offboard run --mission figure8 --arm` against `offboard sim
     # --lockstep --config configs/sim/micro_30g.yaml`, the service told the 30 g vehicle
-    # (configs/vehicles/micro_30g.yaml). Measured: RMS 0.29 cm, max 0.76 cm (the climb to the start included).
+    # (configs/vehicles/micro_30g.yaml). Measured: RMS 0.22 cm, max 0.57 cm (the climb to the start included).
     from tests.cli.conftest import SERVICE_YAML
     from tests.cli.conftest import fly as fly_against_sim
 
@@ -200,4 +200,4 @@ def test_offboard_run_flies_the_tuned_30_g_vehicle_against_offboard_sim_within_2
     assert "flight complete" in f.output
     m = json.loads((f.log_dir / "metrics.json").read_text())
     print(f"micro 30 g through offboard run: RMS {m['rms_norm_m'] * 100:.2f} cm, max {m['max_error_m'] * 100:.2f} cm")
-    assert m["rms_norm_m"] < 0.009 and m["max_error_m"] < 0.025
+    assert m["rms_norm_m"] < 0.007 and m["max_error_m"] < 0.018
