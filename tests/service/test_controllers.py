@@ -255,3 +255,23 @@ def test_takeover_with_px4_position_prestreams_where_the_airborne_vehicle_is(tmp
 def test_bad_loop_controller_keys_are_one_line_errors_naming_the_key(tmp_path: Path, loop: dict, words: str) -> None:
     err = one_line_error(offboard("run", "--udp-out", "127.0.0.1:9", "--config", _service_yaml(tmp_path, **loop)))
     assert words in err, err
+
+
+def test_the_steps_saturation_report_holds_se3_integral_along_the_saturated_axes() -> None:
+    """A reference 100 m north saturates the tilt: the service reports it and SE(3)'s integral holds on the flagged
+    axes (anti-windup); 1 m straight above, nothing saturates and the integral grows."""
+    from offboard.baselines import make_controller
+    from offboard.config import load_config
+    from offboard.service.step import law_setpoint
+
+    scenario = load_config(CLI_DATA / "scenario.yaml")
+    cfg = ServiceConfig()
+    far = make_controller("se3-integral", scenario, hover(np.array([100.0, 2.0, 3.0])))
+    above = make_controller("se3-integral", scenario, hover(np.array([1.0, 2.0, 4.0])))
+    far_out = [law_setpoint(cfg, _sample(0.01 * k, 3.0), far, True) for k in range(5)]
+    above_out = [law_setpoint(cfg, _sample(0.01 * k, 3.0), above, True) for k in range(5)]
+    assert all(o.saturated and o.setpoint.force_axes_saturated[0] for o in far_out)
+    held = np.array(far_out[0].setpoint.force_axes_saturated)
+    assert np.all(far.integral_m_s[held] == 0.0)  # 100 m of error for 40 ms, and nothing integrated
+    assert not any(o.saturated for o in above_out)
+    np.testing.assert_allclose(above.integral_m_s, [0.0, 0.0, -0.04], atol=1e-12)  # ∫(x − x_d): 1 m low, 40 ms
