@@ -1,0 +1,74 @@
+"""What the networks add: the tuned law (``nab``) against the same law with its networks frozen (``nab-frozen``) on the
+emulator, offline, under a steady 2 m/s wind and a vehicle 20 % heavier than told. ``pytest -s`` prints the table
+docs/library.md quotes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from offboard.baselines.frozen import FrozenNetworks
+from offboard.config import load_controller_config
+from offboard.control.controller import NeuroAdaptiveBackstepping
+from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
+from offboard.missions import load_mission
+from offboard.service.config import load_service_config, load_vehicle
+from offboard.tune import tune
+
+ROOT = Path(__file__).resolve().parents[2]
+VEHICLES = {"micro_30g": (0.03, [1.43e-5, 1.43e-5, 2.89e-5]), "x500_2kg": (2.0, [0.0217, 0.0217, 0.040])}
+
+
+def _flight(tmp_path: Path, vehicle: str, output: str, frozen: bool, inputs: str = "relative",
+            offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> float:
+    path = tmp_path / f"{vehicle}_{output}.yaml"
+    if not path.exists():
+        tune(ROOT / "configs" / "vehicles" / f"{vehicle}_tune.yaml", path, output)
+    data = yaml.safe_load(path.read_text())
+    data["controller"]["network_inputs"]["position"] = inputs
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(data))
+    law = load_controller_config(tmp_path / "c.yaml", output=output).law
+    reference = load_mission(ROOT / "configs" / "missions" / "figure8.yaml")[0].moved(list(offset_m))
+    mass, inertia = VEHICLES[vehicle]
+    wind_and_mass = {"plant": {"wind": {"constant_ned_m_s": [2.0, 0.0, 0.0]}, "rigid_body": {"mass_kg": 1.2 * mass},
+                               "told": {"mass_kg": mass, "inertia_kg_m2": inertia}}}
+    svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
+        vehicle=load_vehicle(ROOT / "configs" / "vehicles" / f"{vehicle}.yaml"))
+    controller = FrozenNetworks(law, reference) if frozen else NeuroAdaptiveBackstepping(law, reference)
+    m = fly(controller, reference, sim_config=ROOT / "configs" / "sim" / f"{vehicle}.yaml",
+            sim_overrides=wind_and_mass, output=output, hold_s=2.0, service_config=svc).metrics()
+    assert m["ok"], m["failure"]
+    return float(m["rms_m"])
+
+
+# Measured (cm RMS, figure-eight): attitude output nab 2.06 / frozen 2.65 on the 2 kg vehicle, 2.07 / 2.66 on the
+# 30 g one (22 % each: the same design, bandwidths and normalized rates); torque output 1.30 / 1.51 (14 %) and
+# 0.92 / 1.02 (9 %; its attitude loop is set by the motors, 8.3 and 10 rad/s).
+@pytest.mark.parametrize("output, same_within", [("attitude", 0.02), ("torque", 0.15)])
+def test_the_networks_lower_the_rms_under_wind_and_mass_error_on_30_g_and_2_kg(tmp_path, output, same_within):
+    gains = {}
+    for vehicle in VEHICLES:
+        learning = _flight(tmp_path, vehicle, output, frozen=False)
+        frozen = _flight(tmp_path, vehicle, output, frozen=True)
+        gains[vehicle] = 1.0 - learning / frozen
+        print(f"| {vehicle} | {output} | {learning * 100:.2f} | {frozen * 100:.2f} | {gains[vehicle] * 100:.0f} % |")
+        assert learning < 0.96 * frozen
+    # the same normalized setting does the same on both vehicles
+    assert gains["micro_30g"] == pytest.approx(gains["x500_2kg"], abs=same_within)
+
+
+# Measured (2 kg, attitude output, the figure-eight 36 m from the origin): relative inputs 2.06 cm, absolute 1.72 cm:
+# the saturated sigmoids of absolute inputs act as a constant, which is what a steady wind needs; relative inputs
+# give the same flight wherever it is flown (2.06 cm at the origin too).
+def test_relative_inputs_fly_the_same_far_from_the_origin_and_absolute_ones_do_not(tmp_path):
+    far = (30.0, 20.0, 0.0)
+    rel_here = _flight(tmp_path, "x500_2kg", "attitude", False)
+    rel_far = _flight(tmp_path, "x500_2kg", "attitude", False, offset_m=far)
+    abs_here = _flight(tmp_path, "x500_2kg", "attitude", False, inputs="absolute")
+    abs_far = _flight(tmp_path, "x500_2kg", "attitude", False, inputs="absolute", offset_m=far)
+    print(f"relative: {rel_here * 100:.2f} cm here, {rel_far * 100:.2f} cm far; absolute: {abs_here * 100:.2f} cm "
+          f"here, {abs_far * 100:.2f} cm far")
+    assert rel_far == pytest.approx(rel_here, rel=1e-3)
+    assert abs(abs_far - abs_here) > 0.05 * abs_here
