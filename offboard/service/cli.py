@@ -165,7 +165,10 @@ def _flown_by(service, cfg, source: str) -> str:  # service: OffboardService, cf
     if cfg.controller == PX4_POSITION:
         return f"controller {PX4_POSITION} (the vehicle's own position controller flies the reference)"
     if cfg.controller in ("nab", "nab-frozen"):
-        mode = getattr(service.make_controller(), "mode", None)
+        from offboard.control.law import MODES
+
+        law = service.make_controller().law  # LawParams (the law's and the frozen law's)
+        mode = next(name for name, code in MODES.items() if code == law.mode)
         return f"controller {cfg.controller} (law in {mode} mode from {source}{gains})"
     return f"controller {cfg.controller} (the vehicle of {source}{gains})"
 
