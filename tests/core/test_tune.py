@@ -149,24 +149,29 @@ def test_the_vehicle_file_bandwidth_is_used_and_a_faster_argument_is_refused():
         design(v, position_bandwidth_rad_s=3.0)
 
 
-# Flown offline on each vehicle's emulator (no wind, told the true mass), figure-eight, tuned attitude output.
-# Measured RMS: paper 1 kg (the paper's plant) 0.24 cm, 30 g 0.15 cm, 2 kg 0.14 cm; max 0.52, 0.31, 0.32 cm.
-FLIGHTS = [("paper_1kg", "paper", "paper_quad", 0.0075), ("micro_30g", "micro_30g", "micro_30g", 0.0045),
-           ("x500_2kg", "x500_2kg", "x500_2kg", 0.0045)]
+# Flown offline on each vehicle's emulator (no wind, told the true mass), figure-eight, tuned gains. Measured RMS,
+# attitude output: paper 1 kg (the paper's plant) 0.24 cm, 30 g 0.15 cm, 2 kg 0.14 cm (max 0.52, 0.31, 0.32 cm);
+# torque output: paper 1 kg 0.018 cm (max 0.04 cm), 30 g 0.08 cm, 2 kg 0.12 cm (max 0.12, 0.17 cm).
+FLIGHTS = [("paper_1kg", "paper", "paper_quad", "attitude", 0.0075),
+           ("micro_30g", "micro_30g", "micro_30g", "attitude", 0.0045),
+           ("x500_2kg", "x500_2kg", "x500_2kg", "attitude", 0.0045),
+           ("paper_1kg", "paper", "paper_quad", "torque", 0.0006),
+           ("micro_30g", "micro_30g", "micro_30g", "torque", 0.0025),
+           ("x500_2kg", "x500_2kg", "x500_2kg", "torque", 0.0035)]
 
 
-@pytest.mark.parametrize("name, sim, service_vehicle, rms_bound_m", FLIGHTS)
+@pytest.mark.parametrize("name, sim, service_vehicle, output, rms_bound_m", FLIGHTS)
 def test_each_tuned_vehicle_tracks_the_figure_eight_within_2_cm_on_its_emulator(tmp_path, name, sim, service_vehicle,
-                                                                              rms_bound_m):
-    tune(description(name), tmp_path / "c.yaml", "attitude")
-    ctrl = load_controller_config(tmp_path / "c.yaml", output="attitude")
+                                                                              output, rms_bound_m):
+    tune(description(name), tmp_path / "c.yaml", output)
+    ctrl = load_controller_config(tmp_path / "c.yaml", output=output)
     reference, _ = load_mission(ROOT / "configs" / "missions" / "figure8.yaml")
     svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
         vehicle=load_vehicle(VEHICLES / f"{service_vehicle}.yaml"))
     m = fly(NeuroAdaptiveBackstepping(ctrl.law, reference), reference,
-            sim_config=ROOT / "configs" / "sim" / f"{sim}.yaml", output="attitude", hold_s=2.0,
+            sim_config=ROOT / "configs" / "sim" / f"{sim}.yaml", output=output, hold_s=2.0,
             service_config=svc).metrics()
-    print(f"{name}: RMS {m['rms_m'] * 100:.2f} cm, max {m['max_error_m'] * 100:.2f} cm")
+    print(f"{name} {output}: RMS {m['rms_m'] * 100:.3f} cm, max {m['max_error_m'] * 100:.3f} cm")
     assert m["ok"], m["failure"]
     assert m["rms_m"] < rms_bound_m < 0.02
     assert m["max_error_m"] < 3 * rms_bound_m and m["saturated_s"] == 0.0
