@@ -18,6 +18,8 @@ attitude output
     The vehicle's attitude loop modelled as first order, η̇ = ω_i (η_d − η) on all three angles, thrust u applied
     at once along the actual thrust axis: states ζ, ζ̇, η, ∫r1 and network 1's output.
 
+With ``rate_source: observer`` the torque loop carries the velocity observer's six states too.
+
 Pure: numpy and the law's kernels only. With the listing's backward difference (``faithful`` mode or
 ``rate_source: backward_difference``) ė2 depends on the call history, not the state; the torque loop is then
 linearized in paper mode with the analytic η̇_d (a note says so).

@@ -10,6 +10,12 @@ the file and the dotted key: unknown keys, wrong shapes, gains that are not posi
 Axis orders: vectors and matrices of the position loop (``Lambda1, K_r1, K_i1``) are in the paper frame's order
 (north, east, up); those of the attitude loop (``Lambda2, K_r2, K_i2``) in the angle order (ψ, θ, φ), which at
 hover is body z, y, x; ``sigma_kg_m2`` is the body inertia in body order (Ixx, Iyy, Izz), FRD axes.
+The networks (``offboard.control.law``'s module docstring): ``learning_rates: absolute | normalized`` (F1·m,
+F2·trace(Σ)/3, κ and the bound per unit mass and inertia: ``network_scales``), ``network_inputs: {position:
+absolute | relative, length_m, speed_m_s}``, ``weight_norm_max`` (absent: ``DEFAULT_WEIGHT_NORM_MAX``; null: off).
+The desired angle rates: ``rate_source`` (``analytic``, ``observer`` with ``observer.bandwidth_rad_s``,
+``command_filter``, ``backward_difference``). Absent, every one of these keys leaves the law as printed, but for
+the weight bound.
 """
 
 from __future__ import annotations
