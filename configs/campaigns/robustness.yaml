@@ -2,13 +2,14 @@
 # emulator's default vehicle (configs/sim/default.yaml: sensor noise, a 10 ms late estimator at 100 Hz, gusts of
 # 0.8 m/s, THR_MDL_FAC off the motors' curve), with the vehicle's mass and inertia 30 % below, equal to or 30 %
 # above what the controllers are told and a steady wind of 0, 2.5 or 5 m/s from a direction drawn per seed.
-# Every controller flies the gains the one tuning procedure gave it (configs/baselines/gains.yaml).
+# Every controller flies the gains the one tuning procedure gave it (configs/baselines/gains.yaml); px4-position is
+# the vehicle's own PX4-like position controller (its MPC_* defaults) sent the same reference as position targets.
 #   offboard campaign configs/campaigns/robustness.yaml --out out/robustness        (resumes when rerun)
 campaign:
   vehicle: ../sim/default.yaml
   controller_config: ../airframe.yaml
   gains: ../baselines/gains.yaml
-  controllers: [nab, nab-frozen, se3, se3-integral]
+  controllers: [nab, nab-frozen, se3, se3-integral, px4-position]
   missions: [../missions/paper_segment.yaml, ../missions/square.yaml, ../missions/circle.yaml,
              ../missions/figure8.yaml]
   seeds: 20                 # seed k: the same wind direction, gusts and noise for every controller (common numbers)

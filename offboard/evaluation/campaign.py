@@ -62,7 +62,6 @@ FACTORS: dict[str, Factor] = {f.name: f for f in (
 )}
 
 CONTROLLERS = ("nab", "nab-frozen", "se3", "se3-integral", "px4-position")
-LINK_CONTROLLERS = frozenset({"px4-position"})  # flown only through the link (PX4's own position controller)
 
 
 @dataclass(frozen=True)
@@ -110,8 +109,7 @@ class Run:
 
     @property
     def needs_link(self) -> bool:
-        return self.controller in LINK_CONTROLLERS or any(
-            FACTORS[k].link and not _same(v, FACTORS[k].neutral) for k, v in self.scenario)
+        return any(FACTORS[k].link and not _same(v, FACTORS[k].neutral) for k, v in self.scenario)
 
 
 def _same(a: float, b: float) -> bool:

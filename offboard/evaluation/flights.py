@@ -1,7 +1,8 @@
 """The flight behind each campaign run: its scenario applied to the vehicle file, its mission, its controller.
 
 Runs that need no link fly offline (``offboard.evaluation.flight.fly``: the emulator's vehicle in process, the
-service's step); the others fly the service against the emulator over loopback MAVLink on its lockstep clock
+service's step; PX4's position controller is the vehicle's own, sent the same position targets); runs with a link
+factor fly the service against the emulator over loopback MAVLink on its lockstep clock
 (``offboard.evaluation.sitl``). Everything a run reads is loaded in the process that flies it (a worker process or a
 Ray worker: the files must be at the same path there).
 """

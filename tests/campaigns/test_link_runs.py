@@ -66,7 +66,7 @@ def test_campaign_flies_px4_position_and_link_loss_over_mavlink(tmp_path: Path) 
     with (out / "runs.csv").open() as f:
         table = list(csv.DictReader(f))
     paths = {(r["controller"], r["link_loss"]): r["path"] for r in table}
-    assert paths == {("nab", "0.0"): "offline", ("px4-position", "0.0"): "link", ("nab", "0.2"): "link",
+    assert paths == {("nab", "0.0"): "offline", ("px4-position", "0.0"): "offline", ("nab", "0.2"): "link",
                      ("px4-position", "0.2"): "link"}
     rms = {(r["controller"], r["link_loss"]): float(r["rms_m"]) for r in table}
     print(rms)

@@ -1,5 +1,5 @@
 # A campaign through the link for the tests: the law and PX4's position controller, without and with 20 % packet
-# loss each way (one seed: 4 flights of 4 s; the law's loss-free run flies offline, the other three over MAVLink).
+# loss each way (one seed: 4 flights of 4 s; the loss-free runs fly offline, the lossy ones over MAVLink).
 campaign:
   vehicle: ../../../configs/sim/default.yaml
   controller_config: ../../../configs/airframe.yaml
