@@ -100,10 +100,10 @@ class Streams:
                     msg = self._build(name)
                     if msg is not None:
                         out.append(msg)
-                if due:
-                    s.next_due_s += s.interval_s
-                    if s.next_due_s <= now:
-                        s.next_due_s = now + s.interval_s
+                    if due:  # a due stream with nothing new stays due: it goes out with the next news
+                        s.next_due_s += s.interval_s
+                        if s.next_due_s <= now:
+                            s.next_due_s = now + s.interval_s
             if on and not forced and s.next_due_s < next_due_s:
                 next_due_s = s.next_due_s
         for name in force:

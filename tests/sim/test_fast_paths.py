@@ -1,4 +1,5 @@
-"""The emulator's compiled fast paths fly the same flight, to the bit, as the Python code they stand in for."""
+"""The emulator's fast paths (compiled inner loops and gust, the streams' one walk) do what the Python code they
+stand in for does, to the bit."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from sim_bridge.config import load_sim_config
+from sim_bridge.streams import Streams
 from sim_bridge.vehicle import Vehicle
 
 from .conftest import attitude_sp, command
@@ -57,3 +59,20 @@ def test_compiled_inner_loops_fly_body_rate_setpoints_as_the_python_loops():
     compiled, python = fly(True), fly(False)
     assert np.abs(compiled[-1, :3]).max() > 0.1  # it flew
     np.testing.assert_array_equal(compiled, python)
+
+
+def test_a_due_state_stream_with_nothing_new_goes_out_with_the_next_sample_not_an_interval_later():
+    # Streams.poll's one walk over the streams keeps PX4's rule: a stream sends on a topic update, so a stream
+    # due while its sample is unchanged waits for the next sample (and the walk stays on for it)
+    sample = [0]
+    streams = Streams({"ODOMETRY": 100.0, "SYS_STATUS": 1.0}, lambda name: name,
+                      lambda name: sample[0] if name == "ODOMETRY" else None)
+    assert streams.poll(0.0) == ["ODOMETRY", "SYS_STATUS"]
+    assert streams.poll(0.010) == []      # due, nothing new
+    assert streams.poll(0.011) == []
+    sample[0] = 1
+    assert streams.poll(0.012) == ["ODOMETRY"]  # the new sample goes out at once
+    assert streams.poll(0.020) == []      # due again (0.010 + 0.010), nothing new
+    sample[0] = 2
+    assert streams.poll(0.024) == ["ODOMETRY"]
+    assert streams.poll(1.0) == ["SYS_STATUS"]
