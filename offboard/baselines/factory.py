@@ -142,7 +142,7 @@ def make_controller(name: str, cfg: object, reference: Any, gains: Gains | None 
     if name in ("nab", "nab-frozen"):
         if not isinstance(g, NabGains):
             raise ValueError(f"{name} takes NabGains (Lambda1, K_r1, K_i1), got {type(g).__name__}")
-        tuned = g.applied_to(law)
+        tuned = law if gains is None else g.applied_to(law)  # without gains: the law exactly as configured
         if name == "nab":
             return NeuroAdaptiveBackstepping(tuned, reference)
         return FrozenNetworks(tuned, reference)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from offboard.config import load_config
 from offboard.configtools import ConfigError
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.control.types import VehicleState
+from offboard.references import MinimumJerk
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "airframe.yaml"
 
@@ -113,3 +115,12 @@ def test_a_bad_gains_file_is_one_line_naming_the_key(tmp_path, text, key, proble
         load_gains(p)
     assert f"{p}: {key}: " in str(err.value) and problem in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_the_law_without_a_gains_file_keeps_its_per_axis_gains() -> None:
+    cfg = load_config(CONFIG)
+    law = cfg.law._replace(lambda1=np.diag([0.8, 1.0, 1.2]), k_r1=np.diag([3.0, 3.5, 4.0]))
+    cfg = dataclasses.replace(cfg, law=law)
+    for name in ("nab", "nab-frozen"):
+        built = make_controller(name, cfg, MinimumJerk(np.zeros(3), np.zeros(3), 0.0, 0.0))
+        assert np.array_equal(built.law.lambda1, law.lambda1) and np.array_equal(built.law.k_r1, law.k_r1)
