@@ -227,13 +227,14 @@ def test_answer_stamps_are_read_from_raw_frames_of_all_three_setpoints():
 
 @async_test
 async def test_ground_station_link_sees_heartbeat_and_position_while_a_service_flies_the_offboard_link(tmp_path):
-    from offboard.faults import Scenario, _build_service, _reference, _service_config
+    from offboard.evaluation.sitl import link_service
+    from offboard.faults import Scenario, _reference, _service_config
 
     gcs = await UdpGcs.open(local_port=0)
     cfg = sim_config(clock={"mode": "lockstep"}, vehicle={"estimator_init_s": 0.0})
     emu = Emulator(cfg, link_url="udpin://127.0.0.1:0", gcs_link_url=f"udpout://127.0.0.1:{gcs.port}?follow=1")
     await emu.start()
-    svc = _build_service(_service_config(Scenario("gcs", "")), _reference(quick=True), tmp_path, lambda _m: None)
+    svc = link_service(_service_config(Scenario("gcs", "")), _reference(quick=True), tmp_path, lambda _m: None)
     try:
         await svc.open(f"udpout://127.0.0.1:{emu.local_address[1]}")
         task = asyncio.get_running_loop().create_task(svc.fly())
