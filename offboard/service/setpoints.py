@@ -27,7 +27,6 @@ import numpy as np
 from offboard.frames import (
     attitude_from_thrust_direction,
     ned_to_paper,
-    paper_to_ned,
     quat_from_paper_angles,
     thrust_axis_ned,
 )
@@ -92,8 +91,17 @@ class TorqueSetpoint:
 
 def tilt_of(q_ned_frd: np.ndarray) -> float:
     """Angle (rad) between the thrust axis and straight up."""
-    axis = thrust_axis_ned(q_ned_frd)
-    return math.acos(max(-1.0, min(1.0, -float(axis[2]))))
+    return math.acos(max(-1.0, min(1.0, _thrust_axis_up(q_ned_frd))))
+
+
+def _thrust_axis_up(q_ned_frd: np.ndarray) -> float:
+    """The upward component of the thrust axis of ``q_ned_frd`` (normalized here): the cosine of its tilt.
+
+    ``-thrust_axis_ned(q)[2]``, the (3, 3) element of the rotation matrix, in scalar arithmetic (no arrays)."""
+    w, x, y, z = q_ned_frd.tolist()
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    x, y = x / n, y / n
+    return 1.0 - 2.0 * (x * x + y * y)
 
 
 def min_vertical_force_n(cfg: ServiceConfig) -> float:
@@ -113,18 +121,26 @@ def saturate_tilt(force_ned_n: np.ndarray, max_tilt_rad: float, min_up_n: float)
     Returns ``(force_ned_n, horizontal_shortened, vertical_raised)``; the input is returned unchanged (same
     object) when neither applies.
     """
-    up = -float(force_ned_n[2])
-    north, east = float(force_ned_n[0]), float(force_ned_n[1])
+    north, east, down = force_ned_n.tolist()
+    north_n, east_n, up_n, shortened, raised = _saturate_tilt_components(north, east, -down, max_tilt_rad, min_up_n)
+    if not (raised or shortened):
+        return force_ned_n, False, False
+    return np.array([north_n, east_n, -up_n]), shortened, raised
+
+
+def _saturate_tilt_components(north: float, east: float, up: float, max_tilt_rad: float,
+                              min_up_n: float) -> tuple[float, float, float, bool, bool]:
+    """:func:`saturate_tilt` on the force's components (N): ``(north, east, up, shortened, raised)``."""
     raised = up < min_up_n
     if raised:
         up = min_up_n
     horizontal = math.hypot(north, east)
     h_max = up * math.tan(max_tilt_rad)
     shortened = horizontal > h_max
-    if not (raised or shortened):
-        return force_ned_n, False, False
-    scale = h_max / horizontal if shortened else 1.0
-    return np.array([north * scale, east * scale, -up]), shortened, raised
+    if shortened:
+        scale = h_max / horizontal
+        north, east = north * scale, east * scale
+    return north, east, up, shortened, raised
 
 
 def _axes_differ(achieved_paper_n: np.ndarray, desired_paper_n: np.ndarray) -> tuple[bool, bool, bool]:
@@ -142,9 +158,13 @@ def thrust_at_current_tilt_n(force_ned_n: np.ndarray, q_current_ned_frd: np.ndar
     thrust is ``F_up / cos(current tilt)``, the tilt taken at most ``max_tilt_rad`` (a vehicle tilted further,
     e.g. recovering, gets no more than that). At the commanded tilt it equals ``‖F‖``.
     """
-    up = -float(force_ned_n[2])
-    cos_tilt = max(-float(thrust_axis_ned(q_current_ned_frd)[2]), math.cos(max_tilt_rad))
-    return max(up, 0.0) / cos_tilt
+    return _thrust_for_up_n(-float(force_ned_n[2]), q_current_ned_frd, max_tilt_rad)
+
+
+def _thrust_for_up_n(up_n: float, q_current_ned_frd: np.ndarray, max_tilt_rad: float) -> float:
+    """:func:`thrust_at_current_tilt_n` of a force whose upward component is ``up_n`` (N)."""
+    cos_tilt = max(_thrust_axis_up(q_current_ned_frd), math.cos(max_tilt_rad))
+    return max(up_n, 0.0) / cos_tilt
 
 
 def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig,
@@ -164,22 +184,26 @@ def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig,
     the tilt was saturated (the rates belong to the unsaturated attitude) or the rates are not finite, the
     rates are zero and ignored.
     """
+    # Scalar arithmetic on the force's components (no arrays) unless the demand is saturated.
     q = np.asarray(cmd.q_ned_frd, dtype=float)
     desired_paper = np.asarray(cmd.force_desired_n, dtype=float)
-    desired_ned = paper_to_ned(desired_paper)
-    force_ned, shortened, raised = saturate_tilt(desired_ned, cfg.max_tilt_rad, min_vertical_force_n(cfg))
-    tilt_sat = shortened or raised or tilt_of(q) > cfg.max_tilt_rad + 1e-9
+    max_tilt = cfg.max_tilt_rad
+    north, east, up, shortened, raised = _saturate_tilt_components(*desired_paper.tolist(), max_tilt,
+                                                                   min_vertical_force_n(cfg))
+    tilt_sat = shortened or raised or math.acos(max(-1.0, min(1.0, _thrust_axis_up(q)))) > max_tilt + 1e-9
     thrust_n = float(cmd.thrust_n)
     if tilt_sat:
+        force_ned = np.array([north, east, -up])
         q = attitude_from_thrust_direction(force_ned, float(cmd.eta_desired_rad[0]))
         thrust_n = float(np.linalg.norm(force_ned))
     if cfg.thrust_at_current_tilt and q_current_ned_frd is not None:
-        thrust_n = thrust_at_current_tilt_n(force_ned, q_current_ned_frd, cfg.max_tilt_rad)
-    raw = cfg.vehicle.normalized_thrust(thrust_n)
+        thrust_n = _thrust_for_up_n(up, q_current_ned_frd, max_tilt)
+    vehicle = cfg.vehicle
+    raw = vehicle.normalized_thrust(thrust_n)
     thrust = min(cfg.thrust_max, max(cfg.thrust_min, raw))
     thrust_sat = thrust != raw
     if tilt_sat or thrust_sat:
-        sent_n = thrust / cfg.vehicle.normalized_thrust(1.0)  # the thrust model is linear in newtons
+        sent_n = thrust / vehicle.normalized_thrust(1.0)  # the thrust model is linear in newtons
         achieved_paper = ned_to_paper(thrust_axis_ned(q) * sent_n)
         axes = _axes_differ(achieved_paper, desired_paper)
     else:
