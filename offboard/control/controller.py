@@ -179,6 +179,7 @@ class NeuroAdaptiveBackstepping:
         self._out = np.zeros(OUTPUT_SIZE)
         self._extra = np.zeros(EXTRA_SIZE)
         self._saturated = np.zeros(SATURATION_SIZE)
+        self._t_one = np.zeros(1)  # the update's time as the (1,) array sample_many takes (reused)
         self._t_prev: float | None = None
         self._after_failure = False
 
@@ -311,13 +312,18 @@ class NeuroAdaptiveBackstepping:
             raise
 
     def _update(self, t_s: float, state: VehicleState | np.ndarray) -> Command:
-        x = state.as_array() if isinstance(state, VehicleState) else np.asarray(state, dtype=float)
+        if type(state) is np.ndarray and state.dtype == np.float64:  # the service's packed state: no conversion
+            x = state
+        else:
+            x = state.as_array() if isinstance(state, VehicleState) else np.asarray(state, dtype=float)
         t = float(t_s)
         if x.shape != (12,):
             raise ValueError(f"state must have 12 elements, got shape {x.shape}")
         if not math.isfinite(t):
             raise NonFiniteError(f"non-finite time {t_s}: controller state kept, no command")
-        ref = self._reference.sample_many(np.array([t]))[0]
+        t_one = self._t_one
+        t_one[0] = t
+        ref = self._reference.sample_many(t_one)[0]
         if self._t_prev is None:
             dt = 0.0
             self._memory[MEM_T_OLD] = t
@@ -338,22 +344,22 @@ class NeuroAdaptiveBackstepping:
         self._after_failure = False
         o = self._out.copy()
         e = self._extra.copy()
-        return Command(
-            t_s=t,
-            thrust_n=float(o[OUT_U]),
-            tau_generalized_nm=o[OUT_TAU : OUT_TAU + 3],
-            tau_body_frd_nm=e[EXTRA_TAU_BODY : EXTRA_TAU_BODY + 3],
-            q_ned_frd=e[EXTRA_Q : EXTRA_Q + 4],
-            eta_desired_rad=o[OUT_ETA_D : OUT_ETA_D + 3],
-            force_desired_n=o[OUT_FORCE : OUT_FORCE + 3],
-            position_error_m=o[OUT_E1 : OUT_E1 + 3],
-            r1=o[OUT_R1 : OUT_R1 + 3],
-            r2=o[OUT_R2 : OUT_R2 + 3],
-            attitude_error_rad=o[OUT_E2 : OUT_E2 + 3],
-            w1_norm=float(o[OUT_W1_NORM]),
-            w2_norm=float(o[OUT_W2_NORM]),
-            eta_rate_desired_rad_s=o[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3],
-            body_rates_desired_frd_rad_s=e[EXTRA_RATES : EXTRA_RATES + 3],
+        return Command(  # positional, in the field order (one tuple built, no keyword matching)
+            t,
+            o.item(OUT_U),
+            o[OUT_TAU : OUT_TAU + 3],
+            e[EXTRA_TAU_BODY : EXTRA_TAU_BODY + 3],
+            e[EXTRA_Q : EXTRA_Q + 4],
+            o[OUT_ETA_D : OUT_ETA_D + 3],
+            o[OUT_FORCE : OUT_FORCE + 3],
+            o[OUT_E1 : OUT_E1 + 3],
+            o[OUT_R1 : OUT_R1 + 3],
+            o[OUT_R2 : OUT_R2 + 3],
+            o[OUT_E2 : OUT_E2 + 3],
+            o.item(OUT_W1_NORM),
+            o.item(OUT_W2_NORM),
+            o[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3],
+            e[EXTRA_RATES : EXTRA_RATES + 3],
         )
 
     def _raise_for(self, status: int, t: float) -> None:

@@ -466,10 +466,10 @@ class OffboardService:
                      f"{self.cfg.weight_norm_max:g} (safety.weight_norm_max): learning frozen for this flight")
         flying = self.phase in FLYING_PHASES
         if self.trajectory_csv is not None and flying:
-            p, e = s.position_m, cmd.position_error_m
-            tau = cmd.tau_generalized_nm
-            self.trajectory_csv.write([s.t_s - self.trajectory_t0, *p, *s.velocity_m_s, *s.eta_rad, p[0] + e[0],
-                                       p[1] + e[1], p[2] + e[2], cmd.thrust_n, tau[0], tau[1], tau[2]])
+            x = s.paper_state.tolist()  # position, velocity, η, η̇: floats (faster to format than NumPy scalars)
+            e = cmd.position_error_m.tolist()
+            self.trajectory_csv.write([s.t_s - self.trajectory_t0, *x[:9], x[0] + e[0], x[1] + e[1], x[2] + e[2],
+                                       cmd.thrust_n, *cmd.tau_generalized_nm.tolist()])
         if self.phase == Phase.TRAJECTORY and s.t_s <= self.trajectory_end_t:
             self.tracking.add(cmd.position_error_m)
         if s.t_s >= self._next_progress_t and flying:
@@ -486,24 +486,25 @@ class OffboardService:
 
     def _log_row(self, s: StateSample, out: StepOutput, latency_us: float, jitter: float | None,
                  overrun: bool) -> None:
+        # Arrays as lists of floats (one call each; floats format faster than NumPy scalars).
         nan3 = (math.nan, math.nan, math.nan)
         cmd, sp = out.command, out.setpoint
+        x = s.paper_state.tolist()  # position, velocity, η, η̇
         if cmd is not None:
-            e = cmd.position_error_m
-            ref = s.position_m + e
-            law = (*ref, *e, *cmd.r1, *cmd.r2, cmd.w1_norm, cmd.w2_norm, cmd.thrust_n, *cmd.tau_generalized_nm,
-                   *cmd.tau_body_frd_nm, *cmd.eta_desired_rad, *cmd.force_desired_n)
+            e = cmd.position_error_m.tolist()
+            law = (x[0] + e[0], x[1] + e[1], x[2] + e[2], *e, *cmd.r1.tolist(), *cmd.r2.tolist(), cmd.w1_norm,
+                   cmd.w2_norm, cmd.thrust_n, *cmd.tau_generalized_nm.tolist(), *cmd.tau_body_frd_nm.tolist(),
+                   *cmd.eta_desired_rad.tolist(), *cmd.force_desired_n.tolist())
         else:
             law = (*nan3, *nan3, *nan3, *nan3, math.nan, math.nan, math.nan, *nan3, *nan3, *nan3, *nan3)
         if isinstance(sp, AttitudeSetpoint):
-            sent = (*sp.q_ned_frd, sp.thrust, *nan3)
+            sent = (*sp.q_ned_frd.tolist(), sp.thrust, *nan3)
         elif isinstance(sp, TorqueSetpoint):
-            sent = (math.nan, math.nan, math.nan, math.nan, sp.thrust, *sp.torque)
+            sent = (math.nan, math.nan, math.nan, math.nan, sp.thrust, *sp.torque.tolist())
         else:  # a position target: attitude and thrust are the vehicle's
             sent = (math.nan, math.nan, math.nan, math.nan, math.nan, *nan3)
         assert self.csv is not None
-        self.csv.write([s.t_s, self.phase.value, *s.position_m, *s.velocity_m_s, *s.eta_rad, *s.eta_rate_rad_s,
-                        *law, *sent, (time.perf_counter() - s.arrival_s) * 1e3, latency_us,
+        self.csv.write([s.t_s, self.phase.value, *x, *law, *sent, (time.perf_counter() - s.arrival_s) * 1e3, latency_us,
                         math.nan if jitter is None else jitter, overrun, self.stale,
                         not self.learning_allowed(), out.saturated])
 
