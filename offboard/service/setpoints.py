@@ -274,7 +274,7 @@ def idle_torque() -> TorqueSetpoint:
 
 def _finite_sum(a: np.ndarray) -> bool:
     total = 0.0
-    for x in a:
+    for x in a.tolist():  # floats: iterating the array itself would build a NumPy scalar per element
         total += x
     return math.isfinite(total)  # NaN when any term is NaN or ±Inf
 
