@@ -133,12 +133,10 @@ def setpoint_message(sp: Setpoint, t_s: float, target_system: int, target_compon
     SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET (group 0) or SET_POSITION_TARGET_LOCAL_NED
     (``MAV_FRAME_LOCAL_NED``)."""
     if isinstance(sp, AttitudeSetpoint):
-        r = sp.body_rates_frd_rad_s
-        q = sp.q_ned_frd
+        r = np.asarray(sp.body_rates_frd_rad_s, dtype=float).tolist()  # floats, one call per array
         return mavlink2.MAVLink_set_attitude_target_message(
             int(round(t_s * 1e3)) & 0xFFFFFFFF, target_system, target_component, sp.type_mask,
-            [float(q[0]), float(q[1]), float(q[2]), float(q[3])], float(r[0]), float(r[1]), float(r[2]),
-            float(sp.thrust))
+            np.asarray(sp.q_ned_frd, dtype=float).tolist(), r[0], r[1], r[2], float(sp.thrust))
     if isinstance(sp, PositionTargetSetpoint):
         p, v, a = sp.position_ned_m, sp.velocity_ned_m_s, sp.acceleration_ned_m_s2
         return mavlink2.MAVLink_set_position_target_local_ned_message(
