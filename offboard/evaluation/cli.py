@@ -33,7 +33,7 @@ def _main(args: argparse.Namespace) -> int:
     from offboard.evaluation.campaign import expand, load_campaign
     from offboard.evaluation.execute import run_campaign
     from offboard.evaluation.flights import fly_campaign_run
-    from offboard.evaluation.summary import markdown_table, summarize, write_figures, write_summary
+    from offboard.evaluation.summary import mission_tables, summarize, write_figures, write_summary
 
     if args.jobs is not None and args.jobs < 1:
         raise UserError("--jobs must be at least 1")
@@ -52,7 +52,7 @@ def _main(args: argparse.Namespace) -> int:
     cells = summarize(result.rows)
     _, md_path = write_summary(cells, args.out)
     figures = [] if args.no_figures else write_figures(result.rows, args.out)
-    print(markdown_table(cells), end="")
+    print(mission_tables(cells), end="")
     failed = sum(1 for r in result.rows if r["ok"] != "1")
     print(f"{len(result.rows)} runs ({result.flown} flown now, {result.reused} from the table"
           + (f", {result.dropped} rows of an earlier version dropped" if result.dropped else "")

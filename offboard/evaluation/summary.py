@@ -66,14 +66,44 @@ def summarize(rows: Sequence[Mapping[str, str]]) -> list[CellSummary]:
 
 
 def write_summary(cells: Sequence[CellSummary], out_dir: Path) -> tuple[Path, Path]:
-    """``summary.csv`` and ``summary.md`` (a Markdown table, RMS in cm) in ``out_dir``."""
+    """``summary.csv``, ``summary.md`` (every cell, RMS in cm) and ``by_mission.md`` (per mission, scenarios ×
+    controllers: median RMS and failures) in ``out_dir``; returns the first two."""
     csv_path, md_path = out_dir / "summary.csv", out_dir / "summary.md"
     with csv_path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS)
         w.writeheader()
         w.writerows(c.as_row() for c in cells)
     md_path.write_text(markdown_table(cells))
+    (out_dir / "by_mission.md").write_text(mission_tables(cells))
     return csv_path, md_path
+
+
+def mission_tables(cells: Sequence[CellSummary]) -> str:
+    """One Markdown table per mission: a row per scenario, a column per controller, each cell the median RMS
+    (cm) with its 95th percentile and, when any, the failures (``median / p95, k failed``)."""
+    out = []
+    controllers = list(dict.fromkeys(c.controller for c in cells))
+    for mission in dict.fromkeys(c.mission for c in cells):
+        mine = {(c.scenario, c.controller): c for c in cells if c.mission == mission}
+        scenarios = list(dict.fromkeys(s for s, _ in mine))
+        out.append(f"**{Path(mission).stem}** — median / p95 RMS position error (cm), failed runs")
+        out.append("")
+        out.append("| scenario | " + " | ".join(controllers) + " |")
+        out.append("|---|" + "---:|" * len(controllers))
+        for scenario in scenarios:
+            row = [scenario]
+            for ctrl in controllers:
+                c = mine.get((scenario, ctrl))
+                if c is None:
+                    row.append("")
+                    continue
+                text = f"{_cm(c.rms_median_m)} / {_cm(c.rms_p95_m)}"
+                if c.failures:
+                    text += f", **{c.failures}/{c.runs} failed**"
+                row.append(text)
+            out.append("| " + " | ".join(row) + " |")
+        out.append("")
+    return "\n".join(out)
 
 
 def markdown_table(cells: Sequence[CellSummary]) -> str:

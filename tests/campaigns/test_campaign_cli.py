@@ -40,6 +40,8 @@ def test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes(tmp
     assert len({r["rms_m"] for r in table}) == 8
     summary = (out / "summary.md").read_text()
     assert summary.count("| short_move |") == 4 and "se3-integral" in summary
+    assert (out / "by_mission.md").read_text() in second.stdout
+    assert "| mass_error=0.3 | " in second.stdout and "| scenario | nab | se3-integral |" in second.stdout
     assert sorted(p.name for p in out.glob("*.png")) == ["rms_short_move.png", "rms_vs_mass_error.png"]
 
 
