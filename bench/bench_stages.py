@@ -45,7 +45,7 @@ def _frames(n: int) -> list[bytes]:
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     out = []
     for k in range(n):
-        p, v, _, _ = ref.sample(min(k / RATE_HZ, 60.0))
+        p, v = ref.sample(min(k / RATE_HZ, 60.0))[:2]
         msg = mavlink2.MAVLink_odometry_message(
             int(round(k * 1e6 / RATE_HZ)), mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, float(p[0]),
             float(p[1]), -float(p[2]), [1.0, 0.0, 0.0, 0.0], float(v[0]), float(v[1]), -float(v[2]), 0.0, 0.0, 0.0,
