@@ -72,8 +72,24 @@ def test_replicate_bad_option_is_one_line_naming_it(args: list[str], expected: s
 
 
 def test_replicate_duration_limit_is_stated_in_steps_and_memory(tmp_path: Path) -> None:
+    import dataclasses
+    import re
+
+    import numpy as np
+
+    from offboard.config import load_config
+    from offboard.replicate import run_replication
+
     err = one_line_error(offboard("replicate", "--duration", "1e9", "--out", tmp_path))
-    assert "at most 508400 steps (512 MiB of histories with 10 hidden units)" in err
+    found = re.search(r"at most (\d+) steps \(512 MiB of histories with 10 hidden units\)", err)
+    assert found, err
+    limit = int(found.group(1))
+    # the limit is what 512 MiB of a replication's real histories hold (with room for the tables written beside)
+    cfg = load_config(REPO / "configs" / "paper.yaml")
+    result = run_replication(cfg)
+    per_step = sum(getattr(result, f.name).nbytes for f in dataclasses.fields(result)
+                   if isinstance(getattr(result, f.name), np.ndarray)) / len(cfg.time_grid())
+    assert 0.5 * 2**29 <= limit * per_step <= 2**29, (limit, per_step)
 
 
 # -------------------------------------------------------------------------------------------- run
