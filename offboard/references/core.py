@@ -11,10 +11,11 @@ from __future__ import annotations
 import itertools
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from offboard.references.base import SAMPLE_POSITION, SAMPLE_SIZE, SAMPLE_YAW, ReferenceSample
+from offboard.references.base import SAMPLE_POSITION, SAMPLE_SIZE, SAMPLE_YAW, SAMPLE_YAW_RATE, ReferenceSample
 
 
 def as_times(t_s: np.ndarray | float) -> np.ndarray:
@@ -90,6 +91,23 @@ class ReferenceBase(ABC):
         return {name: (float(v[i]), float(t[i])) for name, v in
                 (("speed_m_s", speed), ("horizontal_acceleration_m_s2", a_h), ("tilt_rad", tilt))
                 for i in (int(np.argmax(v)),)}
+
+
+class PathReference(ReferenceBase):
+    """A position path (``_path_many``: the (N, SAMPLE_SIZE) rows with position to jerk filled) with a yaw profile
+    bound to it (``self.yaw``, an ``offboard.references.yaw`` profile's ``bind`` result)."""
+
+    yaw: Any
+
+    @abstractmethod
+    def _path_many(self, t: np.ndarray) -> np.ndarray:
+        """Rows at the times ``t`` (N,), s, position to jerk filled and held outside ``[t0_s, tf_s]``."""
+
+    def sample_many(self, t_s: np.ndarray) -> np.ndarray:
+        t = as_times(t_s)
+        out = self._path_many(t)
+        out[:, SAMPLE_YAW], out[:, SAMPLE_YAW_RATE] = self.yaw.yaw_many(t, out)
+        return out
 
 
 class Moved(ReferenceBase):

@@ -14,12 +14,12 @@ from abc import abstractmethod
 
 import numpy as np
 
-from offboard.references.base import SAMPLE_SIZE, SAMPLE_YAW, SAMPLE_YAW_RATE
-from offboard.references.core import ReferenceBase, as_times, hold_outside
+from offboard.references.base import SAMPLE_SIZE
+from offboard.references.core import PathReference, as_times, hold_outside
 from offboard.references.yaw import YawProfile, smoothstep
 
 
-class PhaseReference(ReferenceBase):
+class PhaseReference(PathReference):
     """A shape ``f(θ)`` flown along the ramped phase of the module docstring.
 
     Parameters
@@ -101,11 +101,6 @@ class PhaseReference(ReferenceBase):
         hold_outside(out, t, self.t0_s, self.tf_s)
         return out
 
-    def sample_many(self, t_s: np.ndarray) -> np.ndarray:
-        t = as_times(t_s)
-        out = self._path_many(t)
-        out[:, SAMPLE_YAW], out[:, SAMPLE_YAW_RATE] = self.yaw.yaw_many(t, out)
-        return out
 
 
 class Circle(PhaseReference):

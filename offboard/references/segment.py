@@ -14,7 +14,7 @@ import numpy as np
 
 from offboard._jit import njit
 from offboard.references.base import SAMPLE_SIZE, SAMPLE_YAW, SAMPLE_YAW_RATE
-from offboard.references.core import ReferenceBase, as_times, hold_outside
+from offboard.references.core import PathReference, ReferenceBase, as_times, hold_outside
 from offboard.references.yaw import ConstantYaw, YawProfile
 
 # Packed minimum-jerk segment for compiled code: (start_m[3], end_m[3], t0_s, tf_s, yaw_rad)
@@ -157,7 +157,7 @@ def quintic_coefficients(duration_s: float, start: np.ndarray, end: np.ndarray) 
     return np.vstack([p0, v0, 0.5 * a0, c345])
 
 
-class PiecewiseQuintic(ReferenceBase):
+class PiecewiseQuintic(PathReference):
     """Quintic pieces in time: piece k is ``Σ_j coefficients[k, j] (t − knots[k])^j`` on ``[knots[k], knots[k+1]]``.
 
     Held at its end points outside ``[knots[0], knots[-1]]``.
@@ -197,11 +197,6 @@ class PiecewiseQuintic(ReferenceBase):
         hold_outside(out, t, self.t0_s, self.tf_s)
         return out
 
-    def sample_many(self, t_s: np.ndarray) -> np.ndarray:
-        t = as_times(t_s)
-        out = self._path_many(t)
-        out[:, SAMPLE_YAW], out[:, SAMPLE_YAW_RATE] = self.yaw.yaw_many(t, out)
-        return out
 
 
 def quintic_join(t0_s: float, start: np.ndarray, tf_s: float, end: np.ndarray,
