@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from offboard.baselines.se3 import Se3Controller, Se3Gains, Se3Params
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.control.law import LawParams
-from offboard.control.types import Command, VehicleState
+from offboard.control.types import TrackingController
 
 CONTROLLER_NAMES = ("nab", "nab-frozen", "se3", "se3-integral")
 SE3_GAIN_KEYS = ("k_x_1_s2", "k_v_1_s", "k_r_1_s2", "k_omega_1_s", "k_i_1_s3")
@@ -34,20 +34,6 @@ NAB_GAIN_KEYS = ("Lambda1", "K_r1", "K_i1")
 
 # The integral variant's default integral gain (1/s³): a pole near 0.5 rad/s with the default k_x, k_v.
 DEFAULT_K_I_1_S3 = (1.0, 1.0, 1.5)
-
-
-class TrackingController(Protocol):
-    """The interface every controller here has (the law's; what the service and the offline flight use)."""
-
-    freeze_learning: bool
-
-    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
-
-    def set_reference(self, reference: Any) -> None: ...
-
-    def restart(self) -> None: ...
-
-    def set_output_saturation(self, force_axes: Any = None, torque_axes: Any = None) -> None: ...
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -84,3 +84,18 @@ class Command(NamedTuple):
     w2_norm: float
     eta_rate_desired_rad_s: np.ndarray
     body_rates_desired_frd_rad_s: np.ndarray
+
+
+class TrackingController(Protocol):
+    """What every controller here offers (the law's interface; the baselines have it too): what the service and
+    the offline flight call."""
+
+    freeze_learning: bool
+
+    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
+
+    def set_reference(self, reference: object) -> None: ...
+
+    def restart(self) -> None: ...
+
+    def set_output_saturation(self, force_axes: object = None, torque_axes: object = None) -> None: ...

@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.control.types import Command, VehicleState
+from offboard.control.types import Command, TrackingController
 from offboard.frames import euler_zyx_from_quat
 from offboard.service.config import PX4_POSITION, ServiceConfig
 from offboard.service.phases import HOVER_PHASES, LAW_PHASES, Phase
@@ -43,18 +42,7 @@ from offboard.service.state import StateSample
 Setpoint = AttitudeSetpoint | TorqueSetpoint | PositionTargetSetpoint
 
 
-class Controller(Protocol):
-    """What the service needs of ``offboard.control.controller.NeuroAdaptiveBackstepping``."""
-
-    freeze_learning: bool
-
-    def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
-
-    def set_reference(self, ref: object) -> None: ...
-
-    def restart(self) -> None: ...
-
-    def set_output_saturation(self, force_axes: object = None, torque_axes: object = None) -> None: ...
+Controller = TrackingController  # what the service needs of a controller (the law's interface)
 
 
 @dataclass(frozen=True, slots=True)
