@@ -1,8 +1,12 @@
-"""What the loopback benches share: the repository root, PX4's OFFBOARD custom mode, a free UDP port."""
+"""What the benches share: the repository root, the machine's description, one figure's record, PX4's OFFBOARD
+custom mode, a free UDP port."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import platform
 import socket
 from pathlib import Path
 from typing import Any
@@ -12,6 +16,24 @@ from pymavlink.dialects.v20 import common as mavlink2
 REPO = Path(__file__).resolve().parents[1]
 NAN21 = [math.nan] * 21  # ODOMETRY's unknown covariance
 OFFBOARD_MODE = 6 << 16  # PX4 custom mode: main mode OFFBOARD (6) << 16
+
+
+def machine() -> dict[str, object]:
+    """What the figures were measured on: CPU model, cores, Python, the 1-minute load average now."""
+    model = platform.processor() or platform.machine()
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    return {"cores": os.cpu_count(), "cpu": model, "python": platform.python_version(),
+            "load_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan}
+
+
+def figure(name: str, measured: str, target: str, met: bool | None) -> dict[str, object]:
+    """One row of the README's benchmark table: what was measured, the figure, its target, whether it is met
+    (``None``: no target). Each bench's ``main()`` returns a list of them; ``python -m bench`` collects them."""
+    return {"figure": name, "measured": measured, "target": target, "met": met}
 
 
 def free_udp_port() -> int:

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from bench._common import figure
 from offboard.config import load_config
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.control.types import VehicleState
@@ -44,7 +45,7 @@ def bench_replication(repeats: int = 7) -> dict[str, float]:
     return {"median_s": float(np.median(walls)), "min_s": float(np.min(walls)), "repeats": repeats}
 
 
-def main() -> None:
+def main() -> list[dict[str, object]]:
     step = bench_controller_step()
     print(f"controller step            median {step['median_us']:7.2f} us   p99 {step['p99_us']:7.2f} us   "
           f"(target <= {STEP_TARGET_US:g} us median)  {'OK' if step['median_us'] <= STEP_TARGET_US else 'MISS'}")
@@ -52,6 +53,11 @@ def main() -> None:
     verdict = "OK" if rep["median_s"] <= REPLICATION_TARGET_S else "MISS"
     print(f"60 s faithful replication  median {rep['median_s']:7.3f} s    min {rep['min_s']:7.3f} s    "
           f"(target <= {REPLICATION_TARGET_S:g} s)        {verdict}")
+    return [figure("controller step (`update`), median (p99)", f"{step['median_us']:.1f} µs ({step['p99_us']:.0f} µs)",
+                   f"≤ {STEP_TARGET_US:g} µs", step["median_us"] <= STEP_TARGET_US),
+            figure(f"60 s faithful replication (simulation), median of {rep['repeats']} (min)",
+                   f"{rep['median_s']:.2f} s ({rep['min_s']:.2f} s)", f"≤ {REPLICATION_TARGET_S:g} s (Octave ~20 s)",
+                   rep["median_s"] <= REPLICATION_TARGET_S)]
 
 
 if __name__ == "__main__":

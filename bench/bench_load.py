@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bench._common import NAN21, REPO, AcceptsCommands, free_udp_port
+from bench._common import NAN21, REPO, AcceptsCommands, figure, free_udp_port
 
 RATE_HZ = 1000.0
 DURATION_S = 60.0
@@ -209,7 +209,7 @@ async def run_load(duration_s: float = DURATION_S, flood: bool = True) -> dict[s
     }
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     parser = argparse.ArgumentParser(prog="python -m bench.bench_load")
     parser.add_argument("--duration", type=float, default=DURATION_S)
     parser.add_argument("--no-flood", action="store_true", help="only the 1 kHz state stream")
@@ -237,6 +237,13 @@ def main(argv: list[str] | None = None) -> None:
           f"(target <= {TARGET_RSS_GROWTH_MIB:g})  [{verdict(r['rss_growth_mib'] <= TARGET_RSS_GROWTH_MIB)}]")
     print(f"  (service stopped by SIGTERM after the measurement: exit status {r['exit_status']}, 1 = interrupted, "
           f"vehicle left in Hold; logs in {r['log_dir']})")
+    flood = " + 3 kHz other telemetry" if not args.no_flood else ""
+    return [figure(f"{RATE_HZ / 1000:g} kHz state{flood}, {RATE_HZ / 1000:g} kHz control, {args.duration:g} s: "
+                   "rate, backlog p99, memory growth",
+                   f"{r['rate_hz']:.0f} Hz, {r['lag_p99']:.0f} samples behind, {r['rss_growth_mib']:+.2f} MiB",
+                   f"≥ {TARGET_RATE_HZ:g} Hz, ≤ {TARGET_LAG_P99} behind, ≤ {TARGET_RSS_GROWTH_MIB:g} MiB",
+                   r["rate_hz"] >= TARGET_RATE_HZ and r["lag_p99"] <= TARGET_LAG_P99 and growth_ok
+                   and r["rss_growth_mib"] <= TARGET_RSS_GROWTH_MIB)]
 
 
 if __name__ == "__main__":

@@ -19,14 +19,11 @@ import asyncio
 import contextlib
 import datetime as dt
 import json
-import math
-import os
-import platform
 import sys
 import tempfile
 from pathlib import Path
 
-from bench._common import REPO
+from bench._common import REPO, figure, machine
 from bench.latency import CLIENTS, Row, measure
 
 TARGET_RATIO_P50 = 1.2
@@ -39,18 +36,6 @@ RESULTS = REPO / "out" / "bench" / "latency.json"
 LABELS = {"raw": "asyncio echo, no decode", "echo": "pymavlink echo (floor)", "offboard": "offboard run",
           "mavsdk": "MAVSDK set_attitude + law",
           "internal": "offboard run, arrival->send"}
-
-
-def machine() -> dict[str, object]:
-    """What the figures were measured on."""
-    model = platform.processor() or platform.machine()
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    return {"cores": os.cpu_count(), "cpu": model, "python": platform.python_version(),
-            "load_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan}
 
 
 async def bench_latency(rates_hz: tuple[float, ...], duration_s: float, clients: tuple[str, ...]) -> list[Row]:
@@ -158,7 +143,29 @@ def print_lockstep(lock: dict[str, float] | None) -> None:
               f"(machine load {machine()['load_1min']:.1f}: other processes on the cores slow it down)")
 
 
-def main(argv: list[str] | None = None) -> None:
+def figures(results: dict[str, object]) -> list[dict[str, object]]:
+    """The README's rows of this run: the latency verdict at the target rate and the lockstep speeds."""
+    rows: list[dict[str, object]] = []
+    floor = floor_of(results, TARGET_RATE_HZ)
+    for r in results["rows"]:  # type: ignore[union-attr]
+        if r["client"] == "offboard" and r["rate_hz"] == TARGET_RATE_HZ and r["round_trip_us"]["n"] and floor:
+            s = r["round_trip_us"]
+            ratio = s["p50"] / floor["p50"]
+            rows.append(figure(f"`offboard run` socket to socket at {TARGET_RATE_HZ:g} Hz (table below): p50 / floor, "
+                               "p99", f"{ratio:.2f}× / {s['p99'] / 1000:.1f} ms",
+                               f"≤ {TARGET_RATIO_P50:g}× / ≤ {TARGET_P99_US / 1000:g} ms",
+                               ratio <= TARGET_RATIO_P50 and s["p99"] <= TARGET_P99_US))
+    lock = results.get("lockstep")
+    if isinstance(lock, dict):
+        a, t = lock["attitude_trajectory_x"], lock["torque_trajectory_x"]
+        rows.append(figure("lockstep on the vehicle's clock, service in the loop, 60 s trajectory: rigid body at "
+                           "1 kHz physics, 100 Hz samples (attitude) / paper plant at 100 Hz (torque)",
+                           f"{a:.1f}× / {t:.1f}×", f"≥ {TARGET_LOCKSTEP_X:g}×",
+                           min(a, t) >= TARGET_LOCKSTEP_X))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     parser = argparse.ArgumentParser(prog="python -m bench.bench_service")
     parser.add_argument("--duration", type=float, default=DURATION_S, help="seconds measured per row")
     parser.add_argument("--rates", type=float, nargs="+", default=list(RATES_HZ), metavar="HZ")
@@ -187,6 +194,7 @@ def main(argv: list[str] | None = None) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1) + "\n")
     print(f"  figures in {args.out} (python -m bench.tables writes the README's and docs' tables from them)")
+    return figures(results)
 
 
 if __name__ == "__main__":

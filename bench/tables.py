@@ -1,9 +1,11 @@
-"""Write the latency tables of README.md and docs/service.md from one run's figures.
+"""Write the benchmark tables of README.md and docs/service.md from one run's figures.
 
-``python -m bench.tables [LATENCY_JSON]`` reads ``out/bench/latency.json`` (written by ``python -m bench`` or
-``python -m bench bench_service``) and ``out/bench/stages.json`` (``bench_stages``, when present), and replaces
-what lies between the ``<!-- bench:latency -->`` and ``<!-- /bench:latency -->`` markers (and the
-``bench:stages`` ones in docs/service.md) with tables made from them: both documents show the same run.
+``python -m bench.tables [LATENCY_JSON]`` reads ``out/bench/summary.json`` (every bench's figures, written by
+``python -m bench``), ``out/bench/latency.json`` (written by ``python -m bench`` or ``python -m bench
+bench_service``) and ``out/bench/stages.json`` (``bench_stages``, when present), and replaces what lies between the
+``<!-- bench:summary -->``, ``<!-- bench:latency -->`` and ``<!-- bench:stages -->`` markers and their closing
+``<!-- /bench:NAME -->`` with tables made from them: both documents show the same run. The summary table is
+written only from a run of every bench (``python -m bench`` with no names).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any
 from bench._common import REPO
 
 LATENCY_JSON = REPO / "out" / "bench" / "latency.json"
+SUMMARY_JSON = REPO / "out" / "bench" / "summary.json"
 STAGES_JSON = REPO / "out" / "bench" / "stages.json"
 NAMES = {"raw": "asyncio echo, no decode", "echo": "pymavlink echo (**floor**)", "offboard": "`offboard run`",
          "mavsdk": "MAVSDK `set_attitude`, same law", "internal": "`offboard run` receipt → send (its CSV)"}
@@ -87,6 +90,18 @@ def stages_table(stages: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def summary_table(summary: dict[str, Any]) -> str:
+    """The README's benchmark table: every figure of one ``python -m bench`` run, with its target."""
+    m = summary["machine"]
+    lines = [f"One `{summary['command']}` run, {summary['started']} to {summary['ended']}, on {m['cpu']} "
+             f"({m['cores']} cores, shared with other work; load average {m['load_1min']:.1f} at the end), "
+             f"Python {m['python']}:", "", "| bench | figure | measured | target | met |", "|---|---|---|---|---|"]
+    for f in summary["figures"]:
+        met = "–" if f["met"] is None else ("yes" if f["met"] else "**no**")
+        lines.append(f"| `{f['bench']}` | {f['figure']} | {f['measured']} | {f['target']} | {met} |")
+    return "\n".join(lines)
+
+
 def replace_block(text: str, name: str, body: str) -> str:
     """``text`` with what lies between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` set to ``body``."""
     pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(<!-- /bench:{name} -->)", re.S)
@@ -102,6 +117,13 @@ def main(argv: list[str]) -> int:
         return 2
     results = json.loads(path.read_text())
     readme = REPO / "README.md"
+    if SUMMARY_JSON.is_file():
+        summary = json.loads(SUMMARY_JSON.read_text())
+        if summary["command"] != "python -m bench":
+            print(f"python -m bench.tables: {SUMMARY_JSON} is from `{summary['command']}`, not a run of every "
+                  "bench; the README's summary table is left as it is", file=sys.stderr)
+        else:
+            readme.write_text(replace_block(readme.read_text(), "summary", summary_table(summary)))
     readme_body = "\n\n".join([provenance(results), latency_table(results, ("echo", "offboard", "mavsdk"),
                                                                  internal=False), verdict_line(results)])
     readme.write_text(replace_block(readme.read_text(), "latency", readme_body))
