@@ -85,15 +85,91 @@ STATUS_STATE_NOT_FINITE = -1
 SATURATION_SIZE = 6  # force axes (north, east, up), then torque axes (ψ, θ, φ)
 
 
+# The law's parameters and the controller's arrays, each packed into one float64 array for the compiled update:
+# a call unboxes two arrays instead of the 25 fields of ``LawParams`` and six arrays (on a sample arriving to cold
+# caches, unboxing ``LawParams`` alone costs tens of microseconds).
+_PARAM_FIELDS = len(LawParams._fields)
+_PARAM_HEADER = 3 * _PARAM_FIELDS  # per field: offset of its data, rows, columns (0, 0 for a scalar)
+
+
+def pack_law(law: LawParams) -> np.ndarray:
+    """``law`` as one float64 array (what :func:`unpack_law` reads back inside compiled code).
+
+    Per field, in ``LawParams`` order, the header holds the offset of its data and its shape (rows, columns; 0, 0
+    for a scalar); matrices follow in row-major order, each scalar as one float (modes and flags as 0/1 codes).
+    """
+    header: list[float] = []
+    data: list[np.ndarray] = []
+    offset = _PARAM_HEADER
+    for name in LawParams._fields:
+        value = getattr(law, name)
+        if isinstance(value, np.ndarray):
+            m = np.asarray(value, dtype=np.float64)
+            if m.ndim != 2:
+                raise ValueError(f"law parameter {name} must be a matrix, got shape {m.shape}")
+            header += [offset, m.shape[0], m.shape[1]]
+            data.append(m.reshape(-1))
+            offset += m.size
+        else:
+            header += [offset, 0, 0]
+            data.append(np.array([float(value)]))
+            offset += 1
+    return np.concatenate([np.array(header, dtype=np.float64), *data])
+
+
 @njit(cache=True)
-def _step(
-    t: float, dt: float, x: np.ndarray, ref: np.ndarray, z: np.ndarray, z_dot: np.ndarray,
-    memory: np.ndarray, p: LawParams, learn: bool, saturated: np.ndarray, out: np.ndarray, extra: np.ndarray,
-) -> int:
-    """One update (see ``_advance_and_evaluate``); the saturation flags are cleared whatever the outcome.
+def _matrix(packed: np.ndarray, field: int) -> np.ndarray:
+    o, rows, cols = int(packed[3 * field]), int(packed[3 * field + 1]), int(packed[3 * field + 2])
+    return packed[o : o + rows * cols].reshape((rows, cols))
+
+
+@njit(cache=True)
+def _scalar(packed: np.ndarray, field: int) -> float:
+    return packed[int(packed[3 * field])]
+
+
+@njit(cache=True)
+def unpack_law(packed: np.ndarray) -> LawParams:
+    """The ``LawParams`` of :func:`pack_law`'s array (its matrices are views of ``packed``)."""
+    return LawParams(
+        _scalar(packed, 0), _scalar(packed, 1), _matrix(packed, 2), _matrix(packed, 3), _matrix(packed, 4),
+        _matrix(packed, 5), _matrix(packed, 6), _matrix(packed, 7), _matrix(packed, 8), _matrix(packed, 9),
+        _scalar(packed, 10), _matrix(packed, 11), _matrix(packed, 12), int(_scalar(packed, 13)),
+        int(_scalar(packed, 14)), _scalar(packed, 15), _scalar(packed, 16), _scalar(packed, 17), _scalar(packed, 18),
+        _scalar(packed, 19), _scalar(packed, 20), _scalar(packed, 21) != 0.0, _scalar(packed, 22),
+        _scalar(packed, 23), _scalar(packed, 24),
+    )
+
+
+def work_layout(hidden_units: int) -> tuple[int, int, int, int, int, int, int]:
+    """Offsets in the controller's work array of z, ż, memory, saturation flags, out and extra, and its size.
+
+    ``out`` and ``extra`` are adjacent, so one copy takes a command's outputs."""
+    n = state_size(hidden_units)
+    o_z_dot = n
+    o_memory = o_z_dot + n
+    o_saturated = o_memory + MEMORY_SIZE
+    o_out = o_saturated + SATURATION_SIZE
+    o_extra = o_out + OUTPUT_SIZE
+    return 0, o_z_dot, o_memory, o_saturated, o_out, o_extra, o_extra + EXTRA_SIZE
+
+
+@njit(cache=True)
+def _step(t: float, dt: float, learn: bool, x: np.ndarray, ref: np.ndarray, packed_law: np.ndarray,
+          work: np.ndarray) -> int:
+    """One update (see ``_advance_and_evaluate``) on the packed law (:func:`pack_law`) and the controller's work
+    array (:func:`work_layout`); the saturation flags are cleared whatever the outcome.
 
     ``ref`` is the reference at ``t``: one (14,) row of ``Reference.sample_many`` (ψ_d at 12, ψ̇_d at 13)."""
-    status = _advance_and_evaluate(t, dt, x, ref, z, z_dot, memory, p, learn, saturated, out, extra)
+    p = unpack_law(packed_law)
+    n = 18 + 6 * p.v1.shape[1]  # state_size
+    o_memory = 2 * n
+    o_saturated = o_memory + MEMORY_SIZE
+    o_out = o_saturated + SATURATION_SIZE
+    o_extra = o_out + OUTPUT_SIZE
+    saturated = work[o_saturated:o_out]
+    status = _advance_and_evaluate(t, dt, x, ref, work[0:n], work[n:o_memory], work[o_memory:o_saturated], p, learn,
+                                   saturated, work[o_out:o_extra], work[o_extra : o_extra + EXTRA_SIZE])
     for i in range(saturated.shape[0]):
         saturated[i] = 0.0
     return status
@@ -169,16 +245,19 @@ class NeuroAdaptiveBackstepping:
     """
 
     def __init__(self, law: LawParams, reference: Reference) -> None:
-        self.law = law
+        self._law = law
+        self._packed_law = pack_law(law)
         self.freeze_learning = False
         self._reference = reference
-        L = int(law.v1.shape[1])
-        self._z = np.zeros(state_size(L))
-        self._z_dot = np.zeros(state_size(L))
-        self._memory = np.zeros(MEMORY_SIZE)
-        self._out = np.zeros(OUTPUT_SIZE)
-        self._extra = np.zeros(EXTRA_SIZE)
-        self._saturated = np.zeros(SATURATION_SIZE)
+        o_z, o_z_dot, o_memory, o_saturated, o_out, o_extra, size = work_layout(int(law.v1.shape[1]))
+        self._work = np.zeros(size)  # z, ż, memory, saturation flags, out, extra: views below, one compiled argument
+        self._z = self._work[o_z:o_z_dot]
+        self._z_dot = self._work[o_z_dot:o_memory]
+        self._memory = self._work[o_memory:o_saturated]
+        self._saturated = self._work[o_saturated:o_out]
+        self._out = self._work[o_out:o_extra]
+        self._extra = self._work[o_extra:size]
+        self._o_out = o_out
         self._t_one = np.zeros(1)  # the update's time as the (1,) array sample_many takes (reused)
         self._t_prev: float | None = None
         self._after_failure = False
@@ -200,6 +279,19 @@ class NeuroAdaptiveBackstepping:
             raise TypeError(f"from_config expects a ScenarioConfig (law: LawParams, reference: a Reference); "
                             f"got {type(cfg).__name__}")
         return cls(law, reference)
+
+    @property
+    def law(self) -> LawParams:
+        """The law's parameters (assigning new ones of the same hidden-layer size takes effect at the next update)."""
+        return self._law
+
+    @law.setter
+    def law(self, law: LawParams) -> None:
+        if law.v1.shape[1] != self._law.v1.shape[1]:
+            raise ValueError(f"the law has {self._law.v1.shape[1]} hidden units; new parameters have "
+                             f"{law.v1.shape[1]}")
+        self._packed_law = pack_law(law)
+        self._law = law
 
     @property
     def mode(self) -> str:
@@ -336,20 +428,19 @@ class NeuroAdaptiveBackstepping:
                 raise ValueError(f"time went backwards: {t:.6f} s after {self._t_prev:.6f} s")
             if self._after_failure:
                 dt = 0.0  # the interval since the last good update had no command of ours: integrate nothing
-        status = _step(t, dt, x, ref, self._z, self._z_dot, self._memory, self.law,
-                       not self.freeze_learning, self._saturated, self._out, self._extra)
+        status = _step(t, dt, not self.freeze_learning, x, ref, self._packed_law, self._work)
         if status != STATUS_OK:
             self._raise_for(status, t)
         self._t_prev = t
         self._after_failure = False
-        o = self._out.copy()
-        e = self._extra.copy()
+        o = self._work[self._o_out : self._o_out + OUTPUT_SIZE + EXTRA_SIZE].copy()  # out, then extra
+        e = OUTPUT_SIZE
         return Command(  # positional, in the field order (one tuple built, no keyword matching)
             t,
             o.item(OUT_U),
             o[OUT_TAU : OUT_TAU + 3],
-            e[EXTRA_TAU_BODY : EXTRA_TAU_BODY + 3],
-            e[EXTRA_Q : EXTRA_Q + 4],
+            o[e + EXTRA_TAU_BODY : e + EXTRA_TAU_BODY + 3],
+            o[e + EXTRA_Q : e + EXTRA_Q + 4],
             o[OUT_ETA_D : OUT_ETA_D + 3],
             o[OUT_FORCE : OUT_FORCE + 3],
             o[OUT_E1 : OUT_E1 + 3],
@@ -359,7 +450,7 @@ class NeuroAdaptiveBackstepping:
             o.item(OUT_W1_NORM),
             o.item(OUT_W2_NORM),
             o[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3],
-            e[EXTRA_RATES : EXTRA_RATES + 3],
+            o[e + EXTRA_RATES : e + EXTRA_RATES + 3],
         )
 
     def _raise_for(self, status: int, t: float) -> None:
