@@ -3,7 +3,8 @@
 # 0.8 m/s, THR_MDL_FAC off the motors' curve), with the vehicle's mass and inertia 30 % below, equal to or 30 %
 # above what the controllers are told and a steady wind of 0, 2.5 or 5 m/s from a direction drawn per seed.
 # Every controller flies the gains the one tuning procedure gave it (configs/baselines/gains.yaml); px4-position is
-# the vehicle's own PX4-like position controller (its MPC_* defaults) sent the same reference as position targets.
+# the vehicle's own PX4-like position controller, sent the same reference as position targets, with its MPC_* gains
+# tuned by the same procedure and set as the vehicle's parameters.
 #   offboard campaign configs/campaigns/robustness.yaml --out out/robustness        (resumes when rerun)
 campaign:
   vehicle: ../sim/default.yaml

@@ -10,6 +10,11 @@ has the law's interface (``update``, ``set_reference``, ``restart``, ``set_outpu
       se3-integral: {gains: {..., k_i_1_s3: [..], integral_limit_m_s2: 2.0}}
       nab:          {gains: {Lambda1: 1.0, K_r1: 3.0, K_i1: 0.5}}
       nab-frozen:   {gains: {Lambda1: 1.0, K_r1: 3.0, K_i1: 0.5}}
+      px4-position: {gains: {MPC_XY_P: 0.95, MPC_Z_P: 1.0, MPC_XY_VEL_P_ACC: 1.8, ...}}
+
+``px4-position``'s gains (:class:`offboard.baselines.px4_position.Px4PositionGains`) are the vehicle's own MPC_*
+parameters: no controller is made for them here (``offboard.evaluation.flight.flight_controller`` and the service
+set them on the vehicle).
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from offboard.baselines.frozen import FrozenNetworks
+from offboard.baselines.px4_position import PARAM_NAMES as PX4_PARAM_NAMES
+from offboard.baselines.px4_position import PX4_POSITION, Px4PositionGains, param_specs
 from offboard.baselines.se3 import Se3Controller, Se3Gains, Se3Params
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.control.controller import NeuroAdaptiveBackstepping
@@ -31,6 +38,7 @@ from offboard.control.types import TrackingController
 CONTROLLER_NAMES = ("nab", "nab-frozen", "se3", "se3-integral")
 SE3_GAIN_KEYS = ("k_x_1_s2", "k_v_1_s", "k_r_1_s2", "k_omega_1_s", "k_i_1_s3")
 NAB_GAIN_KEYS = ("Lambda1", "K_r1", "K_i1")
+GAINS_CONTROLLERS = (*CONTROLLER_NAMES, PX4_POSITION)  # what a gains file may list
 
 # The integral variant's default integral gain (1/s³): a pole near 0.5 rad/s with the default k_x, k_v.
 DEFAULT_K_I_1_S3 = (1.0, 1.0, 1.5)
@@ -69,7 +77,7 @@ class NabGains:
         return law._replace(lambda1=self.lambda1 * eye, k_r1=self.k_r1 * eye, k_i1=self.k_i1 * eye)
 
 
-Gains = Se3Gains | NabGains
+Gains = Se3Gains | NabGains | Px4PositionGains
 
 
 def nab_gains_of(law: LawParams) -> NabGains:
@@ -145,8 +153,20 @@ def make_controller(name: str, cfg: object, reference: Any, gains: Gains | None 
     return Se3Controller(params, reference)
 
 
+def px4_gains_from_mapping(section: Section) -> Px4PositionGains:
+    """``px4-position``'s gains from a ``gains`` mapping of the six MPC_* names (``PX4_PARAM_NAMES``), each within
+    PX4's allowed range (ConfigError naming the key)."""
+    specs = param_specs()
+    values = {name: section.number(name, min_value=specs[name].min_value, max_value=specs[name].max_value)
+              for name in PX4_PARAM_NAMES.values()}
+    section.close()
+    return Px4PositionGains.from_params(values)
+
+
 def gains_from_mapping(name: str, section: Section) -> Gains:
     """Gains of controller ``name`` from a ``gains`` mapping (ConfigError naming the key)."""
+    if name == PX4_POSITION:
+        return px4_gains_from_mapping(section)
     check_name(name)
     if name in ("nab", "nab-frozen"):
         values = [section.number(k, positive=True) for k in NAB_GAIN_KEYS]
@@ -180,8 +200,8 @@ def load_gains(path: str | Path) -> dict[str, Gains]:
     controllers = root.section("controllers", required=True)
     out: dict[str, Gains] = {}
     for name in list(controllers.data):
-        if name not in CONTROLLER_NAMES:
-            raise controllers.error(str(name), f"unknown controller: choose from {', '.join(CONTROLLER_NAMES)}")
+        if name not in GAINS_CONTROLLERS:
+            raise controllers.error(str(name), f"unknown controller: choose from {', '.join(GAINS_CONTROLLERS)}")
         entry = controllers.section(name, required=True)
         for extra in ("score", "fastest_pole_rad_s", "per_scenario_rms_m", "start_gains", "start_score", "evaluations",
                       "feasible_evaluations", "wall_s"):  # how the gains were found (offboard.baselines.tuning)

@@ -22,6 +22,14 @@ sweep without improvement. The same budget (flown evaluations), seed and scenari
 Only the position loop is tuned: with attitude output the vehicle's own attitude loop (PX4's) flies the
 attitude, so SE(3)'s ``k_R``, ``k_Ω`` and the law's attitude-loop gains do not act.
 
+``px4-position`` (the vehicle's own position controller, sent the reference with velocity and acceleration
+feed-forward) is tuned by the same search over its MPC_* gains (``Px4PositionGains``), each within the range
+PX4 allows for it (``sim_bridge.params``: a PX4 user cannot set more); a range starting at 0 is searched from
+``PX4_GAIN_FLOOR`` (the search is on a log scale). Its bandwidth limit is that of PX4's cascade (P position →
+PI velocity → acceleration) linearized per axis about hover. Its saturation is not seen: the vehicle's
+position controller limits tilt (MPC_TILTMAX_AIR) and thrust on its side and does not report it, so its
+flights count no saturated time (every flight must still be ok).
+
 ``python -m offboard.baselines.tuning --out configs/baselines/gains.yaml`` writes the gains and how they were
 found (search, budget, seed, scenarios, constraints, score per controller); :func:`offboard.baselines.load_gains`
 reads them back.
@@ -42,11 +50,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from offboard.baselines.factory import CONTROLLER_NAMES, Gains, NabGains, default_gains, make_controller, nab_gains_of
+from offboard.baselines.factory import GAINS_CONTROLLERS, Gains, NabGains, default_gains, nab_gains_of
+from offboard.baselines.px4_position import PARAM_NAMES as PX4_PARAM_NAMES
+from offboard.baselines.px4_position import PX4_POSITION, Px4PositionGains, param_specs, px4_position_poles
 from offboard.baselines.se3 import Se3Gains
 from offboard.config import load_config
 from offboard.configtools import ConfigError, load_yaml
-from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, REPO_ROOT, fly
+from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, REPO_ROOT, flight_controller, fly
 from offboard.evaluation.scenario import vehicle_overrides
 from offboard.references import waypoints
 
@@ -61,6 +71,7 @@ HOLD_S = 2.0
 # 1.2 m/s² horizontally at the peaks, then 2 s of hold at the start point.
 TUNING_POINTS_M = ((0.0, 0.0, 5.0), (3.0, 0.0, 5.0), (3.0, 3.0, 6.5), (0.0, 3.0, 6.5), (0.0, 0.0, 5.0))
 TUNING_LEG_S = 3.0
+PX4_GAIN_FLOOR = 0.05  # where the log-scale search of a PX4 gain whose allowed range starts at 0 starts
 
 
 @dataclass(frozen=True)
@@ -92,11 +103,22 @@ class Param:
 _SE3 = (Param("k_x_horizontal_1_s2", 0.3, 30.0), Param("k_x_vertical_1_s2", 0.3, 30.0),
         Param("k_v_horizontal_1_s", 0.3, 15.0), Param("k_v_vertical_1_s", 0.3, 15.0))
 _NAB = (Param("Lambda1", 0.1, 5.0), Param("K_r1_minus_m_Lambda1", 0.2, 20.0), Param("K_i1", 0.02, 10.0))
+
+
+def px4_space() -> tuple[Param, ...]:
+    """``px4-position``'s search space: each MPC_* gain (``Px4PositionGains`` order) over PX4's allowed range, a
+    range starting at 0 from ``PX4_GAIN_FLOOR``."""
+    specs = param_specs()
+    return tuple(Param(name, max(specs[name].min_value, PX4_GAIN_FLOOR), specs[name].max_value)
+                 for name in PX4_PARAM_NAMES.values())
+
+
 SPACES: dict[str, tuple[Param, ...]] = {
     "se3": _SE3,
     "se3-integral": (*_SE3, Param("k_i_horizontal_1_s3", 0.02, 10.0), Param("k_i_vertical_1_s3", 0.02, 10.0)),
     "nab": _NAB,
     "nab-frozen": _NAB,
+    PX4_POSITION: px4_space(),
 }
 
 
@@ -108,6 +130,8 @@ def tuning_mission() -> Any:
 def gains_from_values(name: str, values: Sequence[float], mass_kg: float) -> Gains:
     """The gains of controller ``name`` for a point of its search space (``SPACES[name]`` order)."""
     v = [float(x) for x in values]
+    if name == PX4_POSITION:
+        return Px4PositionGains(*v)
     if name in ("nab", "nab-frozen"):
         lambda1, margin, k_i1 = v
         return NabGains(lambda1, margin + mass_kg * lambda1, k_i1)
@@ -119,6 +143,8 @@ def gains_from_values(name: str, values: Sequence[float], mass_kg: float) -> Gai
 
 def values_from_gains(name: str, gains: Gains, mass_kg: float) -> list[float]:
     """Inverse of :func:`gains_from_values` (horizontal gains: the north axis')."""
+    if isinstance(gains, Px4PositionGains):
+        return list(gains.as_dict().values())
     if isinstance(gains, NabGains):
         return [gains.lambda1, gains.k_r1 - mass_kg * gains.lambda1, gains.k_i1]
     v = [gains.k_x_1_s2[0], gains.k_x_1_s2[2], gains.k_v_1_s[0], gains.k_v_1_s[2]]
@@ -193,8 +219,12 @@ def position_loop_poles(gains: Gains, mass_kg: float) -> np.ndarray:
 
     SE(3): ``s² + k_v s + k_x`` (with the integral ``s³ + k_v s² + k_x s + k_i``). The law: ``−Λ1`` and the roots of
     ``m s² + (K_r1 − m Λ1) s + K_i1`` (its position loop is ``m ṙ1 = −(K_r1 − m Λ1) r1 − K_i1 ∫r1``,
-    ``r1 = ė1 + Λ1 e1``; configs/airframe.yaml).
+    ``r1 = ė1 + Λ1 e1``; configs/airframe.yaml). PX4's cascade (``px4-position``): per axis
+    ``s³ + K_v s² + (K_v K_p + K_i) s + K_i K_p`` (``offboard.baselines.px4_position``; the mass does not enter,
+    the vehicle scales acceleration to thrust by its hover thrust).
     """
+    if isinstance(gains, Px4PositionGains):
+        return px4_position_poles(gains)
     if isinstance(gains, NabGains):
         rest = np.roots([mass_kg, gains.k_r1 - mass_kg * gains.lambda1, gains.k_i1])
         return np.concatenate([[-gains.lambda1], rest])
@@ -239,7 +269,7 @@ def evaluate_gains(name: str, gains: Gains, controller_config: str | Path = DEFA
     per: dict[str, float] = {}
     for sc in SCENARIOS:
         try:
-            ctrl = make_controller(name, cfg, mission, gains)
+            ctrl = flight_controller(name, cfg, mission, gains)
         except ValueError:
             return math.inf, {s.name: math.inf for s in SCENARIOS}
         r = fly(ctrl, mission, sim_config=sim_config, sim_overrides=vehicle_overrides(vehicle, sc.factors, sc.seed),
@@ -253,12 +283,16 @@ def evaluate_gains(name: str, gains: Gains, controller_config: str | Path = DEFA
 def tune(name: str, budget: int = DEFAULT_BUDGET, seed: int = DEFAULT_SEED,
          controller_config: str | Path = DEFAULT_CONTROLLER_CONFIG,
          sim_config: str | Path = DEFAULT_SIM_CONFIG) -> TuningResult:
-    """Tune controller ``name`` by the one procedure (module docstring), starting from its default gains."""
+    """Tune controller ``name`` by the one procedure (module docstring), starting from its default gains
+    (``px4-position``: PX4's default MPC_* values)."""
     if name not in SPACES:
-        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLER_NAMES)}")
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(GAINS_CONTROLLERS)}")
     t0 = time.perf_counter()
     law = load_config(controller_config).law
-    start_gains = default_gains(name, law) if name != "nab-frozen" else nab_gains_of(law)
+    if name == PX4_POSITION:
+        start_gains: Gains = Px4PositionGains.defaults()
+    else:
+        start_gains = default_gains(name, law) if name != "nab-frozen" else nab_gains_of(law)
 
     def evaluate(point: np.ndarray) -> float:
         return evaluate_gains(name, gains_from_values(name, point, law.mass_kg), controller_config, sim_config)[0]
@@ -298,6 +332,10 @@ def results_document(results: Sequence[TuningResult], budget: int, seed: int, co
                            f"each flight; every linearized position-loop pole stable and at most {MAX_POLE_RAD_S:g} "
                            "rad/s (PX4's default attitude gain)",
             "tuned": "position loop only (attitude output: the vehicle's attitude loop flies the attitude)",
+            "px4-position": f"PX4's MPC_* position-loop gains within PX4's allowed ranges (a range from 0 searched "
+                            f"from {PX4_GAIN_FLOOR:g}); bandwidth of PX4's cascade linearized about hover "
+                            "(s^3 + K_v s^2 + (K_v K_p + K_i) s + K_i K_p per axis); its saturation is the "
+                            "vehicle's, not reported, so not counted",
             "command": command,
         },
         "controllers": {
@@ -323,7 +361,7 @@ def _tune_args(args: tuple[str, int, int, str, str]) -> TuningResult:
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m offboard.baselines.tuning``: tune the controllers and write the gains file."""
     parser = argparse.ArgumentParser(prog="python -m offboard.baselines.tuning", description=__doc__.splitlines()[0])
-    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLER_NAMES), choices=CONTROLLER_NAMES,
+    parser.add_argument("--controllers", nargs="+", default=list(GAINS_CONTROLLERS), choices=GAINS_CONTROLLERS,
                         help="controllers to tune (default: all)")
     parser.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                         help=f"flight evaluations per controller (default {DEFAULT_BUDGET})")

@@ -40,6 +40,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from offboard.baselines.factory import CONTROLLER_NAMES, make_controller
+from offboard.baselines.px4_position import Px4PositionGains
 from offboard.frames import thrust_axis_ned
 from offboard.references.base import Reference
 from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config
@@ -205,20 +206,36 @@ FLIGHT_CONTROLLERS = (*CONTROLLER_NAMES, PX4_POSITION)
 
 def flight_controller(name: str, cfg: Any, reference: Reference, gains: Any = None) -> Controller:
     """A controller by name for :func:`fly`: ``offboard.baselines.make_controller``'s, or ``px4-position`` (the
-    reference streamed to the vehicle's own position controller as SET_POSITION_TARGET_LOCAL_NED; no gains).
+    reference streamed to the vehicle's own position controller as SET_POSITION_TARGET_LOCAL_NED).
+
+    ``px4-position``'s gains are a :class:`~offboard.baselines.px4_position.Px4PositionGains`: :func:`fly` makes
+    them the vehicle's MPC_* parameters (without gains the vehicle file's, PX4's defaults unless it sets them).
 
     Raises
     ------
     ValueError
-        An unknown name, gains for ``px4-position``, or what ``make_controller`` refuses.
+        An unknown name, gains of the wrong kind or outside PX4's ranges for ``px4-position``, or what
+        ``make_controller`` refuses.
     """
     if name == PX4_POSITION:
-        if gains is not None:
-            raise ValueError(f"{PX4_POSITION} takes no gains (the vehicle's MPC_* parameters are its gains)")
-        return PositionTargetStreamer(reference)
+        if gains is None:
+            return PositionTargetStreamer(reference)
+        if not isinstance(gains, Px4PositionGains):
+            raise ValueError(f"{PX4_POSITION} takes Px4PositionGains (MPC_* parameters), got {type(gains).__name__}")
+        gains.check()
+        return PositionTargetStreamer(reference, gains.as_dict())
     if name not in CONTROLLER_NAMES:
         raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(FLIGHT_CONTROLLERS)}")
     return make_controller(name, cfg, reference, gains)
+
+
+def controller_sim_overrides(controller: Controller, sim_overrides: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``sim_overrides`` with what ``controller`` sets on the vehicle: a ``PositionTargetStreamer``'s
+    ``vehicle_params`` (``px4-position``'s MPC_* gains) over the vehicle file's ``vehicle.params``."""
+    over = dict(sim_overrides or {})
+    if isinstance(controller, PositionTargetStreamer) and controller.vehicle_params:
+        over = _merge(over, {"vehicle": {"params": dict(controller.vehicle_params)}})
+    return over
 
 
 class _Uplink:
@@ -264,7 +281,8 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     controller
         Anything with the law's interface (:func:`flight_controller`, ``offboard.baselines.make_controller``); it is
         given ``reference``. A ``PositionTargetStreamer`` (``px4-position``) streams position targets from the
-        prestream on, and its flight's ``saturated_s`` is 0 (the vehicle's controller saturates unseen).
+        prestream on, its ``vehicle_params`` (MPC_* gains) are the vehicle's parameters, and its flight's
+        ``saturated_s`` is 0 (the vehicle's controller saturates unseen).
     reference : Reference
         ``offboard.references.base`` protocol, paper frame.
     sim_config : path
@@ -299,7 +317,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
         raise ValueError(f"hold_s must be >= 0, got {hold_s}")
     if not (math.isfinite(max_error_m) and max_error_m > 0.0):
         raise ValueError(f"max_error_m must be > 0, got {max_error_m}")
-    sim = flight_sim_config(reference, sim_config, sim_overrides, start_offset_m)
+    sim = flight_sim_config(reference, sim_config, controller_sim_overrides(controller, sim_overrides), start_offset_m)
     vehicle = Vehicle(sim)
     cfg = service_config_for(vehicle, output, control_rate_hz, service_config)
     if isinstance(controller, PositionTargetStreamer):  # position targets from the prestream on

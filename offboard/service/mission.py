@@ -40,6 +40,7 @@ from offboard.service.failsafe import RESUME_MAX_SPEED_M_S
 from offboard.service.outcome import FlightResult, ServiceError
 from offboard.service.phases import Phase
 from offboard.service.state import StateSample
+from offboard.service.vehicle_params import set_vehicle_params
 
 if TYPE_CHECKING:
     from offboard.service.service import OffboardService
@@ -180,6 +181,7 @@ class Mission:
                                    "be read as a climb rate; set GUID_OPTIONS |= 8 and retry")
         if svc.cfg.read_vehicle_params:
             await self._vehicle_params()
+        await set_vehicle_params(svc)  # before arming and OFFBOARD (px4-position's gains)
 
     async def _arm(self) -> None:
         svc = self.svc

@@ -16,7 +16,7 @@ prestream, the hover setpoints) gives a position, zero velocity and a yaw, and i
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +73,10 @@ class PositionTargetStreamer:
     ----------
     reference : Reference, optional
         What to follow (``offboard.references.base`` protocol, paper frame); ``set_reference`` replaces it.
+    vehicle_params : Mapping[str, float], optional
+        Parameters the vehicle's position controller is to fly with (PX4 names, e.g. the MPC_* gains of
+        ``offboard.baselines.px4_position.Px4PositionGains.as_dict``); None: the vehicle's own. The offline
+        flight makes them the vehicle's parameters; the service sets them with PARAM_SET.
 
     Attributes
     ----------
@@ -84,9 +88,11 @@ class PositionTargetStreamer:
 
     name = "px4-position"
 
-    def __init__(self, reference: Reference | None = None) -> None:
+    def __init__(self, reference: Reference | None = None,
+                 vehicle_params: Mapping[str, float] | None = None) -> None:
         self.freeze_learning = False
         self._reference = reference
+        self.vehicle_params: dict[str, float] = {k: float(v) for k, v in (vehicle_params or {}).items()}
         self.target: PositionTargetSetpoint | None = None
 
     @property

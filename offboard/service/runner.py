@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from offboard.baselines.factory import Gains, load_gains, make_controller
+from offboard.baselines.px4_position import Px4PositionGains
 from offboard.config import ScenarioConfig, load_config
 from offboard.configtools import ConfigError
 from offboard.control.controller import NeuroAdaptiveBackstepping, check_flyable
@@ -31,17 +32,15 @@ DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
 def controller_gains(name: str, gains_file: Path | None, flag: str = "--gains") -> Gains | None:
     """The gains of controller ``name`` in ``gains_file`` (None without a file: the controller's defaults).
 
+    ``px4-position``'s gains are MPC_* parameters (``Px4PositionGains``): the service sets them on the vehicle.
+
     Raises
     ------
     ConfigError
-        A bad gains file (naming its key), a file that lists no gains for ``name``, or gains given to
-        ``px4-position`` (its gains are the vehicle's own MPC_* parameters).
+        A bad gains file (naming its key) or a file that lists no gains for ``name``.
     """
     if gains_file is None:
         return None
-    if name == PX4_POSITION:
-        raise ConfigError(flag, "", f"{PX4_POSITION} takes no gains: the vehicle's position controller flies "
-                                    "with its own MPC_* parameters")
     table = load_gains(gains_file)
     if name not in table:
         raise ConfigError(str(gains_file), "controllers", f"lists no gains for {name} (it has "
@@ -90,7 +89,9 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     """The service for ``cfg``, its controller from ``cfg.controller_config`` (or ``scenario``), flying the
     scenario's reference or that of the ``mission`` file.
 
-    The controller is ``cfg.controller`` with the gains of ``cfg.gains`` (``controller_factory``).
+    The controller is ``cfg.controller`` with the gains of ``cfg.gains`` (``controller_factory``);
+    ``px4-position``'s gains become the service's ``vehicle_params``, set on the vehicle with PARAM_SET before it
+    arms and switches to OFFBOARD (``offboard.service.vehicle_params``).
 
     Raises
     ------
@@ -124,7 +125,10 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     except ValueError as exc:  # gains that break Theorem 1
         raise ConfigError(str(cfg.gains), f"controllers.{cfg.controller}.gains", str(exc)) from None
     warm_up(cfg, factory())  # every compiled path of the step, now rather than in flight
-    return OffboardService(cfg, scenario.reference, factory, log_dir, say)
+    service = OffboardService(cfg, scenario.reference, factory, log_dir, say)
+    if isinstance(gains, Px4PositionGains):
+        service.vehicle_params = gains.as_dict()
+    return service
 
 
 async def run_flight(service: OffboardService, endpoint: str | Endpoint, *,

@@ -148,6 +148,8 @@ class OffboardService:
         self._failsafe_task: asyncio.Task[None] | None = None
         self._next_progress_t = -math.inf
         self._param_waiters: dict[str, asyncio.Future[float]] = {}
+        # Parameters set on the vehicle (PARAM_SET) before the flight: {PX4 name: value} (px4-position's gains)
+        self.vehicle_params: dict[str, float] = {}
         self.trajectory_timing: tuple[float, float] | None = None  # (vehicle s, wall s) from start to end
         self.csv: CsvLog | None = None
         self.trajectory_csv: CsvLog | None = None  # offboard plot's input (offboard.replicate's columns)
@@ -717,6 +719,20 @@ class OffboardService:
             with contextlib.suppress(asyncio.TimeoutError):
                 return await wait_future(fut, timeout_s)
         raise ServiceError(f"parameter {name}: no PARAM_VALUE after {tries} requests")
+
+    async def write_param(self, name: str, value: float, timeout_s: float = 2.0, tries: int = 3) -> float:
+        """PARAM_SET of a REAL32 parameter → the value the vehicle's PARAM_VALUE echo says it now has (retried
+        ``tries`` times; the caller compares it with ``value``: a vehicle refusing a value echoes its own)."""
+        assert self.link is not None and self._loop is not None
+        for _ in range(tries):
+            fut: asyncio.Future[float] = self._loop.create_future()
+            self._param_waiters[name] = fut
+            self.link.send(mavlink2.MAVLink_param_set_message(
+                self.cfg.target_system, self.vehicle_component or 1, name.encode(), float(value),
+                mavlink2.MAV_PARAM_TYPE_REAL32))
+            with contextlib.suppress(asyncio.TimeoutError):
+                return await wait_future(fut, timeout_s)
+        raise ServiceError(f"parameter {name}: no PARAM_VALUE answering PARAM_SET after {tries} tries")
 
     # ------------------------------------------------------------------------------------------ mission
 

@@ -156,7 +156,7 @@ def test_the_metrics_have_every_column_of_a_campaign_row(cfg, min_jerk):
 def test_px4_position_flies_offline_by_name_on_the_vehicles_own_position_controller(cfg, min_jerk):
     """``flight_controller("px4-position")`` hands the reference to the in-process vehicle as position targets:
     the vehicle's position controller flies it (softening its MPC_* gains makes the tracking worse), nothing
-    saturates on the service's side, and it takes no gains."""
+    saturates on the service's side, and it takes no gains of another controller's kind."""
     from offboard.evaluation.flight import flight_controller
 
     ref = min_jerk([0, 0, 5], [8, 2, 7], 0.0, 8.0)
@@ -168,7 +168,7 @@ def test_px4_position_flies_offline_by_name_on_the_vehicles_own_position_control
     assert own["ok"] and soft["ok"], (own["failure"], soft["failure"])
     assert own["rms_m"] < 0.4 and own["saturated_s"] == 0.0 and own["control_steps"] == 1000
     assert soft["rms_m"] > 1.3 * own["rms_m"]
-    with pytest.raises(ValueError, match="px4-position takes no gains"):
+    with pytest.raises(ValueError, match="px4-position takes Px4PositionGains"):
         flight_controller("px4-position", cfg, ref, gains=object())
     with pytest.raises(ValueError, match=r"unknown controller 'pid'.*px4-position"):
         flight_controller("pid", cfg, ref)

@@ -125,7 +125,7 @@ def test_demo_controller_px4_position_flies_position_targets(tmp_path: Path) -> 
 @pytest.mark.parametrize(("flags", "words"), [
     (("--controller", "se3", "--gains", "nope.yaml"), "--gains: file not found: nope.yaml"),
     (("--controller", "px4-position", "--gains", str(HERE / "data" / "gains_se3.yaml")),
-     "px4-position takes no gains"),
+     "lists no gains for px4-position"),
     (("--controller", "px4-position", "--output", "torque"), "loop.output: px4-position sends position targets"),
     (("--controller", "nab", "--gains", str(HERE / "data" / "gains_se3.yaml")), "lists no gains for nab"),
     (("--controller", "se3", "--mode", "faithful"), "--mode faithful: a mode of the law (nab, nab-frozen)"),
