@@ -137,6 +137,11 @@ class Commander:
         self._landed_since_s = 0.0
         self.last_setpoint_s = float("-inf")
         self.offboard_loss_events = 0
+        # Why the vehicle disarmed since it was last armed (the STATUSTEXT it sent, and for an automatic disarm
+        # the rule with its parameter), and the failsafe that took it out of OFFBOARD since it last entered
+        # OFFBOARD (its STATUSTEXT, the loss timeout and the action parameter); "" when none.
+        self.disarm_reason = ""
+        self.failsafe_reason = ""
 
     def start_airborne(self, mode: Mode) -> None:
         """Armed, flown, in the air, in ``mode``; the estimator long initialized (no messages, no hooks)."""
@@ -211,19 +216,25 @@ class Commander:
         self.armed = True
         self.armed_since_s = self.time_s
         self.has_flown = not self.landed
+        self.disarm_reason = ""
         self._on_arm()
         self.text(mav.MAV_SEVERITY_INFO, "Armed by external command")
         self._outbox.append(self.heartbeat())
         return mav.MAV_RESULT_ACCEPTED
 
-    def disarm(self, force: bool = False, reason: str = "Disarmed by external command") -> int:
-        """Disarm (refused in the air unless forced); returns the MAV_RESULT."""
+    def disarm(self, force: bool = False, reason: str = "Disarmed by external command", rule: str = "") -> int:
+        """Disarm (refused in the air unless forced); returns the MAV_RESULT.
+
+        ``reason`` is the STATUSTEXT announcing it; ``disarm_reason`` becomes ``reason``, followed by ``rule`` in
+        parentheses when given (what made the vehicle disarm itself, naming its parameter).
+        """
         if not self.armed:
             return mav.MAV_RESULT_ACCEPTED
         if not (force or self.landed):
             self.text(mav.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
         self.armed = False
+        self.disarm_reason = f"{reason} ({rule})" if rule else reason
         self.text(mav.MAV_SEVERITY_INFO, reason)
         self._outbox.append(self.heartbeat())
         if self.mode not in ARMABLE_MODES:  # PX4: back to the last mode it can arm in
@@ -255,6 +266,8 @@ class Commander:
     def enter(self, mode: Mode) -> None:
         """Switch to ``mode`` (no checks): the owner's hook, then the HEARTBEAT that announces it."""
         self.mode = mode
+        if mode is Mode.OFFBOARD:
+            self.failsafe_reason = ""
         if mode in ARMABLE_MODES:
             self.last_armable_mode = mode
         self._on_enter(mode)
@@ -272,11 +285,15 @@ class Commander:
         if self.mode is not Mode.OFFBOARD or self.offboard_signal:
             return
         self.offboard_loss_events += 1
-        event, text, after = offboard_loss_action(int(self.params["COM_OBL_RC_ACT"]), self.manual_control)
-        self.text(mav.MAV_SEVERITY_CRITICAL, f"Offboard lost: failsafe {text}")
+        action = int(self.params["COM_OBL_RC_ACT"])
+        event, text, after = offboard_loss_action(action, self.manual_control)
+        announced = f"Offboard lost: failsafe {text}"
+        self.text(mav.MAV_SEVERITY_CRITICAL, announced)
         self.fire(event)
+        self.failsafe_reason = (f"{announced}: no setpoint for COM_OF_LOSS_T = {self.params['COM_OF_LOSS_T']:g} s, "
+                                f"action COM_OBL_RC_ACT = {action}")
         if after is not None:
-            self.disarm(force=True, reason="Offboard lost: " + after)
+            self.disarm(force=True, reason="Offboard lost: " + after, rule=f"COM_OBL_RC_ACT = {action}")
 
     def land_detector(self, dt_s: float, on_ground: bool, vertical_speed_m_s: float, ground_contact: bool) -> None:
         """PX4's land detector (on the ground, nearly still for LANDED_CONFIRM_S) and the auto-disarms."""
@@ -300,8 +317,10 @@ class Commander:
         if self.has_flown:
             t = self.params["COM_DISARM_LAND"]
             if t >= 0.0 and self.time_s - self._landed_since_s >= t:
-                self.disarm(reason="Disarmed by landing")
+                self.disarm(reason="Disarmed by landing",
+                            rule=f"auto-disarm: landed for {t:g} s, COM_DISARM_LAND")
         else:
             t = self.params["COM_DISARM_PRFLT"]
             if t > 0.0 and self.time_s - self.armed_since_s >= t:
-                self.disarm(reason="Disarmed by auto preflight disarming")
+                self.disarm(reason="Disarmed by auto preflight disarming",
+                            rule=f"auto-disarm: armed for {t:g} s without a takeoff, COM_DISARM_PRFLT")

@@ -396,7 +396,10 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
                     break
                 if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
                     what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
-                    failure = f"crashed: {what} at t = {t_ref:.2f} s"
+                    # the vehicle's own reason: its STATUSTEXT, and the rule (parameter) behind an automatic one
+                    said = (vehicle.commander.disarm_reason if not vehicle.armed
+                            else vehicle.commander.failsafe_reason)
+                    failure = f"crashed: {what} at t = {t_ref:.2f} s" + (f", by the vehicle: {said}" if said else "")
                     break
             step()
     except PhysicsDivergedError as exc:

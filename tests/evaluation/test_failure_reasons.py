@@ -1,0 +1,66 @@
+"""A failed flight says why the vehicle ended it, in the vehicle's own words: offline the emulator's commander
+(its STATUSTEXT, the auto-disarm rule and its parameter), over the link the STATUSTEXT the service received."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from offboard.baselines import make_controller
+from offboard.config import load_config
+from offboard.configtools import load_yaml
+from offboard.evaluation.campaign import expand, load_campaign
+from offboard.evaluation.flight import fly
+from offboard.evaluation.flights import mission_path
+from offboard.evaluation.scenario import start_offset_m, vehicle_overrides
+from offboard.missions import load_mission
+from tests.cli.conftest import FLIGHT_TIMEOUT_S, offboard
+
+ROOT = Path(__file__).resolve().parents[2]
+HEAVY = Path(__file__).resolve().parent / "data" / "heavy_slow_climb.yaml"
+PREFLIGHT = "Disarmed by auto preflight disarming"
+
+
+def test_a_campaign_run_auto_disarmed_on_the_ground_names_the_vehicles_reason(tmp_path: Path) -> None:
+    """The robustness campaign's paper segment at +30 % mass: the row says which auto-disarm ended it."""
+    out = tmp_path / "out"
+    done = offboard("campaign", HEAVY, "--out", out, "--jobs", "1", "--quiet", "--no-figures",
+                    timeout_s=FLIGHT_TIMEOUT_S)
+    assert done.returncode == 0, done.stderr
+    with (out / "runs.csv").open() as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["ok"] == "0"
+    failure = row["failure"]
+    assert failure.startswith("crashed: disarmed at t = "), failure
+    assert failure.endswith(f", by the vehicle: {PREFLIGHT} (auto-disarm: armed for 10 s without a takeoff, "
+                            "COM_DISARM_PRFLT)"), failure
+
+
+def test_a_flight_that_lands_and_is_auto_disarmed_names_the_land_disarm_and_its_delay(min_jerk) -> None:
+    """A reference down to the ground: PX4's land detector, then COM_DISARM_LAND (here 1 s, not the default 2 s)."""
+    cfg = load_config(ROOT / "configs" / "airframe.yaml")
+    ref = min_jerk([0, 0, 1.5], [0, 0, 0], 0.0, 3.0)
+    m = fly(make_controller("se3", cfg, ref), ref, hold_s=6.0,
+            sim_overrides={"vehicle": {"params": {"COM_DISARM_LAND": 1.0}}}).metrics()
+    assert not m["ok"]
+    assert m["failure"].startswith("crashed: disarmed at t = "), m["failure"]
+    assert m["failure"].endswith(", by the vehicle: Disarmed by landing (auto-disarm: landed for 1 s, "
+                                 "COM_DISARM_LAND)"), m["failure"]
+
+
+@pytest.mark.sitl
+def test_a_link_flight_auto_disarmed_on_the_ground_names_the_statustext_the_service_received() -> None:
+    """The same run over loopback MAVLink: the service's outcome quotes the vehicle's STATUSTEXT."""
+    from offboard.evaluation.sitl import fly_over_link
+
+    spec = load_campaign(HEAVY)
+    (run,) = expand(spec)
+    reference = load_mission(mission_path(spec, run))[0]
+    outcome = fly_over_link(spec, run, reference, vehicle_overrides(load_yaml(spec.vehicle_config), run.factors,
+                                                                   run.seed), start_offset_m(run.factors, run.seed))
+    assert not outcome["ok"]
+    assert outcome["failure"] == f"service: the vehicle disarmed during the flight (vehicle says: {PREFLIGHT})"
+    assert np.isfinite(outcome["rms_m"])  # it was measured while it sat on the ground
