@@ -23,6 +23,9 @@ tuning:
     max_tilt_deg or thrust limits) at most 2% of each flight; every linearized position-loop pole stable and at
     most 6.5 rad/s (PX4's default attitude gain)
   tuned: 'position loop only (attitude output: the vehicle''s attitude loop flies the attitude)'
+  px4-position: PX4's MPC_* position-loop gains within PX4's allowed ranges (a range from 0 searched from 0.05);
+    bandwidth of PX4's cascade linearized about hover (s^3 + K_v s^2 + (K_v K_p + K_i) s + K_i K_p per axis); its
+    saturation is the vehicle's, not reported, so not counted
   command: python -m offboard.baselines.tuning --budget 60 --seed 1 --workers 2 --out configs/baselines/gains.yaml
 controllers:
   nab:
@@ -42,7 +45,7 @@ controllers:
     start_score: 0.27800197971839347
     evaluations: 60
     feasible_evaluations: 50
-    wall_s: 154.7
+    wall_s: 81.1
   nab-frozen:
     gains:
       Lambda1: 4.17437354858169
@@ -60,7 +63,7 @@ controllers:
     start_score: 0.30287080347758777
     evaluations: 60
     feasible_evaluations: 46
-    wall_s: 154.5
+    wall_s: 83.5
   se3:
     gains:
       k_x_1_s2:
@@ -114,7 +117,7 @@ controllers:
     start_score: 0.27651004260040585
     evaluations: 60
     feasible_evaluations: 41
-    wall_s: 96.3
+    wall_s: 214.1
   se3-integral:
     gains:
       k_x_1_s2:
@@ -168,4 +171,28 @@ controllers:
     start_score: 0.12126476252858134
     evaluations: 60
     feasible_evaluations: 51
-    wall_s: 93.5
+    wall_s: 218.3
+  px4-position:
+    gains:
+      MPC_XY_P: 0.5279012671577065
+      MPC_Z_P: 2.0
+      MPC_XY_VEL_P_ACC: 4.999999999999999
+      MPC_XY_VEL_I_ACC: 12.07621431465613
+      MPC_Z_VEL_P_ACC: 5.809414633239898
+      MPC_Z_VEL_I_ACC: 3.0
+    score: 0.039323792838011844
+    fastest_pole_rad_s: 3.523
+    per_scenario_rms_m:
+      default vehicle: 0.030159486679036864
+      +20 % mass, 2x noise, 20 ms estimator delay: 0.04848809899698682
+    start_gains:
+      MPC_XY_P: 0.95
+      MPC_Z_P: 1.0
+      MPC_XY_VEL_P_ACC: 1.8
+      MPC_XY_VEL_I_ACC: 0.4
+      MPC_Z_VEL_P_ACC: 4.0
+      MPC_Z_VEL_I_ACC: 2.0
+    start_score: 0.11920337536868177
+    evaluations: 60
+    feasible_evaluations: 60
+    wall_s: 134.8
