@@ -33,32 +33,69 @@ class StateSample:
         Vehicle timestamp (s since the vehicle's boot): the service's time base.
     arrival_s
         Wall-clock (monotonic) arrival time (s): for age and staleness only.
-    position_ned_m, velocity_ned_m_s, q_ned_frd, omega_frd_rad_s
-        As received (NED / FRD).
-    position_m, velocity_m_s, eta_rad, eta_rate_rad_s
-        In the paper frame (north, east, up; ψ, θ, φ), for the controller.
+    raw
+        (13,) as received: position NED (m), velocity (m/s; NED, or FRD when ``velocity_in_body``), ``q_ned_frd``,
+        body rates FRD (rad/s).
+    converted
+        (17,) ``paper_state_from_ned_frd(raw)``: valid flag, the paper-frame state (12) and the normalized
+        ``q_ned_frd`` (NaN when not valid).
+    velocity_in_body
+        The received velocity is on the body axes (ODOMETRY with a body ``child_frame_id``).
     valid
         False for a NaN/Inf sample or a degenerate quaternion (then the paper-frame fields are NaN).
     source
         ``"odometry"`` or ``"local_position"``.
     paper_state
-        (12,) ``(position, velocity, η, η̇)`` in the paper frame, packed as the controller takes it (the four
-        paper-frame fields above are views of it).
+        (12,) ``(position, velocity, η, η̇)`` in the paper frame, packed as the controller takes it.
+
+    The other fields are views of these, made when read (a sample on the control path reads few of them):
+    ``position_ned_m``, ``velocity_ned_m_s`` (NED, rotated from the body axes when received on them),
+    ``q_ned_frd`` (normalized when valid), ``omega_frd_rad_s`` as received; ``position_m``, ``velocity_m_s``,
+    ``eta_rad``, ``eta_rate_rad_s`` in the paper frame (north, east, up; ψ, θ, φ), views of ``paper_state``.
     """
 
     t_s: float
     arrival_s: float
-    position_ned_m: np.ndarray
-    velocity_ned_m_s: np.ndarray
-    q_ned_frd: np.ndarray
-    omega_frd_rad_s: np.ndarray
-    position_m: np.ndarray
-    velocity_m_s: np.ndarray
-    eta_rad: np.ndarray
-    eta_rate_rad_s: np.ndarray
+    raw: np.ndarray
+    converted: np.ndarray
+    velocity_in_body: bool
     valid: bool
     source: str
     paper_state: np.ndarray
+
+    @property
+    def position_ned_m(self) -> np.ndarray:
+        return self.raw[0:3]
+
+    @property
+    def velocity_ned_m_s(self) -> np.ndarray:
+        if self.velocity_in_body and self.valid:
+            return ned_to_paper(self.converted[4:7].copy())  # the paper frame's velocity back in NED
+        return self.raw[3:6]
+
+    @property
+    def q_ned_frd(self) -> np.ndarray:
+        return self.converted[13:17] if self.valid else self.raw[6:10]
+
+    @property
+    def omega_frd_rad_s(self) -> np.ndarray:
+        return self.raw[10:13]
+
+    @property
+    def position_m(self) -> np.ndarray:
+        return self.paper_state[0:3]
+
+    @property
+    def velocity_m_s(self) -> np.ndarray:
+        return self.paper_state[3:6]
+
+    @property
+    def eta_rad(self) -> np.ndarray:
+        return self.paper_state[6:9]
+
+    @property
+    def eta_rate_rad_s(self) -> np.ndarray:
+        return self.paper_state[9:12]
 
     def age_s(self, now_s: float) -> float:
         """Seconds since arrival."""
@@ -67,13 +104,10 @@ class StateSample:
 
 def _sample(t_s: float, arrival_s: float, raw: np.ndarray, velocity_in_body: bool, source: str) -> StateSample:
     c = paper_state_from_ned(raw, velocity_in_body)
-    valid = c[0] == 1.0 and math.isfinite(t_s)
+    valid = c.item(0) == 1.0 and math.isfinite(t_s)
     if not valid:
         c = np.full(17, np.nan)
-    q = c[13:17] if valid else raw[6:10]
-    v_ned = raw[3:6] if not velocity_in_body or not valid else ned_to_paper(c[4:7].copy())
-    return StateSample(t_s, arrival_s, raw[0:3], v_ned, q, raw[10:13], c[1:4], c[4:7], c[7:10], c[10:13],
-                       bool(valid), source, c[1:13])
+    return StateSample(t_s, arrival_s, raw, c, velocity_in_body, valid, source, c[1:13])
 
 
 def make_sample(t_s: float, arrival_s: float, position_ned_m: np.ndarray, velocity_ned_m_s: np.ndarray,
