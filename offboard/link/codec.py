@@ -11,7 +11,9 @@ encodes SET_ATTITUDE_TARGET, the emulator the other way round), plain ``struct``
 message tables, which builds the very same message objects and bytes as pymavlink (checked on fuzzed input in
 ``tests/link/test_fast_codec.py``) in a fraction of the time. It takes only an unsigned MAVLink 2 frame that is
 a whole datagram on a link that does not sign; anything else (signed frames, a signing link, several frames in a
-datagram, a stream transport, a bad CRC, every other message) goes through pymavlink, the codec of record.
+datagram, a stream transport, a bad CRC, every other message) goes through pymavlink, the codec of record. The
+service's setpoints skip the message object altogether: :func:`encode_set_attitude_target` packs the frame from the
+setpoint's numbers (the same bytes as pymavlink's, checked there too).
 """
 
 from __future__ import annotations
@@ -253,6 +255,42 @@ def encode_fast(mav: mavlink2.MAVLink, msg: mavlink2.MAVLink_message) -> bytes |
     msg._header = _header(msg_id, 0, 0, plen, mav.seq, mav.srcSystem, mav.srcComponent)
     msg._msgbuf = bytearray(frame)
     msg._crc = crc
+    return frame
+
+
+# SET_ATTITUDE_TARGET's payload in wire order (pymavlink's ``ordered_fieldnames``), packed from the setpoint's
+# numbers without a message object; used only while pymavlink's layout is this one.
+_SAT_TYPE = mavlink2.MAVLink_set_attitude_target_message
+_SAT_WIRE = ["time_boot_ms", "q", "body_roll_rate", "body_pitch_rate", "body_yaw_rate", "thrust", "target_system",
+             "target_component", "type_mask"]
+_SAT_PLAN: _Plan | None = (FAST_ENCODE[_SAT_TYPE] if list(_SAT_TYPE.ordered_fieldnames) == _SAT_WIRE
+                           and list(_SAT_TYPE.array_lengths) == [0, 4, 0, 0, 0, 0, 0, 0, 0] else None)
+_SAT_ID = _SAT_TYPE.id
+
+
+def encode_set_attitude_target(mav: mavlink2.MAVLink, time_boot_ms: int, target_system: int, target_component: int,
+                               type_mask: int, q: list[float], body_roll_rate: float, body_pitch_rate: float,
+                               body_yaw_rate: float, thrust: float) -> bytes | None:
+    """The frame ``encode(mav, MAVLink_set_attitude_target_message(<the same arguments>))`` gives, packed straight
+    from the numbers (no message object), and the codec's sequence number advanced as ``encode`` does.
+
+    Returns None (nothing advanced) on a link that signs: the caller then builds the message and sends it through
+    pymavlink. Raises ``struct.error`` for a value out of its field's range, as ``encode`` does.
+    """
+    plan = _SAT_PLAN
+    if plan is None or mav.signing.sign_outgoing:
+        return None
+    payload = plan.unpacker.pack(time_boot_ms, q[0], q[1], q[2], q[3], body_roll_rate, body_pitch_rate, body_yaw_rate,
+                                 thrust, target_system, target_component, type_mask)
+    plen = len(payload)
+    while plen > 1 and payload[plen - 1] == 0:
+        plen -= 1
+    payload = payload[:plen]
+    seq = mav.seq
+    header = _HEADER_V2.pack(_MARKER_V2, plen, 0, 0, seq, mav.srcSystem, mav.srcComponent, _SAT_ID & 0xFFFF,
+                             _SAT_ID >> 16)
+    frame = header + payload + _CRC.pack(_crc16(header[1:] + payload + plan.crc_extra))
+    mav.seq = (seq + 1) % 256
     return frame
 
 

@@ -35,7 +35,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.link.codec import FrameParser, encode, new_codec
+from offboard.link.codec import FrameParser, encode, encode_set_attitude_target, new_codec
 from offboard.link.codec import LinkStats as CodecStats
 from offboard.link.endpoint import Endpoint, parse_endpoint
 from offboard.link.tlog import TlogWriter
@@ -202,6 +202,32 @@ class Link:
             self.stats.tx_errors += 1
             self._warn("encode", f"cannot encode {msg.get_type()}: {exc}")
             return
+        self._send_frame(buf)
+
+    def send_set_attitude_target(self, time_boot_ms: int, target_system: int, target_component: int, type_mask: int,
+                                 q: list[float], body_roll_rate: float, body_pitch_rate: float, body_yaw_rate: float,
+                                 thrust: float) -> None:
+        """``send(MAVLink_set_attitude_target_message(<the same arguments>))``: the same frame on the wire, in the
+        counters and in the tlog. On a link that does not sign, the frame is packed from the numbers without
+        building the message (``offboard.link.codec.encode_set_attitude_target``). Never raises."""
+        if self._closed:
+            return
+        try:
+            buf = encode_set_attitude_target(self.mav, time_boot_ms, target_system, target_component, type_mask, q,
+                                             body_roll_rate, body_pitch_rate, body_yaw_rate, thrust)
+        except Exception as exc:  # a field out of its type's range: struct.error, OverflowError, ...
+            self.stats.tx_errors += 1
+            self._warn("encode", f"cannot encode SET_ATTITUDE_TARGET: {exc}")
+            return
+        if buf is None:  # a signing link: pymavlink's encoder
+            self.send(mavlink2.MAVLink_set_attitude_target_message(
+                time_boot_ms, target_system, target_component, type_mask, q, body_roll_rate, body_pitch_rate,
+                body_yaw_rate, thrust))
+            return
+        self._send_frame(buf)
+
+    def _send_frame(self, buf: bytes) -> None:
+        """An encoded frame: counted, sent, then logged."""
         self.stats.tx_messages += 1
         self._transmit(buf)
         if self._tlog is not None:  # after the socket: the log is not on the latency path

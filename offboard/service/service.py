@@ -41,7 +41,7 @@ from offboard.service.failsafe import FailsafeRules
 from offboard.service.logs import CsvLog, LoopStats
 from offboard.service.mission import Mission
 from offboard.service.outcome import FlightResult, ServiceError
-from offboard.service.phases import FLYING_PHASES, Phase, PhaseMachine
+from offboard.service.phases import FLYING_PHASES, LAW_PHASES, Phase, PhaseMachine
 from offboard.service.setpoints import AttitudeSetpoint, TorqueSetpoint
 from offboard.service.state import PairAssembler, RateGate, StateSample, sample_from_odometry
 from offboard.service.step import (
@@ -49,6 +49,7 @@ from offboard.service.step import (
     Setpoint,
     StepOutput,
     TrackingErrors,
+    attitude_target_fields,
     control_step,
     hover_setpoint,
     setpoint_message,
@@ -425,8 +426,10 @@ class OffboardService:
     def _step(self, s: StateSample) -> None:
         if self._pending_reference is not None:
             self._start_reference(s)
-        out = control_step(self.phase, self.cfg, s, self.controller, airborne=self.airborne(),
-                           learning=self.learning_allowed())
+        phase = self.phase
+        # whether the vehicle is in the air matters only before the law flies (the proof-of-life setpoint)
+        airborne = False if phase in LAW_PHASES else self.airborne()
+        out = control_step(phase, self.cfg, s, self.controller, airborne=airborne, learning=self.learning_allowed())
         if out.law_error is not None:
             self.stats.failsafe_setpoints += 1
             self._law_error(out.law_error, s.t_s)
@@ -482,9 +485,13 @@ class OffboardService:
                      f"  ‖W2‖ = {cmd.w2_norm:.3g}")
 
     def _send_setpoint(self, sp: Setpoint, t_s: float) -> None:
-        assert self.link is not None
+        link = self.link
+        assert link is not None
         target_comp = self.view.component or self.cfg.target_component
-        self.link.send(setpoint_message(sp, t_s, self.cfg.target_system, target_comp))
+        if type(sp) is AttitudeSetpoint:  # the control loop's message: packed from its numbers (the same frame)
+            link.send_set_attitude_target(*attitude_target_fields(sp, t_s, self.cfg.target_system, target_comp))
+        else:
+            link.send(setpoint_message(sp, t_s, self.cfg.target_system, target_comp))
 
     def _log_row(self, s: StateSample, out: StepOutput, latency_us: float, jitter: float | None,
                  overrun: bool) -> None:

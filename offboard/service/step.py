@@ -116,15 +116,22 @@ def law_setpoint(cfg: ServiceConfig, s: StateSample, controller: Controller, lea
     return StepOutput(sp, cmd, saturated, None)
 
 
+def attitude_target_fields(sp: AttitudeSetpoint, t_s: float, target_system: int, target_component: int
+                           ) -> tuple[int, int, int, int, list[float], float, float, float, float]:
+    """SET_ATTITUDE_TARGET's fields for ``sp`` at vehicle time ``t_s``, in the message constructor's order
+    (``time_boot_ms``, target system and component, type mask, ``q``, body roll, pitch and yaw rates, thrust)."""
+    r = np.asarray(sp.body_rates_frd_rad_s, dtype=float).tolist()  # floats, one call per array
+    return (int(round(t_s * 1e3)) & 0xFFFFFFFF, target_system, target_component, sp.type_mask,
+            np.asarray(sp.q_ned_frd, dtype=float).tolist(), r[0], r[1], r[2], float(sp.thrust))
+
+
 def setpoint_message(sp: Setpoint, t_s: float, target_system: int, target_component: int) -> mavlink2.MAVLink_message:
     """The MAVLink message of ``sp`` for vehicle ``target_system``/``target_component`` at vehicle time ``t_s``:
     SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET (group 0) or SET_POSITION_TARGET_LOCAL_NED
     (``MAV_FRAME_LOCAL_NED``)."""
     if isinstance(sp, AttitudeSetpoint):
-        r = np.asarray(sp.body_rates_frd_rad_s, dtype=float).tolist()  # floats, one call per array
         return mavlink2.MAVLink_set_attitude_target_message(
-            int(round(t_s * 1e3)) & 0xFFFFFFFF, target_system, target_component, sp.type_mask,
-            np.asarray(sp.q_ned_frd, dtype=float).tolist(), r[0], r[1], r[2], float(sp.thrust))
+            *attitude_target_fields(sp, t_s, target_system, target_component))
     if isinstance(sp, PositionTargetSetpoint):
         p, v, a = sp.position_ned_m, sp.velocity_ned_m_s, sp.acceleration_ned_m_s2
         return mavlink2.MAVLink_set_position_target_local_ned_message(

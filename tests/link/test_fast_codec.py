@@ -17,7 +17,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.link import FrameParser, LinkStats, new_codec, open_link
-from offboard.link.codec import decode_fast, encode, encode_fast
+from offboard.link.codec import decode_fast, encode, encode_fast, encode_set_attitude_target
 
 from .conftest import run, until
 
@@ -102,6 +102,62 @@ def test_fast_encode_packs_the_bytes_pymavlink_packs(msg, system_id, component_i
     ref = _pack(ref_msg, system_id, component_id, seq)
     assert fast == ref
     assert_same_message(msg, ref_msg)  # the same _header, _payload, _msgbuf, _crc left on the message
+
+
+def _fields(msg: mavlink2.MAVLink_set_attitude_target_message) -> tuple:
+    return (msg.time_boot_ms, msg.target_system, msg.target_component, msg.type_mask, list(msg.q),
+            msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)
+
+
+@settings(max_examples=300, deadline=None)
+@given(attitude_target(), st.integers(1, 255), u8, u8)
+def test_set_attitude_target_packed_from_its_numbers_is_the_frame_pymavlink_packs(msg, system_id, component_id,
+                                                                                   seq) -> None:
+    ours = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+    ours.seq = seq
+    frame = encode_set_attitude_target(ours, *_fields(msg))
+    assert frame == _pack(msg, system_id, component_id, seq)
+    assert ours.seq == (seq + 1) % 256  # the sequence advances as encode() advances it
+
+
+def test_set_attitude_target_from_numbers_is_left_to_pymavlink_on_a_signing_link() -> None:
+    mav = new_codec(255, 190, KEY)
+    seq = mav.seq
+    fields = (5, 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5)
+    assert encode_set_attitude_target(mav, *fields) is None
+    assert mav.seq == seq
+
+
+def test_link_sends_set_attitude_target_from_numbers_as_it_sends_the_message(tmp_path: Path) -> None:
+    fields = (1234, 1, 1, 7, [0.9, 0.1, -0.3, 0.2], 0.0, 0.0, 0.0, 0.61)
+    frames: dict[str, list[bytes]] = {}
+
+    async def main() -> None:
+        for how in ("message", "numbers"):
+            got: list[bytes] = []
+            sink = await open_link("udpin://127.0.0.1:0", system_id=1, component_id=1,
+                                   on_message=lambda m, _link, got=got: got.append(bytes(m.get_msgbuf())))
+            link = await open_link(f"udpout://127.0.0.1:{sink.local_address[1]}", system_id=255, component_id=190,
+                                   tlog_path=tmp_path / f"{how}.tlog")
+            for _ in range(2):
+                if how == "message":
+                    link.send(mavlink2.MAVLink_set_attitude_target_message(*fields))
+                else:
+                    link.send_set_attitude_target(*fields)
+            assert await until(lambda got=got: len(got) == 2)
+            frames[how] = got
+            assert (link.stats.tx_messages, link.stats.tx_bytes) == (2, sum(len(f) for f in got))
+            await link.close()
+            await sink.close()
+
+    run(main())
+    assert frames["numbers"] == frames["message"]
+    log = mavutil.mavlink_connection(str(tmp_path / "numbers.tlog"))
+    logged = []
+    while (m := log.recv_match()) is not None:
+        logged.append(bytes(m.get_msgbuf()))
+    log.close()
+    assert logged == frames["message"]
 
 
 @st.composite
