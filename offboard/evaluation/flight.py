@@ -40,6 +40,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from offboard.baselines.factory import CONTROLLER_NAMES, make_controller
+from offboard.evaluation import compiled_flight
 from offboard.baselines.px4_position import Px4PositionGains
 from offboard.frames import thrust_axis_ned
 from offboard.references.base import Reference
@@ -249,6 +250,10 @@ class _Uplink:
     def send(self, msg: mav.MAVLink_message, due_s: float) -> None:
         heapq.heappush(self._queue, (due_s, next(self._seq), msg))
 
+    def pending(self) -> list[tuple[float, int, mav.MAVLink_message]]:
+        """The setpoints not yet delivered: (due time, order sent, message)."""
+        return list(self._queue)
+
     def deliver_due(self) -> None:
         now = self.vehicle.time_s
         while self._queue and self._queue[0][0] <= now + 1e-9:
@@ -262,6 +267,11 @@ def _sample_of(vehicle: Vehicle, t_s: float) -> StateSample:
                        "odometry")
 
 
+def _beyond_bound(max_norm_m: float, max_error_m: float, t_ref_s: float) -> str:
+    """The failure of a flight whose error norm went beyond ``max_error_m``."""
+    return f"error beyond bound: {max_norm_m:.2f} m > {max_error_m:g} m at t = {t_ref_s:.2f} s"
+
+
 def _result(ok: bool, failure: str, errors: _Errors, saturated_s: float, flown_s: float, steps: int,
             controller_errors: int) -> FlightResult:
     n = max(errors.n, 1)
@@ -273,7 +283,8 @@ def _result(ok: bool, failure: str, errors: _Errors, saturated_s: float, flown_s
 def fly(controller: Controller, reference: Reference, *, sim_config: str | Path = DEFAULT_SIM_CONFIG,
         sim_overrides: Mapping[str, Any] | None = None, output: str = "attitude", control_rate_hz: float = 100.0,
         hold_s: float = 5.0, start_offset_m: np.ndarray | None = None, max_error_m: float = 5.0,
-        controller_latency_s: float | None = None, service_config: ServiceConfig | None = None) -> FlightResult:
+        controller_latency_s: float | None = None, service_config: ServiceConfig | None = None,
+        fast: bool = True) -> FlightResult:
     """Fly ``controller`` along ``reference`` on the emulator's vehicle, offline (see the module docstring).
 
     Parameters
@@ -303,6 +314,11 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
         From a sample's delivery to its setpoint's effect, s (default: the sim config's ``clock`` value).
     service_config : ServiceConfig, optional
         Saturation and normalization settings (default ``configs/service.yaml``).
+    fast : bool
+        Fly the engaged phase as one compiled loop when the flight allows it (``nab`` or ``nab-frozen`` on the
+        paper's plant with torque output: ``offboard.evaluation.compiled_flight``), the same flight as the Python
+        loop; False: always the Python loop.
+
 
     Returns
     -------
@@ -357,6 +373,22 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     controller.set_reference(reference)
     engaged_s = vehicle.time_s
     end_s = engaged_s + (tf - t0) + hold_s
+    if fast and compiled_flight.applies(controller, vehicle, cfg):
+        compiled = compiled_flight.fly_engaged(controller, reference, vehicle, cfg, uplink.pending(),
+                                               engaged_s=engaged_s, end_s=end_s, latency_s=latency,
+                                               max_error_m=max_error_m)
+        if compiled is None:  # something the compiled loop does not fly: the whole flight in Python
+            return fly(controller, reference, sim_config=sim_config, sim_overrides=sim_overrides, output=output,
+                       control_rate_hz=control_rate_hz, hold_s=hold_s, start_offset_m=start_offset_m,
+                       max_error_m=max_error_m, controller_latency_s=controller_latency_s,
+                       service_config=service_config, fast=False)
+        code, o = compiled
+        errors.sum_sq, errors.max_abs, errors.max_norm = o["sum_sq"], o["max_abs"], o["max_norm"]
+        errors.max_tilt_rad, errors.n = o["max_tilt_rad"], o["n"]
+        failure = (_beyond_bound(errors.max_norm, max_error_m, o["t_ref"])
+                   if code == compiled_flight.BEYOND_BOUND else "")
+        return _result(not failure, failure, errors, o["saturated_s"], o["flown_s"], o["steps"],
+                       o["controller_errors"])
     gate = RateGate(cfg.max_rate_hz)  # the service's cap on the samples' vehicle timestamps
     saturated_s = 0.0
     steps = 0
@@ -387,7 +419,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
                 p = truth.position_ned_m
                 error = np.array([ref.position_m[0] - p[0], ref.position_m[1] - p[1], ref.position_m[2] + p[2]])
                 if errors.add(error, _tilt_rad(truth.q_ned_frd)) > max_error_m:
-                    failure = f"error beyond bound: {errors.max_norm:.2f} m > {max_error_m:g} m at t = {t_ref:.2f} s"
+                    failure = _beyond_bound(errors.max_norm, max_error_m, t_ref)
                     break
                 on_ground = vehicle.plant.on_ground()
                 left_ground = left_ground or not on_ground
