@@ -40,8 +40,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from offboard.baselines.factory import CONTROLLER_NAMES, make_controller
-from offboard.evaluation import compiled_flight
 from offboard.baselines.px4_position import Px4PositionGains
+from offboard.evaluation import compiled_flight
 from offboard.frames import thrust_axis_ned
 from offboard.references.base import Reference
 from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config
@@ -318,7 +318,6 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
         Fly the engaged phase as one compiled loop when the flight allows it (``nab`` or ``nab-frozen`` on the
         paper's plant with torque output: ``offboard.evaluation.compiled_flight``), the same flight as the Python
         loop; False: always the Python loop.
-
 
     Returns
     -------
