@@ -71,9 +71,10 @@ class Scenario:
         return False
 
 
-# Bounds for the default (non-ideal) vehicle, about twice what the full flights measure (2026-12-15): the clean
-# flight's maximum error is 0.52 m (the first seconds: the vehicle is heavier than the law is told), 0.55-0.65 m
-# with a continuous fault, 0.93 m through an emulator restart; it goes at most 0.39 m below its path.
+# Bounds for the default (non-ideal) vehicle, about twice what the full flights measure (2026-12-15 07:34 UTC,
+# docs/reliability.md): the clean flight's maximum error is 0.52 m (the first seconds: the vehicle is heavier than
+# the law is told), 0.50-0.60 m with a continuous fault, 0.62 m through the outage and 0.96 m through an emulator
+# restart; it goes at most 0.34 m below its path with a continuous fault, 0.56-0.71 m through an event.
 # (loss probability each way, bound on the maximum position error in m); (delay each way in s, bound in m)
 LOSS_BOUNDS_M = ((0.05, 1.0), (0.20, 1.0), (0.50, 1.0))
 DELAY_BOUNDS_M = ((0.020, 1.0), (0.100, 1.5))
@@ -111,7 +112,7 @@ def scenarios() -> list[Scenario]:
     out.append(Scenario("reordering 20 %", "20 % of datagrams held 30 ms so later ones overtake them, each way",
                         up, down, max_error_m=1.0, max_drop_m=MAX_DROP_M))
     # Through an event the vehicle flies itself for a while (PX4's Hold without manual control) and sinks while it
-    # brakes: up to 0.67 m below the path (quick emulator restart).
+    # brakes: up to 0.71 m below the path (full emulator restart).
     out.append(Scenario("outage 2 s", "nothing passes either way for 2 s (simulated)", event="outage",
                         max_error_m=1.5, max_drop_m=EVENT_MAX_DROP_M))
     out.append(Scenario("emulator restart", "the emulator's link and clock stop while the airframe flies on alone "
