@@ -82,3 +82,73 @@ def assert_same_metrics(got: dict, want: dict, rel: float) -> None:
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_offline_flights_on_the_paper_plant_give_the_pinned_metrics(paper_cfg, case):
     assert_same_metrics(fly_case(paper_cfg, case), PINNED[case], rel=1e-12)
+
+
+# -- the compiled engaged phase (offboard.evaluation.compiled_flight) against the Python loop (fast=False)
+
+NOISE_DELAY_HEAVIER = {**NOISE, "estimator": {"delay_s": 0.01}, "plant": {"paper": {"mass_kg": 1.05}}}
+HARSH = {"sensors": {"seed": 3, "position_m": 0.01, "velocity_m_s": 0.02, "attitude_rad": 0.002},
+         "estimator": {"delay_s": 0.02}, "plant": {"paper": {"mass_kg": 1.2}}}
+
+
+@pytest.fixture
+def compiled_outcomes(monkeypatch):
+    """The outcome code of every compiled engaged phase flown (None: it handed the flight back to Python)."""
+    from offboard.evaluation import compiled_flight
+
+    seen: list = []
+    real = compiled_flight.fly_engaged
+
+    def spy(*args, **kwargs):
+        out = real(*args, **kwargs)
+        seen.append(None if out is None else out[0])
+        return out
+
+    monkeypatch.setattr(compiled_flight, "fly_engaged", spy)
+    return seen
+
+
+def fly_both(cfg, name: str, ref, **kwargs):
+    """The same flight through the compiled loop and through the Python loop: (metrics, controller) each."""
+    out = []
+    for fast in (True, False):
+        ctrl = make_controller(name, cfg, ref)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            out.append((fly(ctrl, ref, sim_config=SIM, output="torque", fast=fast, **kwargs).metrics(), ctrl))
+    return out
+
+
+@pytest.mark.parametrize("name", ["nab", "nab-frozen"])
+@pytest.mark.parametrize("overrides", [NOISE, NOISE_DELAY_HEAVIER, {"plant": {"paper": {"mass_kg": 1.1}}}],
+                         ids=["noise", "noise-delay-heavier", "heavier"])
+def test_the_compiled_flight_is_the_python_flight_to_the_bit(paper_cfg, compiled_outcomes, name, overrides):
+    ref = reference("short")
+    (fast, fast_ctrl), (slow, slow_ctrl) = fly_both(paper_cfg, name, ref, hold_s=1.0, sim_overrides=overrides)
+    assert compiled_outcomes and compiled_outcomes[0] is not None  # the compiled loop flew the engaged phase
+    assert fast == slow
+    for a, b in zip(fast_ctrl.weights + fast_ctrl.integrals, slow_ctrl.weights + slow_ctrl.integrals, strict=True):
+        np.testing.assert_array_equal(a, b)  # the controller ends in the same state
+
+
+def test_the_compiled_bench_flight_is_the_python_flight_to_the_bit(paper_cfg, compiled_outcomes):
+    # 60 s with 104 steps of no usable command (the law's degenerate force demands) and torque saturation
+    ref = reference("bench")
+    (fast, _), (slow, _) = fly_both(paper_cfg, "nab", ref, hold_s=5.0)
+    assert compiled_outcomes == [0]
+    assert fast == slow and fast["controller_errors"] > 0 and fast["saturated_s"] > 0.0
+
+
+def test_a_flight_the_compiled_loop_cannot_finish_is_flown_in_python(paper_cfg, compiled_outcomes):
+    # a lasting controller failure: its failure message is the Python flight's
+    ref = reference("short")
+    (fast, _), (slow, _) = fly_both(paper_cfg, "nab-frozen", ref, hold_s=1.0, sim_overrides=HARSH)
+    assert compiled_outcomes == [None]
+    assert fast == slow and fast["failure"].startswith("controller: no usable command")
+
+
+@pytest.mark.parametrize("name, kwargs", [("se3", {}), ("nab", {"output": "attitude"})])
+def test_other_controllers_and_outputs_fly_the_python_loop(paper_cfg, compiled_outcomes, name, kwargs):
+    ref = reference("short")
+    fly(make_controller(name, paper_cfg, ref), ref, sim_config=SIM, hold_s=0.2, **{"output": "torque", **kwargs})
+    assert compiled_outcomes == []
