@@ -3,7 +3,8 @@
 ``python -m offboard.evaluation.compare --gains configs/baselines/gains.yaml configs/missions/square.yaml
 configs/missions/figure8.yaml`` flies each mission once per controller × gains × vehicle offline
 (``offboard.evaluation.flight``: attitude output at 100 Hz, 5 s hold) and prints the RMS position error (m) of
-each flight, or why it failed. The vehicles are the tuning's (``offboard.baselines.tuning.SCENARIOS``) and the
+each flight, or why it failed (``px4-position``: PX4's default MPC_* gains against the tuned ones, each made the
+vehicle's parameters). The vehicles are the tuning's (``offboard.baselines.tuning.SCENARIOS``) and the
 same default vehicle in 3 m/s of steady wind with 1.5 m/s gusts (a day the tuning did not see).
 A quick look, not a campaign: one seed per cell (``offboard campaign`` gives the statistics).
 """
@@ -15,11 +16,12 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from offboard.baselines.factory import CONTROLLER_NAMES, default_gains, load_gains, make_controller
+from offboard.baselines.factory import GAINS_CONTROLLERS, Gains, default_gains, load_gains
+from offboard.baselines.px4_position import PX4_POSITION, Px4PositionGains
 from offboard.baselines.tuning import DEFAULT_CONTROLLER_CONFIG, SCENARIOS, TuningScenario
 from offboard.config import load_config
 from offboard.configtools import ConfigError, load_yaml
-from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, fly
+from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, flight_controller, fly
 from offboard.evaluation.scenario import vehicle_overrides
 from offboard.missions import load_mission
 
@@ -38,7 +40,7 @@ def compare(gains_path: str | Path, missions: Sequence[str | Path],
     cfg = load_config(controller_config)
     tuned = load_gains(gains_path)
     vehicle = load_yaml(sim_config)
-    names = [n for n in CONTROLLER_NAMES if n in tuned]
+    names = [n for n in GAINS_CONTROLLERS if n in tuned]
     header = ["mission", "vehicle", *[f"{n} {kind}" for n in names for kind in ("default", "tuned")]]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for path in missions:
@@ -47,8 +49,10 @@ def compare(gains_path: str | Path, missions: Sequence[str | Path],
             overrides = vehicle_overrides(vehicle, sc.factors, sc.seed)
             cells = []
             for name in names:
-                for gains in (default_gains(name, cfg.law), tuned[name]):
-                    r = fly(make_controller(name, cfg, reference, gains), reference, sim_config=sim_config,
+                default: Gains = (Px4PositionGains.defaults() if name == PX4_POSITION
+                                  else default_gains(name, cfg.law))
+                for gains in (default, tuned[name]):
+                    r = fly(flight_controller(name, cfg, reference, gains), reference, sim_config=sim_config,
                             sim_overrides=overrides, hold_s=HOLD_S)
                     cells.append(_cell(r.ok, r.rms_norm_m, r.failure))
             lines.append("| " + " | ".join([Path(path).stem, sc.name, *cells]) + " |")

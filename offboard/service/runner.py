@@ -29,7 +29,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
 
 
-def controller_gains(name: str, gains_file: Path | None, flag: str = "--gains") -> Gains | None:
+def controller_gains(name: str, gains_file: Path | None) -> Gains | None:
     """The gains of controller ``name`` in ``gains_file`` (None without a file: the controller's defaults).
 
     ``px4-position``'s gains are MPC_* parameters (``Px4PositionGains``): the service sets them on the vehicle.
