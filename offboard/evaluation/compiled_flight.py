@@ -1,17 +1,19 @@
-"""The offline flight's engaged phase as one compiled loop, for the law on the paper's plant with torque output.
+"""The offline flight's engaged phase as one compiled loop, for the compiled controllers on the paper's plant with
+torque output.
 
 :func:`offboard.evaluation.flight.fly` flies every controller through Python objects: the emulator's
 ``Vehicle`` (commander, inner loops, plant, estimator), the service's step (``law_setpoint``) and MAVLink
 setpoints on an uplink queue, about 115 µs per 10 ms control step. When the flight allows it, :func:`fly_engaged`
 flies the same engaged phase (from OFFBOARD to the end) in one numba call that repeats those units' arithmetic
-in their order, on the same compiled kernels (the law's ``_step`` and ``initialize_filter``, the plant's
+in their order, on the same compiled kernels (the law's ``_step`` and ``initialize_filter``, ``se3_step``, the plant's
 ``_paper_step``, the noise's ``_add_noise``, the wire conversions, ``paper_state_from_ned_frd``), so that it gives
 the same flight to the last bit. The Python flight is the reference; ``tests/evaluation`` holds both to it.
 
 What the compiled loop flies:
 
-* the controller is a :class:`~offboard.control.controller.NeuroAdaptiveBackstepping` (``nab``) or a
-  :class:`~offboard.baselines.frozen.FrozenNetworks` (``nab-frozen``);
+* the controller is a :class:`~offboard.control.controller.NeuroAdaptiveBackstepping` (``nab``), a
+  :class:`~offboard.baselines.frozen.FrozenNetworks` (``nab-frozen``) or a
+  :class:`~offboard.baselines.se3.Se3Controller` (``se3``, ``se3-integral``);
 * the vehicle is the paper's plant (``plant.model: paper``, no mixer) with torque output
   (SET_ACTUATOR_CONTROL_TARGET), armed in OFFBOARD, in the air and not landed at the engagement;
 * per control step: the estimator's delayed, noisy sample (the vehicle's own history and noise draws), the
@@ -38,12 +40,21 @@ import numpy as np
 from offboard._jit import njit
 from offboard.adapters import paper_state_from_ned_frd
 from offboard.baselines.frozen import FrozenNetworks
-from offboard.control.controller import EXTRA_Q, EXTRA_TAU_BODY, NeuroAdaptiveBackstepping, _step
+from offboard.baselines.se3 import OUT_EX as SE3_OUT_EX
+from offboard.baselines.se3 import OUT_FORCE_PAPER as SE3_OUT_FORCE_PAPER
+from offboard.baselines.se3 import OUT_INTEGRAL as SE3_OUT_INTEGRAL
+from offboard.baselines.se3 import OUT_Q as SE3_OUT_Q
+from offboard.baselines.se3 import OUT_THRUST as SE3_OUT_THRUST
+from offboard.baselines.se3 import OUT_TORQUE_FRD as SE3_OUT_TORQUE_FRD
+from offboard.baselines.se3 import STATUS_OK as SE3_STATUS_OK
+from offboard.baselines.se3 import Se3Controller, se3_step
+from offboard.control.controller import EXTRA_Q, EXTRA_TAU_BODY, NeuroAdaptiveBackstepping, _step, unpack_law
 from offboard.control.law import (
     MEM_T_OLD,
     MODE_PAPER,
     OUT_FORCE,
     OUT_U,
+    OUTPUT_SIZE,
     RATE_COMMAND_FILTER,
     STATUS_OK,
     initialize_filter,
@@ -65,6 +76,9 @@ BAIL = 2  # something the compiled loop does not fly: fly it in Python
 # scalars out of the kernel (``stats``)
 _MAX_NORM, _MAX_TILT, _COUNT, _SATURATED_S, _STEPS, _CONTROLLER_ERRORS, _NOW, _T_REF = range(8)
 STATS_SIZE = 8
+LAW, SE3 = 0, 1  # the controller kinds
+_USABLE, _NO_COMMAND, _BAIL_UPDATE = 0, 1, 2  # what an update gave
+_CMD_THRUST, _CMD_TAU, _CMD_Q, _CMD_FORCE, _CMD_SIZE = 0, 1, 4, 8, 11  # thrust N, τ FRD N·m, q_ned_frd, F̂_d N
 
 
 @njit(cache=True)
@@ -107,6 +121,83 @@ def _truth_of(x: np.ndarray, truth: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def _usable(cmd: np.ndarray) -> bool:
+    """``offboard.service.setpoints.command_is_finite`` of the command in ``cmd``."""
+    return (math.isfinite(cmd[_CMD_THRUST]) and _finite_sum(cmd[_CMD_Q:_CMD_Q + 4])
+            and _finite_sum(cmd[_CMD_TAU:_CMD_TAU + 3]) and _finite_sum(cmd[_CMD_FORCE:_CMD_FORCE + 3]))
+
+
+@njit(cache=True)
+def _law_update(t: float, xs: np.ndarray, ref: np.ndarray, learn: bool, packed_law: np.ndarray, work: np.ndarray,
+                z: np.ndarray, memory: np.ndarray, saturated: np.ndarray, clock: np.ndarray, cmd: np.ndarray) -> int:
+    """``NeuroAdaptiveBackstepping.update`` (and the service's ``command_is_finite``): ``_USABLE`` with the
+    command in ``cmd``, ``_NO_COMMAND`` (it raised, or its command is not finite) or ``_BAIL_UPDATE``."""
+    has_prev = clock[0] != 0.0
+    good = True
+    if not has_prev:
+        dt = 0.0
+        memory[MEM_T_OLD] = t
+        law = unpack_law(packed_law)
+        if law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER:
+            if initialize_filter(t, xs, ref, ref[SAMPLE_YAW], z, law) != STATUS_OK:
+                good = False
+    else:
+        dt = t - clock[1]
+        if dt < 0.0:
+            return _BAIL_UPDATE
+        if clock[2] != 0.0:
+            dt = 0.0  # the interval since the last good update had no command of ours
+    if good and _step(t, dt, learn, xs, ref, packed_law, work) != STATUS_OK:
+        good = False
+    if not good:
+        saturated[:] = 0.0
+        if has_prev:
+            clock[2] = 1.0
+        return _NO_COMMAND
+    clock[0] = 1.0
+    clock[1] = t
+    clock[2] = 0.0
+    out = work[saturated.shape[0] + (memory.shape[0] + 2 * z.shape[0]):]
+    cmd[_CMD_THRUST] = out[OUT_U]
+    extra = out[OUTPUT_SIZE:]
+    cmd[_CMD_TAU:_CMD_TAU + 3] = extra[EXTRA_TAU_BODY:EXTRA_TAU_BODY + 3]
+    cmd[_CMD_Q:_CMD_Q + 4] = extra[EXTRA_Q:EXTRA_Q + 4]
+    cmd[_CMD_FORCE:_CMD_FORCE + 3] = out[OUT_FORCE:OUT_FORCE + 3]
+    return _USABLE if _usable(cmd) else _NO_COMMAND
+
+
+@njit(cache=True)
+def _se3_update(t: float, xs: np.ndarray, ref: np.ndarray, integral: np.ndarray, e_prev: np.ndarray,
+                hold: np.ndarray, gains: np.ndarray, model: np.ndarray, inertia: np.ndarray, out: np.ndarray,
+                clock: np.ndarray, cmd: np.ndarray) -> int:
+    """``Se3Controller.update`` (and ``command_is_finite``), as :func:`_law_update`."""
+    if not math.isfinite(np.sum(xs)):
+        return _BAIL_UPDATE
+    if clock[0] == 0.0 or clock[2] != 0.0:
+        dt = 0.0
+    else:
+        dt = t - clock[1]
+        if dt < 0.0:
+            return _BAIL_UPDATE
+    status = se3_step(xs, ref, dt, integral, e_prev, hold, gains, model, inertia, out)
+    hold[:] = 0.0  # cleared after every update
+    if status != SE3_STATUS_OK:
+        if clock[0] != 0.0:
+            clock[2] = 1.0
+        return _NO_COMMAND
+    integral[:] = out[SE3_OUT_INTEGRAL:SE3_OUT_INTEGRAL + 3]
+    e_prev[:] = out[SE3_OUT_EX:SE3_OUT_EX + 3]
+    clock[0] = 1.0
+    clock[1] = t
+    clock[2] = 0.0
+    cmd[_CMD_THRUST] = out[SE3_OUT_THRUST]
+    cmd[_CMD_TAU:_CMD_TAU + 3] = out[SE3_OUT_TORQUE_FRD:SE3_OUT_TORQUE_FRD + 3]
+    cmd[_CMD_Q:_CMD_Q + 4] = out[SE3_OUT_Q:SE3_OUT_Q + 4]
+    cmd[_CMD_FORCE:_CMD_FORCE + 3] = out[SE3_OUT_FORCE_PAPER:SE3_OUT_FORCE_PAPER + 3]
+    return _USABLE if _usable(cmd) else _NO_COMMAND
+
+
+@njit(cache=True)
 def _engaged_torque_flight(
     grid_s: np.ndarray, ref_table: np.ndarray, now_i: int, end_s: float, t0_s: float, engaged_s: float,
     x: np.ndarray, packed_plant: np.ndarray, plant_max_thrust_n: float, plant_max_torque_nm: np.ndarray,
@@ -117,8 +208,9 @@ def _engaged_torque_flight(
     queue_due: np.ndarray, queue_wrench: np.ndarray, queue_head: int, queue_tail: int,
     wrench: np.ndarray, last_setpoint_s: float, loss_s: float, latency_s: float,
     thrust_scale_n: float, torque_scale_nm: np.ndarray,
-    law: Any, packed_law: np.ndarray, work: np.ndarray, z: np.ndarray, memory: np.ndarray, learn: bool,
-    saturated: np.ndarray, out: np.ndarray, extra: np.ndarray, clock: np.ndarray,
+    kind: int, learn: bool, packed_law: np.ndarray, work: np.ndarray, z: np.ndarray, memory: np.ndarray,
+    saturated: np.ndarray, se3_integral: np.ndarray, se3_e_prev: np.ndarray, se3_hold: np.ndarray,
+    se3_gains: np.ndarray, se3_model: np.ndarray, se3_inertia: np.ndarray, se3_out: np.ndarray, clock: np.ndarray,
     svc_max_torque_nm: np.ndarray, svc_max_thrust_n: float, thrust_min: float, thrust_max: float,
     hover_thrust: float, period_s: float, failsafe_after_s: float, max_error_m: float,
     sum_sq: np.ndarray, max_abs: np.ndarray, stats: np.ndarray,
@@ -130,9 +222,9 @@ def _engaged_torque_flight(
     indexes the engagement. The estimator's history is a ring (``hist_i`` grid indices, ``hist_state`` (13,) rows,
     newest at ``hist_head``), its latest sample ``sample`` (13,) of grid index ``sample_i``. Setpoints on their
     way: ``queue_due`` and ``queue_wrench`` (thrust N, torque FRD N·m) from ``queue_head`` to ``queue_tail``;
-    ``wrench`` is the vehicle's current one. The controller's work array is updated in place (``z``, ``memory``,
-    ``saturated``, ``out`` and ``extra`` are views of it), ``clock`` holds (has a previous update, its time, after
-    a failure). Written: ``sum_sq``, ``max_abs`` and ``stats``.
+    ``wrench`` is the vehicle's current one. The controller (``kind``: ``LAW`` or ``SE3``) is updated in place:
+    the law's work array (``z``, ``memory`` and ``saturated`` are views of it) or the SE(3) controller's arrays;
+    ``clock`` holds (has a previous update, its time, after a failure). Written: ``sum_sq``, ``max_abs`` and ``stats``.
     """
     gate_due = -math.inf
     failing = False
@@ -143,6 +235,7 @@ def _engaged_torque_flight(
     n_grid = grid_s.shape[0]
     raw = np.empty(13)
     e = np.empty(3)
+    cmd = np.empty(_CMD_SIZE)
     tau = np.empty(3)
     raw_tau = np.empty(3)
     clipped = np.zeros(3, dtype=np.bool_)
@@ -163,56 +256,41 @@ def _engaged_torque_flight(
                     break
                 xs = c[1:13]
                 ref = ref_table[sample_i]
-                # -- NeuroAdaptiveBackstepping.update
-                has_prev = clock[0] != 0.0
-                good = True
-                if not has_prev:
-                    dt_law = 0.0
-                    memory[MEM_T_OLD] = t
-                    if law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER:
-                        if initialize_filter(t, xs, ref, ref[SAMPLE_YAW], z, law) != STATUS_OK:
-                            good = False
+                # -- the controller's update (NeuroAdaptiveBackstepping.update or Se3Controller.update)
+                if kind == LAW:
+                    got = _law_update(t, xs, ref, learn, packed_law, work, z, memory, saturated, clock, cmd)
                 else:
-                    dt_law = t - clock[1]
-                    if dt_law < 0.0:
-                        code = BAIL
-                        break
-                    if clock[2] != 0.0:
-                        dt_law = 0.0
-                if good and _step(t, dt_law, learn, xs, ref, packed_law, work) != STATUS_OK:
-                    good = False
-                usable = False
+                    got = _se3_update(t, xs, ref, se3_integral, se3_e_prev, se3_hold, se3_gains, se3_model,
+                                      se3_inertia, se3_out, clock, cmd)
+                if got == _BAIL_UPDATE:
+                    code = BAIL
+                    break
+                usable = got == _USABLE
                 sat = False
-                if not good:
-                    saturated[:] = 0.0
-                    if has_prev:
-                        clock[2] = 1.0
-                else:
-                    clock[0] = 1.0
-                    clock[1] = t
-                    clock[2] = 0.0
-                    usable = (math.isfinite(out[OUT_U]) and _finite_sum(extra[EXTRA_Q:EXTRA_Q + 4])
-                              and _finite_sum(extra[EXTRA_TAU_BODY:EXTRA_TAU_BODY + 3])
-                              and _finite_sum(out[OUT_FORCE:OUT_FORCE + 3]))
                 # -- the service's setpoint (torque_setpoint, or level_hover_torque without a usable command)
                 if usable:
                     for k in range(3):
-                        raw_tau[k] = extra[EXTRA_TAU_BODY + k] / svc_max_torque_nm[k]
+                        raw_tau[k] = cmd[_CMD_TAU + k] / svc_max_torque_nm[k]
                         tau[k] = _clip1(raw_tau[k], -1.0, 1.0)
                         clipped[k] = tau[k] != raw_tau[k]
-                    raw_thrust = out[OUT_U] / svc_max_thrust_n
+                    raw_thrust = cmd[_CMD_THRUST] / svc_max_thrust_n
                     thrust = _py_min(thrust_max, _py_max(thrust_min, raw_thrust))
                     thrust_sat = thrust != raw_thrust
                     torque_sat = clipped[0] or clipped[1] or clipped[2]
                     sat = torque_sat or thrust_sat
                     if thrust_sat or torque_sat:  # set_output_saturation (anti-windup)
                         f = 1.0 if thrust_sat else 0.0
-                        saturated[0] = f
-                        saturated[1] = f
-                        saturated[2] = f
-                        saturated[3] = 1.0 if torque_sat and clipped[2] else 0.0
-                        saturated[4] = 1.0 if torque_sat and clipped[1] else 0.0
-                        saturated[5] = 1.0 if torque_sat and clipped[0] else 0.0
+                        if kind == LAW:
+                            saturated[0] = f
+                            saturated[1] = f
+                            saturated[2] = f
+                            saturated[3] = 1.0 if torque_sat and clipped[2] else 0.0
+                            saturated[4] = 1.0 if torque_sat and clipped[1] else 0.0
+                            saturated[5] = 1.0 if torque_sat and clipped[0] else 0.0
+                        else:  # the SE(3) integral holds on the force axes; torque axes have no integral
+                            se3_hold[0] = f
+                            se3_hold[1] = f
+                            se3_hold[2] = f
                 else:
                     tau[:] = 0.0
                     thrust = hover_thrust
@@ -321,18 +399,21 @@ def _grid_index(time_s: float, grid_s: np.ndarray, dt_s: float) -> int:
     return i if 0 <= i < grid_s.size and grid_s[i] == time_s else -1
 
 
-def _law_of(controller: Any) -> tuple[NeuroAdaptiveBackstepping, bool] | None:
-    """The law object the compiled loop updates, and whether it learns; None for any other controller."""
+def _kind_of(controller: Any) -> tuple[int, Any, bool] | None:
+    """The controller kind the compiled loop flies, the object it updates, and whether it learns; None for any
+    other controller."""
     if type(controller) is NeuroAdaptiveBackstepping:
-        return controller, True
+        return LAW, controller, True
     if type(controller) is FrozenNetworks:
-        return controller._law, False
+        return LAW, controller._law, False
+    if type(controller) is Se3Controller:
+        return SE3, controller, False
     return None
 
 
 def applies(controller: Any, vehicle: Vehicle, cfg: ServiceConfig) -> bool:
     """The engaged phase of this flight can be the compiled loop (see the module docstring)."""
-    return (_law_of(controller) is not None and cfg.output == "torque" and isinstance(vehicle.plant, PaperPlant)
+    return (_kind_of(controller) is not None and cfg.output == "torque" and isinstance(vehicle.plant, PaperPlant)
             and vehicle.loops.geometry is None and vehicle.armed and vehicle.mode is Mode.OFFBOARD
             and not vehicle.landed and not vehicle.plant.on_ground() and isinstance(vehicle.setpoint, ActuatorSetpoint))
 
@@ -346,9 +427,9 @@ def fly_engaged(controller: Any, reference: Reference, vehicle: Vehicle, cfg: Se
     message). ``outcome`` holds ``sum_sq``, ``max_abs``, ``max_norm``, ``max_tilt_rad``, ``n``, ``saturated_s``,
     ``steps``, ``controller_errors``, ``flown_s`` and, for ``BEYOND_BOUND``, ``t_ref`` (the sample's time).
     """
-    law_and_learn = _law_of(controller)
-    assert law_and_learn is not None
-    law, learn = law_and_learn
+    kind_of = _kind_of(controller)
+    assert kind_of is not None
+    kind, ctl, learn = kind_of
     plant = vehicle.plant
     assert isinstance(plant, PaperPlant)
     dt = vehicle.dt_s
@@ -392,9 +473,18 @@ def fly_engaged(controller: Any, reference: Reference, vehicle: Vehicle, cfg: Se
     wrench = np.array([current.thrust_n, *current.torque_frd_nm], dtype=float)
     truth = np.concatenate([vehicle.truth.position_ned_m, vehicle.truth.velocity_ned_m_s, vehicle.truth.q_ned_frd,
                             vehicle.truth.omega_frd_rad_s]).astype(float)
-    saved = (law._work.copy(), law._t_prev, law._after_failure, law.freeze_learning)
-    clock = np.array([0.0 if law._t_prev is None else 1.0, 0.0 if law._t_prev is None else law._t_prev,
-                      1.0 if law._after_failure else 0.0])
+    if kind == LAW:
+        law_arrays = (ctl._packed_law, ctl._work, ctl._z, ctl._memory, ctl._saturated)
+        se3_arrays = (np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((5, 3)), np.zeros(4), np.zeros(3), np.zeros(1))
+        saved_arrays: tuple[np.ndarray, ...] = (ctl._work,)
+    else:
+        law_arrays = (np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1))
+        se3_arrays = (ctl._integral_m_s, ctl._e_prev_ned_m, ctl._hold_axes, ctl._gains, ctl._model,
+                      np.asarray(ctl.params.inertia_kg_m2, dtype=float), ctl._out)
+        saved_arrays = (ctl._integral_m_s, ctl._e_prev_ned_m, ctl._hold_axes, ctl._out)
+    saved = ([a.copy() for a in saved_arrays], ctl._t_prev, ctl._after_failure, ctl.freeze_learning)
+    clock = np.array([0.0 if ctl._t_prev is None else 1.0, 0.0 if ctl._t_prev is None else ctl._t_prev,
+                      1.0 if ctl._after_failure else 0.0])
     sum_sq, max_abs, stats = np.zeros(3), np.zeros(3), np.zeros(STATS_SIZE)
     v = cfg.vehicle
     code = _engaged_torque_flight(
@@ -404,18 +494,18 @@ def fly_engaged(controller: Any, reference: Reference, vehicle: Vehicle, cfg: Se
         bool(vehicle.state_sample_ready), float(est._next_s), float(est.interval_s), noise_rows,
         np.asarray(sensors._stds, dtype=float), noisy, queue_due, queue_wrench, 0, len(pending), wrench,
         float(vehicle.last_setpoint_s), float(p["COM_OF_LOSS_T"]), float(latency_s), float(p["SIM_THR_MAX_N"]),
-        tau_scale, law.law, law._packed_law, law._work, law._z, law._memory, learn, law._saturated, law._out,
-        law._extra, clock,
+        tau_scale, kind, learn, *law_arrays, *se3_arrays, clock,
         np.asarray(v.max_torque_nm, dtype=float), float(v.max_thrust_n), float(cfg.thrust_min),
         float(cfg.thrust_max), float(level_hover_torque(cfg).thrust), 1.0 / cfg.max_rate_hz,
         float(cfg.failsafe_after_s), float(max_error_m), sum_sq, max_abs, stats)
     if code == BAIL:
-        law._work[:] = saved[0]
-        law._t_prev, law._after_failure, law.freeze_learning = saved[1], saved[2], saved[3]
+        for array, copy in zip(saved_arrays, saved[0], strict=True):
+            array[:] = copy
+        ctl._t_prev, ctl._after_failure, ctl.freeze_learning = saved[1], saved[2], saved[3]
         return None
-    law._t_prev = float(clock[1]) if clock[0] != 0.0 else None
-    law._after_failure = bool(clock[2] != 0.0)
-    law.freeze_learning = not learn
+    ctl._t_prev = float(clock[1]) if clock[0] != 0.0 else None
+    ctl._after_failure = bool(clock[2] != 0.0)
+    ctl.freeze_learning = not learn if kind == LAW else False
     return code, {"sum_sq": sum_sq, "max_abs": max_abs, "max_norm": float(stats[_MAX_NORM]),
                   "max_tilt_rad": float(stats[_MAX_TILT]), "n": int(stats[_COUNT]),
                   "saturated_s": float(stats[_SATURATED_S]), "steps": int(stats[_STEPS]),

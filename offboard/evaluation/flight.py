@@ -315,9 +315,9 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     service_config : ServiceConfig, optional
         Saturation and normalization settings (default ``configs/service.yaml``).
     fast : bool
-        Fly the engaged phase as one compiled loop when the flight allows it (``nab`` or ``nab-frozen`` on the
-        paper's plant with torque output: ``offboard.evaluation.compiled_flight``), the same flight as the Python
-        loop; False: always the Python loop.
+        Fly the engaged phase as one compiled loop when the flight allows it (``nab``, ``nab-frozen``, ``se3`` or
+        ``se3-integral`` on the paper's plant with torque output: ``offboard.evaluation.compiled_flight``), the
+        same flight as the Python loop; False: always the Python loop.
 
     Returns
     -------

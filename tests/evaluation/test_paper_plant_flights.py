@@ -119,7 +119,7 @@ def fly_both(cfg, name: str, ref, **kwargs):
     return out
 
 
-@pytest.mark.parametrize("name", ["nab", "nab-frozen"])
+@pytest.mark.parametrize("name", ["nab", "nab-frozen", "se3", "se3-integral"])
 @pytest.mark.parametrize("overrides", [NOISE, NOISE_DELAY_HEAVIER, {"plant": {"paper": {"mass_kg": 1.1}}}],
                          ids=["noise", "noise-delay-heavier", "heavier"])
 def test_the_compiled_flight_is_the_python_flight_to_the_bit(paper_cfg, compiled_outcomes, name, overrides):
@@ -127,8 +127,12 @@ def test_the_compiled_flight_is_the_python_flight_to_the_bit(paper_cfg, compiled
     (fast, fast_ctrl), (slow, slow_ctrl) = fly_both(paper_cfg, name, ref, hold_s=1.0, sim_overrides=overrides)
     assert compiled_outcomes and compiled_outcomes[0] is not None  # the compiled loop flew the engaged phase
     assert fast == slow
-    for a, b in zip(fast_ctrl.weights + fast_ctrl.integrals, slow_ctrl.weights + slow_ctrl.integrals, strict=True):
-        np.testing.assert_array_equal(a, b)  # the controller ends in the same state
+    if name.startswith("nab"):  # the controller ends in the same state
+        for a, b in zip(fast_ctrl.weights + fast_ctrl.integrals, slow_ctrl.weights + slow_ctrl.integrals,
+                        strict=True):
+            np.testing.assert_array_equal(a, b)
+    else:
+        np.testing.assert_array_equal(fast_ctrl.integral_m_s, slow_ctrl.integral_m_s)
 
 
 def test_the_compiled_bench_flight_is_the_python_flight_to_the_bit(paper_cfg, compiled_outcomes):
@@ -147,8 +151,8 @@ def test_a_flight_the_compiled_loop_cannot_finish_is_flown_in_python(paper_cfg, 
     assert fast == slow and fast["failure"].startswith("controller: no usable command")
 
 
-@pytest.mark.parametrize("name, kwargs", [("se3", {}), ("nab", {"output": "attitude"})])
-def test_other_controllers_and_outputs_fly_the_python_loop(paper_cfg, compiled_outcomes, name, kwargs):
+@pytest.mark.parametrize("name", ["nab", "se3"])
+def test_attitude_output_flies_the_python_loop(paper_cfg, compiled_outcomes, name):
     ref = reference("short")
-    fly(make_controller(name, paper_cfg, ref), ref, sim_config=SIM, hold_s=0.2, **{"output": "torque", **kwargs})
+    fly(make_controller(name, paper_cfg, ref), ref, sim_config=SIM, hold_s=0.2, output="attitude")
     assert compiled_outcomes == []
