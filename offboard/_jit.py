@@ -149,6 +149,23 @@ def replication_kernels() -> None:
         run_replication(cfg.with_mode(mode))
 
 
+def offline_flight_kernels() -> None:
+    """The offline flight's compiled engaged phase (``offboard.evaluation.compiled_flight``) on the paper's plant,
+    with the law and with the SE(3) controller: a fraction of a simulated second each."""
+    import numpy as np
+
+    from offboard.baselines import make_controller
+    from offboard.config import load_config
+    from offboard.evaluation.flight import REPO_ROOT, fly
+    from offboard.references import hover
+
+    cfg = load_config()
+    reference = hover(np.array([0.0, 0.0, 5.0]))
+    for controller in ("nab", "se3"):
+        fly(make_controller(controller, cfg, reference), reference, sim_config=REPO_ROOT / "configs" / "sim" /
+            "paper.yaml", output="torque", hold_s=0.1)
+
+
 def _sim_config(config: Any) -> Any:
     from sim_bridge.config import load_sim_config
 
@@ -200,6 +217,7 @@ def warm_all(say: Callable[[str], None] | None = print) -> None:
             seen.add(cfg.plant.model)
             warm_up_emulator(cfg, once)
     warm_up(replication_kernels, "replication", once)
+    warm_up(offline_flight_kernels, "offline-flight", once)
 
 
 if __name__ == "__main__":
