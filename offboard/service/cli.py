@@ -32,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                           " (px4-position)")
     run.add_argument("--gains", type=Path, default=None, metavar="FILE",
                      help="the controller's gains from this file (configs/baselines/gains.yaml; default loop.gains,"
-                          " else the controller's defaults)")
+                          " else the controller's defaults); px4-position: MPC_* parameters set on the vehicle"
+                          " with PARAM_SET before arming")
     run.add_argument("--output", choices=("attitude", "torque"), default=None, help="setpoint type")
     run.add_argument("--rate", type=float, default=None, metavar="HZ", help="maximum control rate")
     run.add_argument("--arm", action="store_true", help="arm the vehicle from here")
