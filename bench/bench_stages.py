@@ -2,9 +2,10 @@
 
 The stages of ``offboard run`` between a datagram's receipt and its answer's ``sendto``, run in this process on
 the same ODOMETRY datagrams as the latency harness: decode (the link's fast path, and pymavlink's for
-comparison), state conversion (``sample_from_odometry``), the law and its setpoint (``control_step``), building
-the SET_ATTITUDE_TARGET, encoding it (fast path and pymavlink), ``sendto``; and the .tlog write of the received
-frame, which the link now does after the answer is sent. Paced: one sample per period at
+comparison), state conversion (``sample_from_odometry``), the law and its setpoint (``control_step``), the
+SET_ATTITUDE_TARGET's fields (``attitude_target_fields``) and their frame (``encode_set_attitude_target``, as the
+link sends the service's setpoints; pymavlink's message object and ``pack`` for comparison), ``sendto``; and the
+.tlog write of the received frame, which the link does after the answer is sent. Paced: one sample per period at
 250 Hz, the process idle in between, as in flight (caches and branch predictors cool down between samples);
 back to back: the same code in a hot loop. The event loop's wake-up and the sockets' cost are the latency
 harness' ``raw`` row (an asyncio echo that decodes nothing). The figures go to ``out/bench/stages.json``
@@ -57,13 +58,13 @@ def _frames(n: int) -> list[bytes]:
 
 def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     """Median and p99 (µs) of each stage over ``n`` samples."""
-    from offboard.link.codec import FrameParser, LinkStats, encode, new_codec
+    from offboard.link.codec import FrameParser, LinkStats, encode_set_attitude_target, new_codec
     from offboard.link.tlog import TlogWriter
     from offboard.service.config import load_service_config
     from offboard.service.phases import Phase
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
     from offboard.service.state import sample_from_odometry
-    from offboard.service.step import control_step
+    from offboard.service.step import attitude_target_fields, control_step
 
     service = build_service(load_service_config(DEFAULT_SERVICE_CONFIG), None, say=lambda _: None)
     cfg, controller = service.cfg, service.make_controller()
@@ -79,8 +80,8 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     addr = sink.getsockname()
     frames = _frames(n)
     names = ("decode (fast path)", "decode (pymavlink)", "state conversion", "law + setpoint (control_step)",
-             "SET_ATTITUDE_TARGET object", "encode (fast path)", "encode (pymavlink)", "sendto",
-             "tlog write of the received frame")
+             "SET_ATTITUDE_TARGET fields", "encode (from the fields)", "message object + encode (pymavlink)",
+             "sendto", "tlog write of the received frame")
     tlog_dir = tempfile.TemporaryDirectory(prefix="bench_stages_")
     tlog = TlogWriter(Path(tlog_dir.name) / "stages.tlog")
     times = {name: np.empty(n) for name in names}
@@ -105,17 +106,14 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
         s = timed("state conversion", k, lambda m=msg: sample_from_odometry(m, 0.0))
         step = timed("law + setpoint (control_step)", k, lambda s=s: control_step(
             Phase.TRAJECTORY, cfg, s, controller, airborne=True, learning=True))
-        sp = step.setpoint
-        q, r = sp.q_ned_frd, sp.body_rates_frd_rad_s
-        sat = timed("SET_ATTITUDE_TARGET object", k, lambda s=s, sp=sp, q=q, r=r:
-                    mavlink2.MAVLink_set_attitude_target_message(
-                        int(round(s.t_s * 1e3)) & 0xFFFFFFFF, 1, 1, sp.type_mask,
-                        [float(q[0]), float(q[1]), float(q[2]), float(q[3])], float(r[0]), float(r[1]),
-                        float(r[2]), float(sp.thrust)))
-        encoders = [("encode (fast path)", lambda m=sat: encode(tx, m)),
-                    ("encode (pymavlink)", lambda m=sat: m.pack(ref_tx))][::1 if k % 2 == 0 else -1]
+        fields = timed("SET_ATTITUDE_TARGET fields", k, lambda s=s, sp=step.setpoint:
+                       attitude_target_fields(sp, s.t_s, 1, 1))
+        encoders = [("encode (from the fields)", lambda f=fields: encode_set_attitude_target(tx, *f)),
+                    ("message object + encode (pymavlink)",
+                     lambda f=fields: mavlink2.MAVLink_set_attitude_target_message(*f).pack(ref_tx))
+                    ][::1 if k % 2 == 0 else -1]
         packed = {name: timed(name, k, fn) for name, fn in encoders}
-        timed("sendto", k, lambda b=packed["encode (fast path)"]: out.sendto(b, addr))
+        timed("sendto", k, lambda b=packed["encode (from the fields)"]: out.sendto(b, addr))
         timed("tlog write of the received frame", k, lambda m=msg: tlog.write(m.get_msgbuf(), 0.0))
         try:
             while True:

@@ -91,7 +91,7 @@ class Stimulus(AcceptsCommands, asyncio.DatagramProtocol):
         """Sample ``k``: the vehicle exactly on the reference (so the law runs in its normal regime)."""
         self.k = k
         t_s = (k - self.offboard_k) / self.rate_hz if self.offboard_k is not None else 0.0
-        p, v, _, _ = self.reference.sample(min(max(t_s, 0.0), 60.0))
+        p, v = self.reference.sample(min(max(t_s, 0.0), 60.0))[:2]
         time_usec = int(round(k * 1e6 / self.rate_hz))
         msg = mavlink2.MAVLink_odometry_message(
             time_usec, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, float(p[0]), float(p[1]),

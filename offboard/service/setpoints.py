@@ -19,8 +19,7 @@ there: ``force_axes_saturated`` in the paper frame's order (north, east, up) and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -51,9 +50,9 @@ _NOT_SATURATED = (False, False, False)
 _ALL_SATURATED = (True, True, True)
 
 
-@dataclass(frozen=True, slots=True)
-class AttitudeSetpoint:
-    """Fields of SET_ATTITUDE_TARGET: ``q_ned_frd`` (4,), thrust 0..1, body rates (rad/s) and the type mask.
+class AttitudeSetpoint(NamedTuple):
+    """Fields of SET_ATTITUDE_TARGET: ``q_ned_frd`` (4,), thrust 0..1, body rates (rad/s) and the type mask
+    (immutable; a named tuple because one is built per control step).
 
     ``tilt_saturated``: the desired force was changed to respect the tilt limit or the minimum vertical force;
     ``thrust_saturated``: the normalized thrust was clipped to ``thrust_min``/``thrust_max``.
@@ -71,8 +70,7 @@ class AttitudeSetpoint:
     force_axes_saturated: tuple[bool, bool, bool] = _NOT_SATURATED
 
 
-@dataclass(frozen=True, slots=True)
-class TorqueSetpoint:
+class TorqueSetpoint(NamedTuple):
     """Normalized controls: ``torque`` (3,) in [-1, 1] about FRD axes, ``thrust`` in [0, 1].
 
     ``force_axes_saturated`` (north, east, up): all three when the thrust was clipped (the collective force along

@@ -9,7 +9,7 @@ NED → paper (north, east, up) for position and velocity, ``q_ned_frd`` → pap
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -23,9 +23,8 @@ _BODY_FRAMES = frozenset({mavlink2.MAV_FRAME_BODY_FRD, mavlink2.MAV_FRAME_BODY_N
 _LOCAL_FRAMES = frozenset({mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_FRD})
 
 
-@dataclass(frozen=True, slots=True)
-class StateSample:
-    """One state sample.
+class StateSample(NamedTuple):
+    """One state sample (immutable; a named tuple because one is built per state message).
 
     Attributes
     ----------

@@ -15,7 +15,7 @@ MAVLink message of any setpoint (what the service sends and the offline flight h
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -45,10 +45,9 @@ Setpoint = AttitudeSetpoint | TorqueSetpoint | PositionTargetSetpoint
 Controller = TrackingController  # what the service needs of a controller (the law's interface)
 
 
-@dataclass(frozen=True, slots=True)
-class StepOutput:
+class StepOutput(NamedTuple):
     """What one step produced: the setpoint to send, the law's command (None when the law did not run or
-    failed), whether the output was saturated, and the law's error (None when there was none)."""
+    failed), whether the output was saturated, and the law's error (None when there was none). Immutable."""
 
     setpoint: Setpoint
     command: Command | None
