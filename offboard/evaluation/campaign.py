@@ -83,6 +83,7 @@ class CampaignSpec:
     gains: Path | None = None   # a gains file (offboard.baselines.load_gains) for the controllers it lists
     hold_s: float = 3.0         # flown at the reference's end point after it ends, s
     max_error_m: float = 5.0    # a position error beyond this fails the run, m
+    output: str = "attitude"    # the law's setpoints: attitude (SET_ATTITUDE_TARGET) or torque (actuator controls)
     fingerprint: str = field(default="", compare=False)
 
 
@@ -125,7 +126,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     root.expect(("campaign",))
     c = root.section("campaign", required=True)
     c.expect(("vehicle", "controller_config", "gains", "controllers", "missions", "seeds", "sampling", "samples",
-              "sampling_seed", "rate_hz", "hold_s", "max_error_m", "factors"))
+              "sampling_seed", "rate_hz", "hold_s", "max_error_m", "output", "factors"))
     base = path.parent
     vehicle = _existing_file(c, "vehicle", base)
     controller_config = _existing_file(c, "controller_config", base)
@@ -153,11 +154,12 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     rate_hz = c.number("rate_hz", 100.0, positive=True)
     hold_s = c.number("hold_s", 3.0, min_value=0.0)
     max_error_m = c.number("max_error_m", 5.0, positive=True)
+    output = c.string("output", "attitude", choices=("attitude", "torque"))
     factors, ranges = _factors(c.section("factors"), sampling)
     c.close()
     root.close()
     spec = CampaignSpec(source, vehicle, controller_config, controllers, tuple(missions), factors, seeds, sampling,
-                        samples, sampling_seed, rate_hz, ranges, gains, hold_s, max_error_m)
+                        samples, sampling_seed, rate_hz, ranges, gains, hold_s, max_error_m, output)
     return dataclasses.replace(spec, fingerprint=_fingerprint(spec))
 
 
@@ -225,13 +227,14 @@ def _digest(parts: Iterable[bytes]) -> str:
 
 def _fingerprint(spec: CampaignSpec) -> str:
     """What every run of this campaign shares: the project's version, the vehicle's, the law's and the gains' file
-    contents, the rate, the hold and the error bound. (Files these files name, e.g. weight tables, are not read
-    here; nor is the code between two versions: start a new table after changing either.)"""
+    contents, the rate, the hold, the error bound and a torque output. (Files these files name, e.g. weight tables,
+    are not read here; nor is the code between two versions: start a new table after changing either.)"""
     from offboard import __version__
 
     files = [spec.vehicle_config, spec.controller_config] + ([spec.gains] if spec.gains else [])
     return _digest([p.read_bytes() for p in files]
-                   + [json.dumps([__version__, spec.rate_hz, spec.hold_s, spec.max_error_m]).encode()])
+                   + [json.dumps([__version__, spec.rate_hz, spec.hold_s, spec.max_error_m]
+                                 + ([spec.output] if spec.output != "attitude" else [])).encode()])
 
 
 def _mission_digest(spec: CampaignSpec, mission: Path) -> str:

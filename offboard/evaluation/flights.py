@@ -59,6 +59,6 @@ def fly_campaign_run(spec: CampaignSpec, run: Run) -> Mapping[str, Any]:
     gains = _gains(str(spec.gains)).get(run.controller) if spec.gains is not None else None
     controller = flight_controller(run.controller, cfg, reference, gains)
     result = fly(controller, reference, sim_config=spec.vehicle_config, sim_overrides=overrides,
-                 control_rate_hz=spec.rate_hz, hold_s=spec.hold_s, start_offset_m=offset,
+                 output=spec.output, control_rate_hz=spec.rate_hz, hold_s=spec.hold_s, start_offset_m=offset,
                  max_error_m=spec.max_error_m)
     return result.metrics()

@@ -191,7 +191,7 @@ def _link_service_config(spec: Any, controller: str) -> Any:
     if spec.gains is not None and controller in load_gains(spec.gains):  # the controllers it lists (as offline)
         gains = spec.gains
     return load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        controller_config=spec.controller_config, controller=controller, gains=gains, output="attitude",
+        controller_config=spec.controller_config, controller=controller, gains=gains, output=spec.output,
         arm=True, end_action="hold", hold_s=float(spec.hold_s), max_rate_hz=float(spec.rate_hz),
         prestream_s=PRESTREAM_S, trajectory_start="config", discovery_timeout_s=20.0, command_timeout_s=1.0,
         command_retries=5, status_period_s=0.0, end_tolerance_m=float(spec.max_error_m), **LOCKSTEP_SAFETY)
