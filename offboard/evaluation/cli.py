@@ -32,7 +32,7 @@ def _main(args: argparse.Namespace) -> int:
     from offboard.cli import UserError
     from offboard.evaluation.campaign import expand, load_campaign
     from offboard.evaluation.execute import run_campaign
-    from offboard.evaluation.flights import fly_campaign_run
+    from offboard.evaluation.flights import check_scenarios, fly_campaign_run
     from offboard.evaluation.summary import mission_tables, summarize, write_figures, write_summary
 
     if args.jobs is not None and args.jobs < 1:
@@ -45,6 +45,7 @@ def _main(args: argparse.Namespace) -> int:
         runs = runs[: args.limit]
     progress = io.StringIO() if args.quiet else sys.stderr
     try:
+        check_scenarios(spec, runs)
         result = run_campaign(spec, args.out, fly_campaign_run, jobs=args.jobs, use_ray=args.ray,
                               ray_address=args.ray_address, progress=progress, runs=runs)
     except (ValueError, RuntimeError) as exc:

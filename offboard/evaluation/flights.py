@@ -9,7 +9,7 @@ Ray worker: the files must be at the same path there).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -42,6 +42,26 @@ def _gains(path: str) -> dict[str, Any]:
 
 def mission_path(spec: CampaignSpec, run: Run) -> Path:
     return Path(spec.source).parent / run.mission
+
+
+def check_scenarios(spec: CampaignSpec, runs: Sequence[Run]) -> None:
+    """Apply every scenario of ``runs`` to the campaign's vehicle file and read the result, before anything flies.
+
+    Raises
+    ------
+    ValueError
+        One line naming the scenario and what is wrong with it (a factor the vehicle cannot take, such as wind on
+        the paper's plant, or a vehicle file the scenario makes invalid).
+    """
+    from sim_bridge.config import load_sim_config
+
+    vehicle = load_yaml(spec.vehicle_config)
+    first_of = {run.scenario: run for run in reversed(runs)}
+    for run in first_of.values():
+        try:
+            load_sim_config(spec.vehicle_config, overrides=vehicle_overrides(vehicle, run.factors, 0))
+        except ValueError as exc:
+            raise ValueError(f"{spec.source}: scenario {run.scenario_label or '(nominal)'}: {exc}") from None
 
 
 def fly_campaign_run(spec: CampaignSpec, run: Run) -> Mapping[str, Any]:

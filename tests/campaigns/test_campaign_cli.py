@@ -76,6 +76,8 @@ def test_campaign_joins_a_ray_cluster_at_its_address(tmp_path: Path) -> None:
     (("campaign", SMALL, "--out", "OUT", "--jobs", "0"), "--jobs must be at least 1"),
     (("campaign", SMALL, "--out", "OUT", "--limit", "0"), "--limit must be at least 1"),
     (("campaign", DATA / "short_move.yaml", "--out", "OUT"), "short_move.yaml: reference: unknown key"),
+    (("campaign", DATA / "paper_wind.yaml", "--out", "OUT"),
+     "paper_wind.yaml: scenario wind_m_s=2: wind_m_s = 2: the paper's plant (plant.model: paper) has no wind model"),
     (("campaign", SMALL, "--out", "OUT", "--ray-address", "127.0.0.1:1"),
      "cannot reach the Ray cluster at 127.0.0.1:1 (Connection refused)"),
 ])
