@@ -80,7 +80,7 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     addr = sink.getsockname()
     frames = _frames(n)
     names = ("decode (fast path)", "decode (pymavlink)", "state conversion", "law + setpoint (control_step)",
-             "SET_ATTITUDE_TARGET fields", "encode (from the fields)", "message object + encode (pymavlink)",
+             "SET_ATTITUDE_TARGET fields", "encode (from the fields)", "message + encode (pymavlink)",
              "sendto", "tlog write of the received frame")
     tlog_dir = tempfile.TemporaryDirectory(prefix="bench_stages_")
     tlog = TlogWriter(Path(tlog_dir.name) / "stages.tlog")
@@ -109,7 +109,7 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
         fields = timed("SET_ATTITUDE_TARGET fields", k, lambda s=s, sp=step.setpoint:
                        attitude_target_fields(sp, s.t_s, 1, 1))
         encoders = [("encode (from the fields)", lambda f=fields: encode_set_attitude_target(tx, *f)),
-                    ("message object + encode (pymavlink)",
+                    ("message + encode (pymavlink)",
                      lambda f=fields: mavlink2.MAVLink_set_attitude_target_message(*f).pack(ref_tx))
                     ][::1 if k % 2 == 0 else -1]
         packed = {name: timed(name, k, fn) for name, fn in encoders}
