@@ -18,11 +18,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from offboard.service.names import PX4_POSITION
-from sim_bridge.params import ParamSpec, default_specs
+
+if TYPE_CHECKING:
+    from sim_bridge.params import ParamSpec
 
 __all__ = ["PARAM_NAMES", "PX4_POSITION", "Px4PositionGains", "param_specs", "position_loop_characteristic",
            "px4_position_poles"]
@@ -39,7 +42,12 @@ PARAM_NAMES = {
 
 
 def param_specs() -> dict[str, ParamSpec]:
-    """PX4's specification (default, allowed range) of each gain, by MPC_* name (``sim_bridge.params``)."""
+    """PX4's specification (default, allowed range) of each gain, by MPC_* name (``sim_bridge.params``).
+
+    The emulator's parameter table is PX4's (names, defaults, ranges); it is read when the gains are checked, so
+    that the online service, which checks a gains file, does not import the emulator when it starts."""
+    from sim_bridge.params import default_specs
+
     specs = {s.name: s for s in default_specs()}
     return {name: specs[name] for name in PARAM_NAMES.values()}
 
