@@ -13,8 +13,10 @@ import pytest
 from offboard.config import load_config
 from offboard.control.trajectory import MinimumJerk
 from offboard.service.config import ServiceConfig
+from offboard.service.position_target import PositionTargetStreamer
 from offboard.service.runner import REPO_ROOT, controller_factory
 from offboard.service.service import OffboardService
+from offboard.service.step import warm_up
 
 TIMEOUT_S = 60.0
 
@@ -39,6 +41,15 @@ def scenario():
 @pytest.fixture(scope="session")
 def make_controller(scenario):
     return controller_factory(scenario)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_service_step(make_controller) -> None:
+    """The service's compiled step, warmed once before any test flies, as ``build_service`` warms it before
+    ``offboard run`` opens its link: these tests build ``OffboardService`` directly, and on a cold Numba cache a
+    kernel compiling mid-flight stalls the loop for seconds (stale samples, failsafes the test did not cause)."""
+    warm_up(quick_config(), make_controller())
+    warm_up(quick_config(controller="px4-position"), PositionTargetStreamer())
 
 
 def quick_config(**changes: object) -> ServiceConfig:
