@@ -129,13 +129,16 @@ def warm_up(work: Callable[[], object], name: str, say: Callable[[str], None] | 
 
 
 def service_kernels() -> None:
-    """The service's control step, every compiled path (``offboard.service.step.warm_up``), with the law and with
-    the geometric SE(3) controller (``offboard.baselines.se3``' kernel, which ``se3`` and ``se3-integral`` share)."""
+    """The service's control step, every compiled path (``offboard.service.step.warm_up``), with every controller
+    the service flies (``offboard.service.names.CONTROLLERS``: the law, the geometric SE(3) controller's kernel,
+    which ``se3`` and ``se3-integral`` share, position targets); each leaves its ``service-<controller>`` marker,
+    so that ``offboard run`` says nothing of compiling afterwards."""
     from offboard.service.config import load_service_config
+    from offboard.service.names import CONTROLLERS
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
 
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG)
-    for controller in ("nab", "se3-integral"):
+    for controller in CONTROLLERS:
         build_service(cfg.with_overrides(controller=controller), None, say=lambda _: None)
 
 

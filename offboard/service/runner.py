@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from offboard._jit import warm_up as jit_warm_up
 from offboard.baselines.factory import Gains, load_gains, make_controller
 from offboard.baselines.px4_position import Px4PositionGains
 from offboard.config import ScenarioConfig, load_config
@@ -93,6 +94,10 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     ``px4-position``'s gains become the service's ``vehicle_params``, set on the vehicle with PARAM_SET before it
     arms and switches to OFFBOARD (``offboard.service.vehicle_params``).
 
+    Every kernel the flight runs (the controller's, the step's) is compiled, or loaded from Numba's cache, here,
+    before any link or clock; when the cache is cold for ``cfg.controller``, ``say`` gets one line first
+    (``offboard._jit.COMPILING_LINE``).
+
     Raises
     ------
     ConfigError
@@ -120,11 +125,18 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     gains = controller_gains(cfg.controller, cfg.gains)
     # The hover thrust model scales the law's thrust by the weight the law itself assumes.
     cfg = cfg.with_overrides(vehicle=dataclasses.replace(cfg.vehicle, mass_kg=scenario.law.mass_kg))
+    compiled: list[Callable[[], Controller]] = []
+
+    def compile_kernels() -> None:  # every compiled path of the controller and the step, now rather than in flight
+        compiled.append(controller_factory(scenario, mode, cfg.controller, gains))
+        warm_up(cfg, compiled[0]())
+
     try:
-        factory = controller_factory(scenario, mode, cfg.controller, gains)
+        # one line (offboard._jit.COMPILING_LINE) when the cache is cold for this controller
+        jit_warm_up(compile_kernels, f"service-{cfg.controller}", say)
+        factory = compiled[0] if compiled else controller_factory(scenario, mode, cfg.controller, gains)
     except ValueError as exc:  # gains that break Theorem 1
         raise ConfigError(str(cfg.gains), f"controllers.{cfg.controller}.gains", str(exc)) from None
-    warm_up(cfg, factory())  # every compiled path of the step, now rather than in flight
     service = OffboardService(cfg, scenario.reference, factory, log_dir, say)
     if isinstance(gains, Px4PositionGains):
         service.vehicle_params = gains.as_dict()

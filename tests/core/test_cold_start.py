@@ -100,3 +100,71 @@ def test_a_flight_compiles_no_kernel_after_the_service_and_the_emulator_have_war
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["law_setpoints"] > 100, out  # the law flew the trajectory
     assert out["added"] == {}, f"compiled during the flight: {out['added']}"
+
+
+def _until_the_run_line(env: dict[str, str], cwd: Path) -> list[str]:
+    """``offboard run`` towards a UDP port that never answers, its output up to its ``offboard run: <link>``
+    line (then it is stopped: no flight is needed)."""
+    import socket
+
+    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    silent.bind(("127.0.0.1", 0))
+    proc = subprocess.Popen([str(OFFBOARD), "run", "--udp-out", f"127.0.0.1:{silent.getsockname()[1]}", "--config",
+                             str(ROOT / "tests" / "cli" / "data" / "service.yaml"), "--log-dir", str(cwd / "logs")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=cwd)
+    lines: list[str] = []
+    try:
+        assert proc.stdout is not None
+        for _ in range(50):  # bounded: the run line comes within the first few lines
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line.rstrip("\n"))
+            if line.startswith("offboard run: udpout"):
+                break
+    finally:
+        proc.kill()
+        proc.wait(timeout=60)
+        silent.close()
+    return lines
+
+
+def test_offboard_run_says_in_one_line_that_it_compiles_when_the_cache_is_cold(tmp_path: Path) -> None:
+    """On a cache that was never warmed for the controller, ``offboard run`` says it compiles before anything else
+    (the compiled kernels are copied from this process's cache, so it only has to load them); the next run,
+    once the cache is warm, says nothing of it."""
+    import shutil
+
+    from offboard import _jit
+
+    cache = tmp_path / "cache"
+    source = _jit.cache_dir()
+    if source is not None and source.is_dir():
+        shutil.copytree(source, cache, ignore=shutil.ignore_patterns("warm-*"))
+    env = _env(tmp_path)
+    env["NUMBA_CACHE_DIR"] = str(cache)
+    first = _until_the_run_line(env, tmp_path)
+    assert first[:1] == [_jit.COMPILING_LINE] and first[-1].startswith("offboard run: udpout"), first
+    assert (cache / "warm-service-nab").is_file()
+    second = _until_the_run_line(env, tmp_path)
+    assert second[-1].startswith("offboard run: udpout") and _jit.COMPILING_LINE not in second, second
+
+
+def test_the_services_warm_up_leaves_every_controller_warm_for_offboard_run(tmp_path: Path) -> None:
+    """``python -m offboard._jit`` (``make run``/``make test``) warms the service with every controller, so that
+    no later ``offboard run --controller ...`` says it compiles."""
+    import shutil
+
+    from offboard import _jit
+    from offboard.service.names import CONTROLLERS
+
+    cache = tmp_path / "cache"
+    source = _jit.cache_dir()
+    if source is not None and source.is_dir():
+        shutil.copytree(source, cache, ignore=shutil.ignore_patterns("warm-*"))
+    env = _env(tmp_path)
+    env["NUMBA_CACHE_DIR"] = str(cache)
+    proc = subprocess.run([sys.executable, "-c", "from offboard._jit import service_kernels; service_kernels()"],
+                          capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert sorted(p.name for p in cache.glob("warm-service-*")) == sorted(f"warm-service-{c}" for c in CONTROLLERS)
