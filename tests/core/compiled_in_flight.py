@@ -1,8 +1,9 @@
 """Fly ``offboard run``'s service against the in-process lockstep emulator, then print (JSON) every compiled
 signature that a Numba kernel of the project gained after both had warmed up and the emulator's clock started.
 
-Run it in a fresh process (``python tests/core/compiled_in_flight.py``): a kernel's signatures then are those the
-warm-ups compiled or loaded from the disk cache, plus those the flight added, whatever the cache held before.
+Run it in a fresh process (``python tests/core/compiled_in_flight.py [CONTROLLER [OUTPUT]]``): a kernel's
+signatures then are those the warm-ups compiled or loaded from the disk cache, plus those the flight added,
+whatever the cache held before.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from offboard.service.config import load_service_config
 from offboard.service.runner import build_service
 from sim_bridge import Emulator, load_sim_config
 
-CLI_DATA = Path(__file__).resolve().parents[1] / "cli" / "data"
+REPO = Path(__file__).resolve().parents[2]
+CLI_DATA = REPO / "tests" / "cli" / "data"
 FLIGHT_TIMEOUT_S = 240.0
 
 
@@ -36,13 +38,19 @@ def compiled_signatures() -> dict[str, set[str]]:
     return out
 
 
-async def fly() -> dict[str, object]:
-    """``build_service`` (its warm-up), the emulator started (its warm-up, then its clock), one lockstep flight;
-    the flight's outcome and the signatures added after the emulator's clock started."""
-    cfg = load_service_config(CLI_DATA / "service.yaml").with_overrides(arm=True)
+async def fly(controller: str = "nab", output: str = "attitude") -> dict[str, object]:
+    """``build_service`` (its warm-up) for ``controller`` and ``output``, the emulator started (its warm-up, then
+    its clock), one lockstep flight of the CLI tests' short leg (torque: on the paper's plant, as ``offboard demo
+    --output torque`` flies); the flight's outcome and the signatures added after the emulator's clock started."""
+    cfg = load_service_config(CLI_DATA / "service.yaml").with_overrides(arm=True, controller=controller,
+                                                                          output=output)
+    if output == "torque":
+        sim = load_sim_config(REPO / "configs" / "sim" / "paper.yaml", overrides={
+            "clock": {"controller_latency_s": 0.0}})
+    else:
+        sim = load_sim_config(CLI_DATA / "sim.yaml")
     service = build_service(cfg, None, say=lambda _m: None)
-    async with Emulator(load_sim_config(CLI_DATA / "sim.yaml"), link_url="udpin://127.0.0.1:0",
-                        clock="lockstep") as emu:
+    async with Emulator(sim, link_url="udpin://127.0.0.1:0", clock="lockstep") as emu:
         before = compiled_signatures()  # no await since start(): the clock has not run yet
         await service.open(f"udpout://127.0.0.1:{emu.local_address[1]}")
         try:
@@ -55,4 +63,4 @@ async def fly() -> dict[str, object]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(asyncio.run(fly())))
+    print(json.dumps(asyncio.run(fly(*sys.argv[1:3]))))

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from offboard import __version__
 from offboard.cli import build_parser
 
@@ -88,14 +90,17 @@ def test_warm_up_says_it_compiles_only_the_first_time(tmp_path: Path) -> None:
     assert (tmp_path / "cache" / "warm-probe").is_file()
 
 
-def test_a_flight_compiles_no_kernel_after_the_service_and_the_emulator_have_warmed_up() -> None:
+@pytest.mark.parametrize(("controller", "output"), [("nab", "attitude"), ("nab", "torque"),
+                                                   ("px4-position", "attitude")])
+def test_a_flight_compiles_no_kernel_after_the_service_and_the_emulator_have_warmed_up(controller: str,
+                                                                                       output: str) -> None:
     """``offboard run``'s service (``build_service``) and the emulator (``Emulator.start``) compile every kernel
     they fly with before the emulator's clock starts: in a fresh process, a lockstep flight adds no signature to
     any project kernel (on a cold cache each would have compiled mid-flight, stalling the loop for seconds)."""
     import json
 
-    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "core" / "compiled_in_flight.py")],
-                          capture_output=True, text=True, timeout=600, cwd=ROOT)
+    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "core" / "compiled_in_flight.py"), controller,
+                           output], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["law_setpoints"] > 100, out  # the law flew the trajectory
