@@ -5,11 +5,14 @@ the same ODOMETRY datagrams as the latency harness: decode (the link's fast path
 comparison), state conversion (``sample_from_odometry``), the law and its setpoint (``control_step``), the
 SET_ATTITUDE_TARGET's fields (``attitude_target_fields``) and their frame (``encode_set_attitude_target``, as the
 link sends the service's setpoints; pymavlink's message object and ``pack`` for comparison), ``sendto``; and the
-.tlog write of the received frame, which the link does after the answer is sent. Paced: one sample per period at
-250 Hz, the process idle in between, as in flight (caches and branch predictors cool down between samples);
-back to back: the same code in a hot loop. The event loop's wake-up and the sockets' cost are the latency
-harness' ``raw`` row (an asyncio echo that decodes nothing). The figures go to ``out/bench/stages.json``
-(``python -m bench.tables`` puts them in docs/service.md).
+.tlog write of the received frame, which the link does after the answer is sent. The service's hot case takes
+none of the decoded path's stages: the fused step (``offboard.service.hot_path``: the reference sampled, then
+one compiled call from the datagram's bytes to the answer's frame), timed on a second controller fed the same
+samples, then ``sendto``; the share of samples it answered is reported (the others take the decoded path).
+Paced: one sample per period at 250 Hz, the process idle in between, as in flight (caches and branch predictors
+cool down between samples); back to back: the same code in a hot loop. The event loop's wake-up and the sockets'
+cost are the latency harness' ``raw`` row (an asyncio echo that decodes nothing). The figures go to
+``out/bench/stages.json`` (``python -m bench.tables`` puts them in docs/service.md).
 
 The emulator's side of the same loop, on the default vehicle (configs/sim/default.yaml) flying SET_ATTITUDE_TARGET
 in Offboard, back to back: a vehicle step (4 ms: inner loops, 1 kHz physics, wind, sensors) with the compiled
@@ -37,6 +40,7 @@ RATE_HZ = 250.0
 N_PACED = 1500
 N_HOT = 5000
 RESULTS = REPO / "out" / "bench" / "stages.json"
+FUSED = "fused step (reference + kernel)"
 
 
 def _frames(n: int) -> list[bytes]:
@@ -61,6 +65,7 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     from offboard.link.codec import FrameParser, LinkStats, encode_set_attitude_target, new_codec
     from offboard.link.tlog import TlogWriter
     from offboard.service.config import load_service_config
+    from offboard.service.hot_path import AttitudeHotPath, peek_time_s
     from offboard.service.phases import Phase
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
     from offboard.service.state import sample_from_odometry
@@ -69,6 +74,9 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     service = build_service(load_service_config(DEFAULT_SERVICE_CONFIG), None, say=lambda _: None)
     cfg, controller = service.cfg, service.make_controller()
     controller.set_reference(service.reference_template)
+    fused_controller = service.make_controller()
+    fused_controller.set_reference(service.reference_template)
+    hot = AttitudeHotPath(cfg, 255, 190)
     fast = FrameParser(new_codec(255, 190), LinkStats())
     slow = FrameParser(new_codec(255, 190), LinkStats(), fast=False)
     tx = new_codec(255, 190)
@@ -81,7 +89,7 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     frames = _frames(n)
     names = ("decode (fast path)", "decode (pymavlink)", "state conversion", "law + setpoint (control_step)",
              "SET_ATTITUDE_TARGET fields", "encode (from the fields)", "message + encode (pymavlink)",
-             "sendto", "tlog write of the received frame")
+             "sendto", "tlog write of the received frame", FUSED)
     tlog_dir = tempfile.TemporaryDirectory(prefix="bench_stages_")
     tlog = TlogWriter(Path(tlog_dir.name) / "stages.tlog")
     times = {name: np.empty(n) for name in names}
@@ -95,10 +103,24 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
         times[name][k] = (clock() - t) * 1e6
         return result
 
+    answered = np.zeros(n, dtype=bool)
+
+    def fused(k: int, frame: bytes) -> None:
+        t_s = peek_time_s(frame)
+        answer = timed(FUSED, k, lambda: hot.run(fused_controller, frame, t_s, 1, tx.seq))
+        answered[k] = answer is not None
+        if answer is not None:
+            fused_controller.finish_compiled_update(t_s)
+        else:  # the decoded path (the first sample initializes the law)
+            s = sample_from_odometry(fast.feed_datagram(frame)[0], 0.0)
+            control_step(Phase.TRAJECTORY, cfg, s, fused_controller, airborne=True, learning=True)
+
     for k, frame in enumerate(frames):
         if paced:
             next_t += period
             time.sleep(max(0.0, next_t - clock()))
+        if k % 2 == 0:  # the fused step and the decoded path take turns at going first
+            fused(k, frame)
         # our path and pymavlink's take turns at going first (the first meets the caches as the idle left them)
         decoders = [("decode (fast path)", fast), ("decode (pymavlink)", slow)][::1 if k % 2 == 0 else -1]
         got = {name: timed(name, k, lambda p=parser, f=frame: p.feed_datagram(f)) for name, parser in decoders}
@@ -115,6 +137,8 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
         packed = {name: timed(name, k, fn) for name, fn in encoders}
         timed("sendto", k, lambda b=packed["encode (from the fields)"]: out.sendto(b, addr))
         timed("tlog write of the received frame", k, lambda m=msg: tlog.write(m.get_msgbuf(), 0.0))
+        if k % 2 == 1:
+            fused(k, frame)
         try:
             while True:
                 sink.recv(4096)
@@ -124,7 +148,10 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     out.close()
     tlog.close()
     tlog_dir.cleanup()
-    return {name: {"p50": float(np.median(v)), "p99": float(np.percentile(v, 99))} for name, v in times.items()}
+    times[FUSED] = times[FUSED][answered]  # the samples it answered (the others are the decoded path's)
+    out = {name: {"p50": float(np.median(v)), "p99": float(np.percentile(v, 99))} for name, v in times.items()}
+    out[FUSED]["answered"] = float(np.mean(answered))
+    return out
 
 
 STEP_HZ = 250.0     # the default vehicle's inner-loop steps per simulated second
@@ -235,8 +262,11 @@ def _print(title: str, stages: dict[str, dict[str, float]]) -> None:
     print(f"  {title}")
     for name, s in stages.items():
         print(f"    {name:32s} p50 {s['p50']:7.1f} us   p99 {s['p99']:7.1f} us")
-    on_path = [n for n in stages if "pymavlink" not in n and "tlog" not in n]
+    on_path = [n for n in stages if "pymavlink" not in n and "tlog" not in n and n != FUSED]
     print(f"    {'sum on the path (fast paths)':32s} p50 {sum(stages[n]['p50'] for n in on_path):7.1f} us")
+    if FUSED in stages:
+        print(f"    {'sum on the path (fused step)':32s} p50 {stages[FUSED]['p50'] + stages['sendto']['p50']:7.1f} us"
+              f"   ({stages[FUSED]['answered']:.0%} of the samples answered by the fused step)")
 
 
 def main(run: Callable[[int, bool], dict[str, dict[str, float]]] = measure_stages,

@@ -82,3 +82,12 @@ class FrozenNetworks:
         """As ``NeuroAdaptiveBackstepping.update``, with the networks frozen at zero."""
         self._law.freeze_learning = True
         return self._law.update(t_s, state)
+
+    def prepare_compiled_update(self, t_s: float) -> tuple[float, bool, np.ndarray, np.ndarray, np.ndarray] | None:
+        """As ``NeuroAdaptiveBackstepping.prepare_compiled_update`` (learning never on)."""
+        self._law.freeze_learning = True
+        return self._law.prepare_compiled_update(t_s)
+
+    def finish_compiled_update(self, t_s: float) -> Command:
+        """As ``NeuroAdaptiveBackstepping.finish_compiled_update``."""
+        return self._law.finish_compiled_update(t_s)

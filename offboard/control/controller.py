@@ -431,6 +431,27 @@ class NeuroAdaptiveBackstepping:
         status = _step(t, dt, not self.freeze_learning, x, ref, self._packed_law, self._work)
         if status != STATUS_OK:
             self._raise_for(status, t)
+        return self.finish_compiled_update(t)
+
+    def prepare_compiled_update(self, t_s: float) -> tuple[float, bool, np.ndarray, np.ndarray, np.ndarray] | None:
+        """What a caller running the compiled update itself needs for an update at ``t_s`` (s), as ``update``
+        would pass it: ``(dt, learn, reference sample, packed law, work array)``; None when this update must go
+        through ``update`` (the first one, which initializes; a time that is not finite or goes backwards).
+
+        Nothing changes until :meth:`finish_compiled_update`, called after the compiled update succeeded."""
+        t = float(t_s)
+        if self._t_prev is None or not math.isfinite(t) or t < self._t_prev:
+            return None
+        t_one = self._t_one
+        t_one[0] = t
+        ref = self._reference.sample_many(t_one)[0]
+        dt = 0.0 if self._after_failure else t - self._t_prev
+        return dt, not self.freeze_learning, ref, self._packed_law, self._work
+
+    def finish_compiled_update(self, t_s: float) -> Command:
+        """After a successful compiled update at ``t_s`` (s) on this controller's arrays: the clock advanced and
+        the command, as ``update`` returns it."""
+        t = float(t_s)
         self._t_prev = t
         self._after_failure = False
         o = self._work[self._o_out : self._o_out + OUTPUT_SIZE + EXTRA_SIZE].copy()  # out, then extra

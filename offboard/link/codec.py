@@ -337,13 +337,24 @@ class FrameParser:
         if self._fast and mav.signing.secret_key is None and len(mav.buf) == mav.buf_index:
             m = decode_fast(data)
             if m is not None:
-                self._stats.rx_bytes += len(data)
-                mav.total_bytes_received += len(data)
-                mav.total_packets_received += 1
+                self.count_datagram(len(data))
                 return [m]
         out = self.feed(data)
         out.extend(self.end_datagram())
         return out
+
+    def takes_whole_datagrams(self) -> bool:
+        """The fast path may take the next datagram whole: it is on, the link does not sign, and no partial frame
+        is pending (the state in which :meth:`feed_datagram` tries :func:`decode_fast`)."""
+        mav = self._mav
+        return self._fast and mav.signing.secret_key is None and len(mav.buf) == mav.buf_index
+
+    def count_datagram(self, size: int) -> None:
+        """Count one datagram of ``size`` bytes decoded outside the parser (one frame), as the fast path counts."""
+        mav = self._mav
+        self._stats.rx_bytes += size
+        mav.total_bytes_received += size
+        mav.total_packets_received += 1
 
     def feed(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         """Parse ``data``; return the valid messages in order. Rejections are counted, never raised."""

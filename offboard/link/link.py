@@ -44,6 +44,7 @@ _log = logging.getLogger("offboard.link")
 
 Message = mavlink2.MAVLink_message
 OnMessage = Callable[[Message, "Link"], None]
+OnDatagram = Callable[[bytes, "Link"], bool]
 Filter = Callable[[bytes], Iterable[tuple[float, bytes]]]
 Address = Any  # (host, port) for sockets, device path for serial
 Say = Callable[[str], None]
@@ -110,7 +111,8 @@ class Link:
         self._source: Address | None = None  # sender of the message being dispatched (UDP), else None
         self._received_s = 0.0  # perf_counter() at the receipt of the data being dispatched
         self._tlog_pending: list[tuple[bytes, float]] = []  # frames sent during a dispatch, logged after it
-        self._dispatching: Message | None = None
+        self._dispatching: Message | bytes | None = None
+        self._on_datagram: OnDatagram | None = None
         self._lock: _PeerLock | None = None
         self._io: _Io = _make_io(endpoint, self)
 
@@ -191,6 +193,18 @@ class Link:
     def set_on_message(self, on_message: OnMessage | None) -> None:
         """Replace the receive callback."""
         self._on_message = on_message
+
+    def set_on_datagram(self, on_datagram: OnDatagram | None) -> None:
+        """A hook that may answer a datagram whole before it is decoded: ``on_datagram(data, link)`` returns True
+        when it took the datagram (then it is counted as one received message and logged, not decoded or
+        dispatched to ``on_message``), False to leave it to the parser. Called only on UDP links locked to a peer,
+        for datagrams from that peer, while the parser would take them whole (unsigned, no partial frame)."""
+        self._on_datagram = on_datagram
+
+    def send_frame(self, buf: bytes) -> None:
+        """Send a frame already encoded with this link's ids and sequence number (counted, logged; never raises)."""
+        if not self._closed:
+            self._send_frame(buf)
 
     def send(self, msg: Message) -> None:
         """Encode ``msg`` with our ids and sequence number and send it to the current peer (never raises)."""
@@ -315,6 +329,10 @@ class Link:
         if self._closed:
             return
         self._received_s = time.perf_counter() if received_s is None else received_s
+        lock = self._lock
+        if (self._on_datagram is not None and datagram and lock is not None and addr == lock.address
+                and self._parser.takes_whole_datagrams() and self._hook(data, lock)):
+            return
         msgs = self._parser.feed_datagram(data) if datagram else self._parser.feed(data)
         if not msgs:
             return
@@ -349,6 +367,31 @@ class Link:
                 for frame, t in self._tlog_pending:
                     tlog.write(frame, t)
                 self._tlog_pending.clear()
+
+    def _hook(self, data: bytes, lock: _PeerLock) -> bool:
+        """``data`` offered to the datagram hook; when it takes it, the bookkeeping of one received message."""
+        assert self._on_datagram is not None
+        now = time.time()
+        self._dispatching = data  # frames sent meanwhile are logged after the one received
+        try:
+            if not self._on_datagram(data, self):
+                return False
+        except Exception:
+            self.stats.rx_callback_errors += 1
+            if self._may_warn("callback"):
+                _log.exception("%s: on_datagram raised", self.endpoint.url)
+        finally:
+            self._dispatching = None
+        lock.heard_at_s = self._loop.time()
+        self._parser.count_datagram(len(data))
+        self.stats.rx_messages += 1
+        tlog = self._tlog
+        if tlog is not None:
+            tlog.write(data, now)
+            for frame, t in self._tlog_pending:
+                tlog.write(frame, t)
+            self._tlog_pending.clear()
+        return True
 
     def _moved(self, lock: _PeerLock, msg: Message, addr: Address) -> bool:
         """``msg`` claims the locked system from ``addr``, another address: move the lock there when it is the

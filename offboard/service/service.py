@@ -38,6 +38,16 @@ from offboard.service.autopilot import Flavor, command_name, result_name
 from offboard.service.commands import CommandClient, CommandTimeoutError, wait_future
 from offboard.service.config import ServiceConfig
 from offboard.service.failsafe import FailsafeRules
+from offboard.service.hot_path import (
+    MIN_DATAGRAM,
+    S_CONVERTED,
+    S_IN_BODY,
+    S_RAW,
+    S_THRUST,
+    S_TYPE_MASK,
+    AttitudeHotPath,
+    peek_time_s,
+)
 from offboard.service.logs import CsvLog, LoopStats
 from offboard.service.mission import Mission
 from offboard.service.outcome import FlightResult, ServiceError
@@ -130,6 +140,7 @@ class OffboardService:
         self._arrival = 0.0
         self.law_setpoints_sent = 0
         self.controller: Controller | None = None
+        self.hot_path: AttitudeHotPath | None = None  # the fused step (offboard.service.hot_path), when it applies
         self._active_reference: ReferenceBase | None = None
         self._pending_reference: Callable[[StateSample], ReferenceBase] | None = None
         self._reference_started: asyncio.Future[float] | None = None
@@ -220,6 +231,9 @@ class OffboardService:
         self.commands = CommandClient(self.link, self.cfg.target_system, self.cfg.target_component)
         self.controller = self.make_controller()
         self.controller.freeze_learning = True
+        if AttitudeHotPath.applies(self.cfg, self.controller) and self.signing_key is None:
+            self.hot_path = AttitudeHotPath(self.cfg, self.cfg.system_id, self.cfg.component_id)
+            self.link.set_on_datagram(self._on_datagram)
         self._send_heartbeat()
         if self.cfg.status_period_s > 0.0:
             self._status_timer = self._loop.call_later(self.cfg.status_period_s, self._send_status)
@@ -301,6 +315,51 @@ class OffboardService:
         self._heartbeat_timer = self._loop.call_later(1.0 / self.cfg.heartbeat_rate_hz, self._send_heartbeat)
 
     # ------------------------------------------------------------------------------------------ receive
+
+    def _on_datagram(self, data: bytes, link: Link) -> bool:
+        """The hot case, answered before anything else is done: an ODOMETRY datagram while the law flies, turned
+        into its SET_ATTITUDE_TARGET by one compiled call (``offboard.service.hot_path``) and sent; then the
+        sample, the command and the step's records, as :meth:`_step` leaves them. False, with nothing changed,
+        for any datagram the decoded path must take (another message, a state or step the fused call does not
+        handle: not finite, stale, out of order, rate-limited, after a gap, a saturated setpoint, any other phase).
+        """
+        hot = self.hot_path
+        if (hot is None or len(data) < MIN_DATAGRAM or self.phase not in LAW_PHASES or self.stale
+                or self._pending_reference is not None or self.last_sample is None or self.view.component is None
+                or not self._odometry_seen or self.cfg.state_source == "local_position"):
+            return False
+        t_s = peek_time_s(data)
+        gap_s = t_s - self._last_step_t
+        if not 0.0 < gap_s <= self.cfg.max_state_age_s or not self._gate.would_admit(t_s):
+            return False
+        learning = self.learning_allowed()
+        controller = self.controller  # the mission builds a fresh one per flight
+        if controller is None or not AttitudeHotPath.applies(self.cfg, controller):
+            return False
+        controller.freeze_learning = not learning
+        mav = link.mav
+        answer = hot.run(controller, data, t_s, self.view.component, mav.seq)
+        if answer is None:
+            return False
+        frame, state = answer
+        mav.seq = (mav.seq + 1) % 256
+        link.send_frame(frame)
+        sent = time.perf_counter()
+        # -- after the send: what the decoded path would have left
+        arrival = link.received_s
+        converted = state[S_CONVERTED:S_IN_BODY]
+        s = StateSample(t_s, arrival, state[S_RAW:S_CONVERTED], converted, state.item(S_IN_BODY) != 0.0, True,
+                        "odometry", converted[1:13])
+        cmd = controller.finish_compiled_update(t_s)  # type: ignore[attr-defined]
+        mask = int(state.item(S_TYPE_MASK))
+        sp = AttitudeSetpoint(cmd.q_ned_frd, state.item(S_THRUST),
+                              cmd.body_rates_desired_frd_rad_s if mask == 0 else np.zeros(3), mask, False, False)
+        self._arrival = arrival
+        self.last_sample = s
+        self._gate.admit(t_s)
+        self.failsafe.sample_gap(gap_s, arrival)
+        self._after_send(s, StepOutput(sp, cmd, False, None), sent)
+        return True
 
     def _on_message(self, msg: mavlink2.MAVLink_message, link: Link) -> None:
         arrival = link.received_s  # the datagram's receipt: decode and everything after it count in the latency
@@ -434,9 +493,13 @@ class OffboardService:
             self.stats.failsafe_setpoints += 1
             self._law_error(out.law_error, s.t_s)
         self._send_setpoint(out.setpoint, s.t_s)
+        self._after_send(s, out, time.perf_counter())
+
+    def _after_send(self, s: StateSample, out: StepOutput, now: float) -> None:
+        """The step's records once its setpoint is sent (at ``now``, perf_counter s): counters, latency and jitter,
+        the failsafe's view of the command, the logs, the waiters."""
         if out.command is not None:
             self.law_setpoints_sent += 1
-        now = time.perf_counter()
         latency_us = (now - self._arrival) * 1e6
         jitter = None
         if self._last_step_t > -math.inf:

@@ -173,6 +173,10 @@ class RateGate:
         self.period_s = 1.0 / max_rate_hz
         self._due_s = -math.inf
 
+    def would_admit(self, t_s: float) -> bool:
+        """What :meth:`admit` would answer for ``t_s``, changing nothing."""
+        return not t_s < self._due_s - 0.25 * self.period_s
+
     def admit(self, t_s: float) -> bool:
         p = self.period_s
         if t_s < self._due_s - 0.25 * p:

@@ -157,11 +157,13 @@ def control_step(phase: Phase, cfg: ServiceConfig, s: StateSample, controller: C
 
 def warm_up(cfg: ServiceConfig, controller: Controller) -> None:
     """Run every compiled path of the step once (state conversion, the law, saturated and unsaturated
-    setpoints of both outputs, hover and prestream setpoints), so that no kernel compiles in flight: a first
-    compilation mid-flight stalls the control loop for up to seconds on a cold cache."""
+    setpoints of both outputs, hover and prestream setpoints, the fused step of the hot case), so that no kernel
+    compiles in flight: a first compilation mid-flight stalls the control loop for up to seconds on a cold cache."""
     from dataclasses import replace
 
     from offboard.references import hover
+    from offboard.service.hot_path import AttitudeHotPath
+    from offboard.service.hot_path import warm_up as hot_path_warm_up
     from offboard.service.state import make_sample
 
     rest = make_sample(0.0, 0.0, np.array([0.0, 0.0, -1.0]), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
@@ -184,6 +186,8 @@ def warm_up(cfg: ServiceConfig, controller: Controller) -> None:
             prestream_setpoint(c, rest, airborne=True)
             prestream_setpoint(c, rest, airborne=False)
             law_setpoint(c, rest, controller, True)
+    if AttitudeHotPath.applies(replace(cfg, output="attitude"), controller):
+        hot_path_warm_up(cfg, controller)  # the fused step of the hot case (offboard.service.hot_path)
 
 
 class TrackingErrors:
