@@ -11,7 +11,9 @@ defined; when numba was imported first, its configuration is reloaded so that th
 
 :func:`warm_up` compiles (or, on a warm cache, loads) a set of kernels before anything time-critical starts, and
 says so in one line when it has to compile. ``python -m offboard._jit`` warms every kernel of the project (the
-service's control step, the replication, the emulator): ``make run`` and ``make test`` do that first.
+service's control step, the replication, the emulator): ``make run`` and ``make test`` do that first. It then
+deletes the caches of older source trees beside this one (:func:`prune_caches`; ``OFFBOARD_KEEP_CACHES=1`` keeps
+them).
 """
 
 from __future__ import annotations
@@ -87,6 +89,25 @@ COMPILING_LINE = "compiling control kernels (first run only) …"
 def cache_dir() -> Path | None:
     """Numba's cache directory for this source tree (None when compilation is off)."""
     return Path(os.environ["NUMBA_CACHE_DIR"]) if JIT_ENABLED else None
+
+
+def prune_caches(current: Path, keep: int = 4, min_age_s: float = 3600.0, now_s: float | None = None) -> list[Path]:
+    """Delete the cache directories of other source trees beside ``current`` (each edit or upgrade of the sources
+    starts a new one, ~10 MB each): all but the ``keep`` most recently used, and none used in the last
+    ``min_age_s`` (another checkout may be running from it). Returns the directories deleted.
+
+    Only directories named as :func:`_source_keyed_cache_dir` names them (16 hex digits) are touched."""
+    import shutil
+    import time
+
+    now = time.time() if now_s is None else now_s
+    others = [d for d in current.parent.iterdir() if d.is_dir() and d != current and len(d.name) == 16
+              and all(c in "0123456789abcdef" for c in d.name)]
+    others.sort(key=lambda d: d.stat().st_mtime, reverse=True)
+    stale = [d for d in others[max(keep - 1, 0):] if now - d.stat().st_mtime > min_age_s]
+    for d in stale:
+        shutil.rmtree(d, ignore_errors=True)
+    return stale
 
 
 def warm_up(work: Callable[[], object], name: str, say: Callable[[str], None] | None = print) -> bool:
@@ -229,5 +250,9 @@ if __name__ == "__main__":
     t0 = time.perf_counter()
     warm_all(lambda text: print(text, flush=True))
     where = cache_dir()
+    if where is not None and "OFFBOARD_KEEP_CACHES" not in os.environ and where == Path(_source_keyed_cache_dir()):
+        pruned = prune_caches(where)
+        if pruned:
+            print(f"removed {len(pruned)} numba caches of older source trees from {where.parent}")
     print(f"numba kernels warm in {where} ({time.perf_counter() - t0:.1f} s)" if where is not None
           else "numba kernels: compilation off (OFFBOARD_NO_JIT)")
