@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import pytest
 
+from tests.campaigns.table import rows
 from tests.cli.conftest import FLIGHT_TIMEOUT_S, offboard
 
 DATA = Path(__file__).resolve().parent / "data"
 SMALL = DATA / "small.yaml"  # 2 controllers × 2 mass errors × 2 seeds of a 4 s flight
-
-
-def rows(out: Path) -> list[dict[str, str]]:
-    with (out / "runs.csv").open() as f:
-        return list(csv.DictReader(f))
 
 
 def test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes(tmp_path: Path) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 from offboard.baselines import make_controller
@@ -11,19 +10,15 @@ from offboard.configtools import load_yaml
 from offboard.evaluation.flight import fly
 from offboard.evaluation.scenario import start_offset_m, vehicle_overrides
 from offboard.missions import load_mission
-from tests.cli.conftest import FLIGHT_TIMEOUT_S, offboard
+from tests.campaigns.table import fly_campaign
+from tests.cli.conftest import offboard
 
 DATA = Path(__file__).resolve().parent / "data"
 PAPER_TORQUE = DATA / "paper_torque.yaml"  # the paper's plant with noise, torque output: 2 controllers x 2 seeds
 
 
 def test_a_torque_campaign_flies_each_run_with_torque_output(tmp_path: Path) -> None:
-    out = tmp_path / "out"
-    done = offboard("campaign", PAPER_TORQUE, "--out", out, "--jobs", "1", "--quiet", "--no-figures",
-                    timeout_s=FLIGHT_TIMEOUT_S)
-    assert done.returncode == 0, done.stderr
-    with (out / "runs.csv").open() as f:
-        table = list(csv.DictReader(f))
+    table = fly_campaign(PAPER_TORQUE, tmp_path / "out")
     assert len(table) == 4 and all(r["ok"] == "1" for r in table)
     cfg = load_config(DATA.parents[2] / "configs" / "paper.yaml")
     reference = load_mission(DATA / "short_move.yaml")[0]

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +16,7 @@ from offboard.evaluation.flight import fly
 from offboard.evaluation.flights import mission_path
 from offboard.evaluation.scenario import start_offset_m, vehicle_overrides
 from offboard.missions import load_mission
-from tests.cli.conftest import FLIGHT_TIMEOUT_S, offboard
+from tests.campaigns.table import fly_campaign
 
 ROOT = Path(__file__).resolve().parents[2]
 HEAVY = Path(__file__).resolve().parent / "data" / "heavy_slow_climb.yaml"
@@ -26,12 +25,7 @@ PREFLIGHT = "Disarmed by auto preflight disarming"
 
 def test_a_campaign_run_auto_disarmed_on_the_ground_names_the_vehicles_reason(tmp_path: Path) -> None:
     """The robustness campaign's paper segment at +30 % mass: the row says which auto-disarm ended it."""
-    out = tmp_path / "out"
-    done = offboard("campaign", HEAVY, "--out", out, "--jobs", "1", "--quiet", "--no-figures",
-                    timeout_s=FLIGHT_TIMEOUT_S)
-    assert done.returncode == 0, done.stderr
-    with (out / "runs.csv").open() as f:
-        (row,) = list(csv.DictReader(f))
+    (row,) = fly_campaign(HEAVY, tmp_path / "out")
     assert row["ok"] == "0"
     failure = row["failure"]
     assert failure.startswith("crashed: disarmed at t = "), failure
