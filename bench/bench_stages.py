@@ -76,7 +76,7 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     controller.set_reference(service.reference_template)
     fused_controller = service.make_controller()
     fused_controller.set_reference(service.reference_template)
-    hot = AttitudeHotPath(cfg, 255, 190)
+    hot = AttitudeHotPath(255, 190)
     fast = FrameParser(new_codec(255, 190), LinkStats())
     slow = FrameParser(new_codec(255, 190), LinkStats(), fast=False)
     tx = new_codec(255, 190)
@@ -107,7 +107,7 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
 
     def fused(k: int, frame: bytes) -> None:
         t_s = peek_time_s(frame)
-        answer = timed(FUSED, k, lambda: hot.run(fused_controller, frame, t_s, 1, tx.seq))
+        answer = timed(FUSED, k, lambda: hot.run(cfg, fused_controller, frame, t_s, 1, tx.seq))
         answered[k] = answer is not None
         if answer is not None:
             fused_controller.finish_compiled_update(t_s)

@@ -330,14 +330,14 @@ class AttitudeHotPath:
 
     Parameters
     ----------
-    cfg
-        The service's settings.
     own_system, own_component
         The service's MAVLink ids.
     """
 
-    def __init__(self, cfg: ServiceConfig, own_system: int, own_component: int) -> None:
-        self.limits = setpoint_limits(cfg, own_system, own_component)
+    def __init__(self, own_system: int, own_component: int) -> None:
+        self._ids = (own_system, own_component)
+        self._cfg: ServiceConfig | None = None  # the settings self.limits were made of
+        self.limits = np.zeros(LIMITS_SIZE)
         self._out = np.zeros(MAX_FRAME, np.uint8)
         self.answered = 0
         self.declined = 0
@@ -350,12 +350,13 @@ class AttitudeHotPath:
         return (LAYOUT_MATCHES and cfg.output == "attitude" and hasattr(controller, "prepare_compiled_update")
                 and hasattr(controller, "finish_compiled_update"))
 
-    def run(self, controller: object, frame: bytes, t_s: float, component: int, seq: int
+    def run(self, cfg: ServiceConfig, controller: object, frame: bytes, t_s: float, component: int, seq: int
             ) -> tuple[bytes, np.ndarray] | None:
         """The SET_ATTITUDE_TARGET frame answering ``frame`` (an ODOMETRY datagram of vehicle time ``t_s``, from
         component ``component``, the setpoint's target) with sequence number ``seq``, and the state array (see
         :func:`odometry_to_attitude_target`); None when the datagram takes the Python path (nothing changed).
 
+        ``cfg`` is the service's settings now (the mission replaces them with the vehicle's parameters);
         ``controller`` is the law flying (``NeuroAdaptiveBackstepping`` or ``FrozenNetworks``: anything with
         ``prepare_compiled_update`` and ``finish_compiled_update``; see :meth:`applies`). After a frame, the
         caller sends it, then calls the controller's ``finish_compiled_update(t_s)``."""
@@ -364,6 +365,9 @@ class AttitudeHotPath:
             self.declined += 1
             return None
         dt, learn, ref, packed_law, work = prepared
+        if cfg is not self._cfg:
+            self.limits = setpoint_limits(cfg, *self._ids)
+            self._cfg = cfg
         self.limits[L_TARGET_COMPONENT] = component
         state = np.empty(STATE_SIZE)
         n = odometry_to_attitude_target(frame, t_s, dt, learn, ref, packed_law, work, self.limits, seq, state,
@@ -387,6 +391,6 @@ def warm_up(cfg: ServiceConfig, controller: object) -> None:
         1_000_000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, 0.0, 0.0, -1.0, [1.0, 0.0, 0.0, 0.0],
         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, nan21, nan21, 0, 0, 100)
     frame = encode(vehicle, msg)
-    hot = AttitudeHotPath(cfg, cfg.system_id, cfg.component_id)
-    if hot.run(controller, frame, peek_time_s(frame), cfg.target_component, 0) is not None:
+    hot = AttitudeHotPath(cfg.system_id, cfg.component_id)
+    if hot.run(cfg, controller, frame, peek_time_s(frame), cfg.target_component, 0) is not None:
         controller.finish_compiled_update(peek_time_s(frame))  # type: ignore[attr-defined]

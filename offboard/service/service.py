@@ -232,7 +232,7 @@ class OffboardService:
         self.controller = self.make_controller()
         self.controller.freeze_learning = True
         if AttitudeHotPath.applies(self.cfg, self.controller) and self.signing_key is None:
-            self.hot_path = AttitudeHotPath(self.cfg, self.cfg.system_id, self.cfg.component_id)
+            self.hot_path = AttitudeHotPath(self.cfg.system_id, self.cfg.component_id)
             self.link.set_on_datagram(self._on_datagram)
         self._send_heartbeat()
         if self.cfg.status_period_s > 0.0:
@@ -338,7 +338,7 @@ class OffboardService:
             return False
         controller.freeze_learning = not learning
         mav = link.mav
-        answer = hot.run(controller, data, t_s, self.view.component, mav.seq)
+        answer = hot.run(self.cfg, controller, data, t_s, self.view.component, mav.seq)
         if answer is None:
             return False
         frame, state = answer

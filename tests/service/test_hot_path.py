@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -46,7 +47,7 @@ def _fused_or_python(cfg, hot, controller, mav, frame: bytes, learning: bool) ->
     """What the service sends: the fused step's frame, or the Python path's when it declines."""
     controller.freeze_learning = not learning
     t_s = peek_time_s(frame)
-    answer = hot.run(controller, frame, t_s, cfg.target_component, mav.seq)
+    answer = hot.run(cfg, controller, frame, t_s, cfg.target_component, mav.seq)
     if answer is None:
         return _python_path(cfg, controller, mav, frame, learning)
     mav.seq = (mav.seq + 1) % 256
@@ -67,10 +68,13 @@ def test_the_fused_step_sends_the_python_paths_frames_byte_for_byte(service):
     cfg, ref, python, fused = _pair(service)
     vehicle = new_codec(cfg.target_system, cfg.target_component, None)
     mav_python, mav_fused = (new_codec(cfg.system_id, cfg.component_id, None) for _ in range(2))
-    hot = AttitudeHotPath(cfg, cfg.system_id, cfg.component_id)
+    hot = AttitudeHotPath(cfg.system_id, cfg.component_id)
     for k in range(N_STEPS):
         frame = encode(vehicle, _odometry(k, ref))
         learning = k % 40 < 30
+        if k == N_STEPS // 2:  # the mission applies the vehicle's parameters: the limits follow
+            cfg = replace(cfg, vehicle=replace(cfg.vehicle, hover_thrust=0.6), thrust_at_current_tilt=True,
+                          feedforward_rates=not cfg.feedforward_rates)
         expected = _python_path(cfg, python, mav_python, frame, learning)
         assert _fused_or_python(cfg, hot, fused, mav_fused, frame, learning) == expected, f"step {k}"
     # both paths were taken: the stream saturates part of the time
@@ -84,7 +88,7 @@ def test_the_fused_step_flies_the_frozen_law_as_the_python_path():
     cfg, ref, python, fused = _pair(frozen)
     vehicle = new_codec(cfg.target_system, cfg.target_component, None)
     mav_python, mav_fused = (new_codec(cfg.system_id, cfg.component_id, None) for _ in range(2))
-    hot = AttitudeHotPath(cfg, cfg.system_id, cfg.component_id)
+    hot = AttitudeHotPath(cfg.system_id, cfg.component_id)
     for k in range(40):
         frame = encode(vehicle, _odometry(k, ref))
         assert (_fused_or_python(cfg, hot, fused, mav_fused, frame, True)
@@ -112,12 +116,12 @@ def _engaged(service):
     vehicle = new_codec(cfg.target_system, cfg.target_component, None)
     frame = encode(vehicle, _odometry_at_rest(1_000_000))
     controller.update(1.0, sample_from_odometry(decode_fast(frame), 0.0).paper_state)
-    return cfg, controller, vehicle, AttitudeHotPath(cfg, cfg.system_id, cfg.component_id)
+    return cfg, controller, vehicle, AttitudeHotPath(cfg.system_id, cfg.component_id)
 
 
-def _declines(hot, controller, frame: bytes, t_s: float, component: int) -> int:
+def _declines(cfg, hot, controller, frame: bytes, t_s: float, component: int) -> int:
     before = controller._work.copy()
-    assert hot.run(controller, frame, t_s, component, 0) is None
+    assert hot.run(cfg, controller, frame, t_s, component, 0) is None
     assert np.array_equal(controller._work, before)  # nothing changed: the Python path starts from the same law
     return hot.last_status
 
@@ -125,14 +129,14 @@ def _declines(hot, controller, frame: bytes, t_s: float, component: int) -> int:
 def test_the_fused_step_answers_an_odometry_at_rest(service):
     cfg, controller, vehicle, hot = _engaged(service)
     frame = encode(vehicle, _odometry_at_rest(1_004_000))
-    assert hot.run(controller, frame, peek_time_s(frame), cfg.target_component, 0) is not None
+    assert hot.run(cfg, controller, frame, peek_time_s(frame), cfg.target_component, 0) is not None
 
 
 @pytest.mark.parametrize("field, value", [("x", math.nan), ("vz", math.inf), ("q", [0.1, 0.0, 0.0, 0.0])])
 def test_a_non_finite_or_degenerate_state_falls_back_unchanged(service, field, value):
     cfg, controller, vehicle, hot = _engaged(service)
     frame = encode(vehicle, _odometry_at_rest(1_004_000, **{field: value}))
-    assert _declines(hot, controller, frame, peek_time_s(frame), cfg.target_component) == hot_path.STATE_INVALID
+    assert _declines(cfg, hot, controller, frame, peek_time_s(frame), cfg.target_component) == hot_path.STATE_INVALID
 
 
 def test_a_frame_it_does_not_handle_falls_back_unchanged(service):
@@ -140,20 +144,20 @@ def test_a_frame_it_does_not_handle_falls_back_unchanged(service):
     good = encode(vehicle, _odometry_at_rest(1_004_000))
     t_s = peek_time_s(good)
     bad_crc = good[:-1] + bytes([good[-1] ^ 0xFF])
-    assert _declines(hot, controller, bad_crc, t_s, cfg.target_component) == hot_path.FRAME_NOT_HANDLED
+    assert _declines(cfg, hot, controller, bad_crc, t_s, cfg.target_component) == hot_path.FRAME_NOT_HANDLED
     signed = good[:2] + bytes([mavlink2.MAVLINK_IFLAG_SIGNED]) + good[3:]
-    assert _declines(hot, controller, signed, t_s, cfg.target_component) == hot_path.FRAME_NOT_HANDLED
+    assert _declines(cfg, hot, controller, signed, t_s, cfg.target_component) == hot_path.FRAME_NOT_HANDLED
     heartbeat = encode(vehicle, mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3))
-    assert _declines(hot, controller, heartbeat, t_s, cfg.target_component) == hot_path.FRAME_NOT_HANDLED
-    assert _declines(hot, controller, good, t_s, cfg.target_component + 1) == hot_path.OTHER_SENDER
+    assert _declines(cfg, hot, controller, heartbeat, t_s, cfg.target_component) == hot_path.FRAME_NOT_HANDLED
+    assert _declines(cfg, hot, controller, good, t_s, cfg.target_component + 1) == hot_path.OTHER_SENDER
     global_frame = encode(vehicle, _odometry_at_rest(1_004_000, frame_id=mavlink2.MAV_FRAME_GLOBAL))
-    assert _declines(hot, controller, global_frame, t_s, cfg.target_component) == hot_path.POSE_FRAME
+    assert _declines(cfg, hot, controller, global_frame, t_s, cfg.target_component) == hot_path.POSE_FRAME
 
 
 def test_a_saturated_setpoint_falls_back_unchanged(service):
     cfg, controller, vehicle, hot = _engaged(service)
     frame = encode(vehicle, _odometry_at_rest(1_004_000, x=60.0))  # 60 m off: the tilt saturates
-    assert _declines(hot, controller, frame, peek_time_s(frame), cfg.target_component) == hot_path.SATURATED
+    assert _declines(cfg, hot, controller, frame, peek_time_s(frame), cfg.target_component) == hot_path.SATURATED
 
 
 def test_in_flight_the_fused_step_answers_the_laws_samples_and_every_step_is_recorded(make_controller, tmp_path):
