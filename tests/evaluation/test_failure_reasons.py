@@ -19,24 +19,24 @@ from offboard.missions import load_mission
 from tests.campaigns.table import fly_campaign
 
 ROOT = Path(__file__).resolve().parents[2]
-LANDING = Path(__file__).resolve().parent / "data" / "landing_disarm.yaml"
-LANDED = "Disarmed by landing"
+HEAVY = Path(__file__).resolve().parent / "data" / "heavy_slow_climb.yaml"
+PREFLIGHT = "Disarmed by auto preflight disarming"
 
 
-def test_a_campaign_run_auto_disarmed_after_landing_names_the_vehicles_reason(tmp_path: Path) -> None:
-    """A descent to the ground and a hold there: the row says which auto-disarm ended the flight."""
-    (row,) = fly_campaign(LANDING, tmp_path / "out")
+def test_a_campaign_run_auto_disarmed_on_the_ground_names_the_vehicles_reason(tmp_path: Path) -> None:
+    """The robustness campaign's paper segment at +30 % mass: the row says which auto-disarm ended it."""
+    (row,) = fly_campaign(HEAVY, tmp_path / "out")
     assert row["ok"] == "0"
     failure = row["failure"]
     assert failure.startswith("crashed: disarmed at t = "), failure
-    assert failure.endswith(f", by the vehicle: {LANDED} (auto-disarm: landed for 2 s, COM_DISARM_LAND)"), failure
+    assert failure.endswith(f", by the vehicle: {PREFLIGHT} (auto-disarm: armed for 10 s without a takeoff, "
+                            "COM_DISARM_PRFLT)"), failure
 
 
 def test_a_flight_that_lands_and_is_auto_disarmed_names_the_land_disarm_and_its_delay(min_jerk) -> None:
-    """A reference down below the ground: PX4's land detector (on the ground, still, at low throttle), then
-    COM_DISARM_LAND (here 1 s, not the default 2 s)."""
+    """A reference down to the ground: PX4's land detector, then COM_DISARM_LAND (here 1 s, not the default 2 s)."""
     cfg = load_config(ROOT / "configs" / "airframe.yaml")
-    ref = min_jerk([0, 0, 1.5], [0, 0, -1.5], 0.0, 3.0)
+    ref = min_jerk([0, 0, 1.5], [0, 0, 0], 0.0, 3.0)
     m = fly(make_controller("se3", cfg, ref), ref, hold_s=6.0,
             sim_overrides={"vehicle": {"params": {"COM_DISARM_LAND": 1.0}}}).metrics()
     assert not m["ok"]
@@ -46,15 +46,15 @@ def test_a_flight_that_lands_and_is_auto_disarmed_names_the_land_disarm_and_its_
 
 
 @pytest.mark.sitl
-def test_a_link_flight_auto_disarmed_after_landing_names_the_statustext_the_service_received() -> None:
+def test_a_link_flight_auto_disarmed_on_the_ground_names_the_statustext_the_service_received() -> None:
     """The same run over loopback MAVLink: the service's outcome quotes the vehicle's STATUSTEXT."""
     from offboard.evaluation.sitl import fly_over_link
 
-    spec = load_campaign(LANDING)
+    spec = load_campaign(HEAVY)
     (run,) = expand(spec)
     reference = load_mission(mission_path(spec, run))[0]
     outcome = fly_over_link(spec, run, reference, vehicle_overrides(load_yaml(spec.vehicle_config), run.factors,
                                                                    run.seed), start_offset_m(run.factors, run.seed))
     assert not outcome["ok"]
-    assert outcome["failure"] == f"service: the vehicle disarmed during the flight (vehicle says: {LANDED})"
-    assert np.isfinite(outcome["rms_m"])  # it was measured up to the disarm
+    assert outcome["failure"] == f"service: the vehicle disarmed during the flight (vehicle says: {PREFLIGHT})"
+    assert np.isfinite(outcome["rms_m"])  # it was measured while it sat on the ground

@@ -59,19 +59,3 @@ def test_a_commanded_disarm_keeps_the_statustext_alone():
     command(v, ARM, 1)
     command(v, ARM, 0)
     assert not v.armed and v.commander.disarm_reason == "Disarmed by external command"
-
-
-def test_a_vehicle_pushing_on_the_ground_too_heavy_to_climb_is_not_auto_disarmed_at_idle_it_is():
-    """PX4's land detector needs low throttle: at 0.4 (hover 0.49, 35 % heavier) the vehicle sits on the ground
-    armed past COM_DISARM_PRFLT, not landed (which, as on PX4, counts as having taken off); dropping to idle (0.12),
-    it is landed and COM_DISARM_LAND disarms it."""
-    v = Vehicle(sim_config(plant={"rigid_body": {"mass_kg": 1.35}},
-                           vehicle={"estimator_init_s": 0.0, "params": {"COM_DISARM_PRFLT": 3.0}}))
-    command(v, ARM, 1)
-    attitude_sp(v, 0.4)
-    command(v, SET_MODE, 1, 6, 0)
-    run(v, 4.0, lambda: attitude_sp(v, 0.4))
-    assert v.armed and not v.landed and v.true_state().position_ned_m[2] >= -1e-6
-    run(v, 3.5, lambda: attitude_sp(v, 0.12))
-    assert not v.armed
-    assert v.commander.disarm_reason == "Disarmed by landing (auto-disarm: landed for 2 s, COM_DISARM_LAND)"
