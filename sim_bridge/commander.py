@@ -295,18 +295,9 @@ class Commander:
         if after is not None:
             self.disarm(force=True, reason="Offboard lost: " + after, rule=f"COM_OBL_RC_ACT = {action}")
 
-    def land_detector(self, dt_s: float, on_ground: bool, vertical_speed_m_s: float, ground_contact: bool,
-                      throttle: float = 0.0, hover_throttle: float = 0.5, hover_estimate_valid: bool = False) -> None:
-        """PX4's land detector and the auto-disarms.
-
-        Landed: on the ground, nearly still (|v_down| < 0.3 m/s) and at low throttle for ``LANDED_CONFIRM_S``. Low
-        throttle is PX4's ground-contact condition (MulticopterLandDetector): the collective thrust setpoint
-        ``throttle`` (normalized) at most MPC_THR_MIN + 30 % of the range up to the hover throttle (60 % while the
-        hover-thrust estimate is valid). A vehicle pushing to climb but too heavy to leave the ground is therefore
-        not landed, and is not auto-disarmed (COM_DISARM_PRFLT, COM_DISARM_LAND), as on PX4."""
-        thr_min = float(self.params["MPC_THR_MIN"])
-        low_throttle = throttle <= thr_min + (hover_throttle - thr_min) * (0.6 if hover_estimate_valid else 0.3)
-        if on_ground and abs(vertical_speed_m_s) < 0.3 and (low_throttle or not self.armed):
+    def land_detector(self, dt_s: float, on_ground: bool, vertical_speed_m_s: float, ground_contact: bool) -> None:
+        """PX4's land detector (on the ground, nearly still for LANDED_CONFIRM_S) and the auto-disarms."""
+        if on_ground and abs(vertical_speed_m_s) < 0.3:
             self._ground_s += dt_s
         else:
             self._ground_s = 0.0

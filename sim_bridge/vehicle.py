@@ -439,9 +439,7 @@ class Vehicle:
                 "is lost, the emulator's clock stops")
         self.state_sample_ready = self.estimator.update(c.time_s, self.truth)
         self.imu = self.estimator.imu(self.truth)
-        loops = self.loops
-        c.land_detector(dt, self.plant.on_ground(), float(self.truth.velocity_ned_m_s[2]), ground_contact,
-                        loops.thrust_sp, loops.hover_thrust, loops.hte.valid)
+        c.land_detector(dt, self.plant.on_ground(), float(self.truth.velocity_ned_m_s[2]), ground_contact)
         self._battery(dt)
         if self.home_ned_m is None and self.position_valid:
             self.home_ned_m = self.estimate.position_ned_m.copy()
