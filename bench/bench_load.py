@@ -107,7 +107,7 @@ class Peer(AcceptsCommands, asyncio.DatagramProtocol):
         """State sample ``k`` (vehicle time k ms), on the reference from the OFFBOARD switch; then the flood."""
         assert self.transport is not None
         t_s = (k - self.offboard_k) / RATE_HZ if self.offboard_k is not None else 0.0
-        p, v, _, _ = self.reference.sample(min(max(t_s, 0.0), 60.0))
+        p, v = self.reference.sample(min(max(t_s, 0.0), 60.0))[:2]
         self.transport.sendto(mavlink2.MAVLink_odometry_message(
             k * 1000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED, float(p[0]), float(p[1]),
             -float(p[2]), [1.0, 0.0, 0.0, 0.0], float(v[0]), float(v[1]), -float(v[2]), 0.0, 0.0, 0.0, NAN21, NAN21,
