@@ -239,9 +239,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
           f"vehicle left in Hold; logs in {r['log_dir']})")
     flood = " + 3 kHz other telemetry" if not args.no_flood else ""
     return [figure(f"{RATE_HZ / 1000:g} kHz state{flood}, {RATE_HZ / 1000:g} kHz control, {args.duration:g} s: "
-                   "rate, backlog p99, memory growth",
-                   f"{r['rate_hz']:.0f} Hz, {r['lag_p99']:.0f} samples behind, {r['rss_growth_mib']:+.2f} MiB",
-                   f"≥ {TARGET_RATE_HZ:g} Hz, ≤ {TARGET_LAG_P99} behind, ≤ {TARGET_RSS_GROWTH_MIB:g} MiB",
+                   "rate, backlog p99 (first / last 10 s), memory growth",
+                   f"{r['rate_hz']:.0f} Hz, {r['lag_p99']:.0f} samples behind ({r['lag_first10_p99']:.0f} / "
+                   f"{r['lag_last10_p99']:.0f}), {r['rss_growth_mib']:+.2f} MiB",
+                   f"≥ {TARGET_RATE_HZ:g} Hz, ≤ {TARGET_LAG_P99} behind (last ≤ first + 1), "
+                   f"≤ {TARGET_RSS_GROWTH_MIB:g} MiB",
                    r["rate_hz"] >= TARGET_RATE_HZ and r["lag_p99"] <= TARGET_LAG_P99 and growth_ok
                    and r["rss_growth_mib"] <= TARGET_RSS_GROWTH_MIB)]
 
