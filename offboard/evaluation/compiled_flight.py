@@ -62,6 +62,7 @@ from offboard.control.law import (
 from offboard.frames import thrust_axis_ned
 from offboard.references.base import SAMPLE_YAW, Reference
 from offboard.service.config import ServiceConfig
+from offboard.service.hot_path import finite_sum
 from offboard.service.setpoints import level_hover_torque
 from sim_bridge import wire
 from sim_bridge.plants import PaperPlant, _add_noise, _pack_paper, _paper_step
@@ -94,15 +95,6 @@ def _py_min(a: float, b: float) -> float:
 
 
 @njit(cache=True)
-def _finite_sum(a: np.ndarray) -> bool:
-    """``offboard.service.setpoints._finite_sum``: the sum in order is finite."""
-    total = 0.0
-    for i in range(a.shape[0]):
-        total += a[i]
-    return math.isfinite(total)
-
-
-@njit(cache=True)
 def _clip1(v: float, lo: float, hi: float) -> float:
     """``np.clip`` of one finite value."""
     return lo if v < lo else (hi if v > hi else v)
@@ -123,8 +115,8 @@ def _truth_of(x: np.ndarray, truth: np.ndarray) -> None:
 @njit(cache=True)
 def _usable(cmd: np.ndarray) -> bool:
     """``offboard.service.setpoints.command_is_finite`` of the command in ``cmd``."""
-    return (math.isfinite(cmd[_CMD_THRUST]) and _finite_sum(cmd[_CMD_Q:_CMD_Q + 4])
-            and _finite_sum(cmd[_CMD_TAU:_CMD_TAU + 3]) and _finite_sum(cmd[_CMD_FORCE:_CMD_FORCE + 3]))
+    return (math.isfinite(cmd[_CMD_THRUST]) and finite_sum(cmd[_CMD_Q:_CMD_Q + 4])
+            and finite_sum(cmd[_CMD_TAU:_CMD_TAU + 3]) and finite_sum(cmd[_CMD_FORCE:_CMD_FORCE + 3]))
 
 
 @njit(cache=True)

@@ -136,8 +136,9 @@ def _crc_byte(crc: int, b: int) -> int:
 
 
 @njit(cache=True)
-def _finite_sum(a: np.ndarray) -> bool:
-    """``offboard.service.setpoints._finite_sum``: the sum in order is finite."""
+def finite_sum(a: np.ndarray) -> bool:
+    """``offboard.service.setpoints._finite_sum`` compiled: the sum in order is finite (the compiled offline flight
+    uses it too)."""
     total = 0.0
     for i in range(a.shape[0]):
         total += a[i]
@@ -259,8 +260,8 @@ def _attitude_frame(t_s: float, work: np.ndarray, state: np.ndarray, limits: np.
     thrust_n = cmd[OUT_U]
     q = extra[EXTRA_Q:EXTRA_Q + 4]
     force = cmd[OUT_FORCE:OUT_FORCE + 3]
-    if not (math.isfinite(thrust_n) and _finite_sum(q) and _finite_sum(extra[EXTRA_TAU_BODY:EXTRA_TAU_BODY + 3])
-            and _finite_sum(force)):
+    if not (math.isfinite(thrust_n) and finite_sum(q) and finite_sum(extra[EXTRA_TAU_BODY:EXTRA_TAU_BODY + 3])
+            and finite_sum(force)):
         return COMMAND_NOT_FINITE
     # the limits, as attitude_setpoint applies them: any change of the setpoint is the Python path's
     max_tilt = limits[L_MAX_TILT]
@@ -286,7 +287,7 @@ def _attitude_frame(t_s: float, work: np.ndarray, state: np.ndarray, limits: np.
     mask = IGNORE_BODY_RATES
     if limits[L_FEEDFORWARD] != 0.0:
         ff = extra[EXTRA_RATES:EXTRA_RATES + 3]
-        if _finite_sum(ff):
+        if finite_sum(ff):
             rates[:] = ff
             mask = 0
     state[S_THRUST] = raw

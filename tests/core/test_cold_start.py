@@ -134,10 +134,8 @@ def _until_the_run_line(env: dict[str, str], cwd: Path) -> list[str]:
     return lines
 
 
-def test_offboard_run_says_in_one_line_that_it_compiles_when_the_cache_is_cold(tmp_path: Path) -> None:
-    """On a cache that was never warmed for the controller, ``offboard run`` says it compiles before anything else
-    (the compiled kernels are copied from this process's cache, so it only has to load them); the next run,
-    once the cache is warm, says nothing of it."""
+def _unwarmed_cache(tmp_path: Path) -> tuple[Path, dict[str, str]]:
+    """A copy of this process's kernel cache without its warm-up markers, and an environment that uses it."""
     import shutil
 
     from offboard import _jit
@@ -148,6 +146,16 @@ def test_offboard_run_says_in_one_line_that_it_compiles_when_the_cache_is_cold(t
         shutil.copytree(source, cache, ignore=shutil.ignore_patterns("warm-*"))
     env = _env(tmp_path)
     env["NUMBA_CACHE_DIR"] = str(cache)
+    return cache, env
+
+
+def test_offboard_run_says_in_one_line_that_it_compiles_when_the_cache_is_cold(tmp_path: Path) -> None:
+    """On a cache that was never warmed for the controller, ``offboard run`` says it compiles before anything else
+    (the compiled kernels are copied from this process's cache, so it only has to load them); the next run,
+    once the cache is warm, says nothing of it."""
+    from offboard import _jit
+
+    cache, env = _unwarmed_cache(tmp_path)
     first = _until_the_run_line(env, tmp_path)
     assert first[:1] == [_jit.COMPILING_LINE] and first[-1].startswith("offboard run: udpout"), first
     assert (cache / "warm-service-nab").is_file()
@@ -158,17 +166,9 @@ def test_offboard_run_says_in_one_line_that_it_compiles_when_the_cache_is_cold(t
 def test_the_services_warm_up_leaves_every_controller_warm_for_offboard_run(tmp_path: Path) -> None:
     """``python -m offboard._jit`` (``make run``/``make test``) warms the service with every controller, so that
     no later ``offboard run --controller ...`` says it compiles."""
-    import shutil
-
-    from offboard import _jit
     from offboard.service.names import CONTROLLERS
 
-    cache = tmp_path / "cache"
-    source = _jit.cache_dir()
-    if source is not None and source.is_dir():
-        shutil.copytree(source, cache, ignore=shutil.ignore_patterns("warm-*"))
-    env = _env(tmp_path)
-    env["NUMBA_CACHE_DIR"] = str(cache)
+    cache, env = _unwarmed_cache(tmp_path)
     proc = subprocess.run([sys.executable, "-c", "from offboard._jit import service_kernels; service_kernels()"],
                           capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
