@@ -780,29 +780,30 @@ class OffboardService:
 
     async def read_param(self, name: str, timeout_s: float = 2.0, tries: int = 3) -> float:
         """PARAM_REQUEST_READ → the value (retried ``tries`` times)."""
-        assert self.link is not None and self._loop is not None
-        for _ in range(tries):
-            fut: asyncio.Future[float] = self._loop.create_future()
-            self._param_waiters[name] = fut
-            self.link.send(mavlink2.MAVLink_param_request_read_message(
-                self.cfg.target_system, self.vehicle_component or 1, name.encode(), -1))
-            with contextlib.suppress(asyncio.TimeoutError):
-                return await wait_future(fut, timeout_s)
-        raise ServiceError(f"parameter {name}: no PARAM_VALUE after {tries} requests")
+        return await self._param_exchange(
+            name, lambda component: mavlink2.MAVLink_param_request_read_message(
+                self.cfg.target_system, component, name.encode(), -1), timeout_s, tries, f"after {tries} requests")
 
     async def write_param(self, name: str, value: float, timeout_s: float = 2.0, tries: int = 3) -> float:
         """PARAM_SET of a REAL32 parameter → the value the vehicle's PARAM_VALUE echo says it now has (retried
         ``tries`` times; the caller compares it with ``value``: a vehicle refusing a value echoes its own)."""
+        return await self._param_exchange(
+            name, lambda component: mavlink2.MAVLink_param_set_message(
+                self.cfg.target_system, component, name.encode(), float(value), mavlink2.MAV_PARAM_TYPE_REAL32),
+            timeout_s, tries, f"answering PARAM_SET after {tries} tries")
+
+    async def _param_exchange(self, name: str, message: Callable[[int], mavlink2.MAVLink_message], timeout_s: float,
+                              tries: int, unanswered: str) -> float:
+        """Send ``message(component)`` until a PARAM_VALUE for ``name`` answers (``tries`` times): its value;
+        ``unanswered`` ends the error when none does."""
         assert self.link is not None and self._loop is not None
         for _ in range(tries):
             fut: asyncio.Future[float] = self._loop.create_future()
             self._param_waiters[name] = fut
-            self.link.send(mavlink2.MAVLink_param_set_message(
-                self.cfg.target_system, self.vehicle_component or 1, name.encode(), float(value),
-                mavlink2.MAV_PARAM_TYPE_REAL32))
+            self.link.send(message(self.vehicle_component or 1))
             with contextlib.suppress(asyncio.TimeoutError):
                 return await wait_future(fut, timeout_s)
-        raise ServiceError(f"parameter {name}: no PARAM_VALUE answering PARAM_SET after {tries} tries")
+        raise ServiceError(f"parameter {name}: no PARAM_VALUE {unanswered}")
 
     # ------------------------------------------------------------------------------------------ mission
 
