@@ -6,9 +6,10 @@ comparison), state conversion (``sample_from_odometry``), the law and its setpoi
 SET_ATTITUDE_TARGET's fields (``attitude_target_fields``) and their frame (``encode_set_attitude_target``, as the
 link sends the service's setpoints; pymavlink's message object and ``pack`` for comparison), ``sendto``; and the
 .tlog write of the received frame, which the link does after the answer is sent. The service's hot case takes
-none of the decoded path's stages: the fused step (``offboard.service.hot_path``: the reference sampled, then
-one compiled call from the datagram's bytes to the answer's frame), timed on a second controller fed the same
-samples, then ``sendto``; the share of samples it answered is reported (the others take the decoded path).
+none of the decoded path's stages: the fused step (``offboard.service.hot_path``: one compiled call from the
+datagram's bytes to the answer's frame, the reference sampled inside it), timed on a second controller fed the
+same samples, then ``sendto``; both controllers fly the reference the mission would fly from the first sample;
+the share of samples it answered is reported (the others take the decoded path).
 Paced: one sample per period at 250 Hz, the process idle in between, as in flight (caches and branch predictors
 cool down between samples); back to back: the same code in a hot loop. The event loop's wake-up and the sockets'
 cost are the latency harness' ``raw`` row (an asyncio echo that decodes nothing). The figures go to
@@ -66,18 +67,24 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     from offboard.link.tlog import TlogWriter
     from offboard.service.config import load_service_config
     from offboard.service.hot_path import AttitudeHotPath, peek_time_s
+    from offboard.service.mission import START_WITHIN_M, join_into
     from offboard.service.phases import Phase
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
     from offboard.service.state import sample_from_odometry
     from offboard.service.step import attitude_target_fields, control_step
 
     service = build_service(load_service_config(DEFAULT_SERVICE_CONFIG), None, say=lambda _: None)
-    cfg, controller = service.cfg, service.make_controller()
-    controller.set_reference(service.reference_template)
-    fused_controller = service.make_controller()
-    fused_controller.set_reference(service.reference_template)
-    hot = AttitudeHotPath(255, 190)
     fast = FrameParser(new_codec(255, 190), LinkStats())
+    frames = _frames(n)
+    # the reference the mission flies from the first sample (the trajectory moved to it, or a join into it)
+    template = service.reference_template
+    flown = join_into(template, template.t0_s, sample_from_odometry(fast.feed_datagram(frames[0])[0], 0.0),
+                      START_WITHIN_M)
+    cfg, controller = service.cfg, service.make_controller()
+    controller.set_reference(flown)
+    fused_controller = service.make_controller()
+    fused_controller.set_reference(flown)
+    hot = AttitudeHotPath(255, 190)
     slow = FrameParser(new_codec(255, 190), LinkStats(), fast=False)
     tx = new_codec(255, 190)
     ref_tx = new_codec(255, 190)
@@ -86,7 +93,6 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     sink.setblocking(False)
     out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     addr = sink.getsockname()
-    frames = _frames(n)
     names = ("decode (fast path)", "decode (pymavlink)", "state conversion", "law + setpoint (control_step)",
              "SET_ATTITUDE_TARGET fields", "encode (from the fields)", "message + encode (pymavlink)",
              "sendto", "tlog write of the received frame", FUSED)

@@ -63,7 +63,8 @@ from offboard.control.law import (
 )
 from offboard.control.types import Command, VehicleState
 from offboard.frames import body_rates_from_paper_rates, body_torque_from_generalized, quat_from_paper_angles
-from offboard.references.base import SAMPLE_YAW, Reference
+from offboard.references.base import SAMPLE_SIZE, SAMPLE_YAW, Reference
+from offboard.references.compiled import ROW_OFFSET, reference_program, row_program, sample_program
 
 
 class DegenerateDemandError(ValueError):
@@ -259,6 +260,9 @@ class NeuroAdaptiveBackstepping:
         self._extra = self._work[o_extra:size]
         self._o_out = o_out
         self._t_one = np.zeros(1)  # the update's time as the (1,) array sample_many takes (reused)
+        self._program = reference_program(reference)  # the reference compiled, or None: sampled in Python
+        self._row_program = row_program()  # a Python sample carried as a program (prepare_compiled_update)
+        self._ref_row = np.empty(SAMPLE_SIZE)  # the reference at the update's time (reused)
         self._t_prev: float | None = None
         self._after_failure = False
 
@@ -304,6 +308,16 @@ class NeuroAdaptiveBackstepping:
     def set_reference(self, reference: Reference) -> None:
         """Follow ``reference`` from the next update on (the controller's learned state is kept)."""
         self._reference = reference
+        self._program = reference_program(reference)
+
+    def _sample_reference(self, t: float) -> np.ndarray:
+        """The reference at ``t`` (s): one (SAMPLE_SIZE,) row, by its compiled program when it has one."""
+        program = self._program
+        if program is not None and sample_program(program, t, self._ref_row):
+            return self._ref_row
+        t_one = self._t_one
+        t_one[0] = t
+        return self._reference.sample_many(t_one)[0]
 
     def reset(self) -> None:
         """Forget everything learned and integrated; the next update initializes again."""
@@ -413,9 +427,7 @@ class NeuroAdaptiveBackstepping:
             raise ValueError(f"state must have 12 elements, got shape {x.shape}")
         if not math.isfinite(t):
             raise NonFiniteError(f"non-finite time {t_s}: controller state kept, no command")
-        t_one = self._t_one
-        t_one[0] = t
-        ref = self._reference.sample_many(t_one)[0]
+        ref = self._sample_reference(t)
         if self._t_prev is None:
             dt = 0.0
             self._memory[MEM_T_OLD] = t
@@ -435,18 +447,24 @@ class NeuroAdaptiveBackstepping:
 
     def prepare_compiled_update(self, t_s: float) -> tuple[float, bool, np.ndarray, np.ndarray, np.ndarray] | None:
         """What a caller running the compiled update itself needs for an update at ``t_s`` (s), as ``update``
-        would pass it: ``(dt, learn, reference sample, packed law, work array)``; None when this update must go
+        would pass it: ``(dt, learn, reference program, packed law, work array)``; None when this update must go
         through ``update`` (the first one, which initializes; a time that is not finite or goes backwards).
 
-        Nothing changes until :meth:`finish_compiled_update`, called after the compiled update succeeded."""
+        The program is the reference's (``offboard.references.compiled.reference_program``: the caller samples
+        it at ``t_s`` with ``sample_program``), or, for a reference without one, a row program carrying its sample
+        at ``t_s``. Nothing changes until :meth:`finish_compiled_update`, called after the compiled update
+        succeeded."""
         t = float(t_s)
         if self._t_prev is None or not math.isfinite(t) or t < self._t_prev:
             return None
-        t_one = self._t_one
-        t_one[0] = t
-        ref = self._reference.sample_many(t_one)[0]
+        program = self._program
+        if program is None:
+            program = self._row_program
+            t_one = self._t_one
+            t_one[0] = t
+            program[ROW_OFFSET:ROW_OFFSET + SAMPLE_SIZE] = self._reference.sample_many(t_one)[0]
         dt = 0.0 if self._after_failure else t - self._t_prev
-        return dt, not self.freeze_learning, ref, self._packed_law, self._work
+        return dt, not self.freeze_learning, program, self._packed_law, self._work
 
     def finish_compiled_update(self, t_s: float) -> Command:
         """After a successful compiled update at ``t_s`` (s) on this controller's arrays: the clock advanced and

@@ -168,11 +168,11 @@ class Chain(ReferenceBase):
         self.parts = list(parts)
         self.t0_s = parts[0].t0_s
         self.tf_s = parts[-1].tf_s
-        self._starts = starts
+        self.switch_s = starts  # (len(parts) - 1,) s: when each part after the first takes over
 
     def sample_many(self, t_s: np.ndarray) -> np.ndarray:
         t = as_times(t_s)
-        which = np.searchsorted(self._starts, t, side="right")
+        which = np.searchsorted(self.switch_s, t, side="right")
         out = np.empty((t.size, SAMPLE_SIZE))
         for i in np.unique(which):
             mask = which == i

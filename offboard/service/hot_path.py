@@ -8,7 +8,8 @@ receipt and its answer's ``sendto``:
    byte), the sender (the vehicle's system and component) and the pose frame (local NED/FRD);
 2. the state conversion, ``offboard.adapters.paper_state_from_ned_frd`` (NED/FRD → the paper frame), whose
    validity check is the service's finiteness check;
-3. the law's compiled update (``offboard.control.controller._step``) and the command's finiteness check
+3. the reference's sample (its compiled program, ``offboard.references.compiled``), the law's compiled update
+   (``offboard.control.controller._step``) and the command's finiteness check
    (``offboard.service.setpoints.command_is_finite``);
 4. the attitude setpoint of ``offboard.service.setpoints.attitude_setpoint`` for a command within the limits
    (tilt, minimum vertical force, thrust clip, ``thrust_at_current_tilt``, ``feedforward_rates``), in that order;
@@ -32,6 +33,8 @@ from offboard._jit import njit
 from offboard.adapters import paper_state_from_ned_frd
 from offboard.control.controller import EXTRA_Q, EXTRA_RATES, EXTRA_SIZE, EXTRA_TAU_BODY, _step
 from offboard.control.law import OUT_FORCE, OUT_U, OUTPUT_SIZE, STATUS_OK
+from offboard.references.base import SAMPLE_SIZE
+from offboard.references.compiled import sample_program
 from offboard.service.config import GRAVITY_M_S2, ServiceConfig
 from offboard.service.setpoints import IGNORE_BODY_RATES, min_vertical_force_n
 
@@ -168,7 +171,7 @@ def _put_f32(out: np.ndarray, at: int, value: float) -> bool:
 
 
 @njit(cache=True)
-def odometry_to_attitude_target(frame: bytes, t_s: float, dt: float, learn: bool, ref: np.ndarray,
+def odometry_to_attitude_target(frame: bytes, t_s: float, dt: float, learn: bool, program: np.ndarray,
                                 packed_law: np.ndarray, work: np.ndarray, limits: np.ndarray, seq: int,
                                 state: np.ndarray, out: np.ndarray) -> int:
     """ODOMETRY datagram → SET_ATTITUDE_TARGET frame, or a negative status (see the module docstring).
@@ -178,13 +181,13 @@ def odometry_to_attitude_target(frame: bytes, t_s: float, dt: float, learn: bool
     frame
         The datagram as received.
     t_s
-        Its vehicle time as :func:`peek_time_s` read it (s); the reference was sampled there.
+        Its vehicle time as :func:`peek_time_s` read it (s); the reference is sampled there.
     dt
         The law's step (s) from its previous update (0 after a failed one).
     learn
         Whether the networks learn at this step.
-    ref
-        (14,) the reference at ``t_s`` (one row of ``Reference.sample_many``).
+    program
+        The reference as a program (``offboard.references.compiled``), sampled here at ``t_s``.
     packed_law, work
         The controller's packed law and work array (``offboard.control.controller``); left as they were unless
         the result is a frame.
@@ -238,7 +241,10 @@ def odometry_to_attitude_target(frame: bytes, t_s: float, dt: float, learn: bool
         return STATE_INVALID
     state[S_CONVERTED:S_IN_BODY] = converted
     state[S_IN_BODY] = 1.0 if in_body else 0.0
-    # -- the law
+    # -- the reference, the law
+    ref = np.empty(SAMPLE_SIZE)
+    if not sample_program(program, t_s, ref):
+        return STATE_INVALID
     saved = work.copy()
     x = state[S_CONVERTED + 1:S_CONVERTED + 13]
     if _step(t_s, dt, learn, x, ref, packed_law, work) != STATUS_OK:
@@ -365,13 +371,13 @@ class AttitudeHotPath:
         if prepared is None:
             self.declined += 1
             return None
-        dt, learn, ref, packed_law, work = prepared
+        dt, learn, program, packed_law, work = prepared
         if cfg is not self._cfg:
             self.limits = setpoint_limits(cfg, *self._ids)
             self._cfg = cfg
         self.limits[L_TARGET_COMPONENT] = component
         state = np.empty(STATE_SIZE)
-        n = odometry_to_attitude_target(frame, t_s, dt, learn, ref, packed_law, work, self.limits, seq, state,
+        n = odometry_to_attitude_target(frame, t_s, dt, learn, program, packed_law, work, self.limits, seq, state,
                                         self._out)
         self.last_status = n
         if n < 0:
