@@ -1,8 +1,9 @@
 """Offboard service: socket-to-socket latency against the floor of the stack and MAVSDK; lockstep speed.
 
 Latency (``bench.latency``): at 100, 250 and 1000 Hz, the same ODOMETRY stream from a PX4-looking stimulus,
-answered in turn by a bare pymavlink asyncio echo (the floor), by the ``offboard run`` console script flying its
-law, and by MAVSDK 4.x ``set_attitude`` with the same law doing the work. Each row is stamped just before
+answered by a bare pymavlink asyncio echo (the floor) and by the ``offboard run`` console script flying its law
+side by side (each its own stream, half a period apart, measured over the same seconds), then by an asyncio echo
+that decodes nothing and by MAVSDK 4.x ``set_attitude`` with the same law doing the work, each alone. Each row is stamped just before
 ``sendto`` and as the answer's datagram is received; ``offboard run``'s own arrival → send (its CSV, from
 datagram receipt) is printed beside it. The figures go to ``out/bench/latency.json``; ``python -m bench.tables``
 writes the README's and docs/service.md's tables from that file. Lockstep: emulator + service over loopback UDP,
@@ -24,13 +25,14 @@ import tempfile
 from pathlib import Path
 
 from bench._common import REPO, figure, machine
-from bench.latency import CLIENTS, Row, measure
+from bench.latency import CLIENTS, Row, measure_together
 
 TARGET_RATIO_P50 = 1.2
 TARGET_P99_US = 1000.0
 TARGET_RATE_HZ = 250.0
 TARGET_LOCKSTEP_X = 30.0
 RATES_HZ = (100.0, 250.0, 1000.0)
+TOGETHER = ("echo", "offboard")  # measured side by side: the target is their ratio
 DURATION_S = 20.0
 RESULTS = REPO / "out" / "bench" / "latency.json"
 LABELS = {"raw": "asyncio echo, no decode", "echo": "pymavlink echo (floor)", "offboard": "offboard run",
@@ -39,14 +41,21 @@ LABELS = {"raw": "asyncio echo, no decode", "echo": "pymavlink echo (floor)", "o
 
 
 async def bench_latency(rates_hz: tuple[float, ...], duration_s: float, clients: tuple[str, ...]) -> list[Row]:
-    """Every client at every rate, one after the other, in this one run."""
+    """Every client at every rate in this one run: the floor and ``offboard run`` side by side (``TOGETHER``:
+    their streams half a period apart, measured over the same seconds), the others alone, one after the other."""
     rows: list[Row] = []
+    together = tuple(c for c in clients if c in TOGETHER)
+    paired = len(together) > 1
+    groups = ([together] if paired else []) + [(c,) for c in clients if not (paired and c in TOGETHER)]
+    order = {c: i for i, c in enumerate(clients)}
     for rate in rates_hz:
-        for client in clients:
+        at_rate: list[Row] = []
+        for group in groups:
             try:
-                rows.append(await measure(client, rate, duration_s))
+                at_rate += await measure_together(group, rate, duration_s)
             except Exception as exc:  # one client's failure must not hide the other rows
-                rows.append(Row(client, rate, duration_s, error=repr(exc)))
+                at_rate += [Row(client, rate, duration_s, error=repr(exc)) for client in group]
+        rows += sorted(at_rate, key=lambda r: order[r.client])
     return rows
 
 

@@ -4,7 +4,8 @@ A stimulus in this process looks like PX4 (heartbeat, command acks, mode changes
 service's reference trajectory at a fixed rate (absolute schedule). It stamps each datagram with
 ``time.perf_counter()`` just before ``sendto`` and each answering SET_ATTITUDE_TARGET as its datagram is received,
 and matches the two by the sample's id (``time_boot_ms`` of the answer, or the id the MAVSDK client carries in
-the thrust). The clients, each in its own process:
+the thrust). Clients measured together (:func:`measure_together`) each get their own stimulus and stream, the
+streams a fraction of a period apart, all measured over the same seconds. The clients, each in its own process:
 
 ``raw``
     ``python -m bench.clients raw``: an asyncio echo that decodes nothing: the event loop's wake-up and the
@@ -31,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -147,9 +149,12 @@ def summarize(values: list[float]) -> dict[str, float]:
             "max": float(a.max())}
 
 
-async def _drive(stim: Stimulus, answering, duration_s: float, setup_timeout_s: float) -> None:
-    """Stream at the stimulus' rate (absolute schedule) until ``duration_s`` of measurement have passed."""
+async def _drive(stims: list[Stimulus], answering: Callable[[], bool], duration_s: float,
+                 setup_timeout_s: float) -> None:
+    """Stream every stimulus at its rate (absolute schedule; stimulus ``i`` of ``n`` ``i/n`` of a period after the
+    first) until ``duration_s`` of measurement have passed, measuring all of them over the same seconds."""
     loop = asyncio.get_running_loop()
+    rate_hz = stims[0].rate_hz
     t0 = loop.time()
     k = 0
     measure_from: float | None = None
@@ -157,20 +162,26 @@ async def _drive(stim: Stimulus, answering, duration_s: float, setup_timeout_s: 
     while True:
         now = loop.time()
         if now >= next_hb:
-            stim.heartbeat()
+            for stim in stims:
+                stim.heartbeat()
             next_hb += 1.0
-        stim.odometry(k)
+        for i, stim in enumerate(stims):
+            if i:
+                await asyncio.sleep(max(0.0, t0 + (k + i / len(stims)) / rate_hz - loop.time()))
+            stim.odometry(k)
         k += 1
         if measure_from is None and answering():
             measure_from = now + WARMUP_S
-        if measure_from is not None and not stim.measuring and now >= measure_from:
-            stim.measuring = True
+        if measure_from is not None and now >= measure_from and not stims[0].measuring:
+            for stim in stims:
+                stim.measuring = True
         if measure_from is not None and now >= measure_from + duration_s:
-            stim.measuring = False
+            for stim in stims:
+                stim.measuring = False
             return
         if measure_from is None and now - t0 > setup_timeout_s:
             raise RuntimeError(f"no answer within {setup_timeout_s:g} s")
-        await asyncio.sleep(max(0.0, t0 + k / stim.rate_hz - loop.time()))
+        await asyncio.sleep(max(0.0, t0 + k / rate_hz - loop.time()))
 
 
 def _stop(proc: subprocess.Popen, grace_s: float) -> None:
@@ -193,54 +204,84 @@ def offboard_command() -> list[str]:
     return [found] if found else [sys.executable, "-m", "offboard.cli"]
 
 
-async def measure(client: str, rate_hz: float, duration_s: float, setup_timeout_s: float = 90.0) -> Row:
-    """Run ``client`` against the stimulus at ``rate_hz`` for ``duration_s`` of measurement."""
-    port = free_udp_port()
-    row = Row(client, rate_hz, duration_s)
-    log_dir: Path | None = None
+def _client_command(client: str, port: int, duration_s: float, setup_timeout_s: float,
+                    rate_hz: float) -> tuple[list[str], Path | None]:
+    """The client's command line, and the log directory of ``offboard run``."""
     if client in ("echo", "raw"):
-        cmd = [sys.executable, "-m", "bench.clients", client, str(port)]
-    elif client == "mavsdk":
-        cmd = [sys.executable, "-m", "bench.clients", "mavsdk", str(port), str(duration_s + setup_timeout_s)]
-    elif client == "offboard":
+        return [sys.executable, "-m", "bench.clients", client, str(port)], None
+    if client == "mavsdk":
+        return [sys.executable, "-m", "bench.clients", "mavsdk", str(port), str(duration_s + setup_timeout_s)], None
+    if client == "offboard":
         log_dir = Path(tempfile.mkdtemp(prefix="bench_latency_"))
-        cmd = [*offboard_command(), "run", "--udp", f"127.0.0.1:{port}", "--arm", "--rate", f"{rate_hz:g}",
-               "--end", "hold", "--log-dir", str(log_dir)]
-    else:
-        raise ValueError(f"unknown client {client!r}")
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        return [*offboard_command(), "run", "--udp", f"127.0.0.1:{port}", "--arm", "--rate", f"{rate_hz:g}",
+                "--end", "hold", "--log-dir", str(log_dir)], log_dir
+    raise ValueError(f"unknown client {client!r}")
+
+
+async def measure(client: str, rate_hz: float, duration_s: float, setup_timeout_s: float = 90.0) -> Row:
+    """Run ``client`` alone against the stimulus at ``rate_hz`` for ``duration_s`` of measurement."""
+    return (await measure_together((client,), rate_hz, duration_s, setup_timeout_s))[0]
+
+
+async def measure_together(clients: tuple[str, ...], rate_hz: float, duration_s: float,
+                           setup_timeout_s: float = 90.0) -> list[Row]:
+    """Run ``clients`` side by side, each with its own stimulus at ``rate_hz``, the streams ``1/n`` of a period
+    apart, all measured over the same ``duration_s`` (so that a slower or busier moment of the machine is every
+    client's)."""
+    ports = [free_udp_port() for _ in clients]
+    rows = [Row(client, rate_hz, duration_s) for client in clients]
+    commands = [_client_command(c, p, duration_s, setup_timeout_s, rate_hz)
+                for c, p in zip(clients, ports, strict=True)]
+    procs = [subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+             for cmd, _ in commands]
     loop = asyncio.get_running_loop()
+    stims: list[Stimulus] = []
+    transports: list[asyncio.BaseTransport] = []
+    error: str | None = None
     try:
         stim_ref = _service_reference()
-        transport, stim = await loop.create_datagram_endpoint(
-            lambda: Stimulus(("127.0.0.1", port), rate_hz, client == "mavsdk", stim_ref),
-            local_addr=("127.0.0.1", 0))
-        if client != "offboard":
-            stim.offboard_k = 0  # no OFFBOARD handshake: the vehicle flies the reference from the first sample
+        for client, port in zip(clients, ports, strict=True):
+            transport, stim = await loop.create_datagram_endpoint(
+                lambda c=client, p=port: Stimulus(("127.0.0.1", p), rate_hz, c == "mavsdk", stim_ref),
+                local_addr=("127.0.0.1", 0))
+            if client != "offboard":
+                stim.offboard_k = 0  # no OFFBOARD handshake: the vehicle flies the reference from the first sample
+            stims.append(stim)
+            transports.append(transport)
         try:
-            await _drive(stim, lambda: stim.replies > 0 and (client != "offboard" or stim.offboard_k is not None),
-                         duration_s, setup_timeout_s)
+            await _drive(stims, lambda: all(s.replies > 0 and s.offboard_k is not None for s in stims), duration_s,
+                         setup_timeout_s)
         except RuntimeError as exc:
-            row.error = str(exc)
-        if client == "offboard":
-            proc.send_signal(signal.SIGTERM)
+            error = str(exc)
+        if "offboard" in clients:
+            i = clients.index("offboard")
+            procs[i].send_signal(signal.SIGTERM)
             end = loop.time() + 10.0
-            while proc.poll() is None and loop.time() < end:  # keep answering its Hold command while it exits
-                stim.odometry(stim.k + 1)
+            while procs[i].poll() is None and loop.time() < end:  # keep answering its Hold command while it exits
+                stims[i].odometry(stims[i].k + 1)
                 await asyncio.sleep(0.05)
-        transport.close()
+        for transport in transports:
+            transport.close()
     finally:
-        _stop(proc, 15.0)
-    row.round_trip_us = stim.latency_us
-    row.sent = len(stim.latency_us) + len(stim.sent)
-    if row.error is not None and proc.stderr is not None:
-        tail = proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:]
-        if tail:
-            row.error += f"; {client}: {tail[0]}"
-    if log_dir is not None:
-        csv_path = log_dir / "controller.csv"
-        if csv_path.is_file():
-            with csv_path.open() as f:
-                row.internal_us = [float(r["latency_us"]) for r in csv.DictReader(f) if r["phase"] == "trajectory"]
-        shutil.rmtree(log_dir, ignore_errors=True)
-    return row
+        for proc in procs:
+            _stop(proc, 15.0)
+    for row, stim, proc, (_, log_dir) in zip(rows, stims, procs, commands, strict=False):
+        row.round_trip_us = stim.latency_us
+        row.sent = len(stim.latency_us) + len(stim.sent)
+        if error is not None:
+            row.error = error
+            if stim.replies == 0 and proc.stderr is not None:
+                tail = proc.stderr.read().decode(errors="replace").strip().splitlines()[-1:]
+                if tail:
+                    row.error += f"; {row.client}: {tail[0]}"
+        if log_dir is not None:
+            csv_path = log_dir / "controller.csv"
+            if csv_path.is_file():
+                with csv_path.open() as f:
+                    row.internal_us = [float(r["latency_us"]) for r in csv.DictReader(f)
+                                       if r["phase"] == "trajectory"]
+            shutil.rmtree(log_dir, ignore_errors=True)
+    for _, log_dir in commands:  # a client that never started its stimulus
+        if log_dir is not None:
+            shutil.rmtree(log_dir, ignore_errors=True)
+    return rows
