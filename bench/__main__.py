@@ -2,7 +2,9 @@
 
 Each bench's ``main()`` returns its README rows (``bench._common.figure``); this run writes them, with the date,
 the command and the machine, to ``out/bench/summary.json``, from which ``python -m bench.tables`` writes the
-README's benchmark table: the table is one run's output.
+README's benchmark table: the table is one run's output. The latency and stage figures this run measured
+(``out/bench/latency.json``, ``out/bench/stages.json``) are copied into the same file, so that a later run of one
+bench alone does not mix its figures into the tables.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from pathlib import Path
 from bench._common import REPO, machine
 
 SUMMARY_JSON = REPO / "out" / "bench" / "summary.json"
+DETAILS = {"bench_service": ("latency", REPO / "out" / "bench" / "latency.json"),
+           "bench_stages": ("stages", REPO / "out" / "bench" / "stages.json")}  # what tables reads beside the rows
 
 
 def main() -> int:
@@ -35,9 +39,13 @@ def main() -> int:
         for f in figures or []:
             rows.append({"bench": info.name, **f})
     ended = dt.datetime.now(dt.timezone.utc)
-    summary = {"started": started.strftime("%Y-%m-%d %H:%M UTC"), "ended": ended.strftime("%H:%M UTC"),
-               "command": "python -m bench" + (" " + " ".join(only) if only else ""), "machine": machine(),
-               "benches": benches, "figures": rows}
+    summary: dict[str, object] = {
+        "started": started.strftime("%Y-%m-%d %H:%M UTC"), "ended": ended.strftime("%H:%M UTC"),
+        "command": "python -m bench" + (" " + " ".join(only) if only else ""), "machine": machine(),
+        "benches": benches, "figures": rows}
+    for name, (key, path) in DETAILS.items():
+        if name in benches and path.is_file():
+            summary[key] = json.loads(path.read_text())
     SUMMARY_JSON.parent.mkdir(parents=True, exist_ok=True)
     SUMMARY_JSON.write_text(json.dumps(summary, indent=1, ensure_ascii=False) + "\n")
     print(f"figures of this run in {SUMMARY_JSON} (python -m bench.tables writes the README's tables from it)")

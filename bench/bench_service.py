@@ -3,11 +3,12 @@
 Latency (``bench.latency``): at 100, 250 and 1000 Hz, the same ODOMETRY stream from a PX4-looking stimulus,
 answered by a bare pymavlink asyncio echo (the floor) and by the ``offboard run`` console script flying its law
 side by side (each its own stream, half a period apart, measured over the same seconds), then by an asyncio echo
-that decodes nothing and by MAVSDK 4.x ``set_attitude`` with the same law doing the work, each alone. Each row is stamped just before
-``sendto`` and as the answer's datagram is received; ``offboard run``'s own arrival → send (its CSV, from
-datagram receipt) is printed beside it. The figures go to ``out/bench/latency.json``; ``python -m bench.tables``
-writes the README's and docs/service.md's tables from that file. Lockstep: emulator + service over loopback UDP,
-the 60 s flight, simulated seconds per wall second.
+that decodes nothing and by MAVSDK 4.x ``set_attitude`` with the same law doing the work, each alone. Each row
+is stamped just before ``sendto`` and as the answer's datagram is received; ``offboard run``'s own arrival →
+send (its CSV, from datagram receipt) is printed beside it. The figures go to ``out/bench/latency.json`` (and,
+in a ``python -m bench`` run, into its summary); ``python -m bench.tables`` writes the README's and
+docs/service.md's tables from them. Lockstep: emulator + service over loopback UDP, the 60 s flight, simulated
+seconds per wall second.
 
 Targets at 250 Hz: ``offboard run`` p50 <= 1.2x the echo's in the same run, p99 <= 1 ms; lockstep >= 30x (the
 demo's 60 s trajectory, service in the loop, on the vehicle's clock).

@@ -1,11 +1,12 @@
 """Write the benchmark tables of README.md and docs/service.md from one run's figures.
 
 ``python -m bench.tables [LATENCY_JSON]`` reads ``out/bench/summary.json`` (every bench's figures, written by
-``python -m bench``), ``out/bench/latency.json`` (written by ``python -m bench`` or ``python -m bench
-bench_service``) and ``out/bench/stages.json`` (``bench_stages``, when present), and replaces what lies between the
+``python -m bench``, with the latency and stage figures of the same run), and replaces what lies between the
 ``<!-- bench:summary -->``, ``<!-- bench:latency -->`` and ``<!-- bench:stages -->`` markers and their closing
 ``<!-- /bench:NAME -->`` with tables made from them: both documents show the same run. The summary table is
-written only from a run of every bench (``python -m bench`` with no names).
+written only from a run of every bench (``python -m bench`` with no names). With ``LATENCY_JSON`` (or a summary
+without latency figures), the latency tables come from that file (``out/bench/latency.json`` by default, which
+``python -m bench bench_service`` also writes) and the stage table from ``out/bench/stages.json``.
 """
 
 from __future__ import annotations
@@ -110,15 +111,32 @@ def replace_block(text: str, name: str, body: str) -> str:
     return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text, count=1)
 
 
-def main(argv: list[str]) -> int:
-    path = Path(argv[0]) if argv else LATENCY_JSON
+def figures_to_write(summary: dict[str, Any] | None, latency_json: Path | None
+                     ) -> tuple[dict[str, Any], dict[str, Any] | None, str] | None:
+    """The latency and stage figures the tables are made of, and where they came from: those of the full run in
+    ``summary`` unless ``latency_json`` is given (or the summary has none), else that file's (default
+    ``LATENCY_JSON``) and ``STAGES_JSON``'s. None when there are none."""
+    if latency_json is None and summary is not None and summary["command"] == "python -m bench" \
+            and "latency" in summary:
+        return summary["latency"], summary.get("stages"), str(SUMMARY_JSON)
+    path = latency_json or LATENCY_JSON
     if not path.is_file():
-        print(f"python -m bench.tables: {path} not found (run python -m bench first)", file=sys.stderr)
+        return None
+    stages = json.loads(STAGES_JSON.read_text()) if STAGES_JSON.is_file() else None
+    return json.loads(path.read_text()), stages, str(path)
+
+
+def main(argv: list[str]) -> int:
+    summary = json.loads(SUMMARY_JSON.read_text()) if SUMMARY_JSON.is_file() else None
+    latency_json = Path(argv[0]) if argv else None
+    figures = figures_to_write(summary, latency_json)
+    if figures is None:
+        print(f"python -m bench.tables: {latency_json or LATENCY_JSON} not found (run python -m bench first)",
+              file=sys.stderr)
         return 2
-    results = json.loads(path.read_text())
+    results, stages, source = figures
     readme = REPO / "README.md"
-    if SUMMARY_JSON.is_file():
-        summary = json.loads(SUMMARY_JSON.read_text())
+    if summary is not None:
         if summary["command"] != "python -m bench":
             print(f"python -m bench.tables: {SUMMARY_JSON} is from `{summary['command']}`, not a run of every "
                   "bench; the README's summary table is left as it is", file=sys.stderr)
@@ -130,13 +148,11 @@ def main(argv: list[str]) -> int:
     docs = REPO / "docs" / "service.md"
     text = replace_block(docs.read_text(), "latency",
                          "\n\n".join([provenance(results), latency_table(results), verdict_line(results)]))
-    if STAGES_JSON.is_file():
-        stages = json.loads(STAGES_JSON.read_text())
+    if stages is not None:
         text = replace_block(text, "stages", f"{stages['date']}, same machine:\n\n" + stages_table(stages))
     docs.write_text(text)
-    print(f"README.md and docs/service.md: tables of {results['date']} from {path}")
+    print(f"README.md and docs/service.md: tables of {results['date']} from {source}")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))

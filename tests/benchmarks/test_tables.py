@@ -72,3 +72,19 @@ def test_python_m_bench_tables_without_figures_says_what_to_run(tmp_path: Path) 
 def test_summary_file_is_where_tables_reads_it() -> None:
     assert SUMMARY_JSON == tables.SUMMARY_JSON
     json.dumps(SUMMARY)  # the record is JSON as written
+
+
+def test_the_tables_take_the_latency_of_the_full_run_not_a_later_run_of_one_bench(tmp_path: Path,
+                                                                                monkeypatch) -> None:
+    later = tmp_path / "latency.json"
+    later.write_text(json.dumps({"date": "later"}))
+    monkeypatch.setattr(tables, "LATENCY_JSON", later)
+    monkeypatch.setattr(tables, "STAGES_JSON", tmp_path / "stages.json")
+    run = {**SUMMARY, "latency": {"date": "the run"}, "stages": {"date": "the run's stages"}}
+    results, stages, source = tables.figures_to_write(run, None)
+    assert results == {"date": "the run"} and stages == {"date": "the run's stages"}
+    assert source == str(tables.SUMMARY_JSON)
+    # a summary of some benches only, or an explicit file: that file's figures
+    assert tables.figures_to_write({**run, "command": "python -m bench bench_service"}, None)[0] == {"date": "later"}
+    assert tables.figures_to_write(run, later)[0] == {"date": "later"}
+    assert tables.figures_to_write(None, tmp_path / "missing.json") is None
