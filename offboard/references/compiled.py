@@ -6,10 +6,11 @@ compiled call. :func:`reference_program` turns a reference made of the common pi
 :func:`sample_program` (compiled) evaluates it at one time with the very arithmetic of the Python classes, so a
 compiled caller samples its reference without leaving compiled code.
 
-Handled: ``MinimumJerk`` and ``PiecewiseQuintic`` with a ``ConstantYaw`` or ``LinearYaw`` profile (``hover``,
-Section V's segment, joins, waypoints with those profiles), and any nesting of ``Moved`` and ``Chain`` over them.
-Anything else (periodic curves, tables, ``TravelYaw``) has no program: :func:`reference_program` returns None and
-the caller samples in Python (:func:`row_program` carries such a sample into code that expects a program).
+Handled: ``MinimumJerk``, ``PiecewiseQuintic``, ``Circle`` and ``Lemniscate`` with a ``ConstantYaw`` or
+``LinearYaw`` profile (``hover``, Section V's segment, joins, waypoints, the closed curves), and any nesting of
+``Moved`` and ``Chain`` over them. Anything else (tables, ``TravelYaw``) has no program: :func:`reference_program`
+returns None and the caller samples in Python (:func:`row_program` carries such a sample into code that expects
+a program).
 
 Layout (all float64): ``[n_leaves, offset of leaf 0, ..., offset of leaf n-1, leaves...]``; a leaf is
 ``[n_ops, ops (n_ops × OP_SIZE), path kind, path data..., yaw kind, yaw data...]``. The ops of a leaf are the
@@ -27,12 +28,14 @@ import numpy as np
 from offboard._jit import njit
 from offboard.references.base import SAMPLE_SIZE, SAMPLE_YAW, SAMPLE_YAW_RATE
 from offboard.references.core import Chain, Moved
+from offboard.references.periodic import Circle, Lemniscate
 from offboard.references.segment import MinimumJerk, PiecewiseQuintic, min_jerk_sample
 from offboard.references.yaw import ConstantYaw, LinearYaw
 
 OP_WINDOW, OP_MOVED = 0.0, 1.0
 OP_SIZE = 6  # kind, lo | delay, hi, offset north, east, up
-PATH_MIN_JERK, PATH_QUINTIC, PATH_ROW = 1.0, 2.0, 3.0
+PATH_MIN_JERK, PATH_QUINTIC, PATH_ROW, PATH_PERIODIC = 1.0, 2.0, 3.0, 4.0
+SHAPE_CIRCLE, SHAPE_LEMNISCATE = 1.0, 2.0
 YAW_NONE, YAW_CONSTANT, YAW_LINEAR = 0.0, 1.0, 2.0
 ROW_OFFSET = 4  # where row_program's row is: after the leaf count, its offset, its op count and its path kind
 ROW_PROGRAM_SIZE = ROW_OFFSET + SAMPLE_SIZE + 1  # one leaf, no ops, the row, no yaw
@@ -63,6 +66,14 @@ def _leaf(ref: object) -> list[float] | None:
             return None
         k = ref.coefficients.shape[0]
         return [PATH_QUINTIC, float(k), *ref.knots_s.tolist(), *ref.coefficients.reshape(-1).tolist(), *yaw]
+    if type(ref) in (Circle, Lemniscate):  # exactly: a subclass may have another shape
+        yaw = _yaw_spec(ref.yaw, None)
+        if yaw is None:
+            return None
+        circle = isinstance(ref, Circle)
+        return [PATH_PERIODIC, SHAPE_CIRCLE if circle else SHAPE_LEMNISCATE, *ref.center_m.tolist(), ref.radius_m,
+                ref.period_s, ref.laps, ref.ramp_s, ref.t0_s, ref.tf_s,
+                ref.start_angle_rad if circle else 0.0, ref.direction if circle else 0.0, *yaw]
     return None
 
 
@@ -152,6 +163,68 @@ def _quintic(p: np.ndarray, at: int, t: float, row: np.ndarray) -> int:
 
 
 @njit(cache=True)
+def _smoothstep(u: float) -> tuple[float, float, float]:
+    """``offboard.references.yaw.smoothstep``'s S, S', S'' at one ``u``."""
+    u = min(max(u, 0.0), 1.0)
+    u2 = u * u
+    return (u2 * u * (10.0 - 15.0 * u + 6.0 * u2), 30.0 * u2 * (1.0 - u) ** 2,
+            60.0 * u * (1.0 - 3.0 * u + 2.0 * u2))
+
+
+@njit(cache=True)
+def _periodic(p: np.ndarray, at: int, t: float, row: np.ndarray) -> int:
+    """``PhaseReference._path_many`` (circle or lemniscate) at one time; returns where the yaw spec starts."""
+    shape, cn, ce, cu = p[at], p[at + 1], p[at + 2], p[at + 3]
+    R, period, laps, r, t0, tf = p[at + 4], p[at + 5], p[at + 6], p[at + 7], p[at + 8], p[at + 9]
+    start_angle, direction = p[at + 10], p[at + 11]
+    # the phase (PhaseReference.phase)
+    w = 2.0 * math.pi / period
+    u = min(max(t - t0, 0.0), tf - t0)
+    D = tf - t0
+    th = w * (r / 2.0 + (u - r))
+    d1, d2, d3 = w, 0.0, 0.0
+    if u < r:
+        s = u / r
+        S, dS, ddS = _smoothstep(s)
+        s2 = s * s
+        th = w * r * (s2 * s2) * (2.5 - 3.0 * s + s * s)
+        d1, d2, d3 = w * S, w * dS / r, w * ddS / (r * r)
+    if u > D - r:
+        s = (D - u) / r
+        S, dS, ddS = _smoothstep(s)
+        s2 = s * s
+        th = 2.0 * math.pi * laps - w * r * (s2 * s2) * (2.5 - 3.0 * s + s * s)
+        d1, d2, d3 = w * S, -w * dS / r, w * ddS / (r * r)
+    # the shape and its θ-derivatives (Circle.shape, Lemniscate.shape), north and east; up is flat
+    if shape == SHAPE_CIRCLE:
+        k = direction
+        ang = start_angle + k * th
+        c, sn = math.cos(ang), math.sin(ang)
+        f = (R * c, R * sn)
+        f1 = (-R * k * sn, R * k * c)
+        f2 = (-R * c, -R * sn)
+        f3 = (R * k * sn, -R * k * c)
+    else:
+        s1, c1, s2_, c2 = math.sin(th), math.cos(th), math.sin(2 * th), math.cos(2 * th)
+        f = (R * s1, 0.5 * R * s2_)
+        f1 = (R * c1, R * c2)
+        f2 = (-R * s1, -2.0 * R * s2_)
+        f3 = (-R * c1, -4.0 * R * c2)
+    a, b, cc = d1, d2, d3
+    center = (cn, ce, cu)
+    for i in range(3):
+        fi, f1i, f2i, f3i = (f[i], f1[i], f2[i], f3[i]) if i < 2 else (0.0, 0.0, 0.0, 0.0)
+        row[i] = center[i] + fi
+        row[3 + i] = f1i * a
+        row[6 + i] = f2i * a * a + f1i * b
+        row[9 + i] = f3i * (a * a * a) + 3.0 * f2i * a * b + f1i * cc
+    if t < t0 or t > tf:
+        for i in range(3, 12):
+            row[i] = 0.0
+    return at + 12
+
+
+@njit(cache=True)
 def _yaw(p: np.ndarray, at: int, t: float, row: np.ndarray) -> None:
     kind = p[at]
     if kind == YAW_CONSTANT:
@@ -194,6 +267,8 @@ def sample_program(program: np.ndarray, t_s: float, row: np.ndarray) -> bool:
             _yaw(program, path_at + 10, t, row)
         elif kind == PATH_QUINTIC:
             _yaw(program, _quintic(program, path_at + 1, t, row), t, row)
+        elif kind == PATH_PERIODIC:
+            _yaw(program, _periodic(program, path_at + 1, t, row), t, row)
         else:  # PATH_ROW
             row[:] = program[path_at + 1:path_at + 1 + SAMPLE_SIZE]
         for j in range(n_ops - 1, -1, -1):  # offsets on the way back, innermost first

@@ -76,12 +76,14 @@ class PhaseReference(PathReference):
         ramp_in = u < r
         s = u[ramp_in] / r
         S, dS, ddS, _ = smoothstep(s)
-        th[ramp_in] = w * r * s**4 * (2.5 - 3.0 * s + s * s)
+        s2 = s * s  # s⁴ as (s²)² (not a pow call, whose last bit differs between numpy's loops and libm)
+        th[ramp_in] = w * r * (s2 * s2) * (2.5 - 3.0 * s + s * s)
         d1[ramp_in], d2[ramp_in], d3[ramp_in] = w * S, w * dS / r, w * ddS / (r * r)
         ramp_out = u > D - r
         s = (D - u[ramp_out]) / r
         S, dS, ddS, _ = smoothstep(s)
-        th[ramp_out] = 2.0 * math.pi * self.laps - w * r * s**4 * (2.5 - 3.0 * s + s * s)
+        s2 = s * s
+        th[ramp_out] = 2.0 * math.pi * self.laps - w * r * (s2 * s2) * (2.5 - 3.0 * s + s * s)
         d1[ramp_out], d2[ramp_out], d3[ramp_out] = w * S, -w * dS / r, w * ddS / (r * r)
         return th, d1, d2, d3
 
@@ -97,7 +99,7 @@ class PhaseReference(PathReference):
         out[:, 0:3] = self.center_m + f
         out[:, 3:6] = f1 * a
         out[:, 6:9] = f2 * a * a + f1 * b
-        out[:, 9:12] = f3 * a**3 + 3.0 * f2 * a * b + f1 * c
+        out[:, 9:12] = f3 * (a * a * a) + 3.0 * f2 * a * b + f1 * c
         hold_outside(out, t, self.t0_s, self.tf_s)
         return out
 

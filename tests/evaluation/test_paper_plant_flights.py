@@ -4,7 +4,10 @@ The metrics of ``paper_plant_pinned.json`` were measured with the offline flight
 (the Python loop over ``sim_bridge.vehicle.Vehicle`` and the service's step); a faster flight must give the same
 numbers. The cases cover a clean flight with controller errors on the way (the bench flight), sensor noise, a
 heavier vehicle and a late estimator (both end beyond the error bound), a circle, SE(3), attitude output and a
-ground start.
+ground start. The circle's case was measured again when the closed curves' s⁴ and θ̇³ became products instead
+of ``**`` (numpy's power loops and libm differ in the last bit, and the compiled reference programs must match
+``sample_many`` exactly): the reference moved by an ulp, its flight's metrics by 1e-13 and, where it diverges,
+by 1.6e-10.
 """
 
 from __future__ import annotations

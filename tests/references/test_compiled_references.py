@@ -11,8 +11,10 @@ from offboard.references import (
     Chain,
     Circle,
     ConstantYaw,
+    Lemniscate,
     LinearYaw,
     MinimumJerk,
+    TableReference,
     TravelYaw,
     hover,
     quintic_join,
@@ -52,6 +54,15 @@ REFERENCES = {
                                     stop_s=1.0, t0_s=4.0),
     "moved chain": _join_then(_paper_segment()).moved([0.5, 0.5, -0.5], 4.0),
     "chain of chains": Chain([_join_then(hover(np.ones(3))), _join_then(_paper_segment(), 40.0)], [10.0]),
+    "circle": Circle(np.array([1.0, -2.0]), 1.5, 2.0, 8.0),
+    "circle clockwise, part-lap, linear yaw": Circle(np.array([0.5, 0.5]), 2.0, 1.25, 5.0, laps=2.3, ramp_s=1.7,
+                                                     t0_s=3.0, yaw=LinearYaw(0.2, 7.0), start_angle_rad=2.1,
+                                                     clockwise=True),
+    "figure-eight": Lemniscate(np.zeros(2), 1.0, 1.5, 10.0, laps=2.0),
+    "figure-eight with a yaw rate": Lemniscate(np.array([3.0, 4.0]), 2.5, 0.8, 6.0, laps=1.5, ramp_s=2.0,
+                                               t0_s=-1.0, yaw=LinearYaw(-1.0, rate_rad_s=0.3)),
+    "join then figure-eight": _join_then(Lemniscate(np.zeros(2), 1.0, 1.5, 10.0, laps=2.0), 4.0, 2.0),
+    "moved circle": Circle(np.zeros(2), 1.0, 1.0, 4.0).moved([5.0, 0.0, 0.5], 30.0),
 }
 
 
@@ -63,6 +74,8 @@ def _times(reference) -> np.ndarray:
         edges += [part.t0_s, part.tf_s]
     edges += list(getattr(reference, "switch_s", []))
     edges += list(getattr(reference, "knots_s", []))
+    if hasattr(reference, "ramp_s"):  # where a closed curve's ramps end and begin
+        edges += [reference.t0_s + reference.ramp_s, reference.tf_s - reference.ramp_s]
     edges = np.array(edges)
     near = np.concatenate([edges, np.nextafter(edges, -np.inf), np.nextafter(edges, np.inf)])
     return np.concatenate([rng.uniform(lo, hi, 2000), near, [-1e6, 1e6, 0.0, -0.0]])
@@ -81,11 +94,16 @@ def test_a_program_samples_the_rows_of_sample_many_to_the_bit(name: str) -> None
         assert row.tobytes() == want.tobytes(), f"{name} at t = {t!r}: {row} != {want}"
 
 
+_TABLE = np.column_stack([np.arange(8.0), np.arange(8.0) ** 2, np.zeros(8), np.ones(8)])
+_LATER_TABLE = _TABLE + np.array([2.0, 0.0, 0.0, 0.0])  # starting at 2 s
+
+
 @pytest.mark.parametrize("reference", [
-    Circle(np.zeros(2), 1.0, 1.0, 4.0),
+    TableReference(_TABLE),
     MinimumJerk(np.zeros(3), np.ones(3), 0.0, 5.0, yaw=TravelYaw()),
-    Chain([quintic_join(0.0, np.zeros((3, 3)), 2.0, np.ones((3, 3))), Circle(np.zeros(2), 1.0, 1.0, 4.0, t0_s=2.0)]),
-], ids=["circle", "travel yaw", "chain into a circle"])
+    Circle(np.zeros(2), 1.0, 1.0, 4.0, yaw=TravelYaw()),
+    Chain([quintic_join(0.0, np.zeros((3, 3)), 2.0, np.ones((3, 3))), TableReference(_LATER_TABLE)]),
+], ids=["table", "travel yaw", "circle facing its travel", "chain into a table"])
 def test_a_reference_with_a_piece_the_programs_do_not_know_has_no_program(reference) -> None:
     assert reference_program(reference) is None
 
