@@ -41,33 +41,27 @@ ROW_OFFSET = 4  # where row_program's row is: after the leaf count, its offset, 
 ROW_PROGRAM_SIZE = ROW_OFFSET + SAMPLE_SIZE + 1  # one leaf, no ops, the row, no yaw
 
 
-def _yaw_spec(yaw: object, path_yaw_rad: float | None) -> list[float] | None:
-    """The yaw part of a leaf; ``path_yaw_rad`` is the constant a minimum-jerk segment's rows already carry."""
+def _yaw_spec(yaw: object) -> list[float] | None:
+    """The yaw part of a leaf (None for a profile without a compiled form)."""
     if isinstance(yaw, ConstantYaw):
         return [YAW_CONSTANT, float(yaw.yaw_rad)]
     if isinstance(yaw, LinearYaw):
-        T = yaw.tf_s - yaw.t0_s
-        if yaw.rate_rad_s is not None:
-            rate = yaw.rate_rad_s
-        else:
-            assert yaw.end_rad is not None
-            rate = (yaw.end_rad - yaw.start_rad) / T if T > 0.0 else 0.0
-        return [YAW_LINEAR, float(yaw.start_rad), float(rate), float(yaw.t0_s), float(yaw.tf_s)]
+        return [YAW_LINEAR, float(yaw.start_rad), float(yaw.turn_rate_rad_s), float(yaw.t0_s), float(yaw.tf_s)]
     return None
 
 
 def _leaf(ref: object) -> list[float] | None:
     if isinstance(ref, MinimumJerk):
-        yaw = [YAW_CONSTANT, float(ref.packed[8])] if ref.constant_yaw else _yaw_spec(ref.yaw, None)
+        yaw = [YAW_CONSTANT, float(ref.packed[8])] if ref.constant_yaw else _yaw_spec(ref.yaw)
         return None if yaw is None else [PATH_MIN_JERK, *ref.packed.tolist(), *yaw]
     if isinstance(ref, PiecewiseQuintic):
-        yaw = _yaw_spec(ref.yaw, None)
+        yaw = _yaw_spec(ref.yaw)
         if yaw is None:
             return None
         k = ref.coefficients.shape[0]
         return [PATH_QUINTIC, float(k), *ref.knots_s.tolist(), *ref.coefficients.reshape(-1).tolist(), *yaw]
     if type(ref) in (Circle, Lemniscate):  # exactly: a subclass may have another shape
-        yaw = _yaw_spec(ref.yaw, None)
+        yaw = _yaw_spec(ref.yaw)
         if yaw is None:
             return None
         circle = isinstance(ref, Circle)

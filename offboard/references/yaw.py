@@ -84,13 +84,18 @@ class LinearYaw(YawProfile):
     def bind(self, t0_s: float, tf_s: float, path_many: PathRows) -> LinearYaw:
         return LinearYaw(self.start_rad, self.end_rad, self.rate_rad_s, t0_s, tf_s)
 
+    @property
+    def turn_rate_rad_s(self) -> float:
+        """ψ̇_d inside the bound interval, rad/s (``rate_rad_s``, or the turn over the interval; 0 for none)."""
+        if self.rate_rad_s is not None:
+            return self.rate_rad_s
+        assert self.end_rad is not None
+        T = self.tf_s - self.t0_s
+        return (self.end_rad - self.start_rad) / T if T > 0.0 else 0.0
+
     def yaw_many(self, t_s: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         T = self.tf_s - self.t0_s
-        if self.rate_rad_s is not None:
-            rate = self.rate_rad_s
-        else:
-            assert self.end_rad is not None
-            rate = (self.end_rad - self.start_rad) / T if T > 0.0 else 0.0
+        rate = self.turn_rate_rad_s
         tc = np.clip(t_s, self.t0_s, self.tf_s)
         inside = (t_s >= self.t0_s) & (t_s <= self.tf_s) & (T > 0.0)
         return wrap_rad(self.start_rad + rate * (tc - self.t0_s)), np.where(inside, rate, 0.0)
