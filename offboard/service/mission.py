@@ -49,6 +49,7 @@ _ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
 STATE_TIMEOUT_S = 10.0
 JOIN_SPEED_M_S = 1.0  # peak speed of a rest-to-rest join (to the reference's start, or back into it)
 JOIN_MIN_S = 2.0  # the shortest join
+DISARM_TEXT_S = 5.0  # a vehicle message this recent when the disarm is seen is quoted as its reason
 START_WITHIN_M = 0.1  # trajectory_start config: a vehicle this close to the reference's start needs no join
 
 
@@ -187,18 +188,22 @@ class Mission:
         svc = self.svc
         if svc.armed:
             return
+        first_s = time.perf_counter()
         for attempt in range(1, svc.cfg.command_retries + 1):
+            asked_s = time.perf_counter()
             result = await svc.command_until(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda: svc.armed,
                                               "the vehicle armed")
             if result == _ACCEPTED:
                 await svc.until(lambda: svc.armed, 10.0, "the heartbeat to show the vehicle armed")
                 svc.say("armed")
                 return
+            said = svc.text_since(asked_s)
             svc.say(f"arming refused ({result_name(result)}, try {attempt}/{svc.cfg.command_retries})"
-                    + (f": {svc.last_text}" if svc.last_text else ""))
+                    + (f": {said}" if said else ""))
             await asyncio.sleep(1.0)
+        said = svc.text_since(first_s)
         raise ServiceError("arming refused; check the vehicle's pre-arm checks" +
-                           (f" (last message: {svc.last_text})" if svc.last_text else ""))
+                           (f" (last message: {said})" if said else ""))
 
     async def _engage_offboard(self) -> None:
         """ENGAGING: the law holds the vehicle where it is, and OFFBOARD is requested once the law's first
@@ -214,7 +219,9 @@ class Mission:
         sent = svc.law_setpoints_sent
         await self._start(lambda s: hover(s.position_m, yaw), Phase.ENGAGING)
         await svc.until(lambda: svc.law_setpoints_sent > sent, STATE_TIMEOUT_S, "the law's first setpoint")
+        first_s = time.perf_counter()
         for attempt in range(1, svc.cfg.offboard_retries + 1):
+            asked_s = time.perf_counter()
             result = await svc.command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
                                               lambda: svc.in_mode(request), request.name)
             if result == _ACCEPTED:
@@ -224,12 +231,14 @@ class Mission:
                 svc.commanded_mode = None
                 svc.say(f"{request.name} engaged")
                 return
+            said = svc.text_since(asked_s)
             svc.say(f"{request.name} refused ({result_name(result)}, try {attempt}/{svc.cfg.offboard_retries}):"
                     f" setpoints are streaming at up to {svc.cfg.max_rate_hz:g} Hz"
-                    + (f"; vehicle says: {svc.last_text}" if svc.last_text else "") + "; retrying in 1 s")
+                    + (f"; vehicle says: {said}" if said else "") + "; retrying in 1 s")
             await asyncio.sleep(1.0)
+        said = svc.text_since(first_s)
         raise ServiceError(f"{request.name} refused {svc.cfg.offboard_retries} times"
-                           + (f" (last vehicle message: {svc.last_text})" if svc.last_text else "")
+                           + (f" (last vehicle message: {said})" if said else "")
                            + "; is the setpoint stream reaching the vehicle?")
 
     async def _start(self, build: Callable[[StateSample], ReferenceBase], phase: Phase) -> float:
@@ -301,7 +310,8 @@ class Mission:
         """A vehicle that disarms in flight (PX4's land detector, a kill switch, a pilot) ends the flight."""
         svc = self.svc
         if not svc.armed:
-            said = f" (vehicle says: {svc.last_text})" if svc.last_text else ""
+            text = svc.text_since(time.perf_counter() - DISARM_TEXT_S)
+            said = f" (vehicle says: {text})" if text else ""
             raise ServiceError(f"the vehicle disarmed during the flight{said}")
 
     async def _raise_if_taken_by_pilot(self) -> None:

@@ -127,6 +127,7 @@ class OffboardService:
         self.streams = StreamRequests()
         self.tracking = TrackingErrors()
         self.last_text = ""
+        self.last_text_s = -math.inf  # perf_counter() at the receipt of last_text
         self.ignored_other_system = 0
         self.ignored_other_component = 0
         self.before_heartbeat = 0  # the vehicle's own messages before its heartbeat was seen (not rejections)
@@ -206,6 +207,12 @@ class OffboardService:
     def learning_allowed(self) -> bool:
         """Whether the networks learn at this step (derived: flying phase, fresh state, law working)."""
         return self.failsafe.learning_allowed(self.phase in FLYING_PHASES)
+
+    def text_since(self, since_s: float) -> str:
+        """The vehicle's last STATUSTEXT if it arrived at or after ``since_s`` (``time.perf_counter()``), else
+        "": what a refusal or a failure may quote as the vehicle's reason (an older message is about something
+        else)."""
+        return self.last_text if self.last_text_s >= since_s else ""
 
     def airborne(self) -> bool:
         """The vehicle is armed and flying (EXTENDED_SYS_STATE, or armed and above its local origin)."""
@@ -400,6 +407,7 @@ class OffboardService:
             self._check_waiters()
         elif mid == _ID_TEXT:
             self.last_text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            self.last_text_s = arrival
             self.failsafe.note_vehicle_text(self.last_text, arrival)
             self.say(f"vehicle: {self.last_text}")
         elif mid == _ID_PARAM:
@@ -772,11 +780,13 @@ class OffboardService:
         assert self.flavor is not None
         request = self.flavor.mode(action)
         self.commanded_mode = (request.custom_mode, why)
+        asked_s = time.perf_counter()
         result = await self.command_until(mavlink2.MAV_CMD_DO_SET_MODE, request.params,
                                            lambda: self.in_mode(request), request.name)
         if result != _ACCEPTED:
+            said = self.text_since(asked_s)
             raise ServiceError(f"{request.name} refused ({result_name(result)})"
-                               + (f"; vehicle says: {self.last_text}" if self.last_text else ""))
+                               + (f"; vehicle says: {said}" if said else ""))
 
     async def read_param(self, name: str, timeout_s: float = 2.0, tries: int = 3) -> float:
         """PARAM_REQUEST_READ → the value (retried ``tries`` times)."""

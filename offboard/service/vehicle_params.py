@@ -9,6 +9,7 @@ parameter.
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -42,9 +43,11 @@ async def set_vehicle_params(svc: OffboardService) -> dict[str, float]:
         return {}
     now: dict[str, float] = {}
     for name, value in svc.vehicle_params.items():
+        asked_s = time.perf_counter()
         echoed = await svc.write_param(name, value, PARAM_TIMEOUT_S, PARAM_TRIES)
         if not echo_matches(value, echoed):
-            said = f" (vehicle says: {svc.last_text})" if svc.last_text else ""
+            text = svc.text_since(asked_s)
+            said = f" (vehicle says: {text})" if text else ""
             raise ServiceError(f"PARAM_SET {name} = {value:g} refused: the vehicle kept {echoed:g}{said}")
         now[name] = echoed
     svc.say("vehicle parameters set: " + ", ".join(f"{k} = {v:.4g}" for k, v in now.items()))

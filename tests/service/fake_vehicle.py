@@ -31,6 +31,7 @@ class FakePx4:
         self.mode = POSCTL
         self.armed = False
         self.refuse_offboard = 0
+        self.refusal_text = ""  # a STATUSTEXT sent with each OFFBOARD refusal (as PX4's commander says why)
         self.drop_mode_acks = False     # switch modes but never acknowledge DO_SET_MODE (ACKs lost)
         self.ignore_modes: set[int] = set()  # DO_SET_MODE to these: neither switched nor acknowledged (lost)
         self.publish = True
@@ -62,6 +63,11 @@ class FakePx4:
     def _later(self, delay: float, fn) -> None:
         self._timers = [t for t in self._timers if not t.cancelled()]
         self._timers.append(asyncio.get_running_loop().call_later(delay, fn))
+
+    def text(self, text: str) -> None:
+        """A STATUSTEXT to the service."""
+        if self.link is not None:
+            self.link.send(mavlink2.MAVLink_statustext_message(mavlink2.MAV_SEVERITY_WARNING, text.encode()))
 
     def _heartbeat(self) -> None:
         base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
@@ -111,6 +117,8 @@ class FakePx4:
                     fresh = time.monotonic() - self.last_setpoint_wall < 0.5
                     if self.refuse_offboard > 0 or not fresh:
                         self.refuse_offboard = max(0, self.refuse_offboard - 1)
+                        if self.refusal_text:
+                            self.text(self.refusal_text)
                         self._ack(msg.command, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED)
                         return
                 self.mode = custom

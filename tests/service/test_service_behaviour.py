@@ -137,6 +137,32 @@ def test_offboard_refused_every_time_fails_cleanly(make_controller) -> None:
     assert not result.ok and "OFFBOARD refused 2 times" in result.message
 
 
+def test_an_offboard_refusal_quotes_the_vehicle_message_sent_with_it_not_an_older_one(make_controller) -> None:
+    def refused(refusal_text: str) -> str:
+        service = new_service(quick_config(offboard_retries=2), make_controller)
+        fake = FakePx4()
+        fake.refuse_offboard = 10
+        fake.refusal_text = refusal_text
+
+        async def main():
+            await _started(service, fake)
+            fake.text("Takeoff detected")  # long before the request, about something else
+            assert await until(lambda: service.last_text == "Takeoff detected")
+            result = await service.fly()
+            await service.close()
+            await fake.stop()
+            return result
+
+        result = run(main())
+        assert not result.ok
+        return result.message
+
+    assert refused("") == "OFFBOARD refused 2 times; is the setpoint stream reaching the vehicle?"
+    assert refused("Offboard not available: no setpoints") == (
+        "OFFBOARD refused 2 times (last vehicle message: Offboard not available: no setpoints); is the setpoint "
+        "stream reaching the vehicle?")
+
+
 def test_other_systems_are_ignored_and_counted(make_controller) -> None:
     service = new_service(quick_config(), make_controller)
     ours, other = FakePx4(system_id=1), FakePx4(system_id=2)
