@@ -218,11 +218,6 @@ def _client_command(client: str, port: int, duration_s: float, setup_timeout_s: 
     raise ValueError(f"unknown client {client!r}")
 
 
-async def measure(client: str, rate_hz: float, duration_s: float, setup_timeout_s: float = 90.0) -> Row:
-    """Run ``client`` alone against the stimulus at ``rate_hz`` for ``duration_s`` of measurement."""
-    return (await measure_together((client,), rate_hz, duration_s, setup_timeout_s))[0]
-
-
 async def measure_together(clients: tuple[str, ...], rate_hz: float, duration_s: float,
                            setup_timeout_s: float = 90.0) -> list[Row]:
     """Run ``clients`` side by side, each with its own stimulus at ``rate_hz``, the streams ``1/n`` of a period
@@ -280,8 +275,7 @@ async def measure_together(clients: tuple[str, ...], rate_hz: float, duration_s:
                 with csv_path.open() as f:
                     row.internal_us = [float(r["latency_us"]) for r in csv.DictReader(f)
                                        if r["phase"] == "trajectory"]
-            shutil.rmtree(log_dir, ignore_errors=True)
-    for _, log_dir in commands:  # a client that never started its stimulus
+    for _, log_dir in commands:
         if log_dir is not None:
             shutil.rmtree(log_dir, ignore_errors=True)
     return rows

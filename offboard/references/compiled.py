@@ -52,7 +52,7 @@ def _yaw_spec(yaw: object) -> list[float] | None:
 
 def _leaf(ref: object) -> list[float] | None:
     if isinstance(ref, MinimumJerk):
-        yaw = [YAW_CONSTANT, float(ref.packed[8])] if ref.constant_yaw else _yaw_spec(ref.yaw)
+        yaw = _yaw_spec(ref.yaw)
         return None if yaw is None else [PATH_MIN_JERK, *ref.packed.tolist(), *yaw]
     if isinstance(ref, PiecewiseQuintic):
         yaw = _yaw_spec(ref.yaw)
@@ -109,11 +109,10 @@ def reference_program(reference: object) -> np.ndarray | None:
     return np.array([float(len(leaves)), *offsets, *body])
 
 
-def row_program(out: np.ndarray | None = None) -> np.ndarray:
-    """A program whose every sample is one row: fill ``program[ROW_OFFSET:ROW_OFFSET + SAMPLE_SIZE]`` with a
-    ``sample_many`` row (for a reference :func:`reference_program` cannot compile). ``out``: (ROW_PROGRAM_SIZE,)
-    to fill, else a new array."""
-    program = np.zeros(ROW_PROGRAM_SIZE) if out is None else out
+def row_program() -> np.ndarray:
+    """A (ROW_PROGRAM_SIZE,) program whose every sample is one row: fill ``program[ROW_OFFSET:ROW_OFFSET +
+    SAMPLE_SIZE]`` with a ``sample_many`` row (for a reference :func:`reference_program` cannot compile)."""
+    program = np.zeros(ROW_PROGRAM_SIZE)
     program[0] = 1.0  # one leaf
     program[1] = 2.0  # at 2
     program[2] = 0.0  # no ops
@@ -124,6 +123,7 @@ def row_program(out: np.ndarray | None = None) -> np.ndarray:
 
 @njit(cache=True)
 def _wrap_rad(a: float) -> float:
+    """``offboard.references.yaw.wrap_rad`` at one angle (rad), the same arithmetic."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
