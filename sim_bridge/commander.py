@@ -13,6 +13,7 @@ HEARTBEAT announcing a change) are appended to the owner's outbox list.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
@@ -20,14 +21,13 @@ from enum import Enum
 from pymavlink.dialects.v20 import common as mav
 
 from sim_bridge import telemetry as tm
+from sim_bridge.land_detector import Hysteresis, LandDetector, LandDetectorInput
 from sim_bridge.params import ParamStore
 from sim_bridge.px4 import Mode
 
 log = logging.getLogger("sim_bridge")
 
 Message = mav.MAVLink_message
-
-LANDED_CONFIRM_S = 0.3
 
 
 class Event(Enum):
@@ -133,7 +133,9 @@ class Commander:
         self.armed_since_s = 0.0
         self.has_flown = False
         self.landed = True
-        self._ground_s = LANDED_CONFIRM_S
+        self.detector = LandDetector(params)
+        self._roll_failure = Hysteresis(False)
+        self._pitch_failure = Hysteresis(False)
         self._landed_since_s = 0.0
         self.last_setpoint_s = float("-inf")
         self.offboard_loss_events = 0
@@ -142,6 +144,7 @@ class Commander:
         # OFFBOARD (its STATUSTEXT, the loss timeout and the action parameter); "" when none.
         self.disarm_reason = ""
         self.failsafe_reason = ""
+        self.crashed = ""  # the vehicle crashed: disarmed, and arming is refused from then on
 
     def start_airborne(self, mode: Mode) -> None:
         """Armed, flown, in the air, in ``mode``; the estimator long initialized (no messages, no hooks)."""
@@ -151,7 +154,7 @@ class Commander:
         self.armed = True
         self.has_flown = True
         self.landed = False
-        self._ground_s = 0.0
+        self.detector.start_in_air()
 
     # ------------------------------------------------------------------------------------------ status
 
@@ -202,6 +205,9 @@ class Commander:
         """PX4's arming rules (pre-arm checks unless forced); returns the MAV_RESULT."""
         if self.armed:
             return mav.MAV_RESULT_ACCEPTED
+        if self.crashed:
+            self.text(mav.MAV_SEVERITY_CRITICAL, "Arming denied: vehicle crashed")
+            return mav.MAV_RESULT_DENIED
         if not force:
             reason = None
             if not self.position_valid:
@@ -230,16 +236,23 @@ class Commander:
         """
         if not self.armed:
             return mav.MAV_RESULT_ACCEPTED
-        if not (force or self.landed):
+        if not (force or self.landed or self.detector.maybe_landed):
             self.text(mav.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
         self.armed = False
+        self.has_flown = False
         self.disarm_reason = f"{reason} ({rule})" if rule else reason
         self.text(mav.MAV_SEVERITY_INFO, reason)
         self._outbox.append(self.heartbeat())
         if self.mode not in ARMABLE_MODES:  # PX4: back to the last mode it can arm in
             self.enter(self.last_armable_mode)
         return mav.MAV_RESULT_ACCEPTED
+
+    def crash(self, reason: str) -> None:
+        """The vehicle crashed: disarm at once (its motors stop) and refuse arming from now on."""
+        self.crashed = reason
+        self.disarm(force=True, reason="Disarmed: vehicle crashed")
+        self.disarm_reason = reason
 
     def set_mode(self, mode: Mode) -> int:
         """Request a mode as DO_SET_MODE would; returns the MAV_RESULT."""
@@ -295,32 +308,47 @@ class Commander:
         if after is not None:
             self.disarm(force=True, reason="Offboard lost: " + after, rule=f"COM_OBL_RC_ACT = {action}")
 
-    def land_detector(self, dt_s: float, on_ground: bool, vertical_speed_m_s: float, ground_contact: bool) -> None:
-        """PX4's land detector (on the ground, nearly still for LANDED_CONFIRM_S) and the auto-disarms."""
-        if on_ground and abs(vertical_speed_m_s) < 0.3:
-            self._ground_s += dt_s
-        else:
-            self._ground_s = 0.0
+    def land_detector(self, u: LandDetectorInput, ground_contact: bool) -> None:
+        """PX4's land detector (:mod:`sim_bridge.land_detector`), takeoff and landing detection and the
+        auto-disarms: COM_DISARM_PRFLT s after arming without a detected takeoff (a timer from arming),
+        COM_DISARM_LAND s landed after one. Without ``ground_contact`` (free space) an armed vehicle is never
+        landed."""
+        self.detector.update(self.time_s, u)
         was = self.landed
-        self.landed = self._ground_s >= LANDED_CONFIRM_S - 1e-9 or (
-            not ground_contact and not self.armed and self.landed)
-        if not ground_contact and self.armed:
-            self.landed = False
+        self.landed = self.detector.landed and (ground_contact or not self.armed)
+        if self.armed and was and not self.landed:
+            self.has_flown = True
+            self.text(mav.MAV_SEVERITY_INFO, "Takeoff detected")
         if self.landed and not was:
             self._landed_since_s = self.time_s
             if self.armed:
                 self.text(mav.MAV_SEVERITY_INFO, "Landing detected")
-        if self.armed and not self.landed:
-            self.has_flown = True
-        if not self.armed or not self.landed:
+        if not self.armed:
             return
         if self.has_flown:
             t = self.params["COM_DISARM_LAND"]
-            if t >= 0.0 and self.time_s - self._landed_since_s >= t:
-                self.disarm(reason="Disarmed by landing",
-                            rule=f"auto-disarm: landed for {t:g} s, COM_DISARM_LAND")
+            if self.landed and t > 0.0 and self.time_s - self._landed_since_s >= t - 1e-9:
+                self.disarm(reason="Disarmed by landing", rule=f"auto-disarm: landed for {t:g} s, COM_DISARM_LAND")
         else:
             t = self.params["COM_DISARM_PRFLT"]
-            if t > 0.0 and self.time_s - self.armed_since_s >= t:
+            if t > 0.0 and self.time_s - self.armed_since_s >= t - 1e-9:
                 self.disarm(reason="Disarmed by auto preflight disarming",
                             rule=f"auto-disarm: armed for {t:g} s without a takeoff, COM_DISARM_PRFLT")
+
+    def failure_detector(self, roll_rad: float, pitch_rad: float) -> None:
+        """PX4's attitude failure detector: roll beyond FD_FAIL_R (or pitch beyond FD_FAIL_P) for FD_FAIL_R_TTRI
+        (FD_FAIL_P_TTRI) s is a critical failure; within COM_LKDOWN_TKO + COM_SPOOLUP_TIME s of arming it disarms
+        the vehicle (PX4's failsafe; later, with PX4's default CBRK_FLIGHTTERM, nothing happens)."""
+        p = self.params
+        roll_max, pitch_max = p["FD_FAIL_R"], p["FD_FAIL_P"]
+        roll_bad = roll_max > 0 and abs(roll_rad) > math.radians(roll_max)
+        pitch_bad = pitch_max > 0 and abs(pitch_rad) > math.radians(pitch_max)
+        self._roll_failure.delay_s = p["FD_FAIL_R_TTRI"]
+        self._pitch_failure.delay_s = p["FD_FAIL_P_TTRI"]
+        failed = self._roll_failure.update(roll_bad, self.time_s) | self._pitch_failure.update(pitch_bad, self.time_s)
+        window = p["COM_LKDOWN_TKO"] + p["COM_SPOOLUP_TIME"]
+        if failed and self.armed and self.time_s - self.armed_since_s < window:
+            axis = "roll" if self._roll_failure.state else "pitch"
+            self.text(mav.MAV_SEVERITY_CRITICAL, "Failsafe activated")
+            self.disarm(force=True, reason="Disarmed by failsafe",
+                        rule=f"attitude failure ({axis}) within {window:g} s of arming, FD_FAIL_R/P")

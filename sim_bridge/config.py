@@ -16,7 +16,7 @@ import numpy as np
 
 from offboard.config import read_paper_plant
 from offboard.configtools import ConfigError, Section, load_yaml
-from offboard.dynamics import paper_plant, rigid_body
+from offboard.dynamics import ground, paper_plant, rigid_body
 from sim_bridge import wire
 from sim_bridge.estimator import EstimatorConfig
 from sim_bridge.mixer import QuadXGeometry
@@ -75,6 +75,13 @@ DEFAULT_STREAMS_HZ: dict[str, float] = LINK_MODE_STREAMS_HZ["onboard"]
 START_STATES = ("ground", "airborne")
 START_MODES = ("position", "hold")
 MAX_START_ALTITUDE_M = 10_000.0
+# The rigid body's landing gear, from its arm length when not given: feet under the arms' inner part, 0.6 arm from
+# the centre along each body axis, 0.4 arm below the centre of mass (the x500-like vehicle: 0.15 m and 0.1 m).
+GEAR_HALF_SPAN_PER_ARM = 0.6
+GEAR_HEIGHT_PER_ARM = 0.4
+# Leaning this far while touching the ground is a crash: with its feet 0.15 m out and 0.1 m down the default
+# vehicle's propellers touch the ground at about 13° on two feet, and it falls over past about 56°.
+DEFAULT_CRASH_TILT_DEG = 30.0
 
 
 @dataclass(frozen=True)
@@ -154,6 +161,8 @@ class PlantConfig:
     physics_dt_s: float = 0.0  # the rigid body's RK4 step (dt_s / physics_dt_s steps per vehicle step)
     mixer: QuadXGeometry | None = None  # quad-X allocation to four motors (None: torques straight to the plant)
     thrust_curve_factor: float = 0.0  # the motors' true thrust curve (PX4's THR_MDL_FAC model)
+    gear: ground.GearParams | None = None  # the rigid body's landing gear on the ground (None: no ground contact)
+    crash_tilt_rad: float = math.radians(DEFAULT_CRASH_TILT_DEG)  # leaning this far on the ground is a crash
 
 
 @dataclass(frozen=True)
@@ -246,7 +255,7 @@ def parse_sim_config(data: dict[str, Any], source: str) -> SimConfig:
 def _plant(s: Section) -> PlantConfig:
     model = s.string("model", "rigid_body", choices=("rigid_body", "paper"))
     dt = s.number("dt_s", 0.004 if model == "rigid_body" else 0.01, positive=True, max_value=0.1)
-    ground = s.boolean("ground_contact", True)
+    contact = s.boolean("ground_contact", True)
     p0 = s.vector("initial_position_ned_m", 3, [0.0, 0.0, 0.0])
     yaw0 = s.number("initial_yaw_rad", 0.0, min_value=-math.pi, max_value=math.pi)
     rb = s.section("rigid_body")
@@ -283,6 +292,7 @@ def _plant(s: Section) -> PlantConfig:
     if mixer_kind == "quad_x" and model != "rigid_body":
         raise s.error("mixer", "quad_x needs model rigid_body (the paper's plant takes generalized torques)")
     mixer = QuadXGeometry(arm_m, moment_ratio_m, max_thrust) if mixer_kind == "quad_x" else None
+    gear, crash_tilt = _ground(s.section("ground"), model, contact, rb_params, arm_m)
     physics_dt = s.number("physics_dt_s", min(0.001, dt) if model == "rigid_body" else dt, positive=True,
                           max_value=dt)
     if model == "paper" and physics_dt != dt:
@@ -305,8 +315,25 @@ def _plant(s: Section) -> PlantConfig:
     )
     w.close()
     s.close()
-    return PlantConfig(model, dt, ground, p0, yaw0, VehicleLimits(max_thrust, max_torque), nominal, rb_params,
-                       pp, wind, physics_dt, mixer, thrust_curve)
+    return PlantConfig(model, dt, contact, p0, yaw0, VehicleLimits(max_thrust, max_torque), nominal, rb_params,
+                       pp, wind, physics_dt, mixer, thrust_curve, gear, crash_tilt)
+
+
+def _ground(g: Section, model: str, contact: bool, rb: rigid_body.RigidBodyParams,
+            arm_m: float) -> tuple[ground.GearParams | None, float]:
+    """``plant.ground``: the rigid body's landing gear (feet, stiffness, damping, friction) and the crash tilt."""
+    half_span = g.number("gear_half_span_m", GEAR_HALF_SPAN_PER_ARM * arm_m, positive=True)
+    height = g.number("gear_height_m", GEAR_HEIGHT_PER_ARM * arm_m, positive=True)
+    compression = g.number("static_compression_m", ground.STATIC_COMPRESSION_M, positive=True, max_value=0.1)
+    damping = g.number("damping_ratio", 0.7, min_value=0.0, max_value=5.0)
+    friction = g.number("friction_coefficient", 0.6, min_value=0.0, max_value=5.0)
+    crash_tilt = g.number("crash_tilt_deg", DEFAULT_CRASH_TILT_DEG, positive=True, max_value=90.0)
+    g.close()
+    if model != "rigid_body" or not contact:
+        return None, math.radians(crash_tilt)
+    gear = ground.gear_params(rb.mass_kg, rb.gravity_m_s2, half_span, height, damping_ratio=damping,
+                              friction=friction, static_compression_m=compression)
+    return gear, math.radians(crash_tilt)
 
 
 def _nonneg(s: Section, name: str, default: np.ndarray) -> np.ndarray:
@@ -505,4 +532,4 @@ def build_plant(pc: PlantConfig, airborne_altitude_m: float | None = None) -> Pl
     if airborne_altitude_m is not None:
         x0[13] = min(pc.rigid_body.mass_kg * pc.rigid_body.gravity_m_s2, pc.limits.max_thrust_n)  # motor thrust
     return RigidBodyPlant(pc.rigid_body, pc.limits, pc.nominal, pc.wind, x0, ground_contact=pc.ground_contact,
-                          physics_dt_s=pc.physics_dt_s, clip_torque=pc.mixer is None)
+                          physics_dt_s=pc.physics_dt_s, clip_torque=pc.mixer is None, gear=pc.gear)

@@ -178,6 +178,7 @@ class PositionController:
     def reset(self) -> None:
         self.vel_integral = np.zeros(3)
         self.acc_sp = np.zeros(3)
+        self.vel_sp = np.zeros(3)  # the last step's velocity setpoint (NED, m/s)
 
     def update(self, sp: PositionSetpoint, position_ned_m: np.ndarray, velocity_ned_m_s: np.ndarray,
                dt_s: float) -> tuple[np.ndarray, float]:
@@ -190,7 +191,10 @@ class PositionController:
         vxy = math.hypot(vel_sp[0], vel_sp[1])
         if vxy > g.xy_vel_max:
             vel_sp[:2] *= g.xy_vel_max / vxy
-        vel_sp[2] = min(max(vel_sp[2], -g.z_vel_max_up), g.z_vel_max_dn)
+        # PX4's constrain(v, -up, down): the lower bound wins when the takeoff ramp's negative upward limit
+        # (a forced descent: zero thrust on the ground) is above the downward one
+        vel_sp[2] = -g.z_vel_max_up if vel_sp[2] < -g.z_vel_max_up else min(vel_sp[2], g.z_vel_max_dn)
+        self.vel_sp = vel_sp
         err = vel_sp - velocity_ned_m_s
         kv = np.array([g.xy_vel_p, g.xy_vel_p, g.z_vel_p])
         ki = np.array([g.xy_vel_i, g.xy_vel_i, g.z_vel_i])

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,12 +37,23 @@ from sim_bridge.control import (
     px4_attitude_rates,
 )
 from sim_bridge.hover_thrust import HoverThrustEstimator
+from sim_bridge.land_detector import DESCENT_FACTOR
 from sim_bridge.params import ParamStore
 from sim_bridge.plants import NominalModel, TrueState, VehicleLimits
 from sim_bridge.px4 import Mode
 from sim_bridge.setpoints import ActuatorSetpoint, AttitudeSetpoint, Setpoint
+from sim_bridge.takeoff import WANT_TAKEOFF_ABOVE_M, WANT_TAKEOFF_CLIMB_M_S, TakeoffHandling
 
 _AXES = ("ROLL", "PITCH", "YAW")
+HTE_IN_AIR_M = 1.0  # PX4's hover thrust estimator runs once the vehicle is this far above the ground
+
+
+class GroundState(NamedTuple):
+    """The land detector's states as the loops read them."""
+
+    ground_contact: bool
+    maybe_landed: bool
+    landed: bool
 _INT_LIM = ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM")
 
 
@@ -146,13 +158,23 @@ class InnerLoops:
                                         params["HTE_ACC_GATE"])
         self.hover_thrust = params["MPC_THR_HOVER"]
         self.hold_sp: PositionSetpoint | None = None
-        self.takeoff_alt_d_m = 0.0
+        self.takeoff = TakeoffHandling()
+        self.takeoff_alt_d_m = 0.0  # the takeoff's altitude (NED down, m) and how far it climbs (m)
+        self.takeoff_climb_m = 0.0
+        self._hte_in_air = False
+        self.climb_rate_controlled = False  # the last step controlled the vertical speed (a position mode)
+        self.descending = False  # ... and asked for a descent (the land detector's "in descend")
         self.q_sp = np.array([1.0, 0.0, 0.0, 0.0])
         self.rate_sp = np.zeros(3)
         self.thrust_sp = 0.0
         self.torque_sp = np.zeros(3)  # normalized, the rate loop's output
         self.unallocated = np.zeros(4)
         self._last_sample_time_s = -math.inf
+
+    def start_in_air(self) -> None:
+        """A vehicle that starts flying: past its takeoff, its hover thrust estimator running."""
+        self.takeoff.start_in_air()
+        self._hte_in_air = True
 
     def reset(self) -> None:
         """Forget integrators, filters and the hold point (arming, a new kind of setpoint)."""
@@ -205,13 +227,16 @@ class InnerLoops:
 
     # ------------------------------------------------------------------------------------------ modes
 
-    def on_enter(self, mode: Mode, estimate: TrueState, home_ned_m: np.ndarray | None) -> None:
-        """A new mode: a new hold point; a takeoff climbs MIS_TAKEOFF_ALT above home (never down)."""
+    def on_enter(self, mode: Mode) -> None:
+        """A new mode: a new hold point (the takeoff's altitude is set by the vehicle: ``set_takeoff``)."""
         self.hold_sp = None
-        if mode is Mode.AUTO_TAKEOFF:
-            ground_d = home_ned_m[2] if home_ned_m is not None else estimate.position_ned_m[2]
-            self.takeoff_alt_d_m = min(ground_d - self.params["MIS_TAKEOFF_ALT"], estimate.position_ned_m[2])
         self.pos_ctrl.reset()
+
+    def set_takeoff(self, altitude_d_m: float, estimate: TrueState) -> None:
+        """The takeoff climbs to ``altitude_d_m`` (NED down, m) above where the vehicle is."""
+        self.takeoff_alt_d_m = float(altitude_d_m)
+        self.takeoff_climb_m = float(estimate.position_ned_m[2]) - self.takeoff_alt_d_m
+        self.hold_sp = None
 
     def on_new_setpoint_kind(self) -> None:
         self.rate_ctrl.reset()
@@ -225,69 +250,124 @@ class InnerLoops:
 
     # ------------------------------------------------------------------------------------------ step
 
-    def update(self, mode: Mode, armed: bool, landed: bool, sp: Setpoint | None, e: TrueState, imu: TrueState,
-               dt: float, sample_time_s: float) -> tuple[float, np.ndarray]:
+    def update(self, mode: Mode, armed: bool, ground: GroundState, sp: Setpoint | None, e: TrueState,
+               imu: TrueState, dt: float, sample_time_s: float, time_s: float,
+               home_ned_m: np.ndarray | None) -> tuple[float, np.ndarray]:
         """Thrust (N) and body torque (N·m) the motors give this step.
 
-        ``e`` is the estimator's latest sample (of time ``sample_time_s``), ``imu`` the current attitude and rates.
+        ``e`` is the estimator's latest sample (of time ``sample_time_s``), ``imu`` the current attitude and rates,
+        ``ground`` the land detector's states; ``time_s`` the vehicle's time, ``home_ned_m`` its home (None before
+        the estimator has one).
         """
-        self._hover_thrust_estimate(armed, landed, e, sample_time_s)
+        self._hover_thrust_estimate(armed, ground.landed, e, sample_time_s, home_ned_m)
+        self.climb_rate_controlled = False
+        self.descending = False
+        # PX4's rate controller holds its integrator while maybe landed or landed.
+        on_ground = ground.landed or ground.maybe_landed
         if not armed:
             self.rate_ctrl.reset()
             self.pos_ctrl.reset()
+            self.takeoff.update(time_s, False, ground.landed, False, 0.0, 0.0, dt)
             self.thrust_sp = 0.0
             self.torque_sp = np.zeros(3)
             return 0.0, np.zeros(3)
+        if mode is Mode.OFFBOARD and isinstance(sp, (ActuatorSetpoint, AttitudeSetpoint)):
+            # PX4: without position control the takeoff handling is skipped (flight once armed)
+            self.takeoff.start_in_air()
         if mode is Mode.OFFBOARD and isinstance(sp, ActuatorSetpoint):
             return self._actuators(sp)
         if mode is Mode.OFFBOARD and isinstance(sp, AttitudeSetpoint):
             thrust = sp.thrust
             if sp.q_ned_frd is not None:
                 self.q_sp = sp.q_ned_frd
-                return self._attitude_rates(sp.q_ned_frd, sp.yaw_rate_rad_s, thrust, imu, landed, dt)
+                return self._attitude_rates(sp.q_ned_frd, sp.yaw_rate_rad_s, thrust, imu, on_ground, dt)
             else:
                 lim = self.attitude_gains().max_rate_rad_s
                 rate_sp = np.clip(sp.rates_frd_rad_s, -lim, lim)
-            return self._rates(rate_sp, thrust, imu, landed, dt)
-        if mode is Mode.OFFBOARD and isinstance(sp, PositionSetpoint):
-            pos_sp = sp
-        elif mode in (Mode.AUTO_LOITER, Mode.POSCTL, Mode.OFFBOARD):
-            if landed:
-                return self._idle()
-            pos_sp = self._hold_setpoint(e)
-        elif mode is Mode.AUTO_LAND:
-            if landed:
-                return self._idle()
-            h = self._hold_setpoint(e)
-            v_land = self.params["MPC_LAND_SPEED"]
-            pos_sp = PositionSetpoint(np.array([h.position_ned_m[0], h.position_ned_m[1], math.nan]),
-                                      np.array([0.0, 0.0, v_land]), np.full(3, math.nan), h.yaw_rad)
-        else:  # AUTO_TAKEOFF
-            h = self._hold_setpoint(e)
-            target = np.array([h.position_ned_m[0], h.position_ned_m[1], self.takeoff_alt_d_m])
-            if abs(e.position_ned_m[2] - self.takeoff_alt_d_m) < 0.15:
-                self._request_takeoff_done()
-                self.hold_sp = PositionSetpoint(target, np.zeros(3), np.full(3, math.nan), h.yaw_rad)
-            pos_sp = PositionSetpoint(target, np.zeros(3), np.full(3, math.nan), h.yaw_rad)
+            return self._rates(rate_sp, thrust, imu, on_ground, dt)
+        pos_sp = self._mode_setpoint(mode, sp, e, home_ned_m)
+        p = self.params
+        self.climb_rate_controlled = True
+        climb = -float(pos_sp.velocity_ned_m_s[2]) if math.isfinite(pos_sp.velocity_ned_m_s[2]) else 0.0
+        above = e.position_ned_m[2] - pos_sp.position_ned_m[2]  # NaN when the height is not controlled
+        want_takeoff = climb > WANT_TAKEOFF_CLIMB_M_S or (math.isfinite(above) and above > WANT_TAKEOFF_ABOVE_M)
+        self.takeoff.update(time_s, True, ground.landed, want_takeoff, p["COM_SPOOLUP_TIME"], p["MPC_TKO_RAMP_T"], dt)
+        # PX4's land detector: the mode's (flight task's) vertical speed setpoint asks for a descent
+        self.descending = -climb >= DESCENT_FACTOR * p["LNDMC_Z_VEL_MAX"]
         gains = self._position_gains()
+        desired_up = gains.z_vel_max_up
         if mode is Mode.AUTO_TAKEOFF:
-            gains.z_vel_max_up = min(gains.z_vel_max_up, self.params["MPC_TKO_SPEED"])
-        if not self._use_hte():
+            desired_up = min(desired_up, p["MPC_TKO_SPEED"])
+        gains.z_vel_max_up = min(self.takeoff.speed_up_limit_m_s(desired_up, gains.z_vel_p), gains.z_vel_max_up)
+        if not self.takeoff.flying:  # PX4: the landing tilt, no minimum thrust, the hover thrust parameter
+            gains.tilt_max_rad = min(gains.tilt_max_rad, math.radians(p["MPC_TILTMAX_LND"]))
+            gains.thr_min = 0.0
+            self.hover_thrust = gains.hover_thrust
+        elif not self._use_hte():
             self.hover_thrust = gains.hover_thrust
         gains.hover_thrust = self.hover_thrust
         self.pos_ctrl.gains = gains
-        if self._use_hte() and self.hte.valid:  # PX4: PositionControl::updateHoverThrust
+        if self.takeoff.not_taken_off or (self.takeoff.flying and ground.ground_contact):
+            # PX4: an empty setpoint with a large downward acceleration: level, zero thrust, integrators reset
+            self.pos_ctrl.reset()
+            self.hold_sp = None
+            level = wire.quat_from_euler_zyx(0.0, 0.0, yaw_of(imu))
+            self.q_sp = level
+            return self._attitude_rates(level, math.nan, 0.0, imu, on_ground, dt)
+        if self.takeoff.flying and self._use_hte() and self.hte.valid:  # PX4: PositionControl::updateHoverThrust
             self.pos_ctrl.update_hover_thrust(self.hte.hover_thrust)
             self.hover_thrust = self.pos_ctrl.gains.hover_thrust
         q_sp, thrust = self.pos_ctrl.update(pos_sp, e.position_ned_m, e.velocity_ned_m_s, dt)
+        if mode is Mode.AUTO_TAKEOFF and e.position_ned_m[2] < self.takeoff_alt_d_m + self._takeoff_acceptance_m():
+            self._request_takeoff_done()  # Hold (its entry forgets the hold point): at the takeoff's point
+            self.hold_sp = PositionSetpoint(pos_sp.position_ned_m.copy(), np.zeros(3), np.full(3, math.nan),
+                                            pos_sp.yaw_rad)
         self.q_sp = q_sp
-        return self._attitude_rates(q_sp, pos_sp.yaw_rate_rad_s, thrust, imu, landed, dt)
+        return self._attitude_rates(q_sp, pos_sp.yaw_rate_rad_s, thrust, imu, on_ground, dt)
+
+    def _mode_setpoint(self, mode: Mode, sp: Setpoint | None, e: TrueState,
+                       home_ned_m: np.ndarray | None) -> PositionSetpoint:
+        """The position setpoint the mode flies: offboard's, a hold, a landing descent or the takeoff climb."""
+        if mode is Mode.OFFBOARD and isinstance(sp, PositionSetpoint):
+            return sp
+        if mode is Mode.AUTO_LAND:
+            h = self._hold_setpoint(e)
+            return PositionSetpoint(np.array([h.position_ned_m[0], h.position_ned_m[1], math.nan]),
+                                    np.array([0.0, 0.0, self.land_speed_m_s(e, home_ned_m)]), np.full(3, math.nan),
+                                    h.yaw_rad)
+        if mode is Mode.AUTO_TAKEOFF:
+            h = self._hold_setpoint(e)
+            return PositionSetpoint(np.array([h.position_ned_m[0], h.position_ned_m[1], self.takeoff_alt_d_m]),
+                                    np.zeros(3), np.full(3, math.nan), h.yaw_rad)
+        return self._hold_setpoint(e)
+
+    def land_speed_m_s(self, e: TrueState, home_ned_m: np.ndarray | None) -> float:
+        """PX4's landing descent speed at the vehicle's height above home: MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1,
+        MPC_LAND_SPEED below MPC_LAND_ALT2, linear in between."""
+        p = self.params
+        ground_d = float(home_ned_m[2]) if home_ned_m is not None else 0.0
+        height = ground_d - float(e.position_ned_m[2])
+        alt1, alt2 = p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"]
+        slow, fast = p["MPC_LAND_SPEED"], p["MPC_Z_VEL_MAX_DN"]
+        if height <= alt2 or alt1 <= alt2:
+            return slow if height <= alt2 else fast
+        if height >= alt1:
+            return fast
+        return slow + (height - alt2) / (alt1 - alt2) * (fast - slow)
+
+    def _takeoff_acceptance_m(self) -> float:
+        """PX4's takeoff is done within NAV_MC_ALT_RAD of its altitude (half the climb when that is smaller)."""
+        return min(self.params["NAV_MC_ALT_RAD"], 0.5 * self.takeoff_climb_m) if self.takeoff_climb_m > 0.0 \
+            else self.params["NAV_MC_ALT_RAD"]
 
     def _use_hte(self) -> bool:
         return int(self.params["MPC_USE_HTE"]) == 1
 
-    def _hover_thrust_estimate(self, armed: bool, landed: bool, e: TrueState, sample_time_s: float) -> None:
-        """PX4's estimator runs on each new state sample while armed and in the air; reset while disarmed."""
+    def _hover_thrust_estimate(self, armed: bool, landed: bool, e: TrueState, sample_time_s: float,
+                               home_ned_m: np.ndarray | None) -> None:
+        """PX4's estimator runs on each new state sample while armed and in the air (not landed, and once more than
+        HTE_IN_AIR_M above the ground: the land detector's "not landed" comes before the feet leave it); reset while
+        disarmed."""
         if not armed:
             if self.hte.valid or self.hte.initial != self.params["MPC_THR_HOVER"]:
                 self.hte.initial = self.params["MPC_THR_HOVER"]
@@ -299,6 +379,10 @@ class InnerLoops:
         dt = sample_time_s - self._last_sample_time_s
         self._last_sample_time_s = sample_time_s
         if landed:
+            self._hte_in_air = False
+        elif home_ned_m is not None and float(home_ned_m[2]) - float(e.position_ned_m[2]) > HTE_IN_AIR_M:
+            self._hte_in_air = True
+        if not self._hte_in_air:
             self.hte.invalidate()
             return
         R = wire.rotation_from_quat(e.q_ned_frd)
@@ -307,14 +391,6 @@ class InnerLoops:
         thrust_up = thrust_allocated * R[2, 2]
         v = e.velocity_ned_m_s
         self.hte.update(sample_time_s, dt, acc_up, thrust_up, float(v[2]), math.hypot(v[0], v[1]))
-
-    def _idle(self) -> tuple[float, np.ndarray]:
-        self.rate_ctrl.reset()
-        self.pos_ctrl.reset()
-        self.thrust_sp = 0.0
-        self.torque_sp = np.zeros(3)
-        self.hold_sp = None
-        return 0.0, np.zeros(3)
 
     def _attitude_rates(self, q_sp: np.ndarray, yaw_rate_rad_s: float, thrust: float, imu: TrueState, landed: bool,
                         dt: float) -> tuple[float, np.ndarray]:
@@ -377,6 +453,7 @@ class InnerLoops:
     def _actuators(self, sp: ActuatorSetpoint) -> tuple[float, np.ndarray]:
         """An SI wrench from SET_ACTUATOR_CONTROL_TARGET: straight to the plant, or through the mixer."""
         if self.geometry is None:
+            self.thrust_sp = sp.thrust_n / self.limits.max_thrust_n
             return sp.thrust_n, sp.torque_frd_nm.copy()
         torque_norm = sp.torque_frd_nm / self._unit_wrench[:3]
         self.thrust_sp = sp.thrust_n / self.geometry.max_thrust_n

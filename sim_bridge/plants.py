@@ -5,10 +5,12 @@ in N along ``-z_frd`` and a body torque in N·m on FRD axes, both clipped to the
 report their true state in NED/FRD (:class:`TrueState`). Everything here is pure: no clocks, no sockets;
 randomness comes from seeded ``numpy.random.Generator`` objects owned by the plant.
 
-Ground: with ``ground_contact`` the ground is the plane ``down = 0`` (home altitude). A body that reaches
-it stops there: vertical and horizontal velocity and body rates are zeroed and roll/pitch are levelled
-(yaw kept), i.e. it rests on its landing gear. This is the emulator's addition; neither model has a
-ground of its own.
+Ground: with ``ground_contact`` the rigid body stands on its landing gear (``offboard.dynamics.ground``: four
+feet with spring-damper contact and Coulomb friction on the plane below the start position), so that it rests,
+tilts, slides and tips over as a vehicle on its gear does; :meth:`RigidBodyPlant.tilt_on_ground_rad` tells how
+far it leans while it touches the ground (the vehicle calls a tilt past ``plant.ground.crash_tilt_deg`` a crash).
+The paper's plant has no geometry: its ground is the plane ``up = 0``, where a body that reaches it stops
+(velocities and rates zeroed, roll and pitch levelled, yaw kept).
 """
 
 from __future__ import annotations
@@ -20,9 +22,14 @@ from typing import Protocol
 import numpy as np
 
 from offboard._jit import njit
-from offboard.dynamics import paper_plant, rigid_body
+from offboard.dynamics import ground, paper_plant, rigid_body
 from offboard.dynamics.rk4 import RK4_STAGES, rk4_combine, rk4_stage_state
 from sim_bridge import wire
+
+DEFAULT_GEAR_HALF_SPAN_M = 0.15  # the x500-like default: feet 0.3 m apart, 0.1 m below the centre of mass
+DEFAULT_GEAR_HEIGHT_M = 0.10
+NEAR_GROUND_M = 0.01  # a foot this close to the ground (plus a step's fall) is stepped with the contact's derivative
+ON_GROUND_M = 1e-4  # a foot at most this far above the ground touches it (on_ground)
 
 # Each plant step is one compiled call (clip, RK4 over ``offboard.dynamics.rk4``'s stages in their order,
 # ground, the derivative at the new state): calling the compiled derivative from Python four times costs
@@ -70,14 +77,15 @@ def _unpack_paper(a: np.ndarray) -> paper_plant.PaperPlantParams:
 def _rigid_body_step(
     x: np.ndarray, h_s: float, substeps: int, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
     constant_wind_ned_m_s: np.ndarray, gust_ned_m_s: np.ndarray, gust_draw: np.ndarray, gust_a: float,
-    gust_b: float, gusty: bool, packed_params: np.ndarray, ground_contact: bool, xdot_out: np.ndarray,
+    gust_b: float, gusty: bool, packed_params: np.ndarray, gear: np.ndarray, xdot_out: np.ndarray,
     torque_out: np.ndarray, specific_force_out: np.ndarray,
 ) -> np.ndarray:
     """``x_next`` of :meth:`RigidBodyPlant.step` (thrust already clipped): the gust advanced once
     (``gust = a gust + b draw`` when ``gusty``, in place), then ``substeps`` RK4 steps of ``h_s / substeps`` in the
-    wind ``constant + gust``, the ground after each; written in place: ``xdot_out`` (at ``x_next``),
-    ``torque_out`` (the clipped torque) and ``specific_force_out`` (m/s², FRD, at ``x_next``). Out-arguments
-    instead of returned arrays: each array handed back to Python costs about as much as a derivative
+    wind ``constant + gust``, on the landing gear ``gear`` (``offboard.dynamics.ground``'s packed parameters; an
+    empty array: no ground) when a foot may reach the ground within the step; written in place: ``xdot_out`` (at
+    ``x_next``), ``torque_out`` (the clipped torque) and ``specific_force_out`` (m/s², FRD, at ``x_next``).
+    Out-arguments instead of returned arrays: each array handed back to Python costs about as much as a derivative
     evaluation."""
     if gusty:
         for i in range(3):
@@ -88,15 +96,19 @@ def _rigid_body_step(
     p = _unpack_rigid_body(packed_params)
     torque = _clip_torque(torque_frd_nm, max_torque_nm)
     h = h_s / substeps
+    has_ground = gear.shape[0] > 0
+    near = False
     for _ in range(substeps):
-        x = rigid_body.rk4_step_held_input(x, h, thrust_n, torque, wind_ned_m_s, p)
-        if ground_contact and x[2] >= 0.0:
-            x[2] = 0.0
-            x[3:6] = 0.0
-            x[10:13] = 0.0
-            yaw = wire.euler_zyx_from_quat(x[6:10].copy())[2]
-            x[6:10] = wire.quat_from_euler_zyx(0.0, 0.0, yaw)
-    xdot = rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p)
+        # a foot within reach of the ground this step: the contact's derivative (the same where nothing touches)
+        near = has_ground and ground.deepest_foot_m(x, gear) + abs(x[5]) * h + NEAR_GROUND_M > 0.0
+        if near:
+            x = ground.rk4_step_on_gear(x, h, thrust_n, torque, wind_ned_m_s, p, gear)
+        else:
+            x = rigid_body.rk4_step_held_input(x, h, thrust_n, torque, wind_ned_m_s, p)
+    if near:
+        xdot = ground.derivative_on_gear(x, thrust_n, torque, wind_ned_m_s, p, gear)
+    else:
+        xdot = rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p)
     f = rigid_body.specific_force_frd(x, xdot, p.gravity_m_s2)
     xdot_out[:] = xdot
     torque_out[:] = torque
@@ -196,6 +208,8 @@ class Plant(Protocol):
 
     def on_ground(self) -> bool: ...
 
+    def tilt_on_ground_rad(self) -> float: ...
+
 
 class PaperPlant:
     """The paper's Lagrangian model (``offboard.dynamics.paper_plant``) in the paper frame, published in
@@ -249,6 +263,10 @@ class PaperPlant:
     def on_ground(self) -> bool:
         return self.ground_contact and self.x[2] <= 1e-9
 
+    def tilt_on_ground_rad(self) -> float:
+        """0: the paper's ground levels the body (it has no gear to tilt on)."""
+        return 0.0
+
     def true_state(self) -> TrueState:
         eta, eta_dot = self.x[6:9].copy(), self.x[9:12].copy()
         q = wire.quat_from_paper_angles(eta)
@@ -290,6 +308,7 @@ class RigidBodyPlant:
         ground_contact: bool = True,
         physics_dt_s: float | None = None,
         clip_torque: bool = True,
+        gear: ground.GearParams | None = None,
     ) -> None:
         self.params = params
         self.limits = limits
@@ -299,6 +318,11 @@ class RigidBodyPlant:
         # The torque limit applies to a commanded torque; behind a mixer the motors limit it (no clip here).
         self._torque_limit = limits.max_torque_nm if clip_torque else np.full(3, np.inf)
         self.ground_contact = ground_contact
+        if ground_contact and gear is None:
+            gear = ground.gear_params(params.mass_kg, params.gravity_m_s2, DEFAULT_GEAR_HALF_SPAN_M,
+                                      DEFAULT_GEAR_HEIGHT_M)
+        self.gear = gear if ground_contact else None
+        self._gear = ground.pack_gear(gear) if self.gear is not None else np.zeros(0)
         self.x = rigid_body.initial_state() if initial_state is None else np.array(initial_state, float)
         self.time_s = 0.0
         self._rng = np.random.default_rng(wind.seed)
@@ -337,25 +361,28 @@ class RigidBodyPlant:
             self._packed, self._packed_for = _pack_rigid_body(self.params), self.params
         self.x = _rigid_body_step(
             self.x, h_s, n, thrust, np.asarray(torque_frd_nm, dtype=float), self._torque_limit, self._constant_wind,
-            self._gust, draw, a, b, gusty, self._packed, self.ground_contact, self._last_xdot, self._torque_cmd,
-            self._f_frd,
+            self._gust, draw, a, b, gusty, self._packed, self._gear, self._last_xdot, self._torque_cmd, self._f_frd,
         )
         self._f_of = self.x
         self.time_s += h_s
         self._thrust_cmd = thrust
 
     def on_ground(self) -> bool:
-        return self.ground_contact and self.x[2] >= -1e-9
+        """A foot touches the ground (the truth, not what the land detector concludes)."""
+        return self.gear is not None and ground.deepest_foot_m(self.x, self._gear) > -ON_GROUND_M
+
+    def tilt_on_ground_rad(self) -> float:
+        """The body's tilt (rad, thrust axis from vertical) while a foot touches the ground; 0 in the air."""
+        if not self.on_ground():
+            return 0.0
+        qx, qy = float(self.x[7]), float(self.x[8])
+        return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
 
     def true_state(self) -> TrueState:
         if self._f_of is self.x:
             f = self._f_frd.copy()
         else:  # the state was set from outside since the last step
             f = rigid_body.specific_force_frd(self.x, self._last_xdot, self.params.gravity_m_s2)
-        if self.on_ground():  # at rest on the ground: a = 0, the accelerometer reads -g along the vertical
-            f = wire.rotation_from_quat(self.x[6:10].copy()).T @ np.array(
-                [0.0, 0.0, -self.params.gravity_m_s2]
-            )
         x = self.x.copy()  # one copy; the fields are disjoint views of it
         return TrueState(
             time_s=self.time_s,

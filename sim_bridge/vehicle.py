@@ -27,11 +27,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from sim_bridge import telemetry as tm
+from sim_bridge import wire
 from sim_bridge.commander import Commander, Event
 from sim_bridge.config import SimConfig
 from sim_bridge.control import PositionSetpoint
 from sim_bridge.estimator import Estimator
-from sim_bridge.inner_loops import InnerLoops, yaw_of
+from sim_bridge.inner_loops import GroundState, InnerLoops, yaw_of
+from sim_bridge.land_detector import LandDetectorInput
 from sim_bridge.params import ParamStore, decode_value, default_specs, encode_value
 from sim_bridge.plants import Plant, TrueState
 from sim_bridge.px4 import Mode, mode_from_main_sub, mode_name
@@ -109,6 +111,8 @@ class Vehicle:
                                 lambda: self.commander.fire(Event.TAKEOFF_ALTITUDE_REACHED))
         self.thrust_cmd_n = 0.0
         self.torque_cmd_nm = np.zeros(3)
+        self._takeoff_altitude_amsl_m = math.nan  # NAV_TAKEOFF's param7, read when the takeoff starts
+        self.crashed = ""  # why the vehicle crashed (it lies where it fell, disarmed, and cannot arm); "" if not
         self._gcs: tuple[int, int] | None = None
         if cfg.vehicle.airborne:
             self._start_airborne()
@@ -122,6 +126,7 @@ class Vehicle:
         self.commander.start_airborne(Mode.POSCTL if self.cfg.vehicle.start_mode == "position" else Mode.AUTO_LOITER)
         p = self.estimate.position_ned_m
         self.home_ned_m = np.array([p[0], p[1], 0.0])
+        self.loops.start_in_air()
 
     # ------------------------------------------------------------------------------------------ status
 
@@ -288,6 +293,8 @@ class Vehicle:
     def _on_arm(self) -> None:
         self.home_ned_m = self.estimate.position_ned_m.copy() if self.position_valid else self.home_ned_m
         self.loops.reset()
+        if self.mode is Mode.AUTO_TAKEOFF:  # PX4's navigator runs the takeoff once the vehicle is armed
+            self._activate_takeoff()
 
     def disarm(self, force: bool = False, reason: str = "Disarmed by external command") -> int:
         return self.commander.disarm(force, reason)
@@ -307,15 +314,47 @@ class Vehicle:
         return self.commander.set_mode(mode)
 
     def _on_enter(self, mode: Mode) -> None:
-        self.loops.on_enter(mode, self.estimate, self.home_ned_m)
+        self.loops.on_enter(mode)
+        if mode is Mode.AUTO_TAKEOFF and self.armed:
+            self._activate_takeoff()
 
     def _cmd_takeoff(self, p: list[float]) -> tuple[int, list[Message]]:
-        if not self.position_valid:
+        """PX4's MAV_CMD_NAV_TAKEOFF: param7 the altitude AMSL (NaN: MIS_TAKEOFF_ALT above the vehicle), read when
+        the takeoff starts; the mode changes even while disarmed (arming is a separate command)."""
+        if self.armed and not self.position_valid:
+            self._text(mav.MAV_SEVERITY_CRITICAL, "Switching to Takeoff is currently not available")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED, []
-        self.commander.fire(Event.TAKEOFF_COMMAND)
-        if math.isfinite(p[6]):  # AMSL altitude
-            self.loops.takeoff_alt_d_m = -(p[6] - self.cfg.vehicle.home.altitude_m)
+        self._takeoff_altitude_amsl_m = float(p[6])
+        if self.mode is Mode.AUTO_TAKEOFF:
+            if self.armed:
+                self._activate_takeoff()
+        else:
+            self.commander.fire(Event.TAKEOFF_COMMAND)
         return mav.MAV_RESULT_ACCEPTED, []
+
+    def altitude_amsl_m(self) -> float:
+        """The estimate's altitude above mean sea level (m): home's AMSL altitude is that of the local origin."""
+        return self.cfg.vehicle.home.altitude_m - float(self.estimate.position_ned_m[2])
+
+    def _activate_takeoff(self) -> None:
+        """PX4's ``Takeoff::set_takeoff_position``: the altitude asked (AMSL), at least MIS_TAKEOFF_ALT above the
+        vehicle (said so when raised by more than 0.1 m, or when none was asked), never below it."""
+        current = self.altitude_amsl_m()
+        minimum = current + self.params["MIS_TAKEOFF_ALT"]
+        asked = self._takeoff_altitude_amsl_m
+        if math.isfinite(asked):
+            if asked < minimum - 0.1:
+                self._text(mav.MAV_SEVERITY_CRITICAL,
+                           f"Using minimum takeoff altitude: {self.params['MIS_TAKEOFF_ALT']:.2f} m")
+            altitude = max(asked, minimum)
+        else:
+            altitude = minimum
+            self._text(mav.MAV_SEVERITY_INFO, f"Using minimum takeoff altitude: {self.params['MIS_TAKEOFF_ALT']:.2f} m")
+        if altitude < current:
+            altitude = current
+            self._text(mav.MAV_SEVERITY_INFO, "Already higher than takeoff altitude")
+        self._takeoff_altitude_amsl_m = math.nan
+        self.loops.set_takeoff(self.cfg.vehicle.home.altitude_m - altitude, self.estimate)
 
     def _cmd_land(self, p: list[float]) -> tuple[int, list[Message]]:
         if not self.position_valid:
@@ -421,11 +460,13 @@ class Vehicle:
         dt = self.dt_s
         c = self.commander
         c.offboard_watchdog()
-        thrust_n, torque = self.loops.update(c.mode, c.armed, c.landed, self.setpoint, self.estimate, self.imu, dt,
-                                             self.estimator.sample_time_s)
+        d = c.detector
+        ground = GroundState(d.ground_contact, d.maybe_landed, c.landed)
+        thrust_n, torque = self.loops.update(c.mode, c.armed, ground, self.setpoint, self.estimate, self.imu, dt,
+                                             self.estimator.sample_time_s, c.time_s, self.home_ned_m)
         self.thrust_cmd_n, self.torque_cmd_nm = thrust_n, torque
         ground_contact = self.cfg.plant.ground_contact
-        if c.armed or ground_contact or not c.landed:
+        if not self.crashed and (c.armed or ground_contact or not c.landed):
             self.plant.step(dt, thrust_n, torque)
         c.time_s = round((self.step_count + 1) * dt, 12)
         self.step_count += 1
@@ -437,13 +478,43 @@ class Vehicle:
                 f"the vehicle's physics diverged at t = {c.time_s:.3f} s (non-finite state; last command thrust "
                 f"{thrust_n:.3g} N, torque ({torque[0]:.3g}, {torque[1]:.3g}, {torque[2]:.3g}) N·m): the flight "
                 "is lost, the emulator's clock stops")
+        if not self.crashed and ground_contact:
+            tilt = self.plant.tilt_on_ground_rad()
+            if tilt > self.cfg.plant.crash_tilt_rad:
+                self._crash(f"tipped over on the ground: tilt {math.degrees(tilt):.0f}° > "
+                            f"{math.degrees(self.cfg.plant.crash_tilt_rad):g}° (plant.ground.crash_tilt_deg)")
         self.state_sample_ready = self.estimator.update(c.time_s, self.truth)
         self.imu = self.estimator.imu(self.truth)
-        c.land_detector(dt, self.plant.on_ground(), float(self.truth.velocity_ned_m_s[2]), ground_contact)
+        c.land_detector(self._land_detector_input(), ground_contact)
+        roll, pitch, _ = wire.euler_zyx_from_quat(self.imu.q_ned_frd)
+        c.failure_detector(float(roll), float(pitch))
         self._battery(dt)
         if self.home_ned_m is None and self.position_valid:
             self.home_ned_m = self.estimate.position_ned_m.copy()
             self._outbox.append(self._build("HOME_POSITION"))
+
+    def _land_detector_input(self) -> LandDetectorInput:
+        """What PX4's land detector reads: the estimate's speeds, the gyro, the accelerometer and the commanded
+        collective thrust, with the hover thrust the position controller uses."""
+        loops, e, imu = self.loops, self.estimate, self.imu
+        v = e.velocity_ned_m_s
+        w = imu.omega_frd_rad_s
+        f = imu.specific_force_frd_m_s2
+        hte_valid = int(self.params["MPC_USE_HTE"]) == 1 and loops.hte.valid
+        return LandDetectorInput(
+            armed=self.armed, thrust=float(loops.thrust_sp),
+            hover_thrust=float(loops.hte.hover_thrust if hte_valid else self.params["MPC_THR_HOVER"]),
+            hover_estimate_valid=hte_valid, climb_rate_controlled=loops.climb_rate_controlled,
+            descending=loops.descending, velocity_down_m_s=float(v[2]), speed_xy_m_s=math.hypot(v[0], v[1]),
+            rate_xy_rad_s=math.hypot(w[0], w[1]), specific_force_m_s2=math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2))
+
+    def _crash(self, why: str) -> None:
+        """The vehicle crashed (``why``): its motors stop, it disarms and lies where it fell (the plant is no longer
+        stepped) and it cannot be armed again, as a real vehicle after tipping over on its propellers."""
+        self.crashed = why
+        log.warning("sim_bridge: crash at t = %.3f s: %s", self.time_s, why)
+        self._text(mav.MAV_SEVERITY_EMERGENCY, "Crash: " + why)
+        self.commander.crash("Crash: " + why)
 
     def advance_to(self, time_s: float, max_steps: int = 10_000) -> int:
         """Step while a whole step fits before ``time_s``; returns the number of steps taken."""

@@ -75,7 +75,7 @@ async def test_mavsdk_discovers_arms_flies_offboard_holds_lands_and_sees_disarm(
             assert await first_matching(telemetry.subscribe_armed(), lambda a: not a, timeout_s=60.0) is False
             assert await first_matching(telemetry.subscribe_landed_state(),
                                         lambda s: s == LandedState.ON_GROUND)
-            assert emu.true_state().position_ned_m[2] == 0.0
+            assert abs(emu.true_state().position_ned_m[2]) < 0.003  # resting on its gear
             assert not emu.vehicle.armed
             c = emu.counters()
             assert c["rx_setpoints"] > 10

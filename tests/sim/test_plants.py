@@ -162,18 +162,20 @@ def test_rigid_body_torque_free_spin_conserves_angular_momentum_and_unit_quatern
     assert np.linalg.norm(s.q_ned_frd) == pytest.approx(1.0, abs=1e-12)
 
 
-def test_rigid_body_rests_on_ground_below_weight_and_climbs_above():
+def test_rigid_body_rests_on_its_gear_below_weight_and_climbs_above():
     p = no_drag_params()
     plant = make_rigid(p, altitude_m=0.0, ground=True)
     run(plant, 1.0, 0.9 * p.mass_kg * G, torque=(0.01, 0.0, 0.0))
     s = plant.true_state()
     assert plant.on_ground()
-    np.testing.assert_allclose(s.position_ned_m, 0.0, atol=1e-6)
-    np.testing.assert_allclose(s.q_ned_frd, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(s.specific_force_frd_m_s2, [0.0, 0.0, -G], atol=1e-9)
+    # a tenth of the weight on the feet: compressed 0.3 mm of the 3 mm the whole weight gives (equilibrium at 0)
+    assert s.position_ned_m[2] == pytest.approx(-0.9 * 0.003, abs=1e-5)
+    assert np.linalg.norm(s.position_ned_m[:2]) < 2e-4 and np.linalg.norm(s.velocity_ned_m_s) < 1e-4
+    assert np.degrees(plant.tilt_on_ground_rad()) < 0.05  # the roll torque leans it only slightly on its feet
+    np.testing.assert_allclose(s.specific_force_frd_m_s2, [0.0, 0.0, -G], atol=1e-3)
     run(plant, 1.0, 1.2 * p.mass_kg * G)
     assert not plant.on_ground()
-    assert plant.true_state().position_ned_m[2] == pytest.approx(-0.5 * 0.2 * G, rel=1e-6)
+    assert plant.true_state().position_ned_m[2] == pytest.approx(-0.5 * 0.2 * G, rel=0.01)
 
 
 def test_limits_clip_thrust_and_torque():

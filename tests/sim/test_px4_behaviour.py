@@ -256,7 +256,7 @@ def test_hover_thrust_estimate_converges_to_the_true_hover_thrust_from_the_told_
     assert told == pytest.approx(1.5 * 9.81 / 30.0)
     command(v, ARM, 1)
     command(v, TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
-    run(v, 20.0)
+    run(v, 25.0)  # 1 s spool-up and a 3 s thrust ramp (COM_SPOOLUP_TIME, MPC_TKO_RAMP_T), then 21 s in the air
     true_hover = 1.65 * 9.81 / 30.0
     assert v.loops.hte.valid
     assert v.loops.hover_thrust == pytest.approx(true_hover, abs=0.006)  # started 0.049 away

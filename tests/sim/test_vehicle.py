@@ -59,7 +59,7 @@ def test_arming_forced_bypasses_checks():
 def test_arm_accepted_after_estimator_init_and_sets_home(vehicle):
     assert ack_of(command(vehicle, ARM, 1), ARM) == mav.MAV_RESULT_ACCEPTED
     assert vehicle.armed
-    np.testing.assert_allclose(vehicle.home_ned_m, [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(vehicle.home_ned_m, [0.0, 0.0, 0.0], atol=1e-9)
 
 
 def test_offboard_switch_refused_without_setpoints(vehicle):
@@ -124,7 +124,7 @@ def test_attitude_setpoint_above_hover_climbs_and_below_stays_landed(vehicle):
     attitude_sp(v, 0.3)
     command(v, SET_MODE, 1, 6, 0)
     run(v, 1.0, lambda: attitude_sp(v, 0.3))  # hover is 0.49
-    assert altitude(v) == 0.0 and v.landed
+    assert 0.0 <= altitude(v) < 0.003 and v.plant.on_ground()  # its feet still carry 40 % of the weight
     run(v, 1.0, lambda: attitude_sp(v, 0.7))
     assert altitude(v) > 1.0
     assert v.true_state().velocity_ned_m_s[2] < -1.0
@@ -195,8 +195,11 @@ def test_takeoff_climbs_to_mis_takeoff_alt_then_holds(vehicle):
     command(v, ARM, 1)
     assert ack_of(command(v, mav.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7), mav.MAV_CMD_NAV_TAKEOFF) == 0
     assert v.mode is Mode.AUTO_TAKEOFF
-    run(v, 1.0)
-    assert v.true_state().velocity_ned_m_s[2] == pytest.approx(-1.5, abs=0.2)  # MPC_TKO_SPEED
+    run(v, 0.9)
+    assert v.loops.thrust_sp == 0.0 and v.plant.on_ground()  # spooling up (COM_SPOOLUP_TIME 1 s): zero thrust
+    climb = []  # then the thrust ramp (MPC_TKO_RAMP_T 3 s) lifts it off, and it climbs no faster than MPC_TKO_SPEED
+    run(v, 6.0, lambda: climb.append(-float(v.true_state().velocity_ned_m_s[2])))
+    assert 1.0 < max(climb) < 1.5 + 0.1
     run(v, 6.0)
     assert v.mode is Mode.AUTO_LOITER
     assert altitude(v) == pytest.approx(2.5, abs=0.15)

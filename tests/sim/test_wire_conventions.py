@@ -281,7 +281,7 @@ def test_full_normalized_thrust_is_max_thrust_upward_and_zero_thrust_stays_down(
             s = v.true_state()
             up.append((s.time_s, -s.velocity_ned_m_s[2], -s.position_ned_m[2]))
         if thrust == 0.0:
-            assert max(u[2] for u in up) == 0.0
+            assert max(u[2] for u in up) < 1e-9
             continue
         k0 = next(k for k, u in enumerate(up) if u[1] > 0.0)  # lift-off
         (t1, v1, _), (t2, v2, _) = up[k0 + 10], up[k0 + 35]
