@@ -34,6 +34,12 @@ mission:
   command_retries: 3      # tries of a stream or parameter command
   command_deadline_s: 15.0  # mode and arm commands: retried until acknowledged or the heartbeat shows them, this long at most
   trajectory_start: current   # current: the trajectory's displacement from where the vehicle is; config: as written
+  takeoff: law            # a vehicle on the ground: law (spool-up, thrust ramp, lift-off, the law climbs to the
+                          # takeoff altitude) | px4 (AUTO.TAKEOFF, then OFFBOARD in the air)
+  landing: law            # end_action land: law (descent at MPC_LAND_SPEED, touchdown, thrust cut, disarm) | px4
+                          # (AUTO.LAND)
+  takeoff_altitude_m: null  # above the ground it starts from; null: the vehicle's MIS_TAKEOFF_ALT (PX4: 2.5 m)
+  settle_s: 1.0           # hover at the takeoff altitude (or where the law engaged in the air) before the trajectory
   end_action: land        # hold | land, after hold_s at the end point
   hold_s: 5.0
   end_tolerance_m: 1.0    # farther than this from the end point after the hold: the flight is reported failed

@@ -73,6 +73,10 @@ class FrozenNetworks:
         """Start again from the next update (clock and integrals afresh)."""
         self._law.reset()  # nothing learned to keep: the weights are zero
 
+    def set_integral_force(self, force_paper_n: np.ndarray) -> None:
+        """As ``NeuroAdaptiveBackstepping.set_integral_force``."""
+        self._law.set_integral_force(force_paper_n)
+
     def set_output_saturation(self, force_axes: Sequence[bool] | None = None,
                               torque_axes: Sequence[bool] | None = None) -> None:
         """As ``NeuroAdaptiveBackstepping.set_output_saturation`` (the integrals hold on the flagged axes)."""

@@ -340,6 +340,23 @@ class Se3Controller:
         self._t_prev = None
         self._after_failure = False
 
+    def set_integral_force(self, force_paper_n: np.ndarray) -> None:
+        """Start the position integral so that its force ``−m k_i ∫e_x`` is ``force_paper_n`` (N, paper frame),
+        within the integral's bound; nothing on an axis without integral gain (plain SE(3) has none). The bumpless
+        hand-over of ``NeuroAdaptiveBackstepping.set_integral_force``."""
+        f = paper_to_ned(np.asarray(force_paper_n, dtype=float).reshape(3))
+        if not np.all(np.isfinite(f)):
+            raise ValueError(f"the integral's force must be finite, got {f.tolist()}")
+        g = self.params.gains
+        m = self.params.mass_kg
+        for i in range(3):
+            ki = float(g.k_i_1_s3[i])
+            if ki > 0.0:
+                bound = g.integral_limit_m_s2 / ki
+                self._integral_m_s[i] = min(bound, max(-bound, -f[i] / (m * ki)))
+            else:
+                self._integral_m_s[i] = 0.0
+
     def set_output_saturation(self, force_axes: Sequence[bool] | None = None,
                               torque_axes: Sequence[bool] | None = None) -> None:
         """Report that the last command was not applied in full: the integral holds along the flagged force axes

@@ -341,6 +341,17 @@ class NeuroAdaptiveBackstepping:
         self._t_prev = None
         self._after_failure = False
 
+    def set_integral_force(self, force_paper_n: np.ndarray) -> None:
+        """Start the position integral so that its term ``K_i1 ∫r1`` is ``force_paper_n`` (N, paper frame): at a
+        state on its reference the law then asks ``m (ζ̈_d + g e3) + force_paper_n``. A bumpless hand-over to the
+        law (lift-off: the thrust that lifted the vehicle, the part of the weight it was not told of in the
+        integral). With a singular K_i1 the least-squares integral (no integral, no force, on an axis without
+        gain). Call before the update that starts from it (after ``restart``, which clears the integrals)."""
+        f = np.asarray(force_paper_n, dtype=float).reshape(3)
+        if not np.all(np.isfinite(f)):
+            raise ValueError(f"the integral's force must be finite, got {f.tolist()}")
+        self._z[0:3] = np.linalg.pinv(np.asarray(self.law.k_i1, dtype=float)) @ f
+
     def set_output_saturation(
         self, force_axes: Sequence[bool] | None = None, torque_axes: Sequence[bool] | None = None
     ) -> None:

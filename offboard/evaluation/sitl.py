@@ -42,15 +42,56 @@ GROUND_CLEARANCE_M = 0.3
 PRESTREAM_S = 0.2  # as the offline flight
 
 
+class ErrorWindow:
+    """The position error (paper frame, m) over one window of a flight: sums of squares, maxima, samples."""
+
+    def __init__(self) -> None:
+        self.sum_sq_m2 = 0.0
+        self.sum_sq_axes_m2 = np.zeros(3)
+        self.max_abs_axes_m = np.zeros(3)
+        self.max_error_m = 0.0
+        self.samples = 0
+
+    def add(self, error_m: np.ndarray) -> None:
+        err = float(np.linalg.norm(error_m))
+        self.max_error_m = max(self.max_error_m, err)
+        self.sum_sq_m2 += err * err
+        self.sum_sq_axes_m2 += error_m * error_m
+        np.maximum(self.max_abs_axes_m, np.abs(error_m), out=self.max_abs_axes_m)
+        self.samples += 1
+
+    @property
+    def rms_axes_m(self) -> np.ndarray:
+        """RMS error per axis (north, east, up), m (NaN without samples)."""
+        return np.sqrt(self.sum_sq_axes_m2 / self.samples) if self.samples else np.full(3, math.nan)
+
+    @property
+    def rms_error_m(self) -> float:
+        """RMS of the error norm, m (NaN without samples)."""
+        return math.sqrt(self.sum_sq_m2 / self.samples) if self.samples else math.nan
+
+    def summary(self) -> dict[str, float | int]:
+        """``rms_m``, ``rms_north_m``/``east``/``up``, ``max_error_m`` and ``samples`` (empty without samples)."""
+        if not self.samples:
+            return {}
+        r = self.rms_axes_m
+        return {"rms_m": self.rms_error_m, "rms_north_m": float(r[0]), "rms_east_m": float(r[1]),
+                "rms_up_m": float(r[2]), "max_error_m": self.max_error_m, "samples": self.samples}
+
+
 class TrueTrack:
     """At every physics step (or, with ``at_samples``, every step that made a state sample): the vehicle's true
     position against the reference the service flies; the scenario's actions at virtual times.
 
-    An error (paper frame, ``ζ_d − ζ``, m) is recorded while the service flies a reference (phase TRAJECTORY or
-    HOLD, the reference installed) up to the end of its hold, whatever mode the vehicle is in (a failsafe the
-    service has not noticed yet counts). The lowest altitude margin is ``up − up_path``, where the path altitude
-    is the reference's while the service flies and, while the vehicle flies itself, the altitude at which it left
-    the path.
+    The errors (paper frame, ``ζ_d − ζ``, m) are kept per window of the flight, each while the service flies a
+    reference in it (installed, not about to change): ``mission`` (phases TRAJECTORY and HOLD, up to the end of the
+    hold; the attributes ``max_error_m``, ``rms_error_m``, ``samples``... are this window's), ``takeoff`` (the
+    law's climb after lift-off), ``landing`` (the descent until touchdown), and ``flight``, all three: from lift-off
+    (or the engagement in the air) to touchdown. A failsafe the service has not noticed yet counts. The lowest
+    altitude margin is ``up − up_path``, where the path altitude is the reference's while the service flies the
+    mission and, while the vehicle flies itself, the altitude at which it left the path. On the ground (a foot
+    touching it, armed): the largest tilt of the attitude setpoint the vehicle flies and of the body itself, before
+    the vehicle first flew (``ground_*``) and after (``touchdown_*``: the landing).
 
     Attributes
     ----------
@@ -67,25 +108,64 @@ class TrueTrack:
         self.on_trajectory: Callable[[Any], None] | None = None
         self.at_times: list[tuple[float, Callable[[Any], None]]] = []
         self.at_samples = at_samples
-        self.max_error_m = 0.0
-        self.sum_sq_m2 = 0.0
-        self.sum_sq_axes_m2 = np.zeros(3)
-        self.max_abs_axes_m = np.zeros(3)
+        self.mission = ErrorWindow()
+        self.takeoff = ErrorWindow()
+        self.landing = ErrorWindow()
+        self.flight = ErrorWindow()
         self.max_tilt_rad = 0.0
         self.min_margin_m = math.inf
         self.left_ground = False
         self.crashed_at_s: float | None = None  # on the ground, after leaving it, with the reference above it
+        # on the ground, armed, before the take-off and at the landing: the attitude setpoint's largest tilt, and
+        # the body's
+        self.ground_setpoint_tilt_rad = 0.0
+        self.ground_tilt_rad = 0.0
+        self.touchdown_setpoint_tilt_rad = 0.0
+        self.touchdown_tilt_rad = 0.0
+        self._flown = False  # the service has flown a reference in the air
         self._hold_up_m: float | None = None
-        self.samples = 0
+
+    # the mission window's figures, by their former names
+    @property
+    def max_error_m(self) -> float:
+        return self.mission.max_error_m
+
+    @property
+    def samples(self) -> int:
+        return self.mission.samples
+
+    @property
+    def max_abs_axes_m(self) -> np.ndarray:
+        return self.mission.max_abs_axes_m
+
+    @property
+    def rms_axes_m(self) -> np.ndarray:
+        """RMS error per axis over the mission (north, east, up), m (NaN without samples)."""
+        return self.mission.rms_axes_m
+
+    @property
+    def rms_error_m(self) -> float:
+        """RMS of the error norm over the mission, m (NaN without samples)."""
+        return self.mission.rms_error_m
 
     def __call__(self, vehicle: Any) -> None:
-        from offboard.service.service import Phase
+        from offboard.service.phases import FLYING_PHASES, Phase
 
         svc = self.service
         if self.at_times and vehicle.time_s >= self.at_times[0][0] - 1e-9:
             self.at_times.pop(0)[1](vehicle)
         if svc is None or not vehicle.armed:
             return
+        on_ground = vehicle.plant.on_ground()
+        self._flown = self._flown or (svc.phase in FLYING_PHASES and not on_ground)
+        if on_ground:
+            sp, body = _tilt_rad(vehicle.q_sp), _tilt_rad(vehicle.true_state().q_ned_frd)
+            if self._flown:
+                self.touchdown_setpoint_tilt_rad = max(self.touchdown_setpoint_tilt_rad, sp)
+                self.touchdown_tilt_rad = max(self.touchdown_tilt_rad, body)
+            else:
+                self.ground_setpoint_tilt_rad = max(self.ground_setpoint_tilt_rad, sp)
+                self.ground_tilt_rad = max(self.ground_tilt_rad, body)
         if (self.on_trajectory is not None and svc.phase == Phase.TRAJECTORY
                 and svc.active_reference is not None):
             action, self.on_trajectory = self.on_trajectory, None
@@ -94,43 +174,38 @@ class TrueTrack:
             return
         truth = vehicle.true_state()
         p = ned_to_paper(truth.position_ned_m)
+        phase = svc.phase
+        installed = svc.active_reference is not None and svc._pending_reference is None
         # The service flies a reference up to the end of its hold: not while its end command waits for an
         # acknowledgement (wall time, longer in virtual time the more is lost).
-        flying = (svc.phase in (Phase.TRAJECTORY, Phase.HOLD) and svc.active_reference is not None
-                  and svc._pending_reference is None
-                  and vehicle.time_s <= svc.trajectory_end_t + svc.cfg.hold_s + 1e-9)
-        if flying:
+        in_mission = (phase in (Phase.TRAJECTORY, Phase.HOLD) and installed
+                      and vehicle.time_s <= svc.trajectory_end_t + svc.cfg.hold_s + 1e-9)
+        window = self.mission if in_mission else (
+            self.takeoff if phase is Phase.TAKEOFF and installed else (
+                self.landing if phase is Phase.LANDING and installed else None))
+        if window is not None:
             ref = svc.active_reference.sample(vehicle.time_s).position_m
             e = ref - p
-            err = float(np.linalg.norm(e))
-            self.max_error_m = max(self.max_error_m, err)
-            self.sum_sq_m2 += err * err
-            self.sum_sq_axes_m2 += e * e
-            np.maximum(self.max_abs_axes_m, np.abs(e), out=self.max_abs_axes_m)
-            tilt = math.acos(max(-1.0, min(1.0, -float(thrust_axis_ned(truth.q_ned_frd)[2]))))
+            window.add(e)
+            self.flight.add(e)
+        if in_mission:
+            tilt = _tilt_rad(truth.q_ned_frd)
             self.max_tilt_rad = max(self.max_tilt_rad, tilt)
             self.min_margin_m = min(self.min_margin_m, float(p[2] - ref[2]))
             self._hold_up_m = None
-            self.samples += 1
-            on_ground = vehicle.plant.on_ground()
             self.left_ground = self.left_ground or not on_ground
             if (self.crashed_at_s is None and self.left_ground and on_ground
                     and float(ref[2]) > GROUND_CLEARANCE_M):
                 self.crashed_at_s = float(vehicle.time_s)
-        elif self._hold_up_m is not None or self.samples:
+        elif self._hold_up_m is not None or self.mission.samples:
             if self._hold_up_m is None:
                 self._hold_up_m = float(p[2])
             self.min_margin_m = min(self.min_margin_m, float(p[2]) - self._hold_up_m)
 
-    @property
-    def rms_axes_m(self) -> np.ndarray:
-        """RMS error per axis (north, east, up), m (NaN without samples)."""
-        return np.sqrt(self.sum_sq_axes_m2 / self.samples) if self.samples else np.full(3, math.nan)
 
-    @property
-    def rms_error_m(self) -> float:
-        """RMS of the error norm, m (NaN without samples)."""
-        return math.sqrt(self.sum_sq_m2 / self.samples) if self.samples else math.nan
+def _tilt_rad(q_ned_frd: np.ndarray) -> float:
+    """The angle (rad) between the thrust axis of ``q_ned_frd`` and straight up."""
+    return math.acos(max(-1.0, min(1.0, -float(thrust_axis_ned(q_ned_frd)[2]))))
 
 
 async def open_emulator(sim_cfg: Any, tlog_path: Path | None, track: Callable[[Any], None], *, port: int = 0,

@@ -17,13 +17,14 @@ import numpy as np
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.service.names import CONTROLLERS, PX4_POSITION
 
-__all__ = ["ACTIONS", "CONTROLLERS", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "ServiceConfig", "VehicleModel",
-           "load_service_config", "load_vehicle"]
+__all__ = ["ACTIONS", "CONTROLLERS", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY", "ServiceConfig",
+           "VehicleModel", "load_service_config", "load_vehicle"]
 
 GRAVITY_M_S2 = 9.81
 OUTPUTS = ("attitude", "torque")
 STATE_SOURCES = ("auto", "odometry", "local_position")
 ACTIONS = ("hold", "land")
+TAKEOFF_BY = ("law", "px4")  # who takes off a vehicle on the ground, and who lands it (mission.takeoff, .landing)
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,17 @@ class VehicleModel:
         if self.thrust_model == "hover":
             return self.hover_thrust * thrust_n / (self.mass_kg * GRAVITY_M_S2)
         return thrust_n / self.max_thrust_n
+
+    def thrust_n(self, normalized: float) -> float:
+        """Normalized thrust 0..1 → collective thrust (N): the inverse of :meth:`normalized_thrust`."""
+        if self.thrust_model == "hover":
+            return normalized * self.mass_kg * GRAVITY_M_S2 / self.hover_thrust
+        return normalized * self.max_thrust_n
+
+    @property
+    def hover_thrust_normalized(self) -> float:
+        """The normalized thrust of the model's weight ``m g`` (unclipped)."""
+        return self.normalized_thrust(self.mass_kg * GRAVITY_M_S2)
 
 
 @dataclass(frozen=True)
@@ -82,6 +94,10 @@ class ServiceConfig:
     command_retries: int = 3
     command_deadline_s: float = 15.0
     trajectory_start: str = "current"  # current | config
+    takeoff: str = "law"  # law: the service's ground phases (offboard.service.ground) | px4: AUTO.TAKEOFF
+    landing: str = "law"  # the end action land: law (the service descends, cuts the thrust, disarms) | px4: AUTO.LAND
+    takeoff_altitude_m: float | None = None  # above the ground; None: the vehicle's MIS_TAKEOFF_ALT
+    settle_s: float = 1.0  # hover at the takeoff altitude (or where the law engaged in the air) before the trajectory
     end_action: str = "land"
     hold_s: float = 5.0
     end_tolerance_m: float = 1.0  # farther than this from the end point after the hold: the flight failed
@@ -148,6 +164,13 @@ def _gains_path(loop: Section, base: Path) -> Path | None:
     return path
 
 
+def _optional_altitude(s: Section, key: str) -> float | None:
+    """``key``: null (the vehicle's own) or a height above the ground, m (0.3 .. 100)."""
+    if s.raw(key, None) is None:
+        return None
+    return s.number(key, min_value=0.3, max_value=100.0)
+
+
 def load_service_config(path: str | Path) -> ServiceConfig:
     """Read ``configs/service.yaml``; file references are relative to the file's directory."""
     src = str(path)
@@ -190,6 +213,10 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         command_retries=mission.integer("command_retries", 3, min_value=1),
         command_deadline_s=mission.number("command_deadline_s", 15.0, positive=True),
         trajectory_start=mission.string("trajectory_start", "current", choices=("current", "config")),
+        takeoff=mission.string("takeoff", "law", choices=TAKEOFF_BY),
+        landing=mission.string("landing", "law", choices=TAKEOFF_BY),
+        takeoff_altitude_m=_optional_altitude(mission, "takeoff_altitude_m"),
+        settle_s=mission.number("settle_s", 1.0, min_value=0.0, max_value=60.0),
         end_action=mission.string("end_action", "land", choices=ACTIONS),
         hold_s=mission.number("hold_s", 5.0, min_value=0.0),
         end_tolerance_m=mission.number("end_tolerance_m", 1.0, positive=True),

@@ -10,21 +10,26 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from offboard.evaluation.sitl import TrueTrack
 from offboard.service.autopilot import PX4
 from offboard.service.config import load_service_config
 from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_service
 
 SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "sim" / "default.yaml",
                "torque": REPO_ROOT / "configs" / "sim" / "paper.yaml"}
-# The law's gains per demo vehicle: the rigid body flies PX4's default attitude loop (MC_*_P = 6.5/s), so it gets
-# the service's default, the airframe gains (configs/airframe.yaml: position loop below a third of the attitude
-# bandwidth); the paper's plant takes torques, and flies the paper's own gains (configs/paper.yaml).
+# The law's configuration per demo vehicle: the rigid body flies PX4's default attitude loop (MC_*_P = 6.5/s) with
+# the service's default (configs/airframe.yaml) and the tuned position gains below; the paper's plant takes
+# torques, and flies the paper's own gains (configs/paper.yaml).
 CONTROLLER_CONFIGS = {"attitude": None, "torque": REPO_ROOT / "configs" / "paper.yaml"}
+# The rigid body's controllers fly the gains the one tuning procedure gave each of them on this vehicle
+# (configs/baselines/gains.yaml, offboard.baselines.tuning); the paper's plant flies the paper's own.
+GAINS = {"attitude": REPO_ROOT / "configs" / "baselines" / "gains.yaml", "torque": None}
 # In lockstep a busy machine may pause the vehicle's clock for a while: wall-clock staleness is judged loosely.
 LOCKSTEP_SAFETY = {"max_state_age_s": 1.0, "failsafe_after_s": 1.0}
 # The state stream the service asks for and answers sample by sample: PX4's estimator output rate (EKF2, 100 Hz).
@@ -50,14 +55,19 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
     changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=STATE_RATE_HZ)
     if CONTROLLER_CONFIGS[output] is not None:
         changes["controller_config"] = CONTROLLER_CONFIGS[output]
+    if GAINS[output] is not None:
+        changes["gains"] = GAINS[output]
     if lockstep:
         changes.update(LOCKSTEP_SAFETY)
     changes.update(service_overrides or {})
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(**changes)
     service = build_service(cfg, logs, say, mission=mission)
     clock = "lockstep" if lockstep else "realtime"
+    track = TrueTrack()  # the emulator's true position against the reference the service flies, every step
+    track.service = service
     async with Emulator(sim_cfg, link_url="udpin://127.0.0.1:0", clock=clock,
                         tlog_path=logs / "emulator.tlog") as emu:
+        emu.on_step(track)
         _, port = emu.local_address
         say(f"emulator: {SIM_CONFIGS[output].name} ({clock}) on udp 127.0.0.1:{port}; service output: {output}")
         await service.open(f"udpout://127.0.0.1:{port}")
@@ -72,8 +82,23 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
         report.update(ok=result.ok, message=result.message, sim_time_s=emu.time_s - sim0,
                       flight_wall_s=flight_wall, clock=clock, emulator=emu.counters(),
                       final_mode=PX4.mode_name(emu.vehicle.mode.custom_mode), armed_at_end=bool(emu.vehicle.armed),
-                      vehicle_offboard_losses=int(emu.vehicle.offboard_loss_events))
+                      vehicle_offboard_losses=int(emu.vehicle.offboard_loss_events),
+                      crashed=emu.vehicle.crashed or None, true=true_metrics(track))
     return report
+
+
+def true_metrics(track: TrueTrack) -> dict[str, Any]:
+    """What the vehicle truly did (the emulator's true state against the reference the service flew): the error
+    per window of the flight (``flight``: lift-off to touchdown; ``takeoff``, ``mission`` (trajectory and hold),
+    ``landing``) and the largest tilts of the attitude setpoint and of the body while on the ground."""
+    out: dict[str, Any] = {name: w.summary() for name, w in (("flight", track.flight), ("takeoff", track.takeoff),
+                                                             ("mission", track.mission),
+                                                             ("landing", track.landing))}
+    out["ground_setpoint_tilt_max_deg"] = math.degrees(track.ground_setpoint_tilt_rad)
+    out["ground_tilt_max_deg"] = math.degrees(track.ground_tilt_rad)
+    out["touchdown_setpoint_tilt_max_deg"] = math.degrees(track.touchdown_setpoint_tilt_rad)
+    out["touchdown_tilt_max_deg"] = math.degrees(track.touchdown_tilt_rad)
+    return out
 
 
 def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
@@ -109,7 +134,25 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
     return report
 
 
-_AXES = {"N": "x", "E": "y", "U": "z"}
+def summary_lines(report: dict[str, Any]) -> list[str]:
+    """The flight's figures as a user reads them: the true tracking error over each window (RMS of the error's
+    norm and its largest value), and on the ground the attitude setpoint's largest tilt."""
+    true = report.get("true") or {}
+    lines = []
+    for name, what in (("flight", "ground to ground (lift-off to touchdown)"), ("takeoff", "take-off climb"),
+                       ("mission", "trajectory and hold"), ("landing", "landing descent")):
+        w = true.get(name) or {}
+        if w:
+            lines.append(f"{what}: RMS {format_length(w['rms_m'])}, max {format_length(w['max_error_m'])}")
+    if "ground_setpoint_tilt_max_deg" in true:
+        lines.append(f"on the ground before lift-off: attitude setpoint tilt at most "
+                     f"{true['ground_setpoint_tilt_max_deg']:.2f}°, body {true['ground_tilt_max_deg']:.2f}°; at "
+                     f"touchdown {true['touchdown_setpoint_tilt_max_deg']:.1f}° and "
+                     f"{true['touchdown_tilt_max_deg']:.1f}°")
+    if report.get("crashed"):
+        lines.append(f"crashed: {report['crashed']}")
+    return lines or ["no tracking error: the flight ended before the vehicle flew a reference"]
+
 
 
 def format_length(length_m: float) -> str:
@@ -131,9 +174,10 @@ def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
           + f"; writing {out}")
     report = fly_demo(out, output=output, lockstep=lockstep, figures=figures, mission=mission,
                       service_overrides={"controller": controller})
-    rms = ", ".join(f"{a} {format_length(report[f'rms_{k}_m'])}" for a, k in _AXES.items() if f"rms_{k}_m" in report)
     print(f"offboard demo: {report['message']}: {report['sim_time_s']:.1f} s flown in {report['flight_wall_s']:.1f} s"
-          f" wall; RMS tracking error {rms or 'n/a'}")
+          f" wall")
+    for line in summary_lines(report):
+        print(f"  {line}")
     print(f"  metrics: {out / 'metrics.json'}")
     print(f"  logs:    {out / 'logs'} (controller.csv, trajectory.csv, flight.tlog, emulator.tlog)")
     for p in report.get("figures", []):

@@ -1,17 +1,23 @@
 """The mission: the steps of one flight, as a coroutine over the service's runtime.
 
-discover → streams → (an armed vehicle: only with ``--takeover`` or ``--arm``) → prestream → arm → engage
-(the law first, then OFFBOARD) → trajectory (rejoined after an outage) → hold → end action. Each step waits on
-conditions that the service's receive path resolves (``OffboardService.until``); it never polls. The phases it
-moves through are the table of ``offboard.service.phases``; the failsafe rules it consults are
-``offboard.service.failsafe``.
+discover → streams → (an armed vehicle: only with ``--takeover`` or ``--arm``) → prestream → arm → take-off
+(a vehicle on the ground: the law's, ``offboard.service.ground``, or the vehicle's own AUTO.TAKEOFF) or engage
+(a vehicle in the air: the law first, then OFFBOARD) → settle → trajectory (rejoined after an outage) → hold →
+landing (the law's, or the vehicle's AUTO.LAND) or Hold. Each step waits on conditions that the service's
+receive path resolves (``OffboardService.until``); it never polls. The phases it moves through are the table of
+``offboard.service.phases``; the failsafe rules it consults are ``offboard.service.failsafe``. One controller
+flies from the hand-over (lift-off, or OFFBOARD in the air) to the touchdown: its integrals are what the flight
+learned of the vehicle (its weight), and a new reference never restarts it.
 
 The reference flown (any ``offboard.references`` reference, the scenario's or a ``--mission`` file's):
 
-- ``trajectory_start: current``: the reference translated so that it starts where the vehicle is, when it is;
+- ``trajectory_start: current``: the reference translated so that it starts where the vehicle is, when it is
+  (after the take-off: at the take-off altitude above where it stood);
 - ``trajectory_start: config``: as written, after a join (a quintic from where the vehicle is, at its velocity,
   to the reference's start: position, velocity and acceleration) of ``join_duration_s`` at ``JOIN_SPEED_M_S``
-  (none when the vehicle is within ``START_WITHIN_M`` of the start);
+  (none when the vehicle is within ``START_WITHIN_M`` of the start). A vehicle on the ground climbs first to
+  the start's height, or to the take-off altitude when the reference starts on the ground, and then joins the
+  reference where it first reaches that height (``offboard.service.ground.entry_time_s``);
 - after an offboard loss, the flight rejoins the reference where it was left: the reference's clock stops over
   the outage (it is delayed by the time lost), and a join takes the vehicle from where it is to the reference's
   state at the point of the loss. The whole path is flown (a figure-eight is not cut short, a waypoint not
@@ -36,7 +42,9 @@ from offboard.references import Chain, LinearYaw, hover, join_duration_s, quinti
 from offboard.references.core import ReferenceBase
 from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST, result_name
 from offboard.service.commands import wait_future
+from offboard.service.config import PX4_POSITION
 from offboard.service.failsafe import RESUME_MAX_SPEED_M_S
+from offboard.service.ground import GROUND_PARAMS, climb_reference, descent_reference, entry_time_s
 from offboard.service.outcome import FlightResult, ServiceError
 from offboard.service.phases import Phase
 from offboard.service.state import StateSample
@@ -51,6 +59,7 @@ JOIN_SPEED_M_S = 1.0  # peak speed of a rest-to-rest join (to the reference's st
 JOIN_MIN_S = 2.0  # the shortest join
 DISARM_TEXT_S = 5.0  # a vehicle message this recent when the disarm is seen is quoted as its reason
 START_WITHIN_M = 0.1  # trajectory_start config: a vehicle this close to the reference's start needs no join
+GROUND_CLEARANCE_M = 0.3  # a reference starting higher than this above the ground starts in the air
 
 
 def join_into(reference: ReferenceBase, at_s: float, s: StateSample, skip_within_m: float = 0.0) -> ReferenceBase:
@@ -79,6 +88,7 @@ class Mission:
     def __init__(self, service: OffboardService) -> None:
         self.svc = service
         self._trajectory: ReferenceBase | None = None  # the reference of the trajectory phase (not the engage hover)
+        self._climbed_to_up_m: float | None = None  # where the take-off from the ground climbed (up, m)
 
     async def _vehicle_params(self) -> None:
         """Normalize outputs with the vehicle's own constants when it publishes them: PX4's MPC_THR_HOVER
@@ -103,9 +113,22 @@ class Mission:
         svc.cfg = dataclasses.replace(svc.cfg, vehicle=v)
         svc.failsafe.cfg = svc.cfg
 
+    async def _ground_params(self) -> None:
+        """The take-off and landing parameters (``offboard.service.ground.GROUND_PARAMS``) from the vehicle, each
+        PX4's default when it does not publish it."""
+        svc = self.svc
+        found: dict[str, float] = {}
+        for name in GROUND_PARAMS:
+            with contextlib.suppress(ServiceError):
+                found[name] = await svc.read_param(name, 1.0, 1)
+        missing = [n for n in GROUND_PARAMS if n not in found]
+        if missing:
+            svc.say(f"vehicle does not publish {', '.join(missing)}: PX4's defaults for the take-off and landing")
+        svc.set_ground_settings(found)
 
     async def fly(self) -> FlightResult:
-        """Discover, stream, arm (if asked), engage offboard, fly the trajectory, hold, then the end action.
+        """Discover, stream, arm (if asked), take off (or engage in the air), fly the trajectory, hold, then land
+        (or the end action).
 
         Cancelling the task (Ctrl-C, SIGTERM) leaves the vehicle in ``exit_action`` (acknowledged) when it was
         ours. Returns the result and the flight's metrics; never raises for mission failures.
@@ -130,6 +153,15 @@ class Mission:
             elif not svc.armed:
                 svc.say("waiting for the vehicle to be armed (pass --arm to arm from here)")
                 await svc.until(lambda: svc.armed, None, "arming")
+            # One controller for the whole flight in the air (module docstring).
+            svc.controller = svc.make_controller()
+            if svc.airborne():
+                await self._engage_in_air()
+            elif cfg.takeoff == "px4":
+                await self._px4_takeoff()
+                await self._engage_in_air()
+            else:
+                await self._law_takeoff()
             await self._fly_trajectory()
             await self._hold_then_end()
             ok, message = True, "flight complete"
@@ -182,6 +214,9 @@ class Mission:
                                    "be read as a climb rate; set GUID_OPTIONS |= 8 and retry")
         if svc.cfg.read_vehicle_params:
             await self._vehicle_params()
+            await self._ground_params()
+        else:
+            svc.set_ground_settings({})
         await set_vehicle_params(svc)  # before arming and OFFBOARD (px4-position's gains)
 
     async def _arm(self) -> None:
@@ -205,9 +240,10 @@ class Mission:
         raise ServiceError("arming refused; check the vehicle's pre-arm checks" +
                            (f" (last message: {said})" if said else ""))
 
-    async def _engage_offboard(self) -> None:
-        """ENGAGING: the law holds the vehicle where it is, and OFFBOARD is requested once the law's first
-        setpoint is on the wire (a flying vehicle never gets a stale proof-of-life setpoint after the switch)."""
+    async def _engage_offboard(self, phase: Phase, build: Callable[[StateSample], ReferenceBase] | None) -> None:
+        """Move to ``phase`` (ENGAGING: the law holds the vehicle where it is, ``build``; GROUND: level at zero
+        thrust, no law) and request OFFBOARD once the phase's first setpoint is on the wire (a flying vehicle never
+        gets a stale proof-of-life setpoint after the switch); retried on refusal."""
         svc = self.svc
         assert svc.flavor is not None
         request = svc.flavor.offboard
@@ -215,10 +251,14 @@ class Mission:
         # after this switch and take the vehicle out of OFFBOARD again.
         if await svc.abandon_failsafe():
             svc.say("failsafe command abandoned: state is back and the flight resumes")
-        yaw = svc.reference_template.start_yaw_rad
-        sent = svc.law_setpoints_sent
-        await self._start(lambda s: hover(s.position_m, yaw), Phase.ENGAGING)
-        await svc.until(lambda: svc.law_setpoints_sent > sent, STATE_TIMEOUT_S, "the law's first setpoint")
+        if build is not None:
+            sent = svc.law_setpoints_sent
+            await self._start(build, phase)
+            await svc.until(lambda: svc.law_setpoints_sent > sent, STATE_TIMEOUT_S, "the law's first setpoint")
+        else:
+            steps = svc.stats.steps
+            svc.phases.to(phase)
+            await svc.until(lambda: svc.stats.steps > steps, STATE_TIMEOUT_S, "the first ground setpoint")
         first_s = time.perf_counter()
         for attempt in range(1, svc.cfg.offboard_retries + 1):
             asked_s = time.perf_counter()
@@ -241,15 +281,104 @@ class Mission:
                            + (f" (last vehicle message: {said})" if said else "")
                            + "; is the setpoint stream reaching the vehicle?")
 
-    async def _start(self, build: Callable[[StateSample], ReferenceBase], phase: Phase) -> float:
-        """Move to ``phase`` and install a reference on the next sample; return that sample's time."""
+    async def _start(self, build: Callable[[StateSample], ReferenceBase], phase: Phase,
+                     on_start: Callable[[StateSample], None] | None = None) -> float:
+        """Move to ``phase`` and install a reference on the next sample (``on_start(sample)`` then, before the law
+        runs on it); return that sample's time."""
         svc = self.svc
-        started = svc.next_reference(build)
+        started = svc.next_reference(build, on_start)
         svc.phases.to(phase)
         try:
             return await wait_future(started, STATE_TIMEOUT_S)
         except asyncio.TimeoutError:
             raise ServiceError(f"no state sample for {STATE_TIMEOUT_S:g} s to start from") from None
+
+    async def _engage_in_air(self) -> None:
+        """A vehicle in the air: the law holds it where it is, OFFBOARD, then ``settle_s`` of hover from a fresh
+        start of the law (what it integrated before OFFBOARD was not flown)."""
+        svc = self.svc
+        yaw = svc.reference_template.start_yaw_rad
+        await self._engage_offboard(Phase.ENGAGING, lambda s: hover(s.position_m, yaw))
+        assert svc.controller is not None
+        svc.controller.restart()
+        t0 = await self._start(lambda s: hover(s.position_m, yaw), Phase.ENGAGING)
+        await self._wait_in_flight(lambda: svc.vehicle_time() >= t0 + svc.cfg.settle_s, "the settling hover")
+
+    async def _wait_in_flight(self, done: Callable[[], bool], what: str, timeout_s: float | None = None) -> None:
+        """Until ``done()``; the flight fails when the vehicle disarms or leaves OFFBOARD first."""
+        svc = self.svc
+        await svc.until(lambda: done() or svc.offboard_lost or not svc.armed, timeout_s, what)
+        self._raise_if_disarmed()
+        if svc.offboard_lost:
+            await self._raise_if_taken_by_pilot()
+            raise ServiceError(f"the vehicle left {svc.flavor.offboard.name if svc.flavor else 'OFFBOARD'} during "
+                               f"{what}: the flight ends (only the trajectory is resumed after an outage)")
+
+    async def _law_takeoff(self) -> None:
+        """The law takes off (``offboard.service.ground``): OFFBOARD on the ground at zero thrust, the spool-up and
+        the thrust ramp until lift-off, then the law's climb to the take-off altitude and ``settle_s`` there."""
+        svc = self.svc
+        g = svc.ground_settings
+        await self._engage_offboard(Phase.GROUND, None)
+        await svc.start_takeoff_ramp()
+        target_up = self._climbed_to_up_m = self._takeoff_height_m()
+        yaw = svc.reference_template.start_yaw_rad
+        own = svc.cfg.controller == PX4_POSITION
+        who = ("the vehicle's own take-off handling, towards a position target above" if own
+               else f"a thrust ramp to {g.ramp_end_thrust:.2f} over {g.ramp_s:g} s (MPC_TKO_RAMP_T)")
+        svc.say(f"take-off: {g.spoolup_s:g} s spool-up (COM_SPOOLUP_TIME), then {who}")
+        await self._wait_in_flight(lambda: svc.liftoff is not None, "the lift-off",
+                                   STATE_TIMEOUT_S + 3.0 * (g.spoolup_s + g.ramp_s))
+        lift = svc.liftoff
+        assert lift is not None
+        svc.say(f"lift-off at t = {lift.t_s:.2f} s" + ("" if own else f", thrust {lift.thrust:.3f}")
+                + f": the climb to {target_up - svc.ground_up_m:.2f} m at {g.takeoff_speed_m_s:g} m/s (MPC_TKO_SPEED)")
+        preset = np.array([0.0, 0.0, lift.integral_force_n])
+        t0 = await self._start(lambda s: climb_reference(s.t_s, s.position_m, s.velocity_m_s,
+                                                         lift.acceleration_up_m_s2, target_up,
+                                                         g.takeoff_speed_m_s, yaw),
+                               Phase.TAKEOFF, lambda s: svc.controller.set_integral_force(preset))
+        climb = svc.active_reference
+        assert climb is not None
+        end_s = climb.tf_s + svc.cfg.settle_s
+        await self._wait_in_flight(lambda: svc.vehicle_time() >= end_s, "the take-off climb",
+                                   STATE_TIMEOUT_S + 20.0 * (end_s - t0))
+        svc.say(f"take-off done at t = {svc.vehicle_time():.2f} s")
+
+    def _takeoff_height_m(self) -> float:
+        """Where the take-off climbs (up, m): the reference's start height when the trajectory is flown as written
+        from a start in the air, else the take-off altitude above the ground the vehicle stands on."""
+        svc = self.svc
+        above = svc.ground_up_m + svc.ground_settings.takeoff_altitude_m
+        start_up = float(svc.reference_template.start_m[2])
+        if svc.cfg.trajectory_start == "config" and start_up > svc.ground_up_m + GROUND_CLEARANCE_M:
+            return start_up
+        return above
+
+    async def _px4_takeoff(self) -> None:
+        """The vehicle takes off itself: MAV_CMD_NAV_TAKEOFF (param7 NaN: MIS_TAKEOFF_ALT, which
+        ``mission.takeoff_altitude_m`` sets first, as MAVSDK's ``set_takeoff_altitude`` does), until it holds at
+        the altitude in AUTO.LOITER."""
+        svc = self.svc
+        assert svc.flavor is not None
+        if svc.flavor is ARDUPILOT:
+            raise ServiceError("mission.takeoff px4: the take-off by the autopilot is PX4's AUTO.TAKEOFF; this is an "
+                               "ArduPilot vehicle (use takeoff: law)")
+        altitude = svc.cfg.takeoff_altitude_m
+        if altitude is not None:
+            echoed = await svc.write_param("MIS_TAKEOFF_ALT", altitude)
+            if abs(echoed - altitude) > 1e-3:
+                raise ServiceError(f"the vehicle kept MIS_TAKEOFF_ALT = {echoed:g} m (asked {altitude:g} m)")
+        svc.phases.to(Phase.PX4_TAKEOFF)
+        result = await svc.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7))
+        if result != _ACCEPTED:
+            raise ServiceError(f"NAV_TAKEOFF refused ({result_name(result)})")
+        hold = svc.flavor.mode("hold")
+        svc.say("take-off by the vehicle (AUTO.TAKEOFF)")
+        await svc.until(lambda: (svc.in_mode(hold) and svc.airborne()) or not svc.armed, 60.0,
+                        "the vehicle's take-off to end in Hold")
+        self._raise_if_disarmed()
+        svc.say(f"the vehicle took off and holds at t = {svc.vehicle_time():.2f} s")
 
     async def _fly_trajectory(self) -> None:
         svc = self.svc
@@ -257,10 +386,10 @@ class Mission:
         if svc.cfg.trajectory_start == "current":
             build = lambda s: template.starting_at(s.position_m, s.t_s)  # noqa: E731
         else:
-            build = lambda s: join_into(template, template.t0_s, s, START_WITHIN_M)  # noqa: E731
-        await self._engage_offboard()
-        # A fresh law for the trajectory: what it integrated while the vehicle was not yet ours is dropped.
-        svc.controller = svc.make_controller()
+            entry = template.t0_s
+            if self._climbed_to_up_m is not None and float(template.start_m[2]) <= svc.ground_up_m + GROUND_CLEARANCE_M:
+                entry = entry_time_s(template, self._climbed_to_up_m)  # the part below the climb was the take-off's
+            build = lambda s: join_into(template, entry, s, START_WITHIN_M)  # noqa: E731
         t0 = await self._start(build, Phase.TRAJECTORY)
         active = self._trajectory = svc.active_reference
         assert active is not None
@@ -297,7 +426,8 @@ class Mission:
         # networks learned still holds for this vehicle, so the weights are kept.
         assert svc.controller is not None
         svc.controller.restart()
-        await self._engage_offboard()
+        yaw = svc.reference_template.start_yaw_rad
+        await self._engage_offboard(Phase.ENGAGING, lambda s: hover(s.position_m, yaw))
         svc.controller.restart()
         t0 = await self._start(lambda s: join_into(flown, at_s, s), Phase.TRAJECTORY)
         active = self._trajectory = svc.active_reference
@@ -354,6 +484,9 @@ class Mission:
             raise ServiceError(f"the vehicle ended the hold {miss_m:.2f} m from the end point "
                                f"(mission.end_tolerance_m = {svc.cfg.end_tolerance_m:g}): not a completed flight")
         action = svc.cfg.end_action
+        if action == "land" and svc.cfg.landing == "law" and not svc.offboard_lost:
+            await self._law_landing(end, yaw)
+            return
         svc.ending = True
         await svc.set_mode(action, "the mission's end action")
         svc.phases.to(Phase.ENDING)
@@ -365,6 +498,34 @@ class Mission:
             with contextlib.suppress(ServiceError):
                 await svc.until(lambda: not svc.armed, 10.0, "auto-disarm")
             svc.say("landed and disarmed" if not svc.armed else "landed (still armed: auto-disarm is off)")
+
+    async def _law_landing(self, end_m: np.ndarray, yaw_rad: float) -> None:
+        """The law lands (``offboard.service.ground``): down from the end point at MPC_LAND_SPEED until touchdown,
+        then level at zero thrust until the vehicle says it is landed, and disarm (its own auto-disarm may come
+        first)."""
+        svc = self.svc
+        g = svc.ground_settings
+        ground_up = svc.ground_up_m
+        height = float(end_m[2]) - ground_up
+        svc.say(f"landing: descent at {g.land_speed_m_s:g} m/s (MPC_LAND_SPEED) from {height:.2f} m")
+        await self._start(lambda s: descent_reference(s.t_s, end_m, g.land_speed_m_s, ground_up, yaw_rad),
+                          Phase.LANDING)
+        await self._wait_in_flight(lambda: svc.phase is Phase.LANDED, "the landing",
+                                   STATE_TIMEOUT_S + 20.0 * (max(height, 0.0) / g.land_speed_m_s + 5.0))
+        svc.say(f"touchdown at t = {svc.touchdown_s:.2f} s: thrust cut")
+        await svc.until(lambda: not svc.armed or svc.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND, 30.0,
+                        "the vehicle to detect its landing")
+        if svc.armed:
+            result = await svc.command_until(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,), lambda: not svc.armed,
+                                              "the vehicle disarmed")
+            if result != _ACCEPTED:
+                said = svc.text_since(time.perf_counter() - DISARM_TEXT_S)
+                raise ServiceError(f"disarm refused after touchdown ({result_name(result)})"
+                                   + (f": {said}" if said else ""))
+            await svc.until(lambda: not svc.armed, 10.0, "the heartbeat to show the vehicle disarmed")
+        svc.ending = True
+        svc.engaged = False
+        svc.say("landed and disarmed")
 
     async def _leave_vehicle(self, action: str, why: str) -> None:
         """On failure or interruption: if the vehicle is (or may be) ours, command ``action`` and report."""

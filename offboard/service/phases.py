@@ -9,13 +9,19 @@ phase                     what the service sends / does
 ``CONNECTING``            nothing yet: waiting for the autopilot's heartbeat and a first state sample
 ``PRESTREAM``             proof-of-life setpoints (idle on the ground; the vehicle's attitude at hover thrust
                           in the air); the vehicle is not ours
-``ENGAGING``              the law flies a hover at the current position; OFFBOARD is requested once its first
-                          setpoint is on the wire
+``GROUND``                armed on the ground in OFFBOARD, the law taking off: level at zero thrust for the
+                          spool-up, then the thrust ramp until the vehicle lifts off; the law does not run
+``PX4_TAKEOFF``           the vehicle's own takeoff (AUTO.TAKEOFF) climbs; proof-of-life setpoints
+``TAKEOFF``               lifted off: the law climbs to the takeoff altitude and settles there
+``ENGAGING``              the law flies a hover at the current position (a vehicle already in the air);
+                          OFFBOARD is requested once its first setpoint is on the wire
 ``TRAJECTORY``            the law flies the trajectory (OFFBOARD engaged)
 ``HOLD``                  the law holds the end point (still in OFFBOARD)
+``LANDING``               the law descends at the landing speed until touchdown
+``LANDED``                touchdown: level at zero thrust (the law stopped) until the vehicle disarms
 ``LEFT_OFFBOARD``         the vehicle left OFFBOARD (its failsafe, ours, a pilot): level hover setpoints, law
                           paused, until it is re-engaged or the mission ends
-``ENDING``                the end action (Hold or Land) was commanded; hover setpoints go on
+``ENDING``                the end action (Hold, or the vehicle's own Land) was commanded; hover setpoints go on
 ``DONE``                  the flight is over (any phase may end here: completion, failure, interruption)
 ========================  =====================================================================================
 """
@@ -30,9 +36,14 @@ class Phase(str, Enum):
 
     CONNECTING = "connecting"
     PRESTREAM = "prestream"
+    GROUND = "ground"
+    PX4_TAKEOFF = "px4-takeoff"
+    TAKEOFF = "takeoff"
     ENGAGING = "engaging"
     TRAJECTORY = "trajectory"
     HOLD = "hold"
+    LANDING = "landing"
+    LANDED = "landed"
     LEFT_OFFBOARD = "left"
     ENDING = "ending"
     DONE = "done"
@@ -40,10 +51,15 @@ class Phase(str, Enum):
 
 TRANSITIONS: dict[Phase, frozenset[Phase]] = {
     Phase.CONNECTING: frozenset({Phase.PRESTREAM}),
-    Phase.PRESTREAM: frozenset({Phase.ENGAGING}),
+    Phase.PRESTREAM: frozenset({Phase.ENGAGING, Phase.GROUND, Phase.PX4_TAKEOFF}),
+    Phase.GROUND: frozenset({Phase.TAKEOFF, Phase.LEFT_OFFBOARD}),
+    Phase.PX4_TAKEOFF: frozenset({Phase.ENGAGING}),
+    Phase.TAKEOFF: frozenset({Phase.TRAJECTORY, Phase.LEFT_OFFBOARD}),
     Phase.ENGAGING: frozenset({Phase.TRAJECTORY, Phase.LEFT_OFFBOARD}),
     Phase.TRAJECTORY: frozenset({Phase.HOLD, Phase.LEFT_OFFBOARD}),
-    Phase.HOLD: frozenset({Phase.ENDING, Phase.LEFT_OFFBOARD}),
+    Phase.HOLD: frozenset({Phase.ENDING, Phase.LANDING, Phase.LEFT_OFFBOARD}),
+    Phase.LANDING: frozenset({Phase.LANDED, Phase.LEFT_OFFBOARD}),
+    Phase.LANDED: frozenset(),
     Phase.LEFT_OFFBOARD: frozenset({Phase.ENGAGING, Phase.ENDING}),
     Phase.ENDING: frozenset(),
     Phase.DONE: frozenset(),
@@ -51,9 +67,14 @@ TRANSITIONS: dict[Phase, frozenset[Phase]] = {
 """Allowed ``from → to`` moves; every phase may also go to ``DONE`` (see :meth:`PhaseMachine.finish`)."""
 
 # Phases where the law's command is what the vehicle flies (or is about to fly, in ENGAGING).
-LAW_PHASES = frozenset({Phase.ENGAGING, Phase.TRAJECTORY, Phase.HOLD})
-# Phases where the vehicle is ours and the law's errors count as tracking errors.
-FLYING_PHASES = frozenset({Phase.TRAJECTORY, Phase.HOLD})
+LAW_PHASES = frozenset({Phase.ENGAGING, Phase.TAKEOFF, Phase.TRAJECTORY, Phase.HOLD, Phase.LANDING})
+# Phases where the vehicle is ours, in the air, on a reference: the law's errors count as tracking errors and the
+# networks may learn.
+FLYING_PHASES = frozenset({Phase.TAKEOFF, Phase.TRAJECTORY, Phase.HOLD, Phase.LANDING})
+# The mission's part of the flight: the trajectory and the hold at its end (trajectory.csv, the paper's figures).
+MISSION_PHASES = frozenset({Phase.TRAJECTORY, Phase.HOLD})
+# Phases on the ground in OFFBOARD: level setpoints at the thrust the phase gives, the law not running.
+GROUND_PHASES = frozenset({Phase.GROUND, Phase.LANDED})
 # Phases where the vehicle flies itself and hover setpoints keep the stream alive.
 HOVER_PHASES = frozenset({Phase.LEFT_OFFBOARD, Phase.ENDING, Phase.DONE})
 

@@ -61,6 +61,19 @@ def hold_target(position_ned_m: np.ndarray, yaw_rad: float) -> PositionTargetSet
                                   float(yaw_rad), 0.0, HOLD_MASK)
 
 
+DESCEND_MASK = HOLD_MASK | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE  # a horizontal position, a vertical speed
+
+
+def descend_here(position_ned_m: np.ndarray, q_ned_frd: np.ndarray, speed_m_s: float) -> PositionTargetSetpoint:
+    """Hold the horizontal position of ``position_ned_m`` at the vehicle's heading and descend at ``speed_m_s``
+    (the vertical position ignored): what a vehicle on the ground after touchdown is sent, so that PX4's land
+    detector sees the descent it asks for and lands it."""
+    p = np.asarray(position_ned_m, dtype=float).copy()
+    p[2] = 0.0
+    return PositionTargetSetpoint(p, np.array([0.0, 0.0, float(speed_m_s)]), np.zeros(3),
+                                  float(euler_zyx_from_quat(q_ned_frd)[2]), 0.0, DESCEND_MASK)
+
+
 def hold_here(position_ned_m: np.ndarray, q_ned_frd: np.ndarray) -> PositionTargetSetpoint:
     """:func:`hold_target` where the vehicle is, at its heading (the prestream and hover setpoint)."""
     return hold_target(position_ned_m, float(euler_zyx_from_quat(q_ned_frd)[2]))
@@ -108,6 +121,9 @@ class PositionTargetStreamer:
 
     def reset(self) -> None:
         """As :meth:`restart`."""
+
+    def set_integral_force(self, force_paper_n: np.ndarray) -> None:
+        """Nothing: the vehicle's own position controller holds its integrators (and its hover thrust)."""
 
     def set_output_saturation(self, force_axes: Sequence[bool] | None = None,
                               torque_axes: Sequence[bool] | None = None) -> None:

@@ -36,8 +36,15 @@ from offboard.link.signing import signature_problem
 from offboard.references.core import ReferenceBase
 from offboard.service.autopilot import Flavor, command_name, result_name
 from offboard.service.commands import CommandClient, CommandTimeoutError, wait_future
-from offboard.service.config import ServiceConfig
+from offboard.service.config import GRAVITY_M_S2, PX4_POSITION, ServiceConfig
 from offboard.service.failsafe import FailsafeRules
+from offboard.service.ground import (
+    GroundSettings,
+    LiftOffDetector,
+    TouchdownDetector,
+    lift_off_integral_force_n,
+    takeoff_thrust,
+)
 from offboard.service.hot_path import (
     MIN_DATAGRAM,
     S_CONVERTED,
@@ -51,7 +58,7 @@ from offboard.service.hot_path import (
 from offboard.service.logs import CsvLog, LoopStats
 from offboard.service.mission import Mission
 from offboard.service.outcome import FlightResult, ServiceError
-from offboard.service.phases import FLYING_PHASES, LAW_PHASES, Phase, PhaseMachine
+from offboard.service.phases import FLYING_PHASES, GROUND_PHASES, LAW_PHASES, MISSION_PHASES, Phase, PhaseMachine
 from offboard.service.setpoints import AttitudeSetpoint, TorqueSetpoint
 from offboard.service.state import PairAssembler, RateGate, StateSample, sample_from_odometry
 from offboard.service.step import (
@@ -61,6 +68,8 @@ from offboard.service.step import (
     TrackingErrors,
     attitude_target_fields,
     control_step,
+    ground_position_target,
+    ground_setpoint,
     hover_setpoint,
     setpoint_message,
 )
@@ -78,6 +87,9 @@ _ID_EXT = mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 _ID_TEXT = mavlink2.MAVLINK_MSG_ID_STATUSTEXT
 _ID_PARAM = mavlink2.MAVLINK_MSG_ID_PARAM_VALUE
 _PROGRESS_PERIOD_S = 5.0
+# Phases in OFFBOARD, ours: the vehicle leaving OFFBOARD there is an offboard loss (LEFT_OFFBOARD).
+LEAVABLE_PHASES = frozenset({Phase.GROUND, Phase.TAKEOFF, Phase.ENGAGING, Phase.TRAJECTORY, Phase.HOLD,
+                             Phase.LANDING})
 _RESTORE_STREAMS_TIMEOUT_S = 2.0
 # The vehicle may move to another UDP address only after its locked one has been silent this long (a restart).
 _PEER_SILENCE_S = 3.0
@@ -89,6 +101,17 @@ __all__ = ["Controller", "FlightResult", "OffboardService", "Phase", "ServiceErr
 class _Waiter:
     predicate: Callable[[], bool]
     future: asyncio.Future[None]
+
+
+@dataclass(frozen=True)
+class LiftOff:
+    """The vehicle left the ground (``offboard.service.ground.lifted_off``): when (vehicle s), at which normalized
+    thrust, its upward acceleration (m/s²), and the vertical force (N) the law's integral starts with."""
+
+    t_s: float
+    thrust: float
+    acceleration_up_m_s2: float
+    integral_force_n: float
 
 
 class OffboardService:
@@ -125,7 +148,8 @@ class OffboardService:
         self.view = VehicleView(cfg.target_component)
         self.failsafe = FailsafeRules(cfg)
         self.streams = StreamRequests()
-        self.tracking = TrackingErrors()
+        self.tracking = TrackingErrors()  # the mission: trajectory and hold
+        self.phase_tracking = {Phase.TAKEOFF: TrackingErrors(), Phase.LANDING: TrackingErrors()}
         self.last_text = ""
         self.last_text_s = -math.inf  # perf_counter() at the receipt of last_text
         self.ignored_other_system = 0
@@ -144,8 +168,21 @@ class OffboardService:
         self.hot_path: AttitudeHotPath | None = None  # the fused step (offboard.service.hot_path), when it applies
         self._active_reference: ReferenceBase | None = None
         self._pending_reference: Callable[[StateSample], ReferenceBase] | None = None
+        self._pending_on_start: Callable[[StateSample], None] | None = None
         self._reference_started: asyncio.Future[float] | None = None
         self.trajectory_end_t = math.inf
+        # the ground phases (offboard.service.ground): the settings, the ground the vehicle stood on, the take-off
+        # ramp's start (vehicle s), the lift-off and the touchdown
+        self.ground_settings = GroundSettings(hover_thrust=cfg.vehicle.hover_thrust_normalized,
+                                              thrust_max=cfg.thrust_max)
+        self.ground_up_m = 0.0
+        self._ramp_start_s: float | None = None
+        self._ramp_started: asyncio.Future[float] | None = None
+        self._liftoff_detector = LiftOffDetector()
+        self._touchdown_detector = TouchdownDetector(self.ground_settings.land_speed_m_s)
+        self.liftoff: LiftOff | None = None
+        self.touchdown_s = math.nan
+        self._ground_cfg: tuple[ServiceConfig, float, ServiceConfig] | None = None
         self.engaged = False
         self.offboard_lost = False
         # (wall s, vehicle s of the last step, mode name) when the vehicle last left OFFBOARD, and whether we did it
@@ -345,7 +382,7 @@ class OffboardService:
             return False
         controller.freeze_learning = not learning
         mav = link.mav
-        answer = hot.run(self.cfg, controller, data, t_s, self.view.component, mav.seq)
+        answer = hot.run(self.step_config(), controller, data, t_s, self.view.component, mav.seq)
         if answer is None:
             return False
         frame, state = answer
@@ -439,7 +476,7 @@ class OffboardService:
         if self.ending:
             self.engaged = self.engaged and in_offboard
             return
-        if self.engaged and not in_offboard and self.phase in (Phase.TRAJECTORY, Phase.HOLD):
+        if self.engaged and not in_offboard and self.phase in LEAVABLE_PHASES:
             self.engaged = False
             self.offboard_lost = True
             commanded = self.commanded_mode
@@ -495,8 +532,17 @@ class OffboardService:
             self._start_reference(s)
         phase = self.phase
         # whether the vehicle is in the air matters only before the law flies (the proof-of-life setpoint)
-        airborne = False if phase in LAW_PHASES else self.airborne()
-        out = control_step(phase, self.cfg, s, self.controller, airborne=airborne, learning=self.learning_allowed())
+        airborne = False if phase in LAW_PHASES or phase in GROUND_PHASES else self.airborne()
+        thrust = 0.0
+        target = None
+        if phase in GROUND_PHASES:
+            g = self.ground_settings
+            if phase is Phase.GROUND and self._ramp_start_s is not None:
+                thrust = takeoff_thrust(g, s.t_s - self._ramp_start_s)
+            if self.cfg.controller == PX4_POSITION and (phase is Phase.LANDED or self._ramp_start_s is not None):
+                target = ground_position_target(phase, s, self.ground_up_m, g.takeoff_altitude_m, g.land_speed_m_s)
+        out = control_step(phase, self.step_config(), s, self.controller, airborne=airborne,
+                           learning=self.learning_allowed(), ground_thrust=thrust, ground_target=target)
         if out.law_error is not None:
             self.stats.failsafe_setpoints += 1
             self._law_error(out.law_error, s.t_s)
@@ -518,6 +564,8 @@ class OffboardService:
             self.stats.saturated_steps += 1
         if out.command is not None:
             self._after_command(s, out.command)
+        if self.phase in (Phase.GROUND, Phase.LANDING):
+            self._ground_step(s, float(getattr(out.setpoint, "thrust", 0.0)))
         if self.csv is not None:
             self._log_row(s, out, latency_us, jitter, overrun)
         if self._waiters:
@@ -541,13 +589,15 @@ class OffboardService:
             self.say(f"network weights reached ‖W‖ = {max(cmd.w1_norm, cmd.w2_norm):.3g} > "
                      f"{self.cfg.weight_norm_max:g} (safety.weight_norm_max): learning frozen for this flight")
         flying = self.phase in FLYING_PHASES
-        if self.trajectory_csv is not None and flying:
+        if self.trajectory_csv is not None and self.phase in MISSION_PHASES:
             x = s.paper_state.tolist()  # position, velocity, η, η̇: floats (faster to format than NumPy scalars)
             e = cmd.position_error_m.tolist()
             self.trajectory_csv.write([s.t_s - self.trajectory_t0, *x[:9], x[0] + e[0], x[1] + e[1], x[2] + e[2],
                                        cmd.thrust_n, *cmd.tau_generalized_nm.tolist()])
-        if self.phase == Phase.TRAJECTORY and s.t_s <= self.trajectory_end_t:
+        if self.phase in MISSION_PHASES:
             self.tracking.add(cmd.position_error_m)
+        elif self.phase in self.phase_tracking:
+            self.phase_tracking[self.phase].add(cmd.position_error_m)
         if s.t_s >= self._next_progress_t and flying:
             self._next_progress_t = s.t_s + _PROGRESS_PERIOD_S
             p = s.position_m
@@ -591,11 +641,13 @@ class OffboardService:
     # ------------------------------------------------------------------------------------------ references
 
     def _start_reference(self, s: StateSample) -> None:
-        build = self._pending_reference
+        build, on_start = self._pending_reference, self._pending_on_start
         assert build is not None
-        self._pending_reference = None
+        self._pending_reference = self._pending_on_start = None
         ref = build(s)
         assert self.controller is not None
+        if on_start is not None:
+            on_start(s)
         self.controller.set_reference(ref)
         self._active_reference = ref
         if self.phase == Phase.TRAJECTORY and math.isnan(self.trajectory_t0):
@@ -612,13 +664,76 @@ class OffboardService:
         left_wall, _, mode = self.left_offboard
         return None if self.failsafe.outage_explains_loss(left_wall) else mode
 
-    def next_reference(self, build: Callable[[StateSample], ReferenceBase]) -> asyncio.Future[float]:
-        """Install ``build(sample)`` as the law's reference at the next state sample; the future gets that
-        sample's time."""
+    def next_reference(self, build: Callable[[StateSample], ReferenceBase],
+                       on_start: Callable[[StateSample], None] | None = None) -> asyncio.Future[float]:
+        """Install ``build(sample)`` as the law's reference at the next state sample (after ``on_start(sample)``,
+        before the law runs on it); the future gets that sample's time."""
         assert self._loop is not None
         self._reference_started = self._loop.create_future()
         self._pending_reference = build
+        self._pending_on_start = on_start
         return self._reference_started
+
+    def set_ground_settings(self, params: dict[str, float]) -> None:
+        """The take-off and landing settings from the vehicle's parameters (PX4 names; PX4's defaults for the
+        missing ones), with the thrust model's hover thrust and ``mission.takeoff_altitude_m``."""
+        v = self.cfg.vehicle
+        hover_n = (v.mass_kg * GRAVITY_M_S2 / v.max_thrust_n if self.cfg.output == "torque"
+                   else v.hover_thrust_normalized)
+        self.ground_settings = GroundSettings.from_params(params, hover_n, self.cfg.thrust_max,
+                                                          self.cfg.takeoff_altitude_m)
+        self._touchdown_detector = TouchdownDetector(self.ground_settings.land_speed_m_s)
+
+    def start_takeoff_ramp(self) -> asyncio.Future[float]:
+        """Start the spool-up and thrust ramp (phase GROUND) at the next state sample, there the ground the
+        vehicle stands on; the future gets that sample's time."""
+        assert self._loop is not None
+        self._ramp_started = self._loop.create_future()
+        self._ramp_start_s = None
+        self.liftoff = None
+        return self._ramp_started
+
+    def step_config(self) -> ServiceConfig:
+        """The settings of this phase's control step: the service's, with the tilt limited to MPC_TILTMAX_LND while
+        the law climbs from the ground and descends to it (PX4's takeoff and Land)."""
+        if self.phase not in (Phase.TAKEOFF, Phase.LANDING):
+            return self.cfg
+        limit = min(self.cfg.max_tilt_rad, self.ground_settings.tilt_max_rad)
+        if self._ground_cfg is None or self._ground_cfg[0] is not self.cfg or self._ground_cfg[1] != limit:
+            self._ground_cfg = (self.cfg, limit, self.cfg.with_overrides(max_tilt_rad=limit))
+        return self._ground_cfg[2]
+
+    def _thrust_to_newtons(self, thrust: float) -> float:
+        """A normalized thrust as the law's newtons (the thrust model's, or the torque output's maximum)."""
+        v = self.cfg.vehicle
+        return thrust * v.max_thrust_n if self.cfg.output == "torque" else v.thrust_n(thrust)
+
+    def _ground_step(self, s: StateSample, sent_thrust: float) -> None:
+        """Per sample on the ground and at touchdown: the ramp's start, the lift-off (phase GROUND), the touchdown
+        (phase LANDING: then phase LANDED, the thrust cut from the next sample on)."""
+        phase = self.phase
+        up, climb = float(s.position_m[2]), float(s.velocity_m_s[2])
+        if phase is Phase.GROUND:
+            if self._ramp_started is not None and self._ramp_start_s is None:
+                self._ramp_start_s = s.t_s
+                self.ground_up_m = up
+                self._liftoff_detector = LiftOffDetector()
+                if not self._ramp_started.done():
+                    self._ramp_started.set_result(s.t_s)
+                return
+            if self._ramp_start_s is None or self.liftoff is not None:
+                return
+            if (self._liftoff_detector.update(s.t_s, up - self.ground_up_m, climb)
+                    and s.t_s - self._ramp_start_s > self.ground_settings.spoolup_s):
+                a = self._liftoff_detector.climb.acceleration_m_s2()
+                force = lift_off_integral_force_n(self._thrust_to_newtons(sent_thrust), self.cfg.vehicle.mass_kg, a)
+                self.liftoff = LiftOff(s.t_s, sent_thrust, a, force)
+        elif phase is Phase.LANDING and self._active_reference is not None and self._pending_reference is None:
+            reference_climb = float(self._active_reference.sample(s.t_s).velocity_m_s[2])
+            on_ground = self.view.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
+            if self._touchdown_detector.update(climb, reference_climb) or on_ground:
+                self.touchdown_s = s.t_s
+                self.phases.to(Phase.LANDED)
 
     @property
     def active_reference(self) -> ReferenceBase | None:
@@ -672,7 +787,10 @@ class OffboardService:
             return
         s = self.last_sample
         self.stats.failsafe_setpoints += 1
-        self._send_setpoint(hover_setpoint(self.cfg, s), s.t_s if s is not None else 0.0)
+        # on the ground: level at zero thrust (a hover thrust would take off); in the air: the level hover
+        sp = ground_setpoint(self.cfg, s, 0.0) if self.phase in GROUND_PHASES and s is not None \
+            else hover_setpoint(self.cfg, s)
+        self._send_setpoint(sp, s.t_s if s is not None else 0.0)
         if self.failsafe.stale_action_due(now, self.engaged):
             self._start_failsafe(f"state stale for {self.cfg.failsafe_after_s:g} s")
 
@@ -831,6 +949,15 @@ class OffboardService:
     def metrics(self) -> dict[str, Any]:
         """RMS tracking error per axis over the trajectory, loop timing, link and filter counters."""
         out: dict[str, Any] = dict(self.tracking.summary())
+        for phase, errors in self.phase_tracking.items():
+            summary = errors.summary()
+            if summary:
+                out[f"{phase.value}_rms_m"] = summary["rms_norm_m"]
+                out[f"{phase.value}_max_error_m"] = summary["max_error_m"]
+        if self.liftoff is not None:
+            out["liftoff_t_s"], out["liftoff_thrust"] = self.liftoff.t_s, self.liftoff.thrust
+        if math.isfinite(self.touchdown_s):
+            out["touchdown_t_s"] = self.touchdown_s
         if self.trajectory_timing is not None:
             out["trajectory_sim_s"], out["trajectory_wall_s"] = self.trajectory_timing
         out["loop"] = self.stats.summary()

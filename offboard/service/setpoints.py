@@ -259,10 +259,16 @@ def level_hover_torque(cfg: ServiceConfig) -> TorqueSetpoint:
     return TorqueSetpoint(np.zeros(3), thrust, False, False)
 
 
+def level_attitude(yaw_rad: float, thrust: float) -> AttitudeSetpoint:
+    """Level at ``yaw_rad`` with the normalized ``thrust`` (the ground phases: the take-off ramp, zero after
+    touchdown)."""
+    q = quat_from_paper_angles(np.array([yaw_rad, 0.0, 0.0]))
+    return AttitudeSetpoint(q, float(thrust), np.zeros(3), IGNORE_BODY_RATES, False, False)
+
+
 def idle_attitude(yaw_rad: float) -> AttitudeSetpoint:
     """Streamed before OFFBOARD is engaged to a vehicle on the ground (proof of life for PX4): level, zero thrust."""
-    q = quat_from_paper_angles(np.array([yaw_rad, 0.0, 0.0]))
-    return AttitudeSetpoint(q, 0.0, np.zeros(3), IGNORE_BODY_RATES, False, False)
+    return level_attitude(yaw_rad, 0.0)
 
 
 def idle_torque() -> TorqueSetpoint:

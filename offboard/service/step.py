@@ -3,8 +3,9 @@
 :func:`control_step` decides what one state sample turns into: before the vehicle is ours, a proof-of-life
 setpoint (idle on the ground, the vehicle's own attitude at hover thrust in the air); while the law flies it, the
 law's command saturated and normalized (``offboard.service.setpoints``), with the saturation reported back to the
-law (anti-windup); while the vehicle flies itself, a level hover setpoint. :class:`TrackingErrors` accumulates
-the RMS tracking error of the flight.
+law (anti-windup); on the ground in OFFBOARD (the take-off's spool-up and thrust ramp, after touchdown), a level
+setpoint at the ground phase's thrust; while the vehicle flies itself, a level hover setpoint.
+:class:`TrackingErrors` accumulates the RMS tracking error of the flight.
 
 With ``cfg.controller == "px4-position"`` every setpoint is a position target
 (``offboard.service.position_target``): the reference's sample while the service flies, the vehicle's own position
@@ -23,8 +24,14 @@ from pymavlink.dialects.v20 import common as mavlink2
 from offboard.control.types import Command, TrackingController
 from offboard.frames import euler_zyx_from_quat
 from offboard.service.config import PX4_POSITION, ServiceConfig
-from offboard.service.phases import HOVER_PHASES, LAW_PHASES, Phase
-from offboard.service.position_target import PositionTargetSetpoint, PositionTargetStreamer, hold_here
+from offboard.service.phases import GROUND_PHASES, HOVER_PHASES, LAW_PHASES, Phase
+from offboard.service.position_target import (
+    PositionTargetSetpoint,
+    PositionTargetStreamer,
+    descend_here,
+    hold_here,
+    hold_target,
+)
 from offboard.service.setpoints import (
     AttitudeSetpoint,
     TorqueSetpoint,
@@ -33,6 +40,7 @@ from offboard.service.setpoints import (
     current_attitude_hover,
     idle_attitude,
     idle_torque,
+    level_attitude,
     level_hover_attitude,
     level_hover_torque,
     torque_setpoint,
@@ -69,6 +77,33 @@ def hover_setpoint(cfg: ServiceConfig, s: StateSample | None) -> Setpoint:
         return level_hover_torque(cfg)
     yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2]) if s is not None and s.valid else 0.0
     return level_hover_attitude(yaw, cfg)
+
+
+def ground_setpoint(cfg: ServiceConfig, s: StateSample, thrust: float,
+                    position_target: PositionTargetSetpoint | None = None) -> Setpoint:
+    """On the ground in OFFBOARD (the take-off's spool-up and ramp, after touchdown): level at the vehicle's
+    heading with the normalized ``thrust`` (zero torques for torque output); with ``px4-position``,
+    ``position_target`` (where the vehicle is without one): the vehicle's own take-off handling and land
+    detector act on it."""
+    if streams_position(cfg):
+        return position_target if position_target is not None else hold_here(s.position_ned_m, s.q_ned_frd)
+    t = min(cfg.thrust_max, max(0.0, float(thrust)))
+    if cfg.output == "torque":
+        return TorqueSetpoint(np.zeros(3), t, False, False)
+    yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2]) if s.valid else 0.0
+    return level_attitude(yaw, t)
+
+
+def ground_position_target(phase: Phase, s: StateSample, ground_up_m: float, takeoff_altitude_m: float,
+                           land_speed_m_s: float) -> PositionTargetSetpoint:
+    """``px4-position`` on the ground: in GROUND the take-off point above where the vehicle stands (the vehicle's
+    own take-off handling spools up and ramps towards it), in LANDED a descent where it is (its land detector lands
+    it)."""
+    if phase is Phase.GROUND:
+        above = s.position_ned_m.copy()
+        above[2] = -(ground_up_m + takeoff_altitude_m)
+        return hold_target(above, float(euler_zyx_from_quat(s.q_ned_frd)[2]))
+    return descend_here(s.position_ned_m, s.q_ned_frd, land_speed_m_s)
 
 
 def prestream_setpoint(cfg: ServiceConfig, s: StateSample, airborne: bool) -> Setpoint:
@@ -144,10 +179,16 @@ def setpoint_message(sp: Setpoint, t_s: float, target_system: int, target_compon
 
 
 def control_step(phase: Phase, cfg: ServiceConfig, s: StateSample, controller: Controller | None, *,
-                 airborne: bool, learning: bool) -> StepOutput:
-    """The setpoint for ``s`` in ``phase`` (see the module docstring)."""
+                 airborne: bool, learning: bool, ground_thrust: float = 0.0,
+                 ground_target: PositionTargetSetpoint | None = None) -> StepOutput:
+    """The setpoint for ``s`` in ``phase`` (see the module docstring); ``ground_thrust`` is the normalized thrust of
+    the ground phases (the take-off ramp; zero after touchdown), ``ground_target`` their position target with
+    ``px4-position``."""
     if phase in LAW_PHASES and controller is not None:
         return law_setpoint(cfg, s, controller, learning)
+    if phase in GROUND_PHASES:
+        # On the ground: level, the phase's thrust; the law does not run (its integrals and networks hold).
+        return StepOutput(ground_setpoint(cfg, s, ground_thrust, ground_target), None, False, None)
     if phase in HOVER_PHASES:
         # The vehicle flies itself (Hold, Land): the law is paused (no error integrates); the stream goes on
         # (proof of life for a later re-engagement, and the lockstep clock), level at hover thrust.
@@ -183,6 +224,7 @@ def warm_up(cfg: ServiceConfig, controller: Controller) -> None:
                 setpoint_message(attitude_setpoint(command, c, rest.q_ned_frd), 0.0, 1, 1)
                 setpoint_message(torque_setpoint(command, c), 0.0, 1, 1)
             setpoint_message(hover_setpoint(c, rest), 0.0, 1, 1)
+            setpoint_message(ground_setpoint(c, rest, 0.3), 0.0, 1, 1)
             prestream_setpoint(c, rest, airborne=True)
             prestream_setpoint(c, rest, airborne=False)
             law_setpoint(c, rest, controller, True)
