@@ -38,7 +38,8 @@ class Event(Enum):
     TAKEOFF_ALTITUDE_REACHED = "takeoff altitude reached"
     OFFBOARD_LOST_POSITION = "offboard lost, Position available (manual control present)"
     OFFBOARD_LOST_HOLD = "offboard lost, action Hold (or a manual mode without manual control)"
-    OFFBOARD_LOST_LAND = "offboard lost, action Return/Land"
+    OFFBOARD_LOST_RETURN = "offboard lost, action Return"
+    OFFBOARD_LOST_LAND = "offboard lost, action Land"
     DISARMED_IN_LAND = "disarmed in a mode one cannot arm in"
 
 
@@ -60,10 +61,12 @@ TRANSITIONS: tuple[Transition, ...] = (
     Transition(Event.TAKEOFF_ALTITUDE_REACHED, frozenset({Mode.AUTO_TAKEOFF}), Mode.AUTO_LOITER),
     Transition(Event.OFFBOARD_LOST_POSITION, _OFFBOARD, Mode.POSCTL),
     Transition(Event.OFFBOARD_LOST_HOLD, _OFFBOARD, Mode.AUTO_LOITER),
+    Transition(Event.OFFBOARD_LOST_RETURN, _OFFBOARD, Mode.AUTO_RTL),
     Transition(Event.OFFBOARD_LOST_LAND, _OFFBOARD, Mode.AUTO_LAND),
 )
 
-# Modes PX4 arms in (Land is not one: after landing and disarming PX4 goes back to the last mode it can arm in).
+# Modes PX4 arms in: not Land nor Return (PX4's mode_req_prevent_arming); after landing and disarming in one of those
+# PX4 goes back to the last mode it can arm in.
 ARMABLE_MODES = frozenset({Mode.POSCTL, Mode.OFFBOARD, Mode.AUTO_TAKEOFF, Mode.AUTO_LOITER})
 # Modes that need manual control (a pilot's sticks): PX4's mode_req_manual_control.
 MANUAL_CONTROL_MODES = frozenset({Mode.POSCTL})
@@ -83,15 +86,16 @@ def offboard_loss_action(com_obl_rc_act: int, manual_control: bool) -> tuple[Eve
     PX4 maps the parameter to an action (0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold,
     6 Terminate, 7 Disarm) and, when the action's mode cannot run, falls through Position → Altitude →
     Stabilized → Hold → Return → Land (``FailsafeBase::getSelectedAction``). Position, Altitude and Stabilized
-    need manual control: without it the first mode that can run is Hold. Return is not emulated: the next in
-    PX4's chain, Land. Terminate and Disarm disarm at once (the emulator then holds nothing: it falls).
+    need manual control: without it the first mode that can run is Hold. Return needs a home position, which an
+    armed vehicle flying offboard always has here (set when the estimator initializes and on arming). Terminate and
+    Disarm disarm at once (the emulator then holds nothing: it falls).
     """
     if com_obl_rc_act in (0, 1, 2):
         if manual_control:
             return Event.OFFBOARD_LOST_POSITION, "Position", None
         return Event.OFFBOARD_LOST_HOLD, "Hold (no manual control)", None
     if com_obl_rc_act == 3:
-        return Event.OFFBOARD_LOST_LAND, "Land (Return not emulated)", None
+        return Event.OFFBOARD_LOST_RETURN, "Return", None
     if com_obl_rc_act == 4:
         return Event.OFFBOARD_LOST_LAND, "Land", None
     if com_obl_rc_act == 6:
@@ -145,6 +149,7 @@ class Commander:
         self.disarm_reason = ""
         self.failsafe_reason = ""
         self.crashed = ""  # the vehicle crashed: disarmed, and arming is refused from then on
+        self.landing_phase = False  # the owner's auto mode flies a landing (Return's last phase): LANDING
 
     def start_airborne(self, mode: Mode) -> None:
         """Armed, flown, in the air, in ``mode``; the estimator long initialized (no messages, no hooks)."""
@@ -175,7 +180,7 @@ class Commander:
             return mav.MAV_LANDED_STATE_ON_GROUND
         if self.armed and self.mode is Mode.AUTO_TAKEOFF:
             return mav.MAV_LANDED_STATE_TAKEOFF
-        if self.armed and self.mode is Mode.AUTO_LAND:
+        if self.armed and (self.mode is Mode.AUTO_LAND or self.landing_phase):
             return mav.MAV_LANDED_STATE_LANDING
         return mav.MAV_LANDED_STATE_IN_AIR
 
@@ -214,8 +219,8 @@ class Commander:
                 reason = "Arming denied: no valid position estimate"
             elif self.mode is Mode.OFFBOARD and not self.offboard_signal:
                 reason = "Arming denied: no offboard signal"
-            elif self.mode is Mode.AUTO_LAND and self.landed:
-                reason = "Arming denied: Land mode"
+            elif self.mode not in ARMABLE_MODES and self.landed:
+                reason = f"Arming denied: {self.mode.label} mode"
             if reason:
                 self.text(mav.MAV_SEVERITY_CRITICAL, reason)
                 return mav.MAV_RESULT_TEMPORARILY_REJECTED

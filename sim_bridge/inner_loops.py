@@ -38,6 +38,7 @@ from sim_bridge.control import (
 )
 from sim_bridge.hover_thrust import HoverThrustEstimator
 from sim_bridge.land_detector import DESCENT_FACTOR
+from sim_bridge.moves import LineMove, MoveLimits
 from sim_bridge.params import ParamStore
 from sim_bridge.plants import NominalModel, TrueState, VehicleLimits
 from sim_bridge.px4 import Mode
@@ -46,6 +47,7 @@ from sim_bridge.takeoff import WANT_TAKEOFF_ABOVE_M, WANT_TAKEOFF_CLIMB_M_S, Tak
 
 _AXES = ("ROLL", "PITCH", "YAW")
 HTE_IN_AIR_M = 1.0  # PX4's hover thrust estimator runs once the vehicle is this far above the ground
+MOVE_MODES = frozenset({Mode.AUTO_LOITER, Mode.AUTO_RTL})  # the modes that fly a line move when they have one
 
 
 class GroundState(NamedTuple):
@@ -158,6 +160,9 @@ class InnerLoops:
                                         params["HTE_ACC_GATE"])
         self.hover_thrust = params["MPC_THR_HOVER"]
         self.hold_sp: PositionSetpoint | None = None
+        self.move: LineMove | None = None  # the auto mode's line move (Hold with a reposition, Return), if any
+        self.move_lands = False  # ... flown as a landing: its horizontal part, descending at the land speed
+        self._next_leg: tuple[np.ndarray, MoveLimits, float, bool] | None = None  # a leg waiting for the move
         self.takeoff = TakeoffHandling()
         self.takeoff_alt_d_m = 0.0  # the takeoff's altitude (NED down, m) and how far it climbs (m)
         self.takeoff_climb_m = 0.0
@@ -177,10 +182,12 @@ class InnerLoops:
         self._hte_in_air = True
 
     def reset(self) -> None:
-        """Forget integrators, filters and the hold point (arming, a new kind of setpoint)."""
+        """Forget integrators, filters, the hold point and the move (arming)."""
         self.rate_ctrl.reset()
         self.pos_ctrl.reset()
         self.hold_sp = None
+        self.move = None
+        self._next_leg = None
 
     # ------------------------------------------------------------------------------------------ gains
 
@@ -228,9 +235,45 @@ class InnerLoops:
     # ------------------------------------------------------------------------------------------ modes
 
     def on_enter(self, mode: Mode) -> None:
-        """A new mode: a new hold point (the takeoff's altitude is set by the vehicle: ``set_takeoff``)."""
+        """A new mode: a new hold point, no move (the takeoff's altitude is set by the vehicle: ``set_takeoff``; a
+        move by ``fly_to``)."""
         self.hold_sp = None
+        self.move = None
+        self._next_leg = None
         self.pos_ctrl.reset()
+
+    def brake(self) -> None:
+        """Stop the move: hold at the braking point (PX4's reposition without a point: a pause)."""
+        self.move = None
+        self._next_leg = None
+        self.hold_sp = None
+
+    def fly_to(self, target_ned_m: np.ndarray, limits: MoveLimits, yaw_rad: float, e: TrueState,
+               land: bool = False, after: bool = False) -> None:
+        """Fly a line move to ``target_ned_m`` (heading ``yaw_rad``, NaN: face the target) in Hold or Return.
+
+        The move starts where the setpoint is: the move in progress (its position, velocity along the new line and
+        yaw setpoint, so the setpoint does not jump), else the estimate. With ``after`` it starts once the move in
+        progress has reached its target, from there (the legs of Return: one straight line after the other; a later
+        call replaces a waiting leg). With ``land`` only its horizontal part is flown, descending at the land speed
+        (Return's landing).
+        """
+        if after and self.move is not None and not self.move.finished:
+            self._next_leg = (np.array(target_ned_m, dtype=float), limits, float(yaw_rad), land)
+            return
+        if self.move is not None:
+            now = self.move.sample()
+            start, velocity, yaw = now.position_ned_m, now.velocity_ned_m_s, now.yaw_rad
+        else:
+            start, velocity, yaw = e.position_ned_m, e.velocity_ned_m_s, yaw_of(e)
+        target = np.array(target_ned_m, dtype=float)
+        if land:
+            target[2] = start[2]
+            velocity = np.array([velocity[0], velocity[1], 0.0])
+        self.move = LineMove(start, target, limits, yaw_rad, yaw, velocity)
+        self.move_lands = land
+        self._next_leg = None
+        self.hold_sp = None
 
     def set_takeoff(self, altitude_d_m: float, estimate: TrueState) -> None:
         """The takeoff climbs to ``altitude_d_m`` (NED down, m) above where the vehicle is."""
@@ -285,11 +328,16 @@ class InnerLoops:
                 lim = self.attitude_gains().max_rate_rad_s
                 rate_sp = np.clip(sp.rates_frd_rad_s, -lim, lim)
             return self._rates(rate_sp, thrust, imu, on_ground, dt)
-        pos_sp = self._mode_setpoint(mode, sp, e, home_ned_m)
+        pos_sp = self._mode_setpoint(mode, sp, e, home_ned_m, dt, ground.landed)
         p = self.params
         self.climb_rate_controlled = True
         climb = -float(pos_sp.velocity_ned_m_s[2]) if math.isfinite(pos_sp.velocity_ned_m_s[2]) else 0.0
-        above = e.position_ned_m[2] - pos_sp.position_ned_m[2]  # NaN when the height is not controlled
+        # PX4's auto modes ask for a takeoff from where the move goes (its unsmoothed setpoint), not from the
+        # smoothed setpoint, which stays with the vehicle while it is landed
+        goal_d = pos_sp.position_ned_m[2]
+        if mode in MOVE_MODES and self.move is not None and not self.move_lands:
+            goal_d = self.move.target_ned_m[2]
+        above = e.position_ned_m[2] - goal_d  # NaN when the height is not controlled
         want_takeoff = climb > WANT_TAKEOFF_CLIMB_M_S or (math.isfinite(above) and above > WANT_TAKEOFF_ABOVE_M)
         self.takeoff.update(time_s, True, ground.landed, want_takeoff, p["COM_SPOOLUP_TIME"], p["MPC_TKO_RAMP_T"], dt)
         # PX4's land detector: the mode's (flight task's) vertical speed setpoint asks for a descent
@@ -325,11 +373,27 @@ class InnerLoops:
         self.q_sp = q_sp
         return self._attitude_rates(q_sp, pos_sp.yaw_rate_rad_s, thrust, imu, on_ground, dt)
 
-    def _mode_setpoint(self, mode: Mode, sp: Setpoint | None, e: TrueState,
-                       home_ned_m: np.ndarray | None) -> PositionSetpoint:
-        """The position setpoint the mode flies: offboard's, a hold, a landing descent or the takeoff climb."""
+    def _mode_setpoint(self, mode: Mode, sp: Setpoint | None, e: TrueState, home_ned_m: np.ndarray | None,
+                       dt: float, landed: bool) -> PositionSetpoint:
+        """The position setpoint the mode flies: offboard's, a move, a hold, a landing descent or the takeoff
+        climb."""
         if mode is Mode.OFFBOARD and isinstance(sp, PositionSetpoint):
             return sp
+        if mode in MOVE_MODES and self.move is not None:
+            if landed:  # PX4 re-activates the flight task while landed: the trajectory starts where the vehicle is
+                self.move.restart(e.position_ned_m)
+            m = self.move.advance(dt, e.position_ned_m)
+            if self.move.finished and self._next_leg is not None:
+                target, limits, yaw, land = self._next_leg
+                self.fly_to(target, limits, yaw, e, land)
+            if self.move_lands:
+                return PositionSetpoint(np.array([m.position_ned_m[0], m.position_ned_m[1], math.nan]),
+                                        np.array([m.velocity_ned_m_s[0], m.velocity_ned_m_s[1],
+                                                  self.land_speed_m_s(e, home_ned_m)]),
+                                        np.array([m.acceleration_ned_m_s2[0], m.acceleration_ned_m_s2[1], math.nan]),
+                                        m.yaw_rad, m.yaw_rate_rad_s)
+            return PositionSetpoint(m.position_ned_m, m.velocity_ned_m_s, m.acceleration_ned_m_s2, m.yaw_rad,
+                                    m.yaw_rate_rad_s)
         if mode is Mode.AUTO_LAND:
             h = self._hold_setpoint(e)
             return PositionSetpoint(np.array([h.position_ned_m[0], h.position_ned_m[1], math.nan]),

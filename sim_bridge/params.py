@@ -58,7 +58,12 @@ def default_specs() -> list[ParamSpec]:
         ParamSpec("MPC_XY_CRUISE", f, 5.0, 3.0, 20.0, "horizontal cruise speed in auto modes (m/s)"),
         ParamSpec("MPC_Z_V_AUTO_UP", f, 3.0, 0.5, 8.0, "ascent speed in auto modes (m/s)"),
         ParamSpec("MPC_Z_V_AUTO_DN", f, 1.5, 0.5, 4.0, "descent speed in auto modes (m/s)"),
-        ParamSpec("MPC_ACC_HOR", f, 3.0, 2.0, 15.0, "acceleration of auto moves (m/s²)"),
+        ParamSpec("MPC_ACC_HOR", f, 3.0, 2.0, 15.0, "horizontal acceleration of auto moves (m/s²)"),
+        ParamSpec("MPC_ACC_UP_MAX", f, 4.0, 2.0, 15.0, "upward acceleration of auto moves (m/s²)"),
+        ParamSpec("MPC_ACC_DOWN_MAX", f, 3.0, 2.0, 15.0, "downward acceleration of auto moves (m/s²)"),
+        ParamSpec("MPC_XY_ERR_MAX", f, 2.0, 0.1, 10.0, "an auto move slows its setpoint down while the vehicle lags "
+                  "behind it, to a stop at this lag (m)"),
+        ParamSpec("MPC_YAWRAUTO_MAX", f, 45.0, 0.0, 360.0, "maximum yaw rate in auto modes (deg/s)"),
         ParamSpec("MPC_LAND_ALT1", f, 10.0, 0.0, 122.0, "above this height Land descends at MPC_Z_VEL_MAX_DN (m)"),
         ParamSpec("MPC_LAND_ALT2", f, 5.0, 0.0, 122.0, "below this height Land descends at MPC_LAND_SPEED (m)"),
         ParamSpec("LNDMC_TRIG_TIME", f, 1.0, 0.1, 10.0, "land detector trigger time (s), a third per stage"),
@@ -72,9 +77,11 @@ def default_specs() -> list[ParamSpec]:
         ParamSpec("COM_LKDOWN_TKO", f, 3.0, -1.0, 5.0, "after arming, an attitude failure within this (plus the "
                   "spool-up) disarms (s)"),
         ParamSpec("NAV_MC_ALT_RAD", f, 0.8, 0.05, 200.0, "altitude acceptance radius of auto moves (m)"),
-        ParamSpec("NAV_ACC_RAD", f, 10.0, 0.05, 200.0, "horizontal acceptance radius of auto moves (m)"),
-        ParamSpec("RTL_RETURN_ALT", f, 60.0, 0.0, 150.0, "Return: altitude above home to fly back at (m)"),
-        ParamSpec("RTL_DESCEND_ALT", f, 30.0, 2.0, 100.0, "Return: altitude above home to descend to (m)"),
+        # NAV_ACC_RAD, RTL_RETURN_ALT, RTL_DESCEND_ALT: PX4's multicopter defaults (rc.mc_defaults: 2, 30, 10 m;
+        # without it, the parameters' own defaults are 10, 60 and 30 m)
+        ParamSpec("NAV_ACC_RAD", f, 2.0, 0.05, 200.0, "horizontal acceptance radius of auto moves (m)"),
+        ParamSpec("RTL_RETURN_ALT", f, 30.0, 0.0, 150.0, "Return: altitude above home to fly back at (m)"),
+        ParamSpec("RTL_DESCEND_ALT", f, 10.0, 2.0, 100.0, "Return: altitude above home to descend to (m)"),
         ParamSpec("RTL_LAND_DELAY", f, 0.0, -1.0, 300.0, "Return: hover before landing (s), -1 loiter"),
         ParamSpec("RTL_MIN_DIST", f, 10.0, 0.5, 100.0, "Return: within this of home the cone applies (m)"),
         ParamSpec("RTL_CONE_ANG", i, 45, 0, 90, "Return: half angle of the cone above home (deg)"),

@@ -12,6 +12,7 @@ class Mode(Enum):
     OFFBOARD = (6, 0)
     AUTO_TAKEOFF = (4, 2)
     AUTO_LOITER = (4, 3)  # "Hold"
+    AUTO_RTL = (4, 5)  # "Return"
     AUTO_LAND = (4, 6)
 
     @property
@@ -37,6 +38,7 @@ _LABELS = {
     Mode.OFFBOARD: "Offboard",
     Mode.AUTO_TAKEOFF: "Takeoff",
     Mode.AUTO_LOITER: "Hold",
+    Mode.AUTO_RTL: "Return",
     Mode.AUTO_LAND: "Land",
 }
 
@@ -63,7 +65,7 @@ def mode_from_main_sub(main: int, sub: int) -> Mode | None:
     PX4 ignores the sub mode outside AUTO, so ``(6, x)`` is OFFBOARD and ``(3, x)`` POSCTL.
     """
     if main == 4:
-        for m in (Mode.AUTO_TAKEOFF, Mode.AUTO_LOITER, Mode.AUTO_LAND):
+        for m in (Mode.AUTO_TAKEOFF, Mode.AUTO_LOITER, Mode.AUTO_RTL, Mode.AUTO_LAND):
             if m.sub == sub:
                 return m
         return None

@@ -47,6 +47,15 @@ def geodetic_from_ned(home: Home, position_ned_m: np.ndarray) -> tuple[float, fl
     return lat, lon, home.altitude_m - float(position_ned_m[2])
 
 
+def ned_from_geodetic(home: Home, latitude_deg: float, longitude_deg: float, altitude_amsl_m: float) -> np.ndarray:
+    """(latitude deg, longitude deg, altitude AMSL m) → local NED (m, origin at ``home`` on the ground): the inverse
+    of :func:`geodetic_from_ned`."""
+    lat0 = math.radians(home.latitude_deg)
+    north = math.radians(latitude_deg - home.latitude_deg) * EARTH_RADIUS_M
+    east = math.radians(longitude_deg - home.longitude_deg) * EARTH_RADIUS_M * math.cos(lat0)
+    return np.array([north, east, home.altitude_m - altitude_amsl_m])
+
+
 @dataclass
 class Published:
     """What one telemetry message may need (time in s since boot, the estimate, and status)."""

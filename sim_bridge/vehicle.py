@@ -34,9 +34,11 @@ from sim_bridge.control import PositionSetpoint
 from sim_bridge.estimator import Estimator
 from sim_bridge.inner_loops import GroundState, InnerLoops, yaw_of
 from sim_bridge.land_detector import LandDetectorInput
+from sim_bridge.moves import MoveLimits
 from sim_bridge.params import ParamStore, decode_value, default_specs, encode_value
 from sim_bridge.plants import Plant, TrueState
 from sim_bridge.px4 import Mode, mode_from_main_sub, mode_name
+from sim_bridge.rtl import ReturnToLaunch, RtlGoal, RtlParams
 from sim_bridge.setpoints import (
     ActuatorSetpoint,
     AttitudeSetpoint,
@@ -58,6 +60,14 @@ class PhysicsDivergedError(RuntimeError):
 Message = mav.MAVLink_message
 
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: force (PX4)
+INT32_MAX = 2**31 - 1  # COMMAND_INT x/y: "not given" (PX4 reads NaN)
+NAN_AS_INT = 0x7FF80000  # COMMAND_INT x = y = a float NaN's bits sent as an int: PX4 denies the command
+REPOSITION_CHANGE_MODE = 1  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, the only flag PX4 takes
+# Commands PX4 has and the emulator does not implement, with the STATUSTEXT that says why (answered UNSUPPORTED)
+UNSUPPORTED_WHY = {
+    mav.MAV_CMD_DO_LAND_START: "DO_LAND_START: no mission (emulator)",
+    mav.MAV_CMD_MISSION_START: "MISSION_START: no mission (emulator)",
+}
 POSITION_STREAMS = ("LOCAL_POSITION_NED", "ODOMETRY", "GLOBAL_POSITION_INT", "HOME_POSITION")
 STATE_STREAMS = ("ODOMETRY", "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "ATTITUDE", "GLOBAL_POSITION_INT")
 
@@ -97,6 +107,9 @@ class Vehicle:
                     rates[name] = min(rates[name], cfg.estimator.rate_hz)
         self.streams = Streams(rates, self._build, self.stream_version)
         self.home_ned_m: np.ndarray | None = None
+        self.home_yaw_rad = 0.0  # the heading when home was set (Return lands facing it)
+        self.rtl: ReturnToLaunch | None = None  # Return's phases while in Return and armed
+        self._reposition_cruise_m_s = math.nan  # the last DO_REPOSITION's speed while in Hold (NaN: MPC_XY_CRUISE)
         self.consumed_mah = 0.0
         self.current_a = 0.0
         self.setpoint: Setpoint | None = None
@@ -126,6 +139,7 @@ class Vehicle:
         self.commander.start_airborne(Mode.POSCTL if self.cfg.vehicle.start_mode == "position" else Mode.AUTO_LOITER)
         p = self.estimate.position_ned_m
         self.home_ned_m = np.array([p[0], p[1], 0.0])
+        self.home_yaw_rad = yaw_of(self.estimate)
         self.loops.start_in_air()
 
     # ------------------------------------------------------------------------------------------ status
@@ -173,6 +187,11 @@ class Vehicle:
     @property
     def landed_state(self) -> int:
         return self.commander.landed_state
+
+    @property
+    def rtl_phase(self) -> str:
+        """Return's phase (``rtl.RtlPhase`` value) while in Return and armed, else ""."""
+        return self.rtl.phase.value if self.rtl is not None else ""
 
     def base_mode(self) -> int:
         return self.commander.base_mode()
@@ -259,20 +278,28 @@ class Vehicle:
         self._command(m, m.command, params)
 
     def _on_command_int(self, m: Message, now: float) -> None:
+        """COMMAND_INT as PX4's receiver reads it: x and y in degE7 (INT32_MAX: NaN) as param5 and param6, z as
+        param7, the frame ignored."""
         if not self._for_us(m):
             return
-        params = [m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z]
-        self._command(m, m.command, params)
+        if m.x == NAN_AS_INT and m.y == NAN_AS_INT:
+            self._command(m, m.command, [], mav.MAV_RESULT_DENIED)
+            return
+        lat = math.nan if m.x == INT32_MAX else m.x / 1e7
+        lon = math.nan if m.y == INT32_MAX else m.y / 1e7
+        self._command(m, m.command, [m.param1, m.param2, m.param3, m.param4, lat, lon, m.z])
 
-    def _command(self, m: Message, command: int, p: list[float]) -> None:
+    def _command(self, m: Message, command: int, p: list[float], result: int | None = None) -> None:
         handler = _COMMANDS.get(command)
         mark = len(self._outbox)  # the ack goes before any status text the command produced
-        if handler is None:
+        extra: list[Message] = []
+        if result is None and handler is None:
             self.counters["rx_unsupported_command"] += 1
             log.info("sim_bridge: command %d unsupported", command)
             result = mav.MAV_RESULT_UNSUPPORTED
-            extra: list[Message] = []
-        else:
+            if command in UNSUPPORTED_WHY:
+                self._text(mav.MAV_SEVERITY_WARNING, UNSUPPORTED_WHY[command])
+        elif result is None:
             result, extra = handler(self, p)
         self._outbox.insert(mark, mav.MAVLink_command_ack_message(command, result, 0, 0, m.get_srcSystem(),
                                                                   m.get_srcComponent()))
@@ -291,10 +318,14 @@ class Vehicle:
         return self.commander.arm(force)
 
     def _on_arm(self) -> None:
-        self.home_ned_m = self.estimate.position_ned_m.copy() if self.position_valid else self.home_ned_m
+        if self.position_valid:
+            self.home_ned_m = self.estimate.position_ned_m.copy()
+            self.home_yaw_rad = yaw_of(self.estimate)
         self.loops.reset()
         if self.mode is Mode.AUTO_TAKEOFF:  # PX4's navigator runs the takeoff once the vehicle is armed
             self._activate_takeoff()
+        elif self.mode is Mode.AUTO_RTL:  # (armed by force: Return prevents arming) ... and Return
+            self._activate_return()
 
     def disarm(self, force: bool = False, reason: str = "Disarmed by external command") -> int:
         return self.commander.disarm(force, reason)
@@ -315,8 +346,12 @@ class Vehicle:
 
     def _on_enter(self, mode: Mode) -> None:
         self.loops.on_enter(mode)
+        self.rtl = None
+        self._reposition_cruise_m_s = math.nan
         if mode is Mode.AUTO_TAKEOFF and self.armed:
             self._activate_takeoff()
+        elif mode is Mode.AUTO_RTL and self.armed:
+            self._activate_return()
 
     def _cmd_takeoff(self, p: list[float]) -> tuple[int, list[Message]]:
         """PX4's MAV_CMD_NAV_TAKEOFF: param7 the altitude AMSL (NaN: MIS_TAKEOFF_ALT above the vehicle), read when
@@ -357,10 +392,87 @@ class Vehicle:
         self.loops.set_takeoff(self.cfg.vehicle.home.altitude_m - altitude, self.estimate)
 
     def _cmd_land(self, p: list[float]) -> tuple[int, list[Message]]:
+        """PX4's MAV_CMD_NAV_LAND from a ground station: Land at the current position (param5/6 are not read)."""
         if not self.position_valid:
+            self._text(mav.MAV_SEVERITY_CRITICAL, "Switching to Land is currently not available")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED, []
+        self._text(mav.MAV_SEVERITY_INFO, "Landing at current position")
         self.commander.fire(Event.LAND_COMMAND)
         return mav.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_return_to_launch(self, p: list[float]) -> tuple[int, list[Message]]:
+        """PX4's MAV_CMD_NAV_RETURN_TO_LAUNCH: the mode change to Return (parameters unused)."""
+        mark = len(self._outbox)
+        result = self.set_mode(Mode.AUTO_RTL)
+        if result == mav.MAV_RESULT_ACCEPTED:  # the commander says so before the navigator starts the return
+            self._outbox.insert(mark, mav.MAVLink_statustext_message(mav.MAV_SEVERITY_INFO, b"Returning to launch"))
+        return result, []
+
+    def _activate_return(self) -> None:
+        """PX4's navigator starts Return (``RtlDirect::on_activation``): home is the destination."""
+        p = self.params
+        rp = RtlParams(p["RTL_RETURN_ALT"], p["RTL_DESCEND_ALT"], p["RTL_LAND_DELAY"], p["RTL_MIN_DIST"],
+                       p["RTL_CONE_ANG"], p["NAV_ACC_RAD"], p["NAV_MC_ALT_RAD"])
+        e = self.estimate
+        home = self.home_ned_m if self.home_ned_m is not None else np.array([0.0, 0.0, 0.0])
+        self.rtl = ReturnToLaunch(rp, home, self.home_yaw_rad, e.position_ned_m, yaw_of(e), self.landed, self.time_s,
+                                  self.cfg.vehicle.home.altitude_m)
+        for text in self.rtl.texts:
+            self._text(mav.MAV_SEVERITY_INFO, text)
+        if self.rtl.goal is not None:
+            self._fly_goal(self.rtl.goal)
+
+    def _fly_goal(self, goal: RtlGoal) -> None:
+        self.loops.fly_to(goal.target_ned_m, self.move_limits(), goal.yaw_rad, self.estimate, land=goal.land,
+                          after=True)
+
+    def move_limits(self, cruise_m_s: float = math.nan) -> MoveLimits:
+        """The auto moves' limits from the parameters; ``cruise_m_s`` (NaN: MPC_XY_CRUISE), at most MPC_XY_VEL_MAX."""
+        p = self.params
+        cruise = cruise_m_s if math.isfinite(cruise_m_s) and cruise_m_s > 0.0 else p["MPC_XY_CRUISE"]
+        return MoveLimits(min(cruise, p["MPC_XY_VEL_MAX"]), p["MPC_Z_V_AUTO_UP"], p["MPC_Z_V_AUTO_DN"],
+                          p["MPC_ACC_HOR"], p["MPC_ACC_UP_MAX"], p["MPC_ACC_DOWN_MAX"], p["MPC_XY_ERR_MAX"],
+                          math.radians(p["MPC_YAWRAUTO_MAX"]), p["NAV_ACC_RAD"])
+
+    def _cmd_reposition(self, p: list[float]) -> tuple[int, list[Message]]:
+        """PX4's MAV_CMD_DO_REPOSITION: param2 must be MAV_DO_REPOSITION_FLAGS_CHANGE_MODE alone (else
+        UNSUPPORTED); the mode becomes Hold (TEMPORARILY_REJECTED when it cannot run), and when armed the vehicle flies
+        to param5/6/7 (latitude, longitude, altitude AMSL whatever the frame) at param1 m/s with heading param4 (rad).
+        Disarmed, the point is discarded."""
+        flags = p[1]
+        if not (math.isfinite(flags) and 0.0 <= flags < 2.0**32) or int(flags) != REPOSITION_CHANGE_MODE:
+            return mav.MAV_RESULT_UNSUPPORTED, []
+        in_hold = self.mode is Mode.AUTO_LOITER
+        result = self.set_mode(Mode.AUTO_LOITER)
+        if result != mav.MAV_RESULT_ACCEPTED:
+            return mav.MAV_RESULT_TEMPORARILY_REJECTED, []
+        if self.armed:
+            self._reposition(p, in_hold)
+        return mav.MAV_RESULT_ACCEPTED, []
+
+    def _reposition(self, p: list[float], in_hold: bool) -> None:
+        """The navigator's reposition (``Navigator::run``, DO_REPOSITION while armed)."""
+        speed, yaw, lat, lon, alt = p[0], p[3], p[4], p[5], p[6]
+        e = self.estimate
+        here = e.position_ned_m
+        if math.isfinite(speed) and speed > 0.0:
+            self._reposition_cruise_m_s = float(speed)
+        elif not in_hold:
+            self._reposition_cruise_m_s = math.nan
+        target_d = (self.cfg.vehicle.home.altitude_m - alt) if math.isfinite(alt) else float(here[2])
+        if math.isfinite(lat) and math.isfinite(lon):
+            target = tm.ned_from_geodetic(self.cfg.vehicle.home, lat, lon, 0.0)
+            target[2] = target_d
+        elif math.isfinite(alt) or math.isfinite(yaw):  # keep the horizontal setpoint (or position)
+            loops = self.loops
+            xy = (loops.move.target_ned_m if loops.move is not None else
+                  loops.hold_sp.position_ned_m if loops.hold_sp is not None else here)
+            target = np.array([xy[0], xy[1], target_d])
+        else:  # all NaN: stop at the braking point
+            self.loops.brake()
+            return
+        self.loops.fly_to(target, self.move_limits(self._reposition_cruise_m_s), float(yaw) if math.isfinite(yaw)
+                          else math.nan, e)
 
     def _cmd_set_message_interval(self, p: list[float]) -> tuple[int, list[Message]]:
         """PX4's MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval (µs).
@@ -460,6 +572,13 @@ class Vehicle:
         dt = self.dt_s
         c = self.commander
         c.offboard_watchdog()
+        if self.rtl is not None and c.mode is Mode.AUTO_RTL and c.armed:
+            goal, texts = self.rtl.update(c.time_s, self.estimate.position_ned_m, yaw_of(self.estimate))
+            for text in texts:
+                self._text(mav.MAV_SEVERITY_INFO, text)
+            if goal is not None:
+                self._fly_goal(goal)
+        c.landing_phase = self.rtl is not None and c.mode is Mode.AUTO_RTL and self.rtl.landing
         d = c.detector
         ground = GroundState(d.ground_contact, d.maybe_landed, c.landed)
         thrust_n, torque = self.loops.update(c.mode, c.armed, ground, self.setpoint, self.estimate, self.imu, dt,
@@ -491,6 +610,7 @@ class Vehicle:
         self._battery(dt)
         if self.home_ned_m is None and self.position_valid:
             self.home_ned_m = self.estimate.position_ned_m.copy()
+            self.home_yaw_rad = yaw_of(self.estimate)
             self._outbox.append(self._build("HOME_POSITION"))
 
     def _land_detector_input(self) -> LandDetectorInput:
@@ -630,6 +750,8 @@ _COMMANDS = {
     mav.MAV_CMD_DO_SET_MODE: Vehicle._cmd_do_set_mode,
     mav.MAV_CMD_NAV_TAKEOFF: Vehicle._cmd_takeoff,
     mav.MAV_CMD_NAV_LAND: Vehicle._cmd_land,
+    mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: Vehicle._cmd_return_to_launch,
+    mav.MAV_CMD_DO_REPOSITION: Vehicle._cmd_reposition,
     mav.MAV_CMD_SET_MESSAGE_INTERVAL: Vehicle._cmd_set_message_interval,
     mav.MAV_CMD_GET_MESSAGE_INTERVAL: Vehicle._cmd_get_message_interval,
     mav.MAV_CMD_REQUEST_MESSAGE: Vehicle._cmd_request_message,

@@ -84,10 +84,11 @@ def test_offboard_switch_accepted_with_setpoints_and_heartbeat_shows_it(vehicle)
 
 
 @pytest.mark.parametrize(("action", "manual_control", "expected", "word"), [
-    (5, False, Mode.AUTO_LOITER, "Hold"), (4, False, Mode.AUTO_LAND, "Land"), (3, False, Mode.AUTO_LAND, "Land"),
+    (5, False, Mode.AUTO_LOITER, "Hold"), (4, False, Mode.AUTO_LAND, "Land"), (3, False, Mode.AUTO_RTL, "Return"),
     (0, True, Mode.POSCTL, "Position"), (0, False, Mode.AUTO_LOITER, "Hold"), (1, False, Mode.AUTO_LOITER, "Hold")])
 def test_offboard_loss_after_com_of_loss_t_takes_configured_action(action, manual_control, expected, word):
-    """PX4's fall-through: Position/Altitude/Stabilized need manual control, without it Hold; Return → Land."""
+    """PX4's fall-through: Position/Altitude/Stabilized need manual control, without it Hold; Return runs (the
+    vehicle has a home)."""
     v = Vehicle(sim_config(vehicle={"params": {"COM_OBL_RC_ACT": action, "COM_OF_LOSS_T": 0.5},
                                     "manual_control": manual_control}))
     run(v, 1.2)
