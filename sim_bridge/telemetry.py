@@ -158,7 +158,9 @@ def home_position(p: Published) -> mav.MAVLink_home_position_message:
 
 def sys_status(p: Published, battery_v: float, current_a: float, remaining_pct: int,
                drop_rate_pct: float) -> mav.MAVLink_sys_status_message:
-    health = SENSORS_PRESENT
+    """SYS_STATUS: the sensors and controllers present, enabled and healthy. No geofence: its bit is clear in
+    present and enabled and set in health (no error; MAVProxy reports a clear health bit as a fence breach)."""
+    health = SENSORS_PRESENT | mav.MAV_SYS_STATUS_GEOFENCE
     if not p.position_valid:
         health &= ~(POSITION_BITS | mav.MAV_SYS_STATUS_PREARM_CHECK)
     return mav.MAVLink_sys_status_message(SENSORS_PRESENT, SENSORS_PRESENT, health, 250, int(battery_v * 1e3),
@@ -193,3 +195,24 @@ def autopilot_version(system_id: int) -> mav.MAVLink_autopilot_version_message:
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
     return mav.MAVLink_autopilot_version_message(caps, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                                  0, 0, 0x5349_4D00_0000_0000 | system_id)
+
+
+# MAVLink FTP (https://mavlink.io/en/services/ftp.html): the payload's header and the codes the emulator answers with
+FTP_OPEN_FILE_RO = 4
+FTP_NAK = 129
+FTP_ERR_UNKNOWN_COMMAND = 7
+FTP_ERR_FILE_NOT_FOUND = 10
+
+
+def ftp_nak(request_payload: list[int] | bytes, target_system: int,
+            target_component: int) -> mav.MAVLink_file_transfer_protocol_message:
+    """The NAK answering a MAVLink FTP request (the emulator has no files): sequence number + 1, the request's
+    session, opcode Nak, req_opcode the request's, one data byte: ERR_FileNotFound for OpenFileRO (so a client
+    that opens a file, MAVProxy's parameter download, gives up at once), ERR_UnknownCommand otherwise."""
+    req = bytes(request_payload[:12]).ljust(12, b"\0")
+    seq = (req[0] | req[1] << 8) + 1
+    opcode = req[3]
+    error = FTP_ERR_FILE_NOT_FOUND if opcode == FTP_OPEN_FILE_RO else FTP_ERR_UNKNOWN_COMMAND
+    payload = [seq & 0xFF, (seq >> 8) & 0xFF, req[2], FTP_NAK, 1, opcode, 0, 0, 0, 0, 0, 0, error]
+    return mav.MAVLink_file_transfer_protocol_message(0, target_system, target_component,
+                                                      payload + [0] * (251 - len(payload)))

@@ -563,6 +563,16 @@ class Vehicle:
             self._outbox.append(mav.MAVLink_ping_message(m.time_usec, m.seq, m.get_srcSystem(),
                                                          m.get_srcComponent()))
 
+    def _on_file_transfer_protocol(self, m: Message, now: float) -> None:
+        """MAVLink FTP: the emulator has no files; every request is answered with a NAK to its sender (replies,
+        opcodes 128 and 129, are not answered)."""
+        if not self._for_us(m):
+            return
+        if len(m.payload) > 3 and m.payload[3] in (tm.FTP_NAK - 1, tm.FTP_NAK):
+            return self._reject("rx_ftp_reply", "FILE_TRANSFER_PROTOCOL: a reply sent to the vehicle")
+        self.counters["rx_ftp_refused"] += 1
+        self._outbox.append(tm.ftp_nak(m.payload, m.get_srcSystem(), m.get_srcComponent()))
+
     def _on_heartbeat(self, m: Message, now: float) -> None:
         self._gcs = (m.get_srcSystem(), m.get_srcComponent())
         self.counters["rx_heartbeats"] += 1
@@ -743,6 +753,7 @@ _HANDLERS = {
     "TIMESYNC": Vehicle._on_timesync,
     "HEARTBEAT": Vehicle._on_heartbeat,
     "PING": Vehicle._on_ping,
+    "FILE_TRANSFER_PROTOCOL": Vehicle._on_file_transfer_protocol,
 }
 
 _COMMANDS = {
