@@ -44,10 +44,29 @@ from offboard.baselines.px4_position import Px4PositionGains
 from offboard.evaluation import compiled_flight
 from offboard.frames import thrust_axis_ned
 from offboard.references.base import Reference
+from offboard.references.core import ReferenceBase
 from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config
+from offboard.service.ground import (
+    GROUND_PARAMS,
+    LiftOffDetector,
+    climb_reference,
+    entry_time_s,
+    ground_settings_for,
+    lift_off_integral_force_n,
+    takeoff_thrust,
+)
+from offboard.service.mission import START_WITHIN_M, join_into
+from offboard.service.phases import Phase
 from offboard.service.position_target import PositionTargetStreamer
 from offboard.service.state import RateGate, StateSample, make_sample
-from offboard.service.step import Controller, law_setpoint, prestream_setpoint, setpoint_message
+from offboard.service.step import (
+    Controller,
+    ground_position_target,
+    ground_setpoint,
+    law_setpoint,
+    prestream_setpoint,
+    setpoint_message,
+)
 from sim_bridge.config import SimConfig, load_sim_config
 from sim_bridge.px4 import Mode
 from sim_bridge.vehicle import PhysicsDivergedError, Vehicle
@@ -280,6 +299,72 @@ def _result(ok: bool, failure: str, errors: _Errors, saturated_s: float, flown_s
                         saturated_s, flown_s, steps, controller_errors)
 
 
+def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink,
+              latency_s: float, step: Any) -> tuple[float, float] | str:
+    """The service's take-off from the ground (``offboard.service.ground``, as ``offboard.service.mission`` flies
+    it), on the vehicle in OFFBOARD: the spool-up and the thrust ramp (the law not running; with ``px4-position`` a
+    position target above, the vehicle's own take-off handling), lift-off, the law's climb to the take-off height
+    from where it lifted off (its integral started from the lift-off thrust) and ``cfg.settle_s`` there, in the
+    vehicle's time. Returns ``(ground_up_m, climbed_to_up_m)``, or the failure."""
+    params = {name: float(vehicle.params[name]) for name in GROUND_PARAMS if name in vehicle.params}
+    g = ground_settings_for(cfg, params)
+    climb_cfg = cfg.with_overrides(max_tilt_rad=min(cfg.max_tilt_rad, g.tilt_max_rad))
+    gate = RateGate(cfg.max_rate_hz)
+    detector = LiftOffDetector()
+    ramp_start = ground_up = math.nan
+    climb: ReferenceBase | None = None
+    target_up = math.nan
+    deadline_s = vehicle.time_s + 10.0 + 3.0 * (g.spoolup_s + g.ramp_s)
+    failing_since: float | None = None
+    while True:
+        now = vehicle.time_s
+        if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
+            what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
+            said = vehicle.commander.disarm_reason if not vehicle.armed else vehicle.commander.failsafe_reason
+            return f"crashed: {what} during the take-off at t = {now:.2f} s" + (f", by the vehicle: {said}"
+                                                                                if said else "")
+        if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
+            t = vehicle.estimator.sample_time_s
+            s = _sample_of(vehicle, t)
+            up, climb_rate = float(s.position_m[2]), float(s.velocity_m_s[2])
+            if climb is None:
+                if math.isnan(ramp_start):
+                    ramp_start, ground_up = t, up
+                    target_up = ground_up + g.takeoff_altitude_m
+                    start_up = float(reference.start_m[2])
+                    if start_up > ground_up + GROUND_CLEARANCE_M:
+                        target_up = start_up  # climb to the start's height (the reference is flown as written)
+                sent = takeoff_thrust(g, t - ramp_start)
+                target = (ground_position_target(Phase.GROUND, s, ground_up, g.takeoff_altitude_m, g.land_speed_m_s)
+                          if cfg.controller == PX4_POSITION else None)
+                uplink.send(_message(ground_setpoint(cfg, s, sent, target), t, cfg), now + latency_s)
+                if detector.update(t, up - ground_up, climb_rate) and t - ramp_start > g.spoolup_s:
+                    a = detector.climb.acceleration_m_s2()
+                    thrust_n = sent * cfg.vehicle.max_thrust_n if cfg.output == "torque" else cfg.vehicle.thrust_n(sent)
+                    force = lift_off_integral_force_n(thrust_n, cfg.vehicle.mass_kg, a)
+                    climb = climb_reference(t, s.position_m, s.velocity_m_s, a, target_up, g.takeoff_speed_m_s,
+                                            float(reference.start_yaw_rad))
+                    controller.set_integral_force(np.array([0.0, 0.0, force]))
+                    controller.set_reference(climb)
+                elif now > deadline_s:
+                    return (f"not engaged: no lift-off {now - ramp_start:.1f} s after the take-off began (thrust "
+                            f"{sent:.2f} of the ramp's {g.ramp_end_thrust:.2f})")
+            else:
+                if t >= climb.tf_s + cfg.settle_s:
+                    return ground_up, target_up
+                out = law_setpoint(climb_cfg, s, controller, True)
+                uplink.send(_message(out.setpoint, t, cfg), now + latency_s)
+                if out.command is None:
+                    failing_since = now if failing_since is None else failing_since
+                    if now - failing_since >= cfg.failsafe_after_s:
+                        return f"controller: no usable command for {now - failing_since:.2f} s ({out.law_error})"
+                else:
+                    failing_since = None
+        if vehicle.crashed:
+            return f"crashed: {vehicle.crashed}"
+        step()
+
+
 def fly(controller: Controller, reference: Reference, *, sim_config: str | Path = DEFAULT_SIM_CONFIG,
         sim_overrides: Mapping[str, Any] | None = None, output: str = "attitude", control_rate_hz: float = 100.0,
         hold_s: float = 5.0, start_offset_m: np.ndarray | None = None, max_error_m: float = 5.0,
@@ -368,12 +453,30 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     if vehicle.set_mode(Mode.OFFBOARD) != mav.MAV_RESULT_ACCEPTED or vehicle.mode is not Mode.OFFBOARD:
         return _result(False, f"not engaged: OFFBOARD refused in {vehicle.mode.name}", errors, 0.0, 0.0, 0, 0)
 
-    # -- the flight
-    controller.set_reference(reference)
-    engaged_s = vehicle.time_s
+    # -- a vehicle on the ground: the service's ground phases (offboard.service.ground), then the reference joined in
+    # the air where it first reaches the take-off's height; the flight's clock is then the vehicle's
+    flown = reference
+    if not airborne:
+        try:
+            took_off = _take_off(controller, reference, vehicle, cfg, uplink, latency, step)
+        except PhysicsDivergedError as exc:
+            return _result(False, f"diverged: {exc}", errors, 0.0, 0.0, 0, 0)
+        if isinstance(took_off, str):
+            return _result(False, took_off, errors, 0.0, 0.0, 0, 0)
+        ground_up_m, climbed_to_up_m = took_off
+        entry = float(reference.t0_s)
+        if float(reference.start_m[2]) <= ground_up_m + GROUND_CLEARANCE_M:
+            entry = entry_time_s(reference, climbed_to_up_m)  # the part below the climb was the take-off's
+        flown = join_into(reference, entry, _sample_of(vehicle, vehicle.estimator.sample_time_s), START_WITHIN_M)
+        t0, tf = float(flown.t0_s), float(flown.tf_s)
+        airborne = True
+
+    # -- the flight (on the joined reference, in the vehicle's time, after a take-off)
+    controller.set_reference(flown)
+    engaged_s = t0 if flown is not reference else vehicle.time_s
     end_s = engaged_s + (tf - t0) + hold_s
     if fast and compiled_flight.applies(controller, vehicle, cfg):
-        compiled = compiled_flight.fly_engaged(controller, reference, vehicle, cfg, uplink.pending(),
+        compiled = compiled_flight.fly_engaged(controller, flown, vehicle, cfg, uplink.pending(),
                                                engaged_s=engaged_s, end_s=end_s, latency_s=latency,
                                                max_error_m=max_error_m)
         if compiled is None:  # something the compiled loop does not fly: the whole flight in Python
@@ -414,7 +517,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
                 else:
                     failing_since = None
                 truth = vehicle.truth
-                ref = reference.sample(t0 + (now - engaged_s))
+                ref = flown.sample(t0 + (now - engaged_s))
                 p = truth.position_ned_m
                 error = np.array([ref.position_m[0] - p[0], ref.position_m[1] - p[1], ref.position_m[2] + p[2]])
                 if errors.add(error, _tilt_rad(truth.q_ned_frd)) > max_error_m:

@@ -8,7 +8,7 @@ import math
 import time
 from pathlib import Path
 
-from offboard.service.names import CONTROLLERS, PX4_POSITION
+from offboard.service.names import CONTROLLERS, PX4_POSITION, TAKEOFF_BY
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,6 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="take over a vehicle that is already armed (flying in Position or Hold): the law flies it"
                           " from where it is; without this flag (or --arm) an armed vehicle is left alone")
     run.add_argument("--end", choices=("hold", "land"), default=None, help="what to do after the hold")
+    run.add_argument("--takeoff", choices=TAKEOFF_BY, default=None,
+                     help="who takes off a vehicle on the ground: law (spool-up, thrust ramp, lift-off, the law's"
+                          " climb; default mission.takeoff) or px4 (AUTO.TAKEOFF, then OFFBOARD in the air)")
+    run.add_argument("--landing", choices=TAKEOFF_BY, default=None,
+                     help="who lands at the end (--end land): law (descent at MPC_LAND_SPEED, touchdown, thrust cut,"
+                          " disarm; default mission.landing) or px4 (AUTO.LAND)")
     run.add_argument("--target-system", type=int, default=None, help="system id of the vehicle to fly")
     run.add_argument("--log-dir", type=Path, default=None, help="logs directory (default logs/run-<time>)")
     run.add_argument("--mission", type=Path, default=None, metavar="FILE",
@@ -54,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     demo = sub.add_parser("demo", help="emulator + service over loopback UDP: the paper's flight, end to end",
                           description="Start the PX4-like emulator and the service over loopback UDP in lockstep,"
-                                      " fly arm -> offboard -> trajectory -> hold -> land, write figures,"
+                                      " fly arm -> take-off -> trajectory -> hold -> landing, write figures,"
                                       " metrics.json and the logs.")
     demo.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory (default out/demo)")
     demo.add_argument("--output", choices=("attitude", "torque"), default="attitude",
@@ -64,6 +70,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     demo.add_argument("--controller", choices=CONTROLLERS, default="nab",
                       help="what flies the vehicle (as offboard run --controller; default nab)")
     demo.add_argument("--no-figures", action="store_true", help="skip the figures")
+    demo.add_argument("--takeoff", choices=TAKEOFF_BY, default="law",
+                      help="who takes off: law (default) or px4 (AUTO.TAKEOFF), as offboard run --takeoff")
+    demo.add_argument("--landing", choices=TAKEOFF_BY, default="law",
+                      help="who lands: law (default) or px4 (AUTO.LAND), as offboard run --landing")
     demo.add_argument("--mission", type=Path, default=None, metavar="FILE",
                       help="fly the reference of this mission file (configs/missions/*.yaml) instead of the paper's"
                            " segment")
@@ -88,6 +98,10 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
         changes["takeover"] = True
     if args.end is not None:
         changes["end_action"] = args.end
+    if args.takeoff is not None:
+        changes["takeoff"] = args.takeoff
+    if args.landing is not None:
+        changes["landing"] = args.landing
     if args.controller is not None:
         changes["controller"] = args.controller
     if args.gains is not None:
@@ -199,4 +213,4 @@ def _demo(args: argparse.Namespace) -> int:
     from offboard.service.demo import run_demo
 
     return run_demo(args.out, output=args.output, lockstep=not args.realtime, figures=not args.no_figures,
-                    mission=args.mission, controller=args.controller)
+                    mission=args.mission, controller=args.controller, takeoff=args.takeoff, landing=args.landing)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from offboard.configtools import ConfigError, Section, load_yaml
-from offboard.service.names import CONTROLLERS, PX4_POSITION
+from offboard.service.names import CONTROLLERS, PX4_POSITION, TAKEOFF_BY
 
 __all__ = ["ACTIONS", "CONTROLLERS", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY", "ServiceConfig",
            "VehicleModel", "load_service_config", "load_vehicle"]
@@ -24,7 +24,6 @@ GRAVITY_M_S2 = 9.81
 OUTPUTS = ("attitude", "torque")
 STATE_SOURCES = ("auto", "odometry", "local_position")
 ACTIONS = ("hold", "land")
-TAKEOFF_BY = ("law", "px4")  # who takes off a vehicle on the ground, and who lands it (mission.takeoff, .landing)
 
 
 @dataclass(frozen=True)

@@ -165,15 +165,15 @@ def format_length(length_m: float) -> str:
 
 
 def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
-             mission: Path | None = None, controller: str = "nab") -> int:
+             mission: Path | None = None, controller: str = "nab", takeoff: str = "law", landing: str = "law") -> int:
     """The CLI's ``offboard demo`` (``controller``: ``offboard.service.config.CONTROLLERS``); prints where
     everything is. Exit status 0 when the flight completed."""
     kind = "position targets" if controller == "px4-position" else f"{output} setpoints"
     print(f"offboard demo: emulator + service over loopback UDP ({'lockstep' if lockstep else 'real time'}), "
           f"controller {controller}, {kind}" + (f", mission {mission}" if mission is not None else "")
-          + f"; writing {out}")
+          + f", take-off by {takeoff}, landing by {landing}; writing {out}")
     report = fly_demo(out, output=output, lockstep=lockstep, figures=figures, mission=mission,
-                      service_overrides={"controller": controller})
+                      service_overrides={"controller": controller, "takeoff": takeoff, "landing": landing})
     print(f"offboard demo: {report['message']}: {report['sim_time_s']:.1f} s flown in {report['flight_wall_s']:.1f} s"
           f" wall")
     for line in summary_lines(report):

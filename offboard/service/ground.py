@@ -31,8 +31,8 @@ import numpy as np
 from offboard.references import LinearYaw, join_duration_s, quintic_join
 from offboard.references.core import ReferenceBase
 from offboard.references.segment import PiecewiseQuintic, quintic_coefficients
+from offboard.service.config import GRAVITY_M_S2, ServiceConfig
 
-GRAVITY_M_S2 = 9.81
 # Lift-off: climbing faster than LIFTOFF_CLIMB_M_S for LIFTOFF_SAMPLES samples in a row, or risen LIFTOFF_HEIGHT_M
 # above the ground it stood on and climbing. Each well above the estimate's noise (the default vehicle: 1 cm,
 # 2 cm/s).
@@ -92,6 +92,15 @@ class GroundSettings:
                    land_speed_m_s=float(params.get("MPC_LAND_SPEED", d.land_speed_m_s)),
                    z_vel_p_acc=float(params.get("MPC_Z_VEL_P_ACC", d.z_vel_p_acc)),
                    hover_thrust=float(hover_thrust), thrust_max=float(thrust_max))
+
+
+def ground_settings_for(cfg: ServiceConfig, params: Mapping[str, float]) -> GroundSettings:
+    """The settings of the service configured by ``cfg`` on a vehicle with these parameters (PX4 names; PX4's
+    defaults for the missing ones): the thrust model's hover thrust (the torque output's ``m g / T_max``),
+    ``safety.thrust_max`` and ``mission.takeoff_altitude_m``."""
+    v = cfg.vehicle
+    hover = v.mass_kg * GRAVITY_M_S2 / v.max_thrust_n if cfg.output == "torque" else v.hover_thrust_normalized
+    return GroundSettings.from_params(params, hover, cfg.thrust_max, cfg.takeoff_altitude_m)
 
 
 # The vehicle's parameters the ground phases read (PX4 names), with what each is for.

@@ -36,12 +36,13 @@ from offboard.link.signing import signature_problem
 from offboard.references.core import ReferenceBase
 from offboard.service.autopilot import Flavor, command_name, result_name
 from offboard.service.commands import CommandClient, CommandTimeoutError, wait_future
-from offboard.service.config import GRAVITY_M_S2, PX4_POSITION, ServiceConfig
+from offboard.service.config import PX4_POSITION, ServiceConfig
 from offboard.service.failsafe import FailsafeRules
 from offboard.service.ground import (
     GroundSettings,
     LiftOffDetector,
     TouchdownDetector,
+    ground_settings_for,
     lift_off_integral_force_n,
     takeoff_thrust,
 )
@@ -676,12 +677,8 @@ class OffboardService:
 
     def set_ground_settings(self, params: dict[str, float]) -> None:
         """The take-off and landing settings from the vehicle's parameters (PX4 names; PX4's defaults for the
-        missing ones), with the thrust model's hover thrust and ``mission.takeoff_altitude_m``."""
-        v = self.cfg.vehicle
-        hover_n = (v.mass_kg * GRAVITY_M_S2 / v.max_thrust_n if self.cfg.output == "torque"
-                   else v.hover_thrust_normalized)
-        self.ground_settings = GroundSettings.from_params(params, hover_n, self.cfg.thrust_max,
-                                                          self.cfg.takeoff_altitude_m)
+        missing ones): ``offboard.service.ground.ground_settings_for``."""
+        self.ground_settings = ground_settings_for(self.cfg, params)
         self._touchdown_detector = TouchdownDetector(self.ground_settings.land_speed_m_s)
 
     def start_takeoff_ramp(self) -> asyncio.Future[float]:
