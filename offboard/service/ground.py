@@ -38,7 +38,7 @@ from offboard.service.config import GRAVITY_M_S2, ServiceConfig
 # 2 cm/s).
 LIFTOFF_CLIMB_M_S = 0.1
 LIFTOFF_SAMPLES = 3
-LIFTOFF_HEIGHT_M = 0.03
+LIFTOFF_HEIGHT_M = 0.05
 LIFTOFF_RISEN_CLIMB_M_S = 0.05
 # The vertical acceleration at lift-off from the climb rate's change over this long (a shorter window is noisier).
 ACCELERATION_WINDOW_S = 0.1
