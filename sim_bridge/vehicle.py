@@ -293,14 +293,16 @@ class Vehicle:
         handler = _COMMANDS.get(command)
         mark = len(self._outbox)  # the ack goes before any status text the command produced
         extra: list[Message] = []
-        if result is None and handler is None:
+        if result is not None:  # decided before the command's handler (a malformed COMMAND_INT)
+            pass
+        elif handler is not None:
+            result, extra = handler(self, p)
+        else:
             self.counters["rx_unsupported_command"] += 1
             log.info("sim_bridge: command %d unsupported", command)
             result = mav.MAV_RESULT_UNSUPPORTED
             if command in UNSUPPORTED_WHY:
                 self._text(mav.MAV_SEVERITY_WARNING, UNSUPPORTED_WHY[command])
-        elif result is None:
-            result, extra = handler(self, p)
         self._outbox.insert(mark, mav.MAVLink_command_ack_message(command, result, 0, 0, m.get_srcSystem(),
                                                                   m.get_srcComponent()))
         self._outbox.extend(extra)
