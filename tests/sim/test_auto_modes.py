@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import common as mav
 from sim_bridge import telemetry as tm
 from sim_bridge.moves import LineMove, MoveLimits, line_limits, trapezoid, trapezoid_at
 from sim_bridge.px4 import Mode
-from sim_bridge.rtl import RtlParams, return_altitude_m
+from sim_bridge.rtl import ReturnToLaunch, RtlParams, RtlPhase, return_altitude_m
 from sim_bridge.vehicle import Vehicle
 
 from .conftest import ack_of, command, from_gcs, run, sim_config, texts
@@ -245,6 +245,26 @@ RTL_PARAMS = RtlParams(return_alt_m=30.0, descend_alt_m=10.0, land_delay_s=0.0, 
 ])
 def test_the_return_altitude_follows_px4s_cone_rule(distance_m, current_m, expected_m):
     assert return_altitude_m(0.0, current_m, distance_m, RTL_PARAMS) == pytest.approx(expected_m)
+
+
+def test_return_phases_follow_each_other_as_each_item_is_reached_and_a_negative_land_delay_loiters_for_ever():
+    p = RtlParams(**{**RTL_PARAMS.__dict__, "land_delay_s": -1.0})
+    home = np.zeros(3)
+    rtl = ReturnToLaunch(p, home, 0.3, np.array([40.0, 0.0, -5.0]), 1.0, False, 0.0, 488.0)
+    assert rtl.phase is RtlPhase.CLIMBING and rtl.goal is not None and rtl.goal.yaw_rad == 1.0  # its heading
+    assert rtl.texts == ["RTL: start return at 518 m (30 m above destination)"]
+    np.testing.assert_allclose(rtl.goal.target_ned_m, [40.0, 0.0, -30.0])
+    assert rtl.update(1.0, np.array([40.0, 0.0, -29.5]), 1.0)[0].phase is RtlPhase.MOVE_TO_LOITER
+    assert math.isnan(rtl.goal.yaw_rad)  # 40 m away: facing home on the way
+    assert rtl.update(2.0, np.array([5.0, 0.0, -30.0]), 1.0) == (None, [])  # not within NAV_ACC_RAD yet
+    goal, _ = rtl.update(3.0, np.array([1.5, 0.0, -30.0]), 1.0)
+    assert goal.phase is RtlPhase.LOITER_DOWN and goal.yaw_rad == 0.3  # home's heading
+    np.testing.assert_allclose(goal.target_ned_m, [0.0, 0.0, -10.0])  # RTL_DESCEND_ALT
+    assert rtl.update(4.0, np.array([0.0, 0.0, -10.5]), 0.3)[0].phase is RtlPhase.LOITER_HOLD
+    for t in (5.0, 50.0, 500.0):
+        goal, out = rtl.update(t, np.array([0.0, 0.0, -10.0]), 0.3)
+        assert goal is None and rtl.phase is RtlPhase.LOITER_HOLD
+        assert out == (["RTL: completed, loitering"] if t == 5.0 else [])
 
 
 def test_return_from_8_m_climbs_to_the_cones_8_m_flies_home_at_cruise_speed_lands_and_disarms():

@@ -112,7 +112,8 @@ def test_every_row_of_the_commander_table_is_taken_and_moves_to_its_target():
             assert transition_for(row.event, source) is row
     assert transition_for(Event.TAKEOFF_ALTITUDE_REACHED, Mode.OFFBOARD) is None
     assert transition_for(Event.LAND_COMMAND, Mode.AUTO_LAND) is None
-    assert Mode.AUTO_LAND not in ARMABLE_MODES
+    assert Mode.AUTO_LAND not in ARMABLE_MODES and Mode.AUTO_RTL not in ARMABLE_MODES  # PX4: prevent arming
+    assert transition_for(Event.OFFBOARD_LOST_RETURN, Mode.OFFBOARD).target is Mode.AUTO_RTL
 
 
 # ---------------------------------------------------------------------------------------------- loops
