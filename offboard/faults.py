@@ -280,7 +280,7 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
     outcome.wall_s = time.perf_counter() - wall0
     outcome.sim_time_s = emu.time_s
     outcome.max_error_m = track.max_error_m if track.samples else math.nan
-    outcome.rms_error_m = math.sqrt(track.sum_sq_m2 / track.samples) if track.samples else math.nan
+    outcome.rms_error_m = track.rms_error_m
     outcome.min_altitude_margin_m = track.min_margin_m if math.isfinite(track.min_margin_m) else math.nan
     for s in services:
         link = s.metrics().get("link", {})

@@ -53,6 +53,7 @@ from offboard.service.ground import (
     entry_time_s,
     ground_settings_for,
     lift_off_integral_force_n,
+    takeoff_height_up_m,
     takeoff_thrust,
 )
 from offboard.service.mission import START_WITHIN_M, join_into
@@ -330,10 +331,7 @@ def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cf
             if climb is None:
                 if math.isnan(ramp_start):
                     ramp_start, ground_up = t, up
-                    target_up = ground_up + g.takeoff_altitude_m
-                    start_up = float(reference.start_m[2])
-                    if start_up > ground_up + GROUND_CLEARANCE_M:
-                        target_up = start_up  # climb to the start's height (the reference is flown as written)
+                    target_up = takeoff_height_up_m(reference, ground_up, g.takeoff_altitude_m, True)
                 sent = takeoff_thrust(g, t - ramp_start)
                 target = (ground_position_target(Phase.GROUND, s, ground_up, g.takeoff_altitude_m, g.land_speed_m_s)
                           if cfg.controller == PX4_POSITION else None)

@@ -41,6 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="take over a vehicle that is already armed (flying in Position or Hold): the law flies it"
                           " from where it is; without this flag (or --arm) an armed vehicle is left alone")
     run.add_argument("--end", choices=("hold", "land"), default=None, help="what to do after the hold")
+    run.add_argument("--trajectory-start", choices=("current", "config"), default=None,
+                     help="fly the reference moved to where the vehicle is when the trajectory starts (current; after"
+                          " a take-off from the ground: at the take-off altitude) or as written (config: joined in the"
+                          " air); default mission.trajectory_start")
     run.add_argument("--takeoff", choices=TAKEOFF_BY, default=None,
                      help="who takes off a vehicle on the ground: law (spool-up, thrust ramp, lift-off, the law's"
                           " climb; default mission.takeoff) or px4 (AUTO.TAKEOFF, then OFFBOARD in the air)")
@@ -98,6 +102,8 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
         changes["takeover"] = True
     if args.end is not None:
         changes["end_action"] = args.end
+    if args.trajectory_start is not None:
+        changes["trajectory_start"] = args.trajectory_start
     if args.takeoff is not None:
         changes["takeoff"] = args.takeoff
     if args.landing is not None:

@@ -215,6 +215,25 @@ class TouchdownDetector:
         return self._stopped >= TOUCHDOWN_SAMPLES
 
 
+GROUND_CLEARANCE_M = 0.3  # a reference starting higher than this above the ground starts in the air
+
+
+def takeoff_height_up_m(reference: ReferenceBase, ground_up_m: float, takeoff_altitude_m: float,
+                        as_written: bool, step_s: float = 0.05) -> float:
+    """Where the take-off from ``ground_up_m`` climbs (up, m). Flown as written (``trajectory_start: config``): the
+    reference's start height when it starts in the air (more than :data:`GROUND_CLEARANCE_M` up), else the take-off
+    altitude, or the reference's highest point when it stays lower (its part below is the take-off's). Moved to the
+    vehicle (``current``): the take-off altitude above the ground."""
+    start_up = float(reference.start_m[2])
+    if not as_written:
+        return ground_up_m + takeoff_altitude_m
+    if start_up > ground_up_m + GROUND_CLEARANCE_M:
+        return start_up
+    n = max(2, int(math.ceil(reference.duration_s / step_s)) + 1)
+    highest = float(np.max(reference.sample_many(np.linspace(reference.t0_s, reference.tf_s, n))[:, 2]))
+    return ground_up_m + min(takeoff_altitude_m, max(highest - ground_up_m, GROUND_CLEARANCE_M))
+
+
 def entry_time_s(reference: ReferenceBase, min_up_m: float, step_s: float = 0.05) -> float:
     """The first time (s) the reference is at least ``min_up_m`` up: its start when it starts there; where a
     reference that starts lower first rises to it (a flight from the ground joins it in the air); its end when
@@ -224,5 +243,5 @@ def entry_time_s(reference: ReferenceBase, min_up_m: float, step_s: float = 0.05
     n = max(2, int(math.ceil(reference.duration_s / step_s)) + 1)
     t = np.linspace(reference.t0_s, reference.tf_s, n)
     up = reference.sample_many(t)[:, 2]
-    above = np.nonzero(up >= min_up_m)[0]
+    above = np.nonzero(up >= min_up_m - 1e-9)[0]
     return float(t[above[0]]) if above.size else float(reference.tf_s)

@@ -44,7 +44,14 @@ from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST,
 from offboard.service.commands import wait_future
 from offboard.service.config import PX4_POSITION
 from offboard.service.failsafe import RESUME_MAX_SPEED_M_S
-from offboard.service.ground import GROUND_PARAMS, climb_reference, descent_reference, entry_time_s
+from offboard.service.ground import (
+    GROUND_CLEARANCE_M,
+    GROUND_PARAMS,
+    climb_reference,
+    descent_reference,
+    entry_time_s,
+    takeoff_height_up_m,
+)
 from offboard.service.outcome import FlightResult, ServiceError
 from offboard.service.phases import Phase
 from offboard.service.state import StateSample
@@ -59,7 +66,6 @@ JOIN_SPEED_M_S = 1.0  # peak speed of a rest-to-rest join (to the reference's st
 JOIN_MIN_S = 2.0  # the shortest join
 DISARM_TEXT_S = 5.0  # a vehicle message this recent when the disarm is seen is quoted as its reason
 START_WITHIN_M = 0.1  # trajectory_start config: a vehicle this close to the reference's start needs no join
-GROUND_CLEARANCE_M = 0.3  # a reference starting higher than this above the ground starts in the air
 
 
 def join_into(reference: ReferenceBase, at_s: float, s: StateSample, skip_within_m: float = 0.0) -> ReferenceBase:
@@ -283,11 +289,12 @@ class Mission:
 
     async def _start(self, build: Callable[[StateSample], ReferenceBase], phase: Phase,
                      on_start: Callable[[StateSample], None] | None = None) -> float:
-        """Move to ``phase`` and install a reference on the next sample (``on_start(sample)`` then, before the law
-        runs on it); return that sample's time."""
+        """Move to ``phase`` (when not in it) and install a reference on the next sample (``on_start(sample)`` then,
+        before the law runs on it); return that sample's time."""
         svc = self.svc
         started = svc.next_reference(build, on_start)
-        svc.phases.to(phase)
+        if svc.phase is not phase:
+            svc.phases.to(phase)
         try:
             return await wait_future(started, STATE_TIMEOUT_S)
         except asyncio.TimeoutError:
@@ -346,14 +353,10 @@ class Mission:
         svc.say(f"take-off done at t = {svc.vehicle_time():.2f} s")
 
     def _takeoff_height_m(self) -> float:
-        """Where the take-off climbs (up, m): the reference's start height when the trajectory is flown as written
-        from a start in the air, else the take-off altitude above the ground the vehicle stands on."""
+        """Where the take-off climbs (up, m): ``offboard.service.ground.takeoff_height_up_m``."""
         svc = self.svc
-        above = svc.ground_up_m + svc.ground_settings.takeoff_altitude_m
-        start_up = float(svc.reference_template.start_m[2])
-        if svc.cfg.trajectory_start == "config" and start_up > svc.ground_up_m + GROUND_CLEARANCE_M:
-            return start_up
-        return above
+        return takeoff_height_up_m(svc.reference_template, svc.ground_up_m, svc.ground_settings.takeoff_altitude_m,
+                                   svc.cfg.trajectory_start == "config")
 
     async def _px4_takeoff(self) -> None:
         """The vehicle takes off itself: MAV_CMD_NAV_TAKEOFF (param7 NaN: MIS_TAKEOFF_ALT, which

@@ -56,7 +56,7 @@ def quick_config(**changes: object) -> ServiceConfig:
     """Settings for flights of a few seconds against the fake vehicle."""
     base = ServiceConfig(prestream_s=0.2, hold_s=0.3, end_action="hold", arm=True, max_state_age_s=0.15,
                          failsafe_after_s=0.3, discovery_timeout_s=10.0, command_timeout_s=1.0,
-                         offboard_retries=4)
+                         offboard_retries=4, settle_s=0.2)
     return base.with_overrides(**changes)
 
 

@@ -1,8 +1,9 @@
 """A scripted PX4-like peer for the service's behaviour tests (not an emulator: it does not fly).
 
 It heartbeats as PX4, answers commands like PX4's commander (OFFBOARD refused unless setpoints arrived in the last
-0.5 s, or while ``refuse_offboard`` > 0), and publishes ODOMETRY of a vehicle standing at ``position_ned`` —
-which a test can change, make NaN, or stop.
+0.5 s, or while ``refuse_offboard`` > 0), and publishes ODOMETRY of a vehicle standing still at ``position_ned``,
+2 m up by default (in the air: the service engages it there; a vehicle standing on the ground would wait for a
+lift-off this peer never makes) — which a test can change, make NaN, or stop.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ class FakePx4:
         self.ignore_modes: set[int] = set()  # DO_SET_MODE to these: neither switched nor acknowledged (lost)
         self.publish = True
         self.nan_state = False
-        self.position_ned = np.zeros(3)
+        self.position_ned = np.array([0.0, 0.0, -2.0])
         self.intervals: dict[int, float] = {}
         self.interval_history: list[tuple[int, float]] = []  # every SET_MESSAGE_INTERVAL, in order
         self.commands: list[tuple[int, tuple[float, ...]]] = []

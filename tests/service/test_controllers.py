@@ -47,7 +47,7 @@ def _service_yaml(tmp_path: Path, **loop: object) -> Path:
 
 def test_run_controller_se3_integral_flies_the_mission_offboard_with_attitude_targets(tmp_path: Path) -> None:
     f = asyncio.run(fly(tmp_path, "--arm", "--controller", "se3-integral", "--mission", str(MISSION),
-                        timeout_s=FLIGHT_TIMEOUT_S))
+                        "--trajectory-start", "config", timeout_s=FLIGHT_TIMEOUT_S))
     assert f.rc == 0, f.out
     assert "output attitude" in f.out and "controller se3-integral (" in f.out and "flight complete" in f.out
     assert Mode.OFFBOARD in f.modes
@@ -62,7 +62,7 @@ def test_run_controller_se3_integral_flies_the_mission_offboard_with_attitude_ta
 
 def test_run_controller_px4_position_streams_the_reference_as_position_targets(tmp_path: Path) -> None:
     f = asyncio.run(fly(tmp_path, "--arm", "--controller", "px4-position", "--mission", str(MISSION),
-                        timeout_s=FLIGHT_TIMEOUT_S))
+                        "--trajectory-start", "config", timeout_s=FLIGHT_TIMEOUT_S))
     assert f.rc == 0, f.out
     assert "position targets" in f.out and "controller px4-position (" in f.out and "flight complete" in f.out
     assert Mode.OFFBOARD in f.modes
@@ -101,8 +101,8 @@ def test_gains_flag_and_loop_keys_choose_the_controller_and_its_gains(tmp_path: 
             ("keys", (), _service_yaml(tmp_path, controller="se3", gains=str(gains)))):
         d = tmp_path / name
         d.mkdir()
-        f = asyncio.run(fly(d, "--arm", "--mission", str(MISSION), *flags, config=config,
-                            timeout_s=FLIGHT_TIMEOUT_S))
+        f = asyncio.run(fly(d, "--arm", "--mission", str(MISSION), "--trajectory-start", "config", *flags,
+                            config=config, timeout_s=FLIGHT_TIMEOUT_S))
         assert f.rc == 0 and "controller se3 (" in f.out and "output attitude" in f.out, f.out
         assert (f", gains {gains})" in f.out) == (name != "default")
         rms[name] = _metrics(d)["rms_norm_m"]

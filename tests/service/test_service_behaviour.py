@@ -177,7 +177,8 @@ def test_other_systems_are_ignored_and_counted(make_controller) -> None:
 
     run(main())
     assert service.flavor is not None
-    np.testing.assert_allclose(service.last_sample.position_m, [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(service.last_sample.position_m,  # the paper frame: north, east, up
+                               [ours.position_ned[0], ours.position_ned[1], -ours.position_ned[2]])
     assert other.setpoints == []
 
 
@@ -318,6 +319,12 @@ class _RecordingLaw:
         self.restarts += 1
         self.inner.restart()
 
+    def set_output_saturation(self, force_axes=None, torque_axes=None) -> None:
+        self.inner.set_output_saturation(force_axes, torque_axes)
+
+    def set_integral_force(self, force_paper_n) -> None:
+        self.inner.set_integral_force(force_paper_n)
+
     def update(self, t_s, state):
         self.inner.freeze_learning = self.freeze_learning
         cmd = self.inner.update(t_s, state)
@@ -343,6 +350,7 @@ def test_time_gap_restarts_the_same_law_keeping_it_instead_of_a_fresh_one(make_c
         assert await until(lambda: service.phase == Phase.TRAJECTORY)
         await asyncio.sleep(0.2)
         flying, n_made = service.controller, len(made)
+        restarts_before = flying.restarts  # the engagement's (the law starts afresh once OFFBOARD is on)
         fake.publish = False  # the vehicle's clock runs on while no state arrives: a gap in vehicle time
         await asyncio.sleep(0.4)
         fake.publish = True
@@ -350,13 +358,13 @@ def test_time_gap_restarts_the_same_law_keeping_it_instead_of_a_fresh_one(make_c
         result = await task
         await service.close()
         await fake.stop()
-        return result, flying, n_made
+        return result, flying, n_made, restarts_before
 
-    result, flying, n_made = run(main())
+    result, flying, n_made, restarts_before = run(main())
     assert result.ok, result.message
     assert service.stats.time_gaps >= 1 and any("law restarts on the same reference" in m for m in messages)
     assert service.controller is flying and len(made) == n_made  # restarted, not replaced
-    assert flying.restarts == service.stats.time_gaps
+    assert flying.restarts - restarts_before == service.stats.time_gaps
 
 
 @pytest.mark.parametrize("feedforward", [True, False])
