@@ -175,11 +175,12 @@ def _sim_config(sc: Scenario, quick: bool) -> Any:
 
 def _service_config(sc: Scenario, signing_key_file: Path | None = None) -> Any:
     from offboard.service.config import load_service_config
-    from offboard.service.demo import LOCKSTEP_SAFETY, STATE_RATE_HZ
+    from offboard.service.demo import GAINS, LOCKSTEP_SAFETY, STATE_RATE_HZ
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG
 
+    # The demo's controller: its gains tuned for this vehicle (offboard.baselines.tuning).
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        arm=True, output="attitude", controller=sc.controller, end_action="hold", hold_s=1.0,
+        arm=True, output="attitude", controller=sc.controller, gains=GAINS["attitude"], end_action="hold", hold_s=1.0,
         max_rate_hz=STATE_RATE_HZ, prestream_s=0.5, discovery_timeout_s=20.0, command_timeout_s=1.0,
         command_retries=5)
     if sc.clock == "lockstep":

@@ -77,13 +77,14 @@ def _unpack_paper(a: np.ndarray) -> paper_plant.PaperPlantParams:
 def _rigid_body_step(
     x: np.ndarray, h_s: float, substeps: int, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
     constant_wind_ned_m_s: np.ndarray, gust_ned_m_s: np.ndarray, gust_draw: np.ndarray, gust_a: float,
-    gust_b: float, gusty: bool, packed_params: np.ndarray, gear: np.ndarray, xdot_out: np.ndarray,
-    torque_out: np.ndarray, specific_force_out: np.ndarray,
+    gust_b: float, gusty: bool, packed_params: np.ndarray, gear: np.ndarray, anchors: np.ndarray,
+    xdot_out: np.ndarray, torque_out: np.ndarray, specific_force_out: np.ndarray,
 ) -> np.ndarray:
     """``x_next`` of :meth:`RigidBodyPlant.step` (thrust already clipped): the gust advanced once
     (``gust = a gust + b draw`` when ``gusty``, in place), then ``substeps`` RK4 steps of ``h_s / substeps`` in the
     wind ``constant + gust``, on the landing gear ``gear`` (``offboard.dynamics.ground``'s packed parameters; an
-    empty array: no ground) when a foot may reach the ground within the step; written in place: ``xdot_out`` (at
+    empty array: no ground) when a foot may reach the ground within the step, its feet's friction ``anchors``
+    (updated in place); written in place: ``xdot_out`` (at
     ``x_next``), ``torque_out`` (the clipped torque) and ``specific_force_out`` (m/s², FRD, at ``x_next``).
     Out-arguments instead of returned arrays: each array handed back to Python costs about as much as a derivative
     evaluation."""
@@ -102,11 +103,13 @@ def _rigid_body_step(
         # a foot within reach of the ground this step: the contact's derivative (the same where nothing touches)
         near = has_ground and ground.deepest_foot_m(x, gear) + abs(x[5]) * h + NEAR_GROUND_M > 0.0
         if near:
-            x = ground.rk4_step_on_gear(x, h, thrust_n, torque, wind_ned_m_s, p, gear)
+            x = ground.rk4_step_on_gear(x, h, thrust_n, torque, wind_ned_m_s, p, gear, anchors)
         else:
             x = rigid_body.rk4_step_held_input(x, h, thrust_n, torque, wind_ned_m_s, p)
+            if has_ground:
+                anchors[:] = math.nan  # every foot in the air
     if near:
-        xdot = ground.derivative_on_gear(x, thrust_n, torque, wind_ned_m_s, p, gear)
+        xdot = ground.derivative_on_gear(x, thrust_n, torque, wind_ned_m_s, p, gear, anchors)
     else:
         xdot = rigid_body.derivative(x, thrust_n, torque, wind_ned_m_s, p)
     f = rigid_body.specific_force_frd(x, xdot, p.gravity_m_s2)
@@ -323,6 +326,7 @@ class RigidBodyPlant:
                                       DEFAULT_GEAR_HEIGHT_M)
         self.gear = gear if ground_contact else None
         self._gear = ground.pack_gear(gear) if self.gear is not None else np.zeros(0)
+        self._anchors = ground.free_anchors()  # the feet's friction anchors (the contact's state)
         self.x = rigid_body.initial_state() if initial_state is None else np.array(initial_state, float)
         self.time_s = 0.0
         self._rng = np.random.default_rng(wind.seed)
@@ -361,7 +365,8 @@ class RigidBodyPlant:
             self._packed, self._packed_for = _pack_rigid_body(self.params), self.params
         self.x = _rigid_body_step(
             self.x, h_s, n, thrust, np.asarray(torque_frd_nm, dtype=float), self._torque_limit, self._constant_wind,
-            self._gust, draw, a, b, gusty, self._packed, self._gear, self._last_xdot, self._torque_cmd, self._f_frd,
+            self._gust, draw, a, b, gusty, self._packed, self._gear, self._anchors, self._last_xdot, self._torque_cmd,
+            self._f_frd,
         )
         self._f_of = self.x
         self.time_s += h_s
