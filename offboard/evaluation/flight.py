@@ -53,6 +53,7 @@ from offboard.service.ground import (
     entry_time_s,
     ground_settings_for,
     lift_off_integral_force_n,
+    ramp_done,
     takeoff_height_up_m,
     takeoff_thrust,
 )
@@ -315,7 +316,6 @@ def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cf
     ramp_start = ground_up = math.nan
     climb: ReferenceBase | None = None
     target_up = math.nan
-    deadline_s = vehicle.time_s + 10.0 + 3.0 * (g.spoolup_s + g.ramp_s)
     failing_since: float | None = None
     while True:
         now = vehicle.time_s
@@ -336,19 +336,19 @@ def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cf
                 target = (ground_position_target(Phase.GROUND, s, ground_up, g.takeoff_altitude_m, g.land_speed_m_s)
                           if cfg.controller == PX4_POSITION else None)
                 uplink.send(_message(ground_setpoint(cfg, s, sent, target), t, cfg), now + latency_s)
-                if detector.update(t, up - ground_up, climb_rate) and t - ramp_start > g.spoolup_s:
-                    a = detector.climb.acceleration_m_s2()
+                lifted = detector.update(t, up - ground_up, climb_rate)
+                if (lifted and t - ramp_start > g.spoolup_s) or ramp_done(g, t - ramp_start):
+                    a = detector.climb.acceleration_m_s2() if lifted else 0.0
                     thrust_n = sent * cfg.vehicle.max_thrust_n if cfg.output == "torque" else cfg.vehicle.thrust_n(sent)
                     force = lift_off_integral_force_n(thrust_n, cfg.vehicle.mass_kg, a)
                     climb = climb_reference(t, s.position_m, s.velocity_m_s, a, target_up, g.takeoff_speed_m_s,
                                             float(reference.start_yaw_rad))
                     controller.set_integral_force(np.array([0.0, 0.0, force]))
                     controller.set_reference(climb)
-                elif now > deadline_s:
-                    return (f"not engaged: no lift-off {now - ramp_start:.1f} s after the take-off began (thrust "
-                            f"{sent:.2f} of the ramp's {g.ramp_end_thrust:.2f})")
             else:
                 if t >= climb.tf_s + cfg.settle_s:
+                    if up < ground_up + GROUND_CLEARANCE_M:
+                        return f"crashed: still on the ground at the end of the take-off climb (t = {t:.2f} s)"
                     return ground_up, target_up
                 out = law_setpoint(climb_cfg, s, controller, True)
                 uplink.send(_message(out.setpoint, t, cfg), now + latency_s)

@@ -56,11 +56,12 @@ class CommandClient:
         fut.set_result(int(msg.result))
 
     def send_once(self, command: int, *params: float, confirmation: int = 0) -> asyncio.Future[int]:
-        """Send COMMAND_LONG ``command`` once (up to 7 finite params; unused are 0); the future gets its
-        MAV_RESULT when the ACK comes. Call :meth:`discard` with it when no longer waiting."""
+        """Send COMMAND_LONG ``command`` once (up to 7 params, each finite or NaN: MAVLink's "not given, use the
+        default", as MAVSDK sends NAV_TAKEOFF; unused are 0); the future gets its MAV_RESULT when the ACK comes.
+        Call :meth:`discard` with it when no longer waiting."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        if any(not math.isfinite(x) for x in p):
-            raise ValueError(f"{command_name(command)}: parameters must be finite")
+        if any(math.isinf(x) for x in p):
+            raise ValueError(f"{command_name(command)}: parameters must be finite or NaN")
         fut: asyncio.Future[int] = asyncio.get_running_loop().create_future()
         self._pending[command] = fut
         self.link.send(mavlink2.MAVLink_command_long_message(

@@ -5,8 +5,8 @@ Pure (no I/O, no clocks): the service's mission and the offline flight call the 
 * Take-off (PX4's ``TakeoffHandling``): armed on the ground, the vehicle gets a level attitude at zero thrust for
   the spool-up (COM_SPOOLUP_TIME), then a thrust ramp (MPC_TKO_RAMP_T) from zero to PX4's end of ramp, the hover
   thrust plus what MPC_Z_VEL_P_ACC gives for a climb at MPC_TKO_SPEED; the law does not run (its integrals and
-  networks hold) and the reference's clock does not start. Lift-off (:class:`LiftOffDetector`) hands the vehicle
-  to the law: a vertical climb
+  networks hold) and the reference's clock does not start. Lift-off (:class:`LiftOffDetector`), or the ramp's
+  end without one (:func:`ramp_done`: PX4 flies on from there too), hands the vehicle to the law: a vertical climb
   (:func:`climb_reference`) from where it is, at its velocity and acceleration, to the take-off altitude at
   MPC_TKO_SPEED, its position integral started so that the law asks the thrust that lifted the vehicle
   (:func:`lift_off_integral_force_n`: a bumpless hand-over, the part of the weight the law was not told of
@@ -106,6 +106,13 @@ def ground_settings_for(cfg: ServiceConfig, params: Mapping[str, float]) -> Grou
 # The vehicle's parameters the ground phases read (PX4 names), with what each is for.
 GROUND_PARAMS = ("COM_SPOOLUP_TIME", "MPC_TKO_RAMP_T", "MPC_TKO_SPEED", "MIS_TAKEOFF_ALT", "MPC_LAND_SPEED",
                  "MPC_Z_VEL_P_ACC", "MPC_TILTMAX_LND")
+
+
+def ramp_done(settings: GroundSettings, since_s: float) -> bool:
+    """The spool-up and the ramp are over ``since_s`` after the take-off began: with or without a lift-off the
+    controller flies from here (PX4's take-off state goes to flight after MPC_TKO_RAMP_T; a vehicle too heavy for
+    the ramp's thrust is lifted by the integrals)."""
+    return since_s >= settings.spoolup_s + settings.ramp_s
 
 
 def takeoff_thrust(settings: GroundSettings, since_s: float) -> float:

@@ -338,7 +338,8 @@ class Mission:
                                    STATE_TIMEOUT_S + 3.0 * (g.spoolup_s + g.ramp_s))
         lift = svc.liftoff
         assert lift is not None
-        svc.say(f"lift-off at t = {lift.t_s:.2f} s" + ("" if own else f", thrust {lift.thrust:.3f}")
+        what = "lift-off" if lift.lifted else "the thrust ramp ended on the ground (the vehicle is heavier than it)"
+        svc.say(f"{what} at t = {lift.t_s:.2f} s" + ("" if own else f", thrust {lift.thrust:.3f}")
                 + f": the climb to {target_up - svc.ground_up_m:.2f} m at {g.takeoff_speed_m_s:g} m/s (MPC_TKO_SPEED)")
         preset = np.array([0.0, 0.0, lift.integral_force_n])
         t0 = await self._start(lambda s: climb_reference(s.t_s, s.position_m, s.velocity_m_s,

@@ -44,6 +44,7 @@ from offboard.service.ground import (
     TouchdownDetector,
     ground_settings_for,
     lift_off_integral_force_n,
+    ramp_done,
     takeoff_thrust,
 )
 from offboard.service.hot_path import (
@@ -106,13 +107,15 @@ class _Waiter:
 
 @dataclass(frozen=True)
 class LiftOff:
-    """The vehicle left the ground (``offboard.service.ground.lifted_off``): when (vehicle s), at which normalized
-    thrust, its upward acceleration (m/s²), and the vertical force (N) the law's integral starts with."""
+    """The hand-over to the controller at lift-off (``offboard.service.ground.LiftOffDetector``), or at the ramp's
+    end without one: when (vehicle s), at which normalized thrust, the upward acceleration (m/s²), and the vertical
+    force (N) the law's integral starts with."""
 
     t_s: float
     thrust: float
     acceleration_up_m_s2: float
     integral_force_n: float
+    lifted: bool = True  # False: the ramp ended with the vehicle still on the ground (too heavy for its thrust)
 
 
 class OffboardService:
@@ -720,11 +723,12 @@ class OffboardService:
                 return
             if self._ramp_start_s is None or self.liftoff is not None:
                 return
-            if (self._liftoff_detector.update(s.t_s, up - self.ground_up_m, climb)
-                    and s.t_s - self._ramp_start_s > self.ground_settings.spoolup_s):
-                a = self._liftoff_detector.climb.acceleration_m_s2()
+            since = s.t_s - self._ramp_start_s
+            lifted = self._liftoff_detector.update(s.t_s, up - self.ground_up_m, climb)
+            if (lifted and since > self.ground_settings.spoolup_s) or ramp_done(self.ground_settings, since):
+                a = self._liftoff_detector.climb.acceleration_m_s2() if lifted else 0.0
                 force = lift_off_integral_force_n(self._thrust_to_newtons(sent_thrust), self.cfg.vehicle.mass_kg, a)
-                self.liftoff = LiftOff(s.t_s, sent_thrust, a, force)
+                self.liftoff = LiftOff(s.t_s, sent_thrust, a, force, lifted)
         elif phase is Phase.LANDING and self._active_reference is not None and self._pending_reference is None:
             reference_climb = float(self._active_reference.sample(s.t_s).velocity_m_s[2])
             on_ground = self.view.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND

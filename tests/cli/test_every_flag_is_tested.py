@@ -25,6 +25,7 @@ GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the
 MISSION_FLIGHTS = "tests/references/test_mission_flights.py::"
 MISSIONS_CLI = "tests/references/test_missions_cli.py::"
 CONTROLLERS = "tests/service/test_controllers.py::"
+GROUND = "tests/service/test_ground_to_ground.py::"
 
 FLAG_TESTS: dict[str, str] = {
     # offboard run
@@ -48,6 +49,10 @@ FLAG_TESTS: dict[str, str] = {
     "run --force": CHECK + "test_run_refuses_an_unstable_linearization_unless_force",
     "run --controller": CONTROLLERS + "test_run_controller_px4_position_streams_the_reference_as_position_targets",
     "run --gains": CONTROLLERS + "test_gains_flag_and_loop_keys_choose_the_controller_and_its_gains",
+    "run --takeoff": GROUND + "test_run_lands_with_the_law_and_with_px4_from_an_offboard_sim_flight",
+    "run --landing": GROUND + "test_run_lands_with_the_law_and_with_px4_from_an_offboard_sim_flight",
+    "run --trajectory-start": CONTROLLERS
+    + "test_run_controller_se3_integral_flies_the_mission_offboard_with_attitude_targets",
     # offboard demo
     "demo --help": HELP,
     "demo --out": CMD + "test_demo_writes_metrics_logs_and_figures_of_an_attitude_flight",
@@ -56,6 +61,8 @@ FLAG_TESTS: dict[str, str] = {
     "demo --no-figures": CMD + "test_demo_output_torque_flies_the_paper_plant_with_torques_and_no_figures",
     "demo --controller": CONTROLLERS + "test_demo_controller_px4_position_flies_position_targets",
     "demo --mission": MISSION_FLIGHTS + "test_demo_mission_flies_the_square_from_the_ground_on_the_default_vehicle",
+    "demo --takeoff": GROUND + "test_demo_takeoff_and_landing_by_px4_fly_auto_takeoff_then_offboard_then_auto_land",
+    "demo --landing": GROUND + "test_demo_takeoff_and_landing_by_px4_fly_auto_takeoff_then_offboard_then_auto_land",
     # offboard sim
     "sim --help": HELP,
     "sim --config": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
