@@ -95,6 +95,7 @@ class Mission:
         self.svc = service
         self._trajectory: ReferenceBase | None = None  # the reference of the trajectory phase (not the engage hover)
         self._climbed_to_up_m: float | None = None  # where the take-off from the ground climbed (up, m)
+        self._mission_start: tuple[float, float] | None = None  # (vehicle s, wall s) when the trajectory started
 
     async def _vehicle_params(self) -> None:
         """Normalize outputs with the vehicle's own constants when it publishes them: PX4's MPC_THR_HOVER
@@ -407,6 +408,7 @@ class Mission:
                             or not svc.armed, None, "the end of the trajectory")
             self._raise_if_disarmed()
             if not svc.offboard_lost:
+                self._mission_start = (t0, wall0)
                 svc.trajectory_timing = (svc.vehicle_time() - t0, time.perf_counter() - wall0)
                 return
             await self._resume()
@@ -482,6 +484,9 @@ class Mission:
         self._raise_if_disarmed()
         if svc.offboard_lost:
             await self._raise_if_taken_by_pilot()
+        if self._mission_start is not None:  # the mission's window: the trajectory and the hold
+            t0, wall0 = self._mission_start
+            svc.trajectory_timing = (svc.vehicle_time() - t0, time.perf_counter() - wall0)
         s = svc.last_sample
         miss_m = float(np.linalg.norm(s.position_m - end)) if s is not None else math.inf
         if miss_m > svc.cfg.end_tolerance_m:

@@ -59,10 +59,11 @@ def test_demo_writes_metrics_logs_and_figures_of_an_attitude_flight(tmp_path) ->
     assert proc.returncode == 0, proc.stdout + proc.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["ok"] and m["output"] == "attitude" and m["clock"] == "lockstep"
-    # the RMS error per axis on the non-ideal default vehicle (measured 10.3 / 3.45 / 8.65 cm): about 3x that
-    assert 0.0 < max(m["rms_x_m"], m["rms_y_m"], m["rms_z_m"]) < 0.3
+    # the estimate's RMS error per axis over the trajectory and the hold on the non-ideal default vehicle
+    # (measured 1.3 / 1.3 / 1.2 cm, its 1 cm position noise included): about 3x that
+    assert 0.0 < max(m["rms_x_m"], m["rms_y_m"], m["rms_z_m"]) < 0.05
     assert m["final_mode"] in ("AUTO.LAND", "AUTO.LOITER", "OFFBOARD", "POSCTL")  # PX4's names, not Mode.X
-    assert "RMS tracking error N " in proc.stdout and " cm" in proc.stdout
+    assert "ground to ground (lift-off to touchdown): RMS " in proc.stdout and " cm" in proc.stdout
     assert sorted(p.name for p in out.glob("fig*.png")) == FIGURE_NAMES
     for name in ("controller.csv", "trajectory.csv", "flight.tlog", "emulator.tlog"):
         assert (out / "logs" / name).stat().st_size > 0

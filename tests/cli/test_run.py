@@ -40,10 +40,11 @@ from tests.cli.conftest import (
 pytestmark = pytest.mark.usefixtures("compiled_kernels")
 
 
-def _final_reference(log_dir) -> np.ndarray:
+def _flown_leg(log_dir) -> np.ndarray:
+    """The reference's displacement over the flight: its last point minus its first (trajectory.csv)."""
     rows = [r for r in csv_rows(log_dir / "trajectory.csv")]
-    last = rows[-1]
-    return np.array([float(last["xd"]), float(last["yd"]), float(last["zd"])])
+    first, last = rows[0], rows[-1]
+    return np.array([float(last[k]) - float(first[k]) for k in ("xd", "yd", "zd")])
 
 
 def _metrics(log_dir) -> dict:
@@ -63,13 +64,15 @@ def test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_lande
     # --log-dir: every log of the flight is there
     for name in ("flight.tlog", "controller.csv", "trajectory.csv", "metrics.json"):
         assert (f.log_dir / name).stat().st_size > 0, name
-    # --config: the leg of tests/cli/data/scenario.yaml (from where the vehicle stood: the ground at 0)
-    assert np.allclose(_final_reference(f.log_dir), [1.0, 0.5, 1.0], atol=1e-6)
+    # --config: the leg of tests/cli/data/scenario.yaml (from where the vehicle was after its take-off)
+    assert np.allclose(_flown_leg(f.log_dir), [1.0, 0.5, 1.0], atol=1e-6)
     v = vehicle_log(f.sim_tlog)
-    # --arm: the vehicle was armed by us; it flew OFFBOARD; --end land: it landed and disarmed by itself
+    # --arm: the vehicle was armed by us; it took off and flew OFFBOARD; --end land: the law landed it (not PX4's
+    # Land) and disarmed it on the ground
     assert v.ever_armed and any(main == PX4_OFFBOARD_MAIN for main, _ in v.modes)
-    assert PX4_LAND in v.modes and not v.armed[-1]
+    assert PX4_LAND not in v.modes and not v.armed[-1]
     assert v.landed_states[-1] == MAV_LANDED_STATE_ON_GROUND
+    assert "touchdown at t =" in f.run.stdout and "landed and disarmed" in f.run.stdout
     assert _rate_hz(f.log_dir) > 75.0  # one step per state sample, well above the 50 Hz of the test of --rate
 
 
@@ -104,8 +107,8 @@ def test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed
             sim_args=["--signing-key", key])
     assert f.run.returncode == 0, f.output
     assert "(signed)" in f.run.stdout
-    rate = _rate_hz(f.log_dir)
-    assert 40.0 < rate <= 50.5, rate
+    rate, samples = _rate_hz(f.log_dir), _metrics(f.log_dir)["trajectory_samples"]
+    assert 40.0 < rate <= 50.0 * (1.0 + 2.0 / samples), rate  # samples over the window: a fencepost's worth more
     t = np.array([float(r["t_s"]) for r in csv_rows(f.log_dir / "controller.csv") if r["phase"] == "trajectory"])
     assert np.min(np.diff(t)) > 0.015  # never two control steps closer than 1/50 s (less a quarter period)
     v = vehicle_log(f.sim_tlog)
@@ -126,7 +129,7 @@ def test_run_torque_faithful_target_system_2_controller_config_and_end_hold(tmp_
                        "--controller-config", leg, "--end", "hold"], sim_config=sim_cfg, config=landing)
     assert f.run.returncode == 0, f.output
     assert "law in faithful mode" in f.run.stdout and "system 2" in f.run.stdout
-    assert np.allclose(_final_reference(f.log_dir), [0.5, -0.5, 0.8], atol=1e-6)  # --controller-config's leg
+    assert np.allclose(_flown_leg(f.log_dir), [0.5, -0.5, 0.8], atol=1e-6)  # --controller-config's leg
     v = vehicle_log(f.sim_tlog, system_id=2)
     assert v.received.get("SET_ACTUATOR_CONTROL_TARGET", 0) > 100  # --output torque
     assert v.received.get("SET_ATTITUDE_TARGET", 0) == 0
