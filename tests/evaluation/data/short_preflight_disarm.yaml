@@ -1,6 +1,6 @@
 # A campaign of one run that the vehicle ends on the ground: the paper's segment flown by the law on a vehicle
 # whose PX4 preflight auto-disarm (COM_DISARM_PRFLT) is shorter than its spool-up and the start of its thrust ramp
-# (COM_SPOOLUP_TIME 1 s, then the land detector sees a takeoff once the thrust passes its minimal-thrust limit).
+# (COM_SPOOLUP_TIME 1 s, at zero thrust: no takeoff can be detected before it ends).
 campaign:
   vehicle: short_preflight_vehicle.yaml
   controller_config: ../../../configs/airframe.yaml
