@@ -11,8 +11,12 @@ sample's delivery, as the emulator's lockstep clock applies it. :func:`flight_co
 
 The flight: the vehicle starts at the reference's start (plus ``start_offset_m``) — hovering there in Hold when
 the start is above the ground, else on the ground, armed once its estimate is valid — streams a hover setpoint
-for ``PRESTREAM_S``, switches to OFFBOARD, and follows the reference from ``reference.t0_s`` for its duration
-plus ``hold_s``. The controller's clock is the reference's (``t0_s`` at the engagement). A flight ends early
+for ``PRESTREAM_S`` and switches to OFFBOARD. Then, as ``offboard.service.mission`` flies it: in the air the law
+restarts and holds the vehicle where it is for the service's ``settle_s``; on the ground the service's take-off
+(spool-up, thrust ramp, lift-off, the climb and ``settle_s``). The reference is then joined from where the
+vehicle is (``offboard.service.mission.join_into``: at its start, or after a take-off where it first reaches the
+take-off's height) and followed for its duration plus ``hold_s``, the window measured. The controller's clock
+is the vehicle's. A flight ends early
 when it fails: ``diverged`` (the physics became non-finite), ``crashed`` (ground contact in flight, disarmed, or
 the vehicle left OFFBOARD), ``error beyond bound`` (position error above ``max_error_m``), ``controller`` (no
 usable command for ``failsafe_after_s`` in a row). With the same inputs (the sim config holds the seeds) a
@@ -43,6 +47,7 @@ from offboard.baselines.factory import CONTROLLER_NAMES, make_controller
 from offboard.baselines.px4_position import Px4PositionGains
 from offboard.evaluation import compiled_flight
 from offboard.frames import thrust_axis_ned
+from offboard.references import hover
 from offboard.references.base import Reference
 from offboard.references.core import ReferenceBase
 from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config
@@ -363,6 +368,41 @@ def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cf
         step()
 
 
+def _settle_in_air(controller: Controller, vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink, latency_s: float,
+                   yaw_rad: float, step: Any) -> str:
+    """The service's engagement of a vehicle in the air (``offboard.service.mission``): the law restarted at
+    OFFBOARD, holding where the vehicle is for ``cfg.settle_s`` of the vehicle's time. Returns ``""``, or the
+    failure."""
+    gate = RateGate(cfg.max_rate_hz)
+    controller.restart()
+    end_s = math.nan
+    failing_since: float | None = None
+    while True:
+        now = vehicle.time_s
+        if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
+            what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
+            return f"crashed: {what} during the settling hover at t = {now:.2f} s"
+        if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
+            t = vehicle.estimator.sample_time_s
+            s = _sample_of(vehicle, t)
+            if math.isnan(end_s):
+                end_s = t + cfg.settle_s
+                controller.set_reference(hover(s.position_m, yaw_rad))
+            if t >= end_s:
+                return ""
+            out = law_setpoint(cfg, s, controller, True)
+            uplink.send(_message(out.setpoint, t, cfg), now + latency_s)
+            if out.command is None:
+                failing_since = now if failing_since is None else failing_since
+                if now - failing_since >= cfg.failsafe_after_s:
+                    return f"controller: no usable command for {now - failing_since:.2f} s ({out.law_error})"
+            else:
+                failing_since = None
+        if vehicle.crashed:
+            return f"crashed: {vehicle.crashed}"
+        step()
+
+
 def fly(controller: Controller, reference: Reference, *, sim_config: str | Path = DEFAULT_SIM_CONFIG,
         sim_overrides: Mapping[str, Any] | None = None, output: str = "attitude", control_rate_hz: float = 100.0,
         hold_s: float = 5.0, start_offset_m: np.ndarray | None = None, max_error_m: float = 5.0,
@@ -451,10 +491,21 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     if vehicle.set_mode(Mode.OFFBOARD) != mav.MAV_RESULT_ACCEPTED or vehicle.mode is not Mode.OFFBOARD:
         return _result(False, f"not engaged: OFFBOARD refused in {vehicle.mode.name}", errors, 0.0, 0.0, 0, 0)
 
-    # -- a vehicle on the ground: the service's ground phases (offboard.service.ground), then the reference joined in
-    # the air where it first reaches the take-off's height; the flight's clock is then the vehicle's
+    # -- a vehicle in the air: the law holds it for cfg.settle_s, then joins the reference at its start; a vehicle on
+    # the ground: the service's ground phases (offboard.service.ground), then the reference joined in the air where
+    # it first reaches the take-off's height. Either way the flight's clock is then the vehicle's
     flown = reference
-    if not airborne:
+    if airborne:
+        try:
+            settled = _settle_in_air(controller, vehicle, cfg, uplink, latency, float(reference.start_yaw_rad), step)
+        except PhysicsDivergedError as exc:
+            return _result(False, f"diverged: {exc}", errors, 0.0, 0.0, 0, 0)
+        if settled:
+            return _result(False, settled, errors, 0.0, 0.0, 0, 0)
+        flown = join_into(reference, float(reference.t0_s), _sample_of(vehicle, vehicle.estimator.sample_time_s),
+                          START_WITHIN_M)
+        t0, tf = float(flown.t0_s), float(flown.tf_s)
+    else:
         try:
             took_off = _take_off(controller, reference, vehicle, cfg, uplink, latency, step)
         except PhysicsDivergedError as exc:
