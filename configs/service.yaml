@@ -35,7 +35,8 @@ mission:
   command_deadline_s: 15.0  # mode and arm commands: retried until acknowledged or the heartbeat shows them, this long at most
   trajectory_start: current   # current: the trajectory's displacement from where the vehicle is; config: as written
   takeoff: law            # a vehicle on the ground: law (spool-up, thrust ramp, lift-off, the law climbs to the
-                          # takeoff altitude) | px4 (AUTO.TAKEOFF, then OFFBOARD in the air)
+                          # takeoff altitude) | px4 (AUTO.TAKEOFF, then OFFBOARD in the air) | reference (after the
+                          # spool-up the law flies the reference from the ground as written: the paper's climb)
   landing: law            # end_action land: law (descent at MPC_LAND_SPEED, touchdown, thrust cut, disarm) | px4
                           # (AUTO.LAND)
   takeoff_altitude_m: null  # above the ground it starts from; null: the vehicle's MIS_TAKEOFF_ALT (PX4: 2.5 m)

@@ -198,7 +198,8 @@ def _sim_config(config: Any) -> Any:
 
 def emulator_kernels(config: Any = None) -> Callable[[], None]:
     """The emulator's vehicle (``sim_bridge``) for ``config`` (a ``SimConfig``, a path or None for the
-    defaults): on the ground, then hovering in the air, a fraction of a simulated second each."""
+    defaults): on the ground, disarmed and then armed (PX4's ground handling: the level setpoint), then hovering
+    in the air, a fraction of a simulated second each."""
 
     def work() -> None:
         from sim_bridge.vehicle import Vehicle
@@ -210,7 +211,12 @@ def emulator_kernels(config: Any = None) -> Callable[[], None]:
         except ValueError:  # a plant that cannot start in the air
             pass
         for c in configs:
-            Vehicle(c).advance_to(0.5)
+            vehicle = Vehicle(c)
+            vehicle.advance_to(0.5)
+            if not vehicle.armed:
+                vehicle.advance_to(vehicle.commander.estimator_init_s + 0.1)
+                vehicle.arm()
+                vehicle.advance_to(vehicle.time_s + 0.2)
 
     return work
 

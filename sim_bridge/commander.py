@@ -152,8 +152,10 @@ class Commander:
         self.landing_phase = False  # the owner's auto mode flies a landing (Return's last phase): LANDING
 
     def start_airborne(self, mode: Mode) -> None:
-        """Armed, flown, in the air, in ``mode``; the estimator long initialized (no messages, no hooks)."""
+        """Armed long ago, flown, in the air, in ``mode`` (past every window counted from arming: the preflight
+        auto-disarm, the failure detector's lockdown); the estimator long initialized (no messages, no hooks)."""
         self.estimator_init_s = 0.0
+        self.armed_since_s = -math.inf
         self.mode = mode
         self.last_armable_mode = mode
         self.armed = True

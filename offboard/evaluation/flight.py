@@ -13,7 +13,8 @@ The flight: the vehicle starts at the reference's start (plus ``start_offset_m``
 the start is above the ground, else on the ground, armed once its estimate is valid — streams a hover setpoint
 for ``PRESTREAM_S`` and switches to OFFBOARD. Then, as ``offboard.service.mission`` flies it: in the air the law
 restarts and holds the vehicle where it is for the service's ``settle_s``; on the ground the service's take-off
-(spool-up, thrust ramp, lift-off, the climb and ``settle_s``). The reference is then joined from where the
+(spool-up, thrust ramp, lift-off, the climb and ``settle_s``; with ``mission.takeoff: reference`` the spool-up
+alone, the law then flying the reference from the ground). The reference is then joined from where the
 vehicle is (``offboard.service.mission.join_into``: at its start, or after a take-off where it first reaches the
 take-off's height) and followed for its duration plus ``hold_s``, the window measured. The controller's clock
 is the vehicle's. A flight ends early
@@ -403,6 +404,30 @@ def _settle_in_air(controller: Controller, vehicle: Vehicle, cfg: ServiceConfig,
         step()
 
 
+def _spool_up(vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink, latency_s: float, step: Any) -> str:
+    """``mission.takeoff: reference``'s spool-up (``offboard.service.mission``): level at zero thrust on the ground
+    in OFFBOARD for COM_SPOOLUP_TIME. Returns ``""``, or the failure."""
+    params = {name: float(vehicle.params[name]) for name in GROUND_PARAMS if name in vehicle.params}
+    g = ground_settings_for(cfg, params)
+    gate = RateGate(cfg.max_rate_hz)
+    end_s = math.nan
+    while True:
+        now = vehicle.time_s
+        if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
+            what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
+            said = vehicle.commander.disarm_reason if not vehicle.armed else vehicle.commander.failsafe_reason
+            return f"crashed: {what} during the spool-up at t = {now:.2f} s" + (f", by the vehicle: {said}"
+                                                                                 if said else "")
+        if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
+            t = vehicle.estimator.sample_time_s
+            if math.isnan(end_s):
+                end_s = t + g.spoolup_s
+            if t >= end_s:
+                return ""
+            uplink.send(_message(ground_setpoint(cfg, _sample_of(vehicle, t), 0.0), t, cfg), now + latency_s)
+        step()
+
+
 def fly(controller: Controller, reference: Reference, *, sim_config: str | Path = DEFAULT_SIM_CONFIG,
         sim_overrides: Mapping[str, Any] | None = None, output: str = "attitude", control_rate_hz: float = 100.0,
         hold_s: float = 5.0, start_offset_m: np.ndarray | None = None, max_error_m: float = 5.0,
@@ -502,6 +527,16 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
             return _result(False, f"diverged: {exc}", errors, 0.0, 0.0, 0, 0)
         if settled:
             return _result(False, settled, errors, 0.0, 0.0, 0, 0)
+        flown = join_into(reference, float(reference.t0_s), _sample_of(vehicle, vehicle.estimator.sample_time_s),
+                          START_WITHIN_M)
+        t0, tf = float(flown.t0_s), float(flown.tf_s)
+    elif cfg.takeoff == "reference":
+        try:
+            spooled = _spool_up(vehicle, cfg, uplink, latency, step)
+        except PhysicsDivergedError as exc:
+            return _result(False, f"diverged: {exc}", errors, 0.0, 0.0, 0, 0)
+        if spooled:
+            return _result(False, spooled, errors, 0.0, 0.0, 0, 0)
         flown = join_into(reference, float(reference.t0_s), _sample_of(vehicle, vehicle.estimator.sample_time_s),
                           START_WITHIN_M)
         t0, tf = float(flown.t0_s), float(flown.tf_s)

@@ -8,7 +8,7 @@ import math
 import time
 from pathlib import Path
 
-from offboard.service.names import CONTROLLERS, PX4_POSITION, TAKEOFF_BY
+from offboard.service.names import CONTROLLERS, LANDING_BY, PX4_POSITION, TAKEOFF_BY
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,8 +47,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                           " air); default mission.trajectory_start")
     run.add_argument("--takeoff", choices=TAKEOFF_BY, default=None,
                      help="who takes off a vehicle on the ground: law (spool-up, thrust ramp, lift-off, the law's"
-                          " climb; default mission.takeoff) or px4 (AUTO.TAKEOFF, then OFFBOARD in the air)")
-    run.add_argument("--landing", choices=TAKEOFF_BY, default=None,
+                          " climb; default mission.takeoff), px4 (AUTO.TAKEOFF, then OFFBOARD in the air) or reference"
+                          " (the law flies the reference from the ground as written after the spool-up: the paper's"
+                          " climb)")
+    run.add_argument("--landing", choices=LANDING_BY, default=None,
                      help="who lands at the end (--end land): law (descent at MPC_LAND_SPEED, touchdown, thrust cut,"
                           " disarm; default mission.landing) or px4 (AUTO.LAND)")
     run.add_argument("--target-system", type=int, default=None, help="system id of the vehicle to fly")
@@ -75,8 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="what flies the vehicle (as offboard run --controller; default nab)")
     demo.add_argument("--no-figures", action="store_true", help="skip the figures")
     demo.add_argument("--takeoff", choices=TAKEOFF_BY, default="law",
-                      help="who takes off: law (default) or px4 (AUTO.TAKEOFF), as offboard run --takeoff")
-    demo.add_argument("--landing", choices=TAKEOFF_BY, default="law",
+                      help="who takes off: law (default), px4 (AUTO.TAKEOFF) or reference, as offboard run --takeoff")
+    demo.add_argument("--landing", choices=LANDING_BY, default="law",
                       help="who lands: law (default) or px4 (AUTO.LAND), as offboard run --landing")
     demo.add_argument("--mission", type=Path, default=None, metavar="FILE",
                       help="fly the reference of this mission file (configs/missions/*.yaml) instead of the paper's"

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from offboard.configtools import ConfigError, Section, load_yaml
-from offboard.service.names import CONTROLLERS, PX4_POSITION, TAKEOFF_BY
+from offboard.service.names import CONTROLLERS, LANDING_BY, PX4_POSITION, TAKEOFF_BY
 
-__all__ = ["ACTIONS", "CONTROLLERS", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY", "ServiceConfig",
+__all__ = ["ACTIONS", "CONTROLLERS", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY", "LANDING_BY", "ServiceConfig",
            "VehicleModel", "load_service_config", "load_vehicle"]
 
 GRAVITY_M_S2 = 9.81
@@ -93,7 +93,8 @@ class ServiceConfig:
     command_retries: int = 3
     command_deadline_s: float = 15.0
     trajectory_start: str = "current"  # current | config
-    takeoff: str = "law"  # law: the service's ground phases (offboard.service.ground) | px4: AUTO.TAKEOFF
+    takeoff: str = "law"  # law: the service's ground phases (offboard.service.ground) | px4: AUTO.TAKEOFF |
+    # reference: the law flies the reference from the ground as written, after the spool-up
     landing: str = "law"  # the end action land: law (the service descends, cuts the thrust, disarms) | px4: AUTO.LAND
     takeoff_altitude_m: float | None = None  # above the ground; None: the vehicle's MIS_TAKEOFF_ALT
     settle_s: float = 1.0  # hover at the takeoff altitude (or where the law engaged in the air) before the trajectory
@@ -213,7 +214,7 @@ def load_service_config(path: str | Path) -> ServiceConfig:
         command_deadline_s=mission.number("command_deadline_s", 15.0, positive=True),
         trajectory_start=mission.string("trajectory_start", "current", choices=("current", "config")),
         takeoff=mission.string("takeoff", "law", choices=TAKEOFF_BY),
-        landing=mission.string("landing", "law", choices=TAKEOFF_BY),
+        landing=mission.string("landing", "law", choices=LANDING_BY),
         takeoff_altitude_m=_optional_altitude(mission, "takeoff_altitude_m"),
         settle_s=mission.number("settle_s", 1.0, min_value=0.0, max_value=60.0),
         end_action=mission.string("end_action", "land", choices=ACTIONS),
@@ -237,6 +238,9 @@ def load_service_config(path: str | Path) -> ServiceConfig:
     )
     if cfg.thrust_min >= cfg.thrust_max:
         raise safety.error("thrust_min", f"must be below thrust_max ({cfg.thrust_max:g})")
+    if cfg.takeoff == "reference" and cfg.controller == PX4_POSITION:
+        raise mission.error("takeoff", f"reference is a law's take-off; {PX4_POSITION} takes off by the vehicle's "
+                                       "own take-off handling (law) or AUTO.TAKEOFF (px4)")
     for s in (link, loop, mission, safety, logs, root):
         s.close()
     return cfg

@@ -167,6 +167,8 @@ class Mission:
             elif cfg.takeoff == "px4":
                 await self._px4_takeoff()
                 await self._engage_in_air()
+            elif cfg.takeoff == "reference":
+                await self._reference_takeoff()
             else:
                 await self._law_takeoff()
             await self._fly_trajectory()
@@ -353,6 +355,24 @@ class Mission:
         await self._wait_in_flight(lambda: svc.vehicle_time() >= end_s, "the take-off climb",
                                    STATE_TIMEOUT_S + 20.0 * (end_s - t0))
         svc.say(f"take-off done at t = {svc.vehicle_time():.2f} s")
+
+    async def _reference_takeoff(self) -> None:
+        """The reference is the take-off (the paper's Section V, which climbs from rest on the ground): OFFBOARD on
+        the ground at zero thrust for the spool-up (COM_SPOOLUP_TIME), then the trajectory from its start with the
+        law running on the ground: no thrust ramp, no lift-off detection, no climb of the service's own, and the
+        law's integrators are not held until it lifts off (a vehicle heavier than the law is told sits on the ground
+        while they wind up)."""
+        svc = self.svc
+        if svc.cfg.controller == PX4_POSITION:
+            raise ServiceError(f"mission.takeoff reference is a law's take-off; {PX4_POSITION} takes off by the "
+                               "vehicle's own take-off handling (takeoff law) or AUTO.TAKEOFF (takeoff px4)")
+        await self._engage_offboard(Phase.GROUND, None)
+        t0 = svc.vehicle_time()
+        spool = svc.ground_settings.spoolup_s
+        svc.ground_up_m = float(svc.last_sample.position_m[2]) if svc.last_sample is not None else 0.0
+        svc.say(f"take-off by the reference: {spool:g} s spool-up (COM_SPOOLUP_TIME), then the law flies the "
+                "reference from the ground")
+        await self._wait_in_flight(lambda: svc.vehicle_time() >= t0 + spool, "the spool-up")
 
     def _takeoff_height_m(self) -> float:
         """Where the take-off climbs (up, m): ``offboard.service.ground.takeoff_height_up_m``."""

@@ -11,6 +11,7 @@ phase                     what the service sends / does
                           in the air); the vehicle is not ours
 ``GROUND``                armed on the ground in OFFBOARD, the law taking off: level at zero thrust for the
                           spool-up, then the thrust ramp until the vehicle lifts off; the law does not run
+                          (``mission.takeoff: reference``: the spool-up alone, then the trajectory from the ground)
 ``PX4_TAKEOFF``           the vehicle's own takeoff (AUTO.TAKEOFF) climbs; proof-of-life setpoints
 ``TAKEOFF``               lifted off: the law climbs to the takeoff altitude and settles there
 ``ENGAGING``              the law flies a hover at the current position (a vehicle already in the air);
@@ -52,7 +53,7 @@ class Phase(str, Enum):
 TRANSITIONS: dict[Phase, frozenset[Phase]] = {
     Phase.CONNECTING: frozenset({Phase.PRESTREAM}),
     Phase.PRESTREAM: frozenset({Phase.ENGAGING, Phase.GROUND, Phase.PX4_TAKEOFF}),
-    Phase.GROUND: frozenset({Phase.TAKEOFF, Phase.LEFT_OFFBOARD}),
+    Phase.GROUND: frozenset({Phase.TAKEOFF, Phase.TRAJECTORY, Phase.LEFT_OFFBOARD}),
     Phase.PX4_TAKEOFF: frozenset({Phase.ENGAGING}),
     Phase.TAKEOFF: frozenset({Phase.TRAJECTORY, Phase.LEFT_OFFBOARD}),
     Phase.ENGAGING: frozenset({Phase.TRAJECTORY, Phase.LEFT_OFFBOARD}),

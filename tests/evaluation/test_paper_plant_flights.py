@@ -4,7 +4,11 @@ The metrics of ``paper_plant_pinned.json`` were measured with the offline flight
 (the Python loop over ``sim_bridge.vehicle.Vehicle`` and the service's step); a faster flight must give the same
 numbers. The cases cover a clean flight with controller errors on the way (the bench flight), sensor noise, a
 heavier vehicle and a late estimator (both end beyond the error bound), a circle, SE(3), attitude output and a
-ground start. The circle's case was measured again when the closed curves' s⁴ and θ̇³ became products instead
+ground start, with the service's take-off and with the reference as the take-off (``mission.takeoff:
+reference``, the paper's own climb from the ground). Every case was measured again when the offline flight took
+the service's ground phases and its engagement in the air (the law restarted at OFFBOARD, ``settle_s`` of hover,
+the reference joined from there): the flights differ from then on. The paper's gains (Λ1 = Λ2 = 1.5, unstable at
+hover: docs/seed-notes.md) now leave the bound on the ground start, whose take-off excites their growing mode. The circle's case was measured again when the closed curves' s⁴ and θ̇³ became products instead
 of ``**`` (numpy's power loops and libm differ in the last bit, and the compiled reference programs must match
 ``sample_many`` exactly): the reference moved by an ulp, its flight's metrics by 1e-13 and, where it diverges,
 by 1.6e-10.
@@ -22,13 +26,15 @@ import pytest
 
 from offboard.baselines import make_controller
 from offboard.config import load_config
-from offboard.evaluation.flight import fly
+from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
 from offboard.missions import load_mission
 from offboard.references import MinimumJerk
+from offboard.service.config import load_service_config
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM = ROOT / "configs" / "sim" / "paper.yaml"
 PINNED = json.loads((Path(__file__).parent / "paper_plant_pinned.json").read_text())
+REFERENCE_TAKEOFF = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(takeoff="reference")
 NOISE = {"sensors": {"seed": 3, "position_m": 0.005, "velocity_m_s": 0.01, "attitude_rad": 0.0005,
                      "gyro_rad_s": 0.005, "accel_m_s2": 0.05}}
 
@@ -45,6 +51,8 @@ CASES = {
     "se3_noise": ("se3", "short", {"hold_s": 1.0, "output": "torque", "sim_overrides": NOISE}),
     "nab_attitude_noise": ("nab", "short", {"hold_s": 1.0, "output": "attitude", "sim_overrides": NOISE}),
     "nab_ground_start": ("nab", "segment", {"hold_s": 1.0, "output": "torque"}),
+    "nab_reference_takeoff": ("nab", "segment", {"hold_s": 1.0, "output": "torque",
+                                                 "service_config": REFERENCE_TAKEOFF}),
 }
 
 
@@ -147,11 +155,12 @@ def test_the_compiled_bench_flight_is_the_python_flight_to_the_bit(paper_cfg, co
 
 
 def test_a_flight_the_compiled_loop_cannot_finish_is_flown_in_python(paper_cfg, compiled_outcomes):
-    # a lasting controller failure: its failure message is the Python flight's
+    # steps without a usable command, then the flight diverges: the compiled loop hands it back, and the outcome is
+    # the Python flight's to the bit
     ref = reference("short")
     (fast, _), (slow, _) = fly_both(paper_cfg, "nab-frozen", ref, hold_s=1.0, sim_overrides=HARSH)
     assert compiled_outcomes == [None]
-    assert fast == slow and fast["failure"].startswith("controller: no usable command")
+    assert fast == slow and fast["controller_errors"] > 0 and fast["failure"].startswith("error beyond bound")
 
 
 @pytest.mark.parametrize("name", ["nab", "se3"])

@@ -67,6 +67,18 @@ def test_demo_figure_eight_the_law_is_not_worse_than_se3_with_an_integral(tmp_pa
     assert rms["nab"] <= rms["se3-integral"] and rms["nab"] < 0.03
 
 
+def test_demo_takeoff_by_the_reference_flies_the_papers_climb_from_the_ground_on_the_papers_plant(tmp_path) -> None:
+    m, out = _demo(tmp_path, "--output", "torque", "--takeoff", "reference")
+    assert m["ok"] and not m["armed_at_end"], m["message"]
+    assert "take-off by the reference: 1 s spool-up" in out and "lift-off at t =" not in out
+    assert m["true"]["takeoff"] == {}  # no climb of the service's own: the trajectory starts on the ground
+    # measured: 9.5 µm RMS from the ground (the trajectory starts there) to the end of the hold, the paper's flight
+    # (offboard replicate: 17 µm with the listing's backward-difference ė2)
+    assert m["true"]["mission"]["rms_m"] < 1e-4
+    rows = (tmp_path / "demo" / "logs" / "trajectory.csv").read_text().splitlines()
+    assert abs(float(rows[1].split(",")[3])) < 0.02  # the trajectory's first sample: up, on the ground
+
+
 def test_demo_takeoff_and_landing_by_px4_fly_auto_takeoff_then_offboard_then_auto_land(tmp_path) -> None:
     m, out = _demo(tmp_path, "--takeoff", "px4", "--landing", "px4", "--mission", str(MISSIONS / "figure8.yaml"))
     assert m["ok"] and not m["armed_at_end"], m["message"]

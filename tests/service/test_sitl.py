@@ -16,17 +16,23 @@ from offboard.service.runner import REPO_ROOT
 pytestmark = pytest.mark.sitl
 
 
-def _flight_positions(out: Path) -> tuple[np.ndarray, np.ndarray]:
+def _trajectory_rows(out: Path) -> list[dict[str, str]]:
     with (out / "logs" / "trajectory.csv").open() as f:
-        rows = list(csv.DictReader(f))
+        return list(csv.DictReader(f))
+
+
+def _flight_positions(out: Path) -> tuple[np.ndarray, np.ndarray]:
+    rows = _trajectory_rows(out)
     t = np.array([float(r["t"]) for r in rows])
     p = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows])
     return t, p
 
 
 def test_torque_mode_on_paper_plant_reproduces_the_offline_replication(tmp_path: Path) -> None:
+    # the paper's flight: the law flies the reference from the ground as written (mission.takeoff reference)
     report = fly_demo(tmp_path, output="torque", figures=False, quiet=True,
-                      service_overrides={"hold_s": 0.0, "end_action": "hold", "trajectory_start": "config"})
+                      service_overrides={"hold_s": 0.0, "end_action": "hold", "trajectory_start": "config",
+                                         "takeoff": "reference"})
     assert report["ok"], report["message"]
     t_flight, p_flight = _flight_positions(tmp_path)
     cfg = load_config(REPO_ROOT / "configs" / "paper.yaml").with_mode("paper")
@@ -77,7 +83,10 @@ def test_link_loss_mid_flight_failsafes_and_resumes(tmp_path: Path) -> None:
     assert text.index("vehicle left OFFBOARD") < text.index("resumed at")
     assert not report["armed_at_end"]
     _, p = _flight_positions(tmp_path)
-    assert np.linalg.norm(p[-1] - [20.0, 5.0, 10.0]) < 0.5  # it got to the end point after all
+    last = _trajectory_rows(tmp_path)[-1]
+    end = np.array([float(last["xd"]), float(last["yd"]), float(last["zd"])])  # (20, 5, 10) m from the take-off
+    assert np.linalg.norm(end - p[0] - [20.0, 5.0, 10.0]) < 0.5
+    assert np.linalg.norm(p[-1] - end) < 0.5  # it got to the end point after all
 
 
 def _free_udp_port() -> int:
