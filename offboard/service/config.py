@@ -17,8 +17,8 @@ import numpy as np
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.service.names import CONTROLLERS, LANDING_BY, PX4_POSITION, TAKEOFF_BY
 
-__all__ = ["ACTIONS", "CONTROLLERS", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY", "LANDING_BY", "ServiceConfig",
-           "VehicleModel", "load_service_config", "load_vehicle"]
+__all__ = ["ACTIONS", "CONTROLLERS", "LANDING_BY", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY",
+           "ServiceConfig", "VehicleModel", "load_service_config", "load_vehicle"]
 
 GRAVITY_M_S2 = 9.81
 OUTPUTS = ("attitude", "torque")

@@ -23,7 +23,8 @@ PREFLIGHT = "Disarmed by auto preflight disarming"
 
 
 def test_a_campaign_run_auto_disarmed_on_the_ground_names_the_vehicles_reason(tmp_path: Path) -> None:
-    """A vehicle whose COM_DISARM_PRFLT (0.5 s) is shorter than its spool-up (1 s): the row says which auto-disarm ended it."""
+    """A vehicle whose COM_DISARM_PRFLT (0.5 s) is shorter than its spool-up (1 s): the row says which auto-disarm
+    ended it."""
     (row,) = fly_campaign(PREFLIGHT_CAMPAIGN, tmp_path / "out")
     assert row["ok"] == "0"
     failure = row["failure"]

@@ -30,7 +30,9 @@ def test_the_same_flight_twice_gives_the_same_metrics_and_another_noise_seed_doe
     again = fly(make_controller("se3", cfg, ref), ref, hold_s=0.5).metrics()
     other = fly(make_controller("se3", cfg, ref), ref, hold_s=0.5, sim_overrides={"sensors": {"seed": 8}}).metrics()
     assert first == again
-    assert first["ok"] and first["control_steps"] == 350  # 100 Hz over the 3.5 s flown
+    # 100 Hz over the time flown: the join from where the settling hover left the vehicle, then the 3.5 s
+    assert first["ok"] and first["control_steps"] == pytest.approx(100 * first["flown_s"], abs=1)
+    assert first["control_steps"] >= 350
     assert other["rms_m"] != first["rms_m"]
 
 
@@ -57,10 +59,17 @@ def test_a_move_beyond_the_tilt_limit_is_flown_saturated_within_the_limit(cfg, m
     assert m["max_tilt_deg"] < 35.0 * 1.25
 
 
-def test_a_start_farther_than_the_bound_fails_as_error_beyond_bound(cfg, min_jerk):
+def test_a_start_away_from_the_reference_is_joined_from_where_the_vehicle_is(cfg, min_jerk):
     ref = min_jerk([0, 0, 5], [0, 0, 5])
     m = fly(make_controller("se3", cfg, ref), ref, hold_s=2.0, start_offset_m=np.array([3.0, 0.0, 0.0]),
             max_error_m=2.0).metrics()
+    # as the service flies it: the vehicle settles where it is, a join takes it to the reference's start
+    assert m["ok"] and m["max_error_m"] < 0.5, m
+
+
+def test_an_error_beyond_the_bound_fails_the_flight_at_once(cfg, min_jerk):
+    ref = min_jerk([0, 0, 5], [0, 0, 5])
+    m = fly(make_controller("se3", cfg, ref), ref, hold_s=2.0, max_error_m=1e-4).metrics()
     assert not m["ok"] and m["failure"].startswith("error beyond bound")
     assert m["flown_s"] < 0.1
 
@@ -87,11 +96,20 @@ class _Weak:
 
 
 class _Broken(_Weak):
-    """A controller whose command is not finite after 1 s."""
+    """A controller whose command is not finite from 1 s after it was given its reference on."""
+
+    def __init__(self, inner):
+        super().__init__(inner)
+        self.first_t_s = None
+
+    def set_reference(self, ref):
+        super().set_reference(ref)
+        self.first_t_s = None
 
     def update(self, t_s, state):
         cmd = self.inner.update(t_s, state)
-        return cmd._replace(thrust_n=math.nan) if t_s > 1.0 else cmd
+        self.first_t_s = t_s if self.first_t_s is None else self.first_t_s
+        return cmd._replace(thrust_n=math.nan) if t_s > self.first_t_s + 1.0 else cmd
 
 
 def test_a_controller_that_cannot_hold_the_weight_crashes(cfg, min_jerk):
@@ -166,7 +184,8 @@ def test_px4_position_flies_offline_by_name_on_the_vehicles_own_position_control
     # measured: RMS 11.3 cm, 19.6 cm with the soft gains
     print(f"px4-position offline: RMS {own['rms_m'] * 100:.1f} cm, soft gains {soft['rms_m'] * 100:.1f} cm")
     assert own["ok"] and soft["ok"], (own["failure"], soft["failure"])
-    assert own["rms_m"] < 0.4 and own["saturated_s"] == 0.0 and own["control_steps"] == 1000
+    assert own["rms_m"] < 0.4 and own["saturated_s"] == 0.0
+    assert own["control_steps"] == pytest.approx(100 * own["flown_s"], abs=1) and own["control_steps"] >= 1000
     assert soft["rms_m"] > 1.3 * own["rms_m"]
     with pytest.raises(ValueError, match="px4-position takes Px4PositionGains"):
         flight_controller("px4-position", cfg, ref, gains=object())

@@ -8,7 +8,8 @@ ground start, with the service's take-off and with the reference as the take-off
 reference``, the paper's own climb from the ground). Every case was measured again when the offline flight took
 the service's ground phases and its engagement in the air (the law restarted at OFFBOARD, ``settle_s`` of hover,
 the reference joined from there): the flights differ from then on. The paper's gains (Λ1 = Λ2 = 1.5, unstable at
-hover: docs/seed-notes.md) now leave the bound on the ground start, whose take-off excites their growing mode. The circle's case was measured again when the closed curves' s⁴ and θ̇³ became products instead
+hover: docs/seed-notes.md) now leave the bound on the ground start, whose take-off excites their growing mode.
+Before that, the circle's case was measured again when the closed curves' s⁴ and θ̇³ became products instead
 of ``**`` (numpy's power loops and libm differ in the last bit, and the compiled reference programs must match
 ``sample_many`` exactly): the reference moved by an ulp, its flight's metrics by 1e-13 and, where it diverges,
 by 1.6e-10.
