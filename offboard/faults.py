@@ -78,8 +78,9 @@ class Scenario:
 # (loss probability each way, bound on the maximum position error in m); (delay each way in s, bound in m)
 LOSS_BOUNDS_M = ((0.05, 1.0), (0.20, 1.0), (0.50, 1.0))
 DELAY_BOUNDS_M = ((0.020, 1.0), (0.100, 1.5))
-# The demo's tuned gains (configs/baselines/gains.yaml) fly a 20 ms delay each way and oscillate out of the bound
-# at 100 ms (measured: the loop's delay margin is about 50 ms each way; configs/airframe.yaml's softer gains fly it).
+# The demo's tuned gains (configs/baselines/gains.yaml) stay within the bound up to 40 ms each way and leave it at
+# 60 ms (measured 2026-12-25, delay + U(0, delay/2) jitter each way: RMS 5.1 / 13.8 / 37 cm at 5 / 10 / 40 ms, max
+# 1.36 m at 60 ms); configs/airframe.yaml's softer gains fly 100 ms at 10.6 cm RMS.
 TUNED_DELAY_MARGIN_S = 0.05
 MAX_DROP_M = 0.8
 EVENT_MAX_DROP_M = 1.5
