@@ -307,6 +307,36 @@ def _result(ok: bool, failure: str, errors: _Errors, saturated_s: float, flown_s
                         saturated_s, flown_s, steps, controller_errors)
 
 
+def _out_of_offboard(vehicle: Vehicle, during: str, t_s: float) -> str:
+    """``""`` while the vehicle is armed in OFFBOARD; else the flight's failure: disarmed or the mode it left for,
+    ``during`` a phase (``" during the take-off"``; ``""`` in the flight), at ``t_s``, with the vehicle's own
+    reason (its STATUSTEXT and the rule behind an automatic disarm or failsafe) when it gave one."""
+    if vehicle.armed and vehicle.mode is Mode.OFFBOARD:
+        return ""
+    what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
+    said = vehicle.commander.disarm_reason if not vehicle.armed else vehicle.commander.failsafe_reason
+    return f"crashed: {what}{during} at t = {t_s:.2f} s" + (f", by the vehicle: {said}" if said else "")
+
+
+class _CommandFailsafe:
+    """The service's ``safety.failsafe_after_s``: a flight fails once the controller has given no usable command
+    for that long in a row."""
+
+    def __init__(self, after_s: float) -> None:
+        self.after_s = after_s
+        self._since_s: float | None = None
+
+    def update(self, now_s: float, command: Any, law_error: str | None) -> str:
+        """After a step at ``now_s`` (vehicle s): ``""``, or the failure."""
+        if command is not None:
+            self._since_s = None
+            return ""
+        self._since_s = now_s if self._since_s is None else self._since_s
+        if now_s - self._since_s >= self.after_s:
+            return f"controller: no usable command for {now_s - self._since_s:.2f} s ({law_error})"
+        return ""
+
+
 def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink,
               latency_s: float, step: Any) -> tuple[float, float] | str:
     """The service's take-off from the ground (``offboard.service.ground``, as ``offboard.service.mission`` flies
@@ -322,14 +352,12 @@ def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cf
     ramp_start = ground_up = math.nan
     climb: ReferenceBase | None = None
     target_up = math.nan
-    failing_since: float | None = None
+    failsafe = _CommandFailsafe(cfg.failsafe_after_s)
     while True:
         now = vehicle.time_s
-        if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
-            what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
-            said = vehicle.commander.disarm_reason if not vehicle.armed else vehicle.commander.failsafe_reason
-            return f"crashed: {what} during the take-off at t = {now:.2f} s" + (f", by the vehicle: {said}"
-                                                                                if said else "")
+        left = _out_of_offboard(vehicle, " during the take-off", now)
+        if left:
+            return left
         if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
             t = vehicle.estimator.sample_time_s
             s = _sample_of(vehicle, t)
@@ -358,12 +386,9 @@ def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cf
                     return ground_up, target_up
                 out = law_setpoint(climb_cfg, s, controller, True)
                 uplink.send(_message(out.setpoint, t, cfg), now + latency_s)
-                if out.command is None:
-                    failing_since = now if failing_since is None else failing_since
-                    if now - failing_since >= cfg.failsafe_after_s:
-                        return f"controller: no usable command for {now - failing_since:.2f} s ({out.law_error})"
-                else:
-                    failing_since = None
+                failed = failsafe.update(now, out.command, out.law_error)
+                if failed:
+                    return failed
         if vehicle.crashed:
             return f"crashed: {vehicle.crashed}"
         step()
@@ -377,12 +402,12 @@ def _settle_in_air(controller: Controller, vehicle: Vehicle, cfg: ServiceConfig,
     gate = RateGate(cfg.max_rate_hz)
     controller.restart()
     end_s = math.nan
-    failing_since: float | None = None
+    failsafe = _CommandFailsafe(cfg.failsafe_after_s)
     while True:
         now = vehicle.time_s
-        if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
-            what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
-            return f"crashed: {what} during the settling hover at t = {now:.2f} s"
+        left = _out_of_offboard(vehicle, " during the settling hover", now)
+        if left:
+            return left
         if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
             t = vehicle.estimator.sample_time_s
             s = _sample_of(vehicle, t)
@@ -393,12 +418,9 @@ def _settle_in_air(controller: Controller, vehicle: Vehicle, cfg: ServiceConfig,
                 return ""
             out = law_setpoint(cfg, s, controller, True)
             uplink.send(_message(out.setpoint, t, cfg), now + latency_s)
-            if out.command is None:
-                failing_since = now if failing_since is None else failing_since
-                if now - failing_since >= cfg.failsafe_after_s:
-                    return f"controller: no usable command for {now - failing_since:.2f} s ({out.law_error})"
-            else:
-                failing_since = None
+            failed = failsafe.update(now, out.command, out.law_error)
+            if failed:
+                return failed
         if vehicle.crashed:
             return f"crashed: {vehicle.crashed}"
         step()
@@ -413,11 +435,9 @@ def _spool_up(vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink, latency_s: 
     end_s = math.nan
     while True:
         now = vehicle.time_s
-        if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
-            what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
-            said = vehicle.commander.disarm_reason if not vehicle.armed else vehicle.commander.failsafe_reason
-            return f"crashed: {what} during the spool-up at t = {now:.2f} s" + (f", by the vehicle: {said}"
-                                                                                 if said else "")
+        left = _out_of_offboard(vehicle, " during the spool-up", now)
+        if left:
+            return left
         if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
             t = vehicle.estimator.sample_time_s
             if math.isnan(end_s):
@@ -579,7 +599,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     saturated_s = 0.0
     steps = 0
     controller_errors = 0
-    failing_since: float | None = None
+    failsafe = _CommandFailsafe(cfg.failsafe_after_s)
     left_ground = airborne
     failure = ""
     try:
@@ -592,14 +612,10 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
                 steps += 1
                 if out.saturated:
                     saturated_s += period
-                if out.command is None:
-                    controller_errors += 1
-                    failing_since = now if failing_since is None else failing_since
-                    if now - failing_since >= cfg.failsafe_after_s:
-                        failure = f"controller: no usable command for {now - failing_since:.2f} s ({out.law_error})"
-                        break
-                else:
-                    failing_since = None
+                controller_errors += out.command is None
+                failure = failsafe.update(now, out.command, out.law_error)
+                if failure:
+                    break
                 truth = vehicle.truth
                 ref = flown.sample(t0 + (now - engaged_s))
                 p = truth.position_ned_m
@@ -612,12 +628,8 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
                 if left_ground and on_ground and float(ref.position_m[2]) > GROUND_CLEARANCE_M:
                     failure = f"crashed: on the ground at t = {t_ref:.2f} s"
                     break
-                if not vehicle.armed or vehicle.mode is not Mode.OFFBOARD:
-                    what = "disarmed" if not vehicle.armed else f"left OFFBOARD for {vehicle.mode.name}"
-                    # the vehicle's own reason: its STATUSTEXT, and the rule (parameter) behind an automatic one
-                    said = (vehicle.commander.disarm_reason if not vehicle.armed
-                            else vehicle.commander.failsafe_reason)
-                    failure = f"crashed: {what} at t = {t_ref:.2f} s" + (f", by the vehicle: {said}" if said else "")
+                failure = _out_of_offboard(vehicle, "", t_ref)
+                if failure:
                     break
             step()
     except PhysicsDivergedError as exc:

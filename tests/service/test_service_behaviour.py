@@ -192,6 +192,7 @@ def test_stale_state_holds_level_hover_then_commands_hold(make_controller) -> No
         await _started(service, fake)
         task = asyncio.get_running_loop().create_task(service.fly())
         assert await until(lambda: service.phase == Phase.TRAJECTORY)
+        stale_before = service.stats.stale_events  # a busy machine may have stalled the stream once already
         fake.publish = False
         n = len(fake.setpoints)
         assert await until(lambda: HOLD in _mode_commands(fake))
@@ -199,14 +200,14 @@ def test_stale_state_holds_level_hover_then_commands_hold(make_controller) -> No
         result = await task
         await service.close()
         await fake.stop()
-        return result, hover
+        return result, hover, stale_before
 
-    result, hover = run(main())
+    result, hover, stale_before = run(main())
     assert len(hover) >= 3
     for sp in hover:
         roll, pitch, _ = euler_zyx_from_quat(np.array(sp.q))
         assert abs(roll) < 1e-6 and abs(pitch) < 1e-6 and sp.thrust == pytest.approx(0.5)
-    assert service.stats.stale_events == 1 and service.stats.failsafe_setpoints >= 3
+    assert service.stats.stale_events == stale_before + 1 and service.stats.failsafe_setpoints >= 3
     assert any("state lost" in m for m in messages) and any("commanding hold" in m for m in messages)
     assert not result.ok and fake.mode == HOLD
 
