@@ -4,7 +4,8 @@
 # above what the controllers are told and a steady wind of 0, 2.5 or 5 m/s from a direction drawn per seed.
 # Every controller flies the gains the one tuning procedure gave it (configs/baselines/gains.yaml); px4-position is
 # the vehicle's own PX4-like position controller, sent the same reference as position targets, with its MPC_* gains
-# tuned by the same procedure and set as the vehicle's parameters.
+# tuned by the same procedure and set as the vehicle's parameters. 5 controllers x 4 missions x 9 scenarios x 20
+# seeds: 3600 flights.
 #   offboard campaign configs/campaigns/robustness.yaml --out out/robustness        (resumes when rerun)
 campaign:
   vehicle: ../sim/default.yaml

@@ -141,3 +141,11 @@ def test_the_start_offset_is_horizontal_at_the_given_distance() -> None:
     offset = start_offset_m({"initial_error_m": 2.0}, seed=3)
     assert np.hypot(offset[0], offset[1]) == pytest.approx(2.0) and offset[2] == 0.0
     assert np.array_equal(offset, start_offset_m({"initial_error_m": 2.0}, seed=3))
+
+
+@pytest.mark.parametrize(("name", "runs"), [("robustness.yaml", 3600), ("ground_start.yaml", 900)])
+def test_the_shipped_campaigns_load_and_expand_into_the_runs_their_headers_state(name: str, runs: int) -> None:
+    path = REPO / "configs" / "campaigns" / name
+    spec = load_campaign(path)
+    assert len(expand(spec)) == runs
+    assert f"{runs} flights" in path.read_text()
