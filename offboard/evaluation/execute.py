@@ -146,9 +146,12 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, fly: FlightFunction, *, jobs
     out_dir.mkdir(parents=True, exist_ok=True)
     table_path = out_dir / TABLE_NAME
     all_runs = runs if runs is not None else expand(spec)
-    wanted = {r.run_id for r in all_runs}
+    wanted = {r.run_id: r.index for r in all_runs}
     existing = read_table(table_path)
-    kept = {row["run_id"]: row for row in existing if row["run_id"] in wanted}
+    # a row carried over keeps its flight and takes this campaign's index (a table begun by a campaign of fewer
+    # factor values holds the same runs at other places)
+    kept = {row["run_id"]: {**row, "index": str(wanted[row["run_id"]])} for row in existing
+            if row["run_id"] in wanted}
     dropped = len({row["run_id"] for row in existing}) - len(kept)
     _write_table(table_path, sorted(kept.values(), key=lambda r: int(r["index"])))
     todo = [r for r in all_runs if r.run_id not in kept]

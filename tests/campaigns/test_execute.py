@@ -51,6 +51,23 @@ def test_a_rerun_skips_what_the_table_holds_and_an_interrupted_table_is_complete
     assert third.flown == 0 and table_bytes(out) == table_bytes(reference)
 
 
+def test_a_table_begun_by_a_smaller_campaign_is_completed_in_the_larger_ones_run_order(tmp_path: Path) -> None:
+    # the same grid with one mass error only, flown first into the same directory: its runs are the larger
+    # campaign's (same run ids) at other indices
+    (tmp_path / "small").mkdir()
+    (tmp_path / "large").mkdir()
+    small = load_campaign(write_campaign(tmp_path / "small", GRID.replace("[-0.3, 0.0, 0.3]", "[0.3]")))
+    large = load_campaign(write_campaign(tmp_path / "large", GRID))
+    out = tmp_path / "out"
+    run_campaign(small, out, fly, jobs=1, progress=io.StringIO())
+    result = run_campaign(large, out, fly, jobs=1, progress=io.StringIO())
+    assert result.reused == len(expand(small)) and result.flown == len(expand(large)) - result.reused
+    assert [int(r["index"]) for r in result.rows] == list(range(len(expand(large))))
+    reference = tmp_path / "reference"
+    run_campaign(large, reference, fly, jobs=1, progress=io.StringIO())
+    assert table_bytes(out) == table_bytes(reference)
+
+
 def test_rows_of_an_edited_mission_are_dropped_and_flown_again(tmp_path: Path) -> None:
     path = write_campaign(tmp_path, GRID)
     out = tmp_path / "out"
