@@ -107,11 +107,11 @@ def test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed
             sim_args=["--signing-key", key])
     assert f.run.returncode == 0, f.output
     assert "(signed)" in f.run.stdout
-    rate, samples = _rate_hz(f.log_dir), _metrics(f.log_dir)["trajectory_samples"]
-    # samples over the window's vehicle time: both ends counted, the window's ends on the 100 Hz state stream (up to
-    # a sample period early), so up to three samples above the cap's count (measured: 2.5 in 178)
-    assert 40.0 < rate <= 50.0 * (1.0 + 3.0 / samples), rate
     t = np.array([float(r["t_s"]) for r in csv_rows(f.log_dir / "controller.csv") if r["phase"] == "trajectory"])
+    # the control steps' own vehicle times: intervals over their span (measured: 50.0 Hz from the 100 Hz samples)
+    rate = (len(t) - 1) / (t[-1] - t[0])
+    print(f"control rate over the trajectory: {rate:.2f} Hz")
+    assert 40.0 < rate <= 50.5, rate
     assert np.min(np.diff(t)) > 0.015  # never two control steps closer than 1/50 s (less a quarter period)
     v = vehicle_log(f.sim_tlog)
     # the emulator (signing on: it refuses unsigned frames) took our commands and setpoints, all of them signed
