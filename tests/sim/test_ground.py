@@ -14,7 +14,7 @@ from sim_bridge.config import load_sim_config
 from sim_bridge.px4 import Mode
 from sim_bridge.vehicle import Vehicle
 
-from .conftest import command, run
+from .conftest import command, run, sim_config
 
 ARM = mav.MAV_CMD_COMPONENT_ARM_DISARM
 SET_MODE = mav.MAV_CMD_DO_SET_MODE
@@ -131,3 +131,26 @@ def test_the_rate_integrators_hold_while_the_vehicle_is_landed() -> None:
     hover = v.params["MPC_THR_HOVER"] * 1.65 / 1.5
     run(v, 0.5, lambda: _attitude(v, _pitched(-3.0), 1.3 * hover))  # in the air: they integrate
     assert not v.landed and np.any(v.loops.rate_ctrl.integral != 0.0)
+
+
+def _fail_roll_for(v: Vehicle, seconds: float) -> None:
+    """Feed the commander's failure detector a 70° roll (beyond FD_FAIL_R's 60°) for ``seconds`` of its clock."""
+    c = v.commander
+    start = c.time_s
+    while c.time_s < start + seconds:
+        c.time_s += 0.01
+        c.failure_detector(math.radians(70.0), 0.0)
+
+
+def test_an_attitude_failure_within_the_lockdown_after_arming_disarms_the_vehicle(vehicle: Vehicle) -> None:
+    assert vehicle.arm() == mav.MAV_RESULT_ACCEPTED
+    _fail_roll_for(vehicle, 0.5)  # FD_FAIL_R_TTRI 0.3 s, inside COM_LKDOWN_TKO + COM_SPOOLUP_TIME = 4 s
+    assert not vehicle.armed
+    assert vehicle.commander.disarm_reason == ("Disarmed by failsafe (attitude failure (roll) within 4 s of arming, "
+                                               "FD_FAIL_R/P)")
+
+
+def test_an_airborne_start_is_past_the_lockdown_window_after_arming() -> None:
+    v = Vehicle(sim_config(vehicle={"start": "airborne", "start_altitude_m": 5.0}))
+    _fail_roll_for(v, 0.5)  # at t = 0.5 s of a vehicle armed long ago: PX4 flies on (CBRK_FLIGHTTERM)
+    assert v.armed
