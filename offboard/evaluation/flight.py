@@ -36,7 +36,7 @@ import dataclasses
 import heapq
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -337,6 +337,37 @@ class _CommandFailsafe:
         return ""
 
 
+def _run_phase(vehicle: Vehicle, cfg: ServiceConfig, during: str, step: Any,
+               on_sample: Callable[[float, float, StateSample], Any]) -> Any:
+    """One phase of the service's flight before the reference (the take-off, the settling hover, the spool-up) on
+    the vehicle in OFFBOARD: ``on_sample(now_s, t_s, sample)`` at every state sample the service's rate cap
+    admits, until it returns something other than None (the phase's result), or the failure when the vehicle
+    leaves OFFBOARD, disarms (:func:`_out_of_offboard`, ``during`` the phase) or crashes."""
+    gate = RateGate(cfg.max_rate_hz)
+    while True:
+        now = vehicle.time_s
+        left = _out_of_offboard(vehicle, during, now)
+        if left:
+            return left
+        if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
+            t = vehicle.estimator.sample_time_s
+            done = on_sample(now, t, _sample_of(vehicle, t))
+            if done is not None:
+                return done
+        if vehicle.crashed:
+            return f"crashed: {vehicle.crashed}"
+        step()
+
+
+def _law_step(step_cfg: ServiceConfig, cfg: ServiceConfig, s: StateSample, controller: Controller, uplink: _Uplink,
+              now_s: float, latency_s: float, failsafe: _CommandFailsafe) -> str | None:
+    """The law's setpoint for ``s`` (saturated by ``step_cfg``) on its way to the vehicle; None, or the failure of
+    the command failsafe."""
+    out = law_setpoint(step_cfg, s, controller, True)
+    uplink.send(_message(out.setpoint, s.t_s, cfg), now_s + latency_s)
+    return failsafe.update(now_s, out.command, out.law_error) or None
+
+
 def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink,
               latency_s: float, step: Any) -> tuple[float, float] | str:
     """The service's take-off from the ground (``offboard.service.ground``, as ``offboard.service.mission`` flies
@@ -347,51 +378,39 @@ def _take_off(controller: Controller, reference: Reference, vehicle: Vehicle, cf
     params = {name: float(vehicle.params[name]) for name in GROUND_PARAMS if name in vehicle.params}
     g = ground_settings_for(cfg, params)
     climb_cfg = cfg.with_overrides(max_tilt_rad=min(cfg.max_tilt_rad, g.tilt_max_rad))
-    gate = RateGate(cfg.max_rate_hz)
     detector = LiftOffDetector()
-    ramp_start = ground_up = math.nan
-    climb: ReferenceBase | None = None
-    target_up = math.nan
     failsafe = _CommandFailsafe(cfg.failsafe_after_s)
-    while True:
-        now = vehicle.time_s
-        left = _out_of_offboard(vehicle, " during the take-off", now)
-        if left:
-            return left
-        if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
-            t = vehicle.estimator.sample_time_s
-            s = _sample_of(vehicle, t)
-            up, climb_rate = float(s.position_m[2]), float(s.velocity_m_s[2])
-            if climb is None:
-                if math.isnan(ramp_start):
-                    ramp_start, ground_up = t, up
-                    target_up = takeoff_height_up_m(reference, ground_up, g.takeoff_altitude_m, True)
-                sent = takeoff_thrust(g, t - ramp_start)
-                target = (ground_position_target(Phase.GROUND, s, ground_up, g.takeoff_altitude_m, g.land_speed_m_s)
-                          if cfg.controller == PX4_POSITION else None)
-                uplink.send(_message(ground_setpoint(cfg, s, sent, target), t, cfg), now + latency_s)
-                lifted = detector.update(t, up - ground_up, climb_rate)
-                if (lifted and t - ramp_start > g.spoolup_s) or ramp_done(g, t - ramp_start):
-                    a = detector.climb.acceleration_m_s2() if lifted else 0.0
-                    thrust_n = sent * cfg.vehicle.max_thrust_n if cfg.output == "torque" else cfg.vehicle.thrust_n(sent)
-                    force = lift_off_integral_force_n(thrust_n, cfg.vehicle.mass_kg, a)
-                    climb = climb_reference(t, s.position_m, s.velocity_m_s, a, target_up, g.takeoff_speed_m_s,
-                                            float(reference.start_yaw_rad))
-                    controller.set_integral_force(np.array([0.0, 0.0, force]))
-                    controller.set_reference(climb)
-            else:
-                if t >= climb.tf_s + cfg.settle_s:
-                    if up < ground_up + GROUND_CLEARANCE_M:
-                        return f"crashed: still on the ground at the end of the take-off climb (t = {t:.2f} s)"
-                    return ground_up, target_up
-                out = law_setpoint(climb_cfg, s, controller, True)
-                uplink.send(_message(out.setpoint, t, cfg), now + latency_s)
-                failed = failsafe.update(now, out.command, out.law_error)
-                if failed:
-                    return failed
-        if vehicle.crashed:
-            return f"crashed: {vehicle.crashed}"
-        step()
+    ramp_start = ground_up = target_up = math.nan
+    climb: ReferenceBase | None = None
+
+    def on_sample(now: float, t: float, s: StateSample) -> tuple[float, float] | str | None:
+        nonlocal ramp_start, ground_up, target_up, climb
+        up, climb_rate = float(s.position_m[2]), float(s.velocity_m_s[2])
+        if climb is not None:
+            if t >= climb.tf_s + cfg.settle_s:
+                if up < ground_up + GROUND_CLEARANCE_M:
+                    return f"crashed: still on the ground at the end of the take-off climb (t = {t:.2f} s)"
+                return ground_up, target_up
+            return _law_step(climb_cfg, cfg, s, controller, uplink, now, latency_s, failsafe)
+        if math.isnan(ramp_start):
+            ramp_start, ground_up = t, up
+            target_up = takeoff_height_up_m(reference, ground_up, g.takeoff_altitude_m, True)
+        sent = takeoff_thrust(g, t - ramp_start)
+        target = (ground_position_target(Phase.GROUND, s, ground_up, g.takeoff_altitude_m, g.land_speed_m_s)
+                  if cfg.controller == PX4_POSITION else None)
+        uplink.send(_message(ground_setpoint(cfg, s, sent, target), t, cfg), now + latency_s)
+        lifted = detector.update(t, up - ground_up, climb_rate)
+        if (lifted and t - ramp_start > g.spoolup_s) or ramp_done(g, t - ramp_start):
+            a = detector.climb.acceleration_m_s2() if lifted else 0.0
+            thrust_n = sent * cfg.vehicle.max_thrust_n if cfg.output == "torque" else cfg.vehicle.thrust_n(sent)
+            force = lift_off_integral_force_n(thrust_n, cfg.vehicle.mass_kg, a)
+            climb = climb_reference(t, s.position_m, s.velocity_m_s, a, target_up, g.takeoff_speed_m_s,
+                                    float(reference.start_yaw_rad))
+            controller.set_integral_force(np.array([0.0, 0.0, force]))
+            controller.set_reference(climb)
+        return None
+
+    return _run_phase(vehicle, cfg, " during the take-off", step, on_sample)
 
 
 def _settle_in_air(controller: Controller, vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink, latency_s: float,
@@ -399,53 +418,39 @@ def _settle_in_air(controller: Controller, vehicle: Vehicle, cfg: ServiceConfig,
     """The service's engagement of a vehicle in the air (``offboard.service.mission``): the law restarted at
     OFFBOARD, holding where the vehicle is for ``cfg.settle_s`` of the vehicle's time. Returns ``""``, or the
     failure."""
-    gate = RateGate(cfg.max_rate_hz)
     controller.restart()
-    end_s = math.nan
     failsafe = _CommandFailsafe(cfg.failsafe_after_s)
-    while True:
-        now = vehicle.time_s
-        left = _out_of_offboard(vehicle, " during the settling hover", now)
-        if left:
-            return left
-        if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
-            t = vehicle.estimator.sample_time_s
-            s = _sample_of(vehicle, t)
-            if math.isnan(end_s):
-                end_s = t + cfg.settle_s
-                controller.set_reference(hover(s.position_m, yaw_rad))
-            if t >= end_s:
-                return ""
-            out = law_setpoint(cfg, s, controller, True)
-            uplink.send(_message(out.setpoint, t, cfg), now + latency_s)
-            failed = failsafe.update(now, out.command, out.law_error)
-            if failed:
-                return failed
-        if vehicle.crashed:
-            return f"crashed: {vehicle.crashed}"
-        step()
+    end_s = math.nan
+
+    def on_sample(now: float, t: float, s: StateSample) -> str | None:
+        nonlocal end_s
+        if math.isnan(end_s):
+            end_s = t + cfg.settle_s
+            controller.set_reference(hover(s.position_m, yaw_rad))
+        if t >= end_s:
+            return ""
+        return _law_step(cfg, cfg, s, controller, uplink, now, latency_s, failsafe)
+
+    return _run_phase(vehicle, cfg, " during the settling hover", step, on_sample)
 
 
 def _spool_up(vehicle: Vehicle, cfg: ServiceConfig, uplink: _Uplink, latency_s: float, step: Any) -> str:
     """``mission.takeoff: reference``'s spool-up (``offboard.service.mission``): level at zero thrust on the ground
     in OFFBOARD for COM_SPOOLUP_TIME. Returns ``""``, or the failure."""
     params = {name: float(vehicle.params[name]) for name in GROUND_PARAMS if name in vehicle.params}
-    g = ground_settings_for(cfg, params)
-    gate = RateGate(cfg.max_rate_hz)
+    spoolup_s = ground_settings_for(cfg, params).spoolup_s
     end_s = math.nan
-    while True:
-        now = vehicle.time_s
-        left = _out_of_offboard(vehicle, " during the spool-up", now)
-        if left:
-            return left
-        if vehicle.state_sample_ready and gate.admit(vehicle.estimator.sample_time_s):
-            t = vehicle.estimator.sample_time_s
-            if math.isnan(end_s):
-                end_s = t + g.spoolup_s
-            if t >= end_s:
-                return ""
-            uplink.send(_message(ground_setpoint(cfg, _sample_of(vehicle, t), 0.0), t, cfg), now + latency_s)
-        step()
+
+    def on_sample(now: float, t: float, s: StateSample) -> str | None:
+        nonlocal end_s
+        if math.isnan(end_s):
+            end_s = t + spoolup_s
+        if t >= end_s:
+            return ""
+        uplink.send(_message(ground_setpoint(cfg, s, 0.0), t, cfg), now + latency_s)
+        return None
+
+    return _run_phase(vehicle, cfg, " during the spool-up", step, on_sample)
 
 
 def fly(controller: Controller, reference: Reference, *, sim_config: str | Path = DEFAULT_SIM_CONFIG,
