@@ -255,3 +255,14 @@ def test_run_without_a_key_against_a_signing_vehicle_says_to_give_the_key(tmp_pa
     assert f.run.returncode == 1, f.output
     assert "system 1 signs its frames and this link does not" in f.run.stdout, f.run.stdout
     assert "--signing-key" in f.run.stdout and not vehicle_log(f.sim_tlog).ever_armed
+
+
+def test_run_takeoff_reference_flies_the_leg_from_the_ground_after_the_spool_up(tmp_path) -> None:
+    """--takeoff reference: no thrust ramp or climb of the service's own; the law flies the leg from the ground."""
+    f = fly(tmp_path, ["--arm", "--end", "land", "--takeoff", "reference", "--trajectory-start", "config"])
+    assert f.run.returncode == 0, f.output
+    assert "take-off by the reference: 1 s spool-up" in f.run.stdout and "lift-off at t =" not in f.run.stdout
+    rows = csv_rows(f.log_dir / "trajectory.csv")
+    assert abs(float(rows[0]["z"])) < 0.05  # the trajectory's first sample: on the ground
+    v = vehicle_log(f.sim_tlog)
+    assert v.ever_armed and not v.armed[-1] and v.landed_states[-1] == MAV_LANDED_STATE_ON_GROUND
