@@ -48,6 +48,11 @@ class FrozenNetworks:
         return self._law.law
 
     @property
+    def mass_kg(self) -> float:
+        """The mass the law is told, kg."""
+        return self._law.mass_kg
+
+    @property
     def reference(self) -> object:
         return self._law.reference
 

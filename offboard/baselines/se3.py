@@ -316,6 +316,11 @@ class Se3Controller:
     # ------------------------------------------------------------------------------------------ interface
 
     @property
+    def mass_kg(self) -> float:
+        """The mass the controller is told, kg: its thrust is ``m`` times the acceleration it wants."""
+        return float(self.params.mass_kg)
+
+    @property
     def reference(self) -> Reference:
         return self._reference
 

@@ -289,6 +289,11 @@ class NeuroAdaptiveBackstepping:
         """The law's parameters (assigning new ones of the same hidden-layer size takes effect at the next update)."""
         return self._law
 
+    @property
+    def mass_kg(self) -> float:
+        """The mass the law is told (its ``m``), kg: its thrust is ``m`` times the acceleration it wants."""
+        return float(self._law.mass_kg)
+
     @law.setter
     def law(self, law: LawParams) -> None:
         if law.v1.shape[1] != self._law.v1.shape[1]:

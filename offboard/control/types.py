@@ -92,6 +92,11 @@ class TrackingController(Protocol):
 
     freeze_learning: bool
 
+    @property
+    def mass_kg(self) -> float:
+        """The mass the controller is told, kg (what its thrust is computed for; the service normalizes by it)."""
+        ...
+
     def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command: ...
 
     def set_reference(self, reference: object) -> None: ...

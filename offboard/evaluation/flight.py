@@ -510,6 +510,8 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     cfg = service_config_for(vehicle, output, control_rate_hz, service_config)
     if isinstance(controller, PositionTargetStreamer):  # position targets from the prestream on
         cfg = cfg.with_overrides(controller=PX4_POSITION)
+    else:  # thrust normalized by the controller's own mass, as the service does
+        cfg = cfg.normalizing_for(controller.mass_kg)
     latency = sim.clock.controller_latency_s if controller_latency_s is None else float(controller_latency_s)
     uplink = _Uplink(vehicle)
     period = 1.0 / cfg.max_rate_hz

@@ -128,6 +128,21 @@ class ServiceConfig:
         """A copy with some fields changed (CLI flags)."""
         return replace(self, **changes)  # type: ignore[arg-type]
 
+    def normalizing_for(self, controller_mass_kg: float) -> ServiceConfig:
+        """A copy whose thrust model divides by the mass the flying controller is told: with the hover model a
+        controller's thrust ``F`` is normalized to ``hover_thrust · F / (m g)``, and only the controller's own
+        ``m`` makes its hover force ``m g`` the vehicle's hover throttle. Every path that flies a controller (the
+        service, the offline flight) normalizes through here.
+
+        Raises
+        ------
+        ValueError
+            A mass that is not a positive number.
+        """
+        if not (math.isfinite(controller_mass_kg) and controller_mass_kg > 0.0):
+            raise ValueError(f"controller mass must be > 0 kg, got {controller_mass_kg}")
+        return replace(self, vehicle=replace(self.vehicle, mass_kg=float(controller_mass_kg)))
+
 
 def load_vehicle(path: str | Path) -> VehicleModel:
     """Read a vehicle file (``configs/vehicles/*.yaml``)."""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import dataclasses
 import signal
 from collections.abc import Callable
 from pathlib import Path
@@ -123,8 +122,7 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
                 raise ConfigError("--mode", "", str(exc)) from None
             raise ConfigError(scenario.source, "controller.mode", str(exc)) from None
     gains = controller_gains(cfg.controller, cfg.gains)
-    # The hover thrust model scales the law's thrust by the weight the law itself assumes.
-    cfg = cfg.with_overrides(vehicle=dataclasses.replace(cfg.vehicle, mass_kg=scenario.law.mass_kg))
+    cfg = cfg.normalizing_for(scenario.law.mass_kg)  # every controller here is told the law's mass
     compiled: list[Callable[[], Controller]] = []
 
     def compile_kernels() -> None:  # every compiled path of the controller and the step, now rather than in flight
