@@ -13,9 +13,10 @@ simulation fails a flight when it should (their row says FAIL, as expected).
 Measured against the emulator's *true* state at every physics step:
 
 * maximum (and RMS) position error: ``|p_true - p_ref(t)|`` while the service flies a reference (to the end of
-  its hold at the end point), in whatever mode the vehicle is (a failsafe the service has not noticed yet
-  counts; once it has, the phase is LEFT_OFFBOARD, and after a loss the resumed reference starts where the
-  vehicle is);
+  its hold at the end point) and the vehicle is in OFFBOARD: the setpoints in force are the service's, the last
+  one received included (until COM_OF_LOSS_T). After a loss the resumed reference starts where the vehicle is;
+* time in failsafe: how long, within the mission, the vehicle flew itself (its offboard-loss failsafe, Hold);
+  what it does meanwhile is measured by the altitude margin;
 * lowest altitude margin: ``min(up_true - up_path)``, where the path altitude is the reference's while the
   service flies the vehicle and, while the vehicle flies itself (its offboard-loss failsafe, Hold), the
   altitude at which it left the path. Negative: below the path.
@@ -142,6 +143,7 @@ class Outcome:
     max_error_m: float = math.nan
     rms_error_m: float = math.nan
     min_altitude_margin_m: float = math.nan
+    failsafe_s: float = 0.0           # mission time the vehicle flew itself (its offboard-loss failsafe), s
     rejected_service: int = 0
     rejected_emulator: int = 0
     fault_counters: dict[str, int] = field(default_factory=dict)
@@ -289,6 +291,7 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
     outcome.sim_time_s = emu.time_s
     outcome.max_error_m = track.max_error_m if track.samples else math.nan
     outcome.rms_error_m = track.rms_error_m
+    outcome.failsafe_s = track.failsafe_s
     outcome.min_altitude_margin_m = track.min_margin_m if math.isfinite(track.min_margin_m) else math.nan
     for s in services:
         link = s.metrics().get("link", {})
@@ -391,8 +394,9 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, *, quick: bool = Fal
 
 def table(outcomes: list[Outcome]) -> str:
     """The results as a Markdown table."""
-    head = ("| scenario | outcome | max position error (m) | RMS position error (m) | lowest altitude margin (m) | "
-            "messages rejected (service / emulator) | bounds (error / drop, m) |\n|---|---|---|---|---|---|---|")
+    head = ("| scenario | outcome | max position error (m) | RMS position error (m) | in failsafe (s) | "
+            "lowest altitude margin (m) | messages rejected (service / emulator) | bounds (error / drop, m) |\n"
+            "|---|---|---|---|---|---|---|---|")
     rows = []
     for o in outcomes:
         s = o.scenario
@@ -403,7 +407,7 @@ def table(outcomes: list[Outcome]) -> str:
         elif not o.logs_complete:
             why = "; ".join(o.log_problems[:2])
         rows.append(f"| {s.name} | {verdict}: {why} | {o.max_error_m:.3f} | {o.rms_error_m:.4f} | "
-                    f"{o.min_altitude_margin_m:+.3f} | "
+                    f"{o.failsafe_s:.1f} | {o.min_altitude_margin_m:+.3f} | "
                     f"{o.rejected_service} / {o.rejected_emulator} | {s.max_error_m:g} / {s.max_drop_m:g} |")
     return "\n".join([head, *rows])
 
@@ -434,7 +438,7 @@ def _main(args: argparse.Namespace) -> int:
                          say=(lambda m: print(f"    {m}", flush=True)) if args.verbose else (lambda _m: None))
         expected = "" if sc.expect_pass else " (expected)"
         print(f"    {'PASS' if o.passed else 'FAIL'}{expected}: {o.message}; max error {o.max_error_m:.3f} m, RMS "
-              f"{o.rms_error_m:.4f} m, lowest "
+              f"{o.rms_error_m:.4f} m, {o.failsafe_s:.1f} s in failsafe, lowest "
               f"altitude margin {o.min_altitude_margin_m:+.3f} m, {o.sim_time_s:.1f} s simulated in "
               f"{o.wall_s:.1f} s; faults {o.fault_counters}", flush=True)
         outcomes.append(o)

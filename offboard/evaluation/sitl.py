@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from offboard.frames import ned_to_paper, thrust_axis_ned
+from sim_bridge.px4 import Mode
 
 # A state sample waits this long (wall s) for the service's answer before the vehicle's clock goes on without it.
 LOCKSTEP_TIMEOUT_S = 2.0
@@ -122,6 +123,7 @@ class TrueTrack:
         self.ground_tilt_rad = 0.0
         self.touchdown_setpoint_tilt_rad = 0.0
         self.touchdown_tilt_rad = 0.0
+        self.failsafe_s = 0.0  # mission time the vehicle flew itself (out of OFFBOARD), s
         self._flown = False  # the service has flown a reference in the air
         self._hold_up_m: float | None = None
 
@@ -178,8 +180,14 @@ class TrueTrack:
         installed = svc.active_reference is not None and svc._pending_reference is None
         # The service flies a reference up to the end of its hold: not while its end command waits for an
         # acknowledgement (wall time, longer in virtual time the more is lost).
-        in_mission = (phase in (Phase.TRAJECTORY, Phase.HOLD) and installed
-                      and vehicle.time_s <= svc.trajectory_end_t + svc.cfg.hold_s + 1e-9)
+        mission_time = (phase in (Phase.TRAJECTORY, Phase.HOLD) and installed
+                        and vehicle.time_s <= svc.trajectory_end_t + svc.cfg.hold_s + 1e-9)
+        # The vehicle flies the service's setpoints only in OFFBOARD (the last one in force until COM_OF_LOSS_T
+        # counts); in its failsafe it flies itself, timed and measured by its drop below the path.
+        offboard = vehicle.mode is Mode.OFFBOARD
+        in_mission = mission_time and offboard
+        if mission_time and not offboard:
+            self.failsafe_s += vehicle.dt_s
         window = self.mission if in_mission else (
             self.takeoff if phase is Phase.TAKEOFF and installed else (
                 self.landing if phase is Phase.LANDING and installed else None))
