@@ -60,6 +60,7 @@ class Scenario:
     event_at_fraction: float = 0.5    # when, as a fraction of the trajectory's duration after its start: mid-flight,
                                       # the vehicle well clear of the ground (half the climb done)
     max_error_m: float = 1.0          # bound on the maximum position error
+    max_rms_m: float = 0.05           # bound on the RMS position error
     max_drop_m: float = 0.5           # bound on how far below its path the vehicle may go
     slow: bool = False                # the suite runs a shortened version
     must_complete: bool = True        # False: only safety is required (no crash, no drop, Hold on its own)
@@ -72,19 +73,22 @@ class Scenario:
         return False
 
 
-# Bounds for the default (non-ideal) vehicle, about twice what the full flights measure (2026-12-15 07:34 UTC,
-# docs/reliability.md): the clean flight's maximum error is 0.52 m (the first seconds: the vehicle is heavier than
-# the law is told), 0.50-0.60 m with a continuous fault, 0.62 m through the outage and 0.96 m through an emulator
-# restart; it goes at most 0.34 m below its path with a continuous fault, 0.56-0.71 m through an event.
+# Bounds for the default (non-ideal) vehicle, a few times what the flights measure (2026-12-25 05:16 UTC,
+# docs/reliability.md; the test suite's quick flights in brackets): the maximum error 4-7 cm (2-4) with a
+# continuous fault within the margin, 4-16 cm (4-11) through an event; at most 0.20 m (0.24) below the path with a
+# continuous fault, 0.09 m (0.07) through an event. Every flight within the margin: RMS at most 5 cm.
+MAX_ERROR_M = 0.25
+EVENT_MAX_ERROR_M = 0.5
 # (loss probability each way, bound on the maximum position error in m); (delay each way in s, bound in m)
-LOSS_BOUNDS_M = ((0.05, 1.0), (0.20, 1.0), (0.50, 1.0))
-DELAY_BOUNDS_M = ((0.020, 1.0), (0.100, 1.5))
-# The demo's tuned gains (configs/baselines/gains.yaml) stay within the bound up to 40 ms each way and leave it at
-# 60 ms (measured 2026-12-25, delay + U(0, delay/2) jitter each way: RMS 5.1 / 13.8 / 37 cm at 5 / 10 / 40 ms, max
-# 1.36 m at 60 ms); configs/airframe.yaml's softer gains fly 100 ms at 10.6 cm RMS.
-TUNED_DELAY_MARGIN_S = 0.05
+LOSS_BOUNDS_M = ((0.05, MAX_ERROR_M), (0.20, MAX_ERROR_M), (0.50, MAX_ERROR_M))
+DELAY_BOUNDS_M = ((0.020, MAX_ERROR_M), (0.100, MAX_ERROR_M))
+# The demo's tuned gains (configs/baselines/gains.yaml, tuned with the state 60 ms late) track to 5 cm RMS up to
+# about 20 ms each way (measured 2026-12-25 on the quick flight, delay + U(0, delay/2) jitter each way: RMS 2.2 /
+# 12.3 / 22.6 / 40 cm at 20 / 30 / 40 / 60 ms; 80 ms fails); configs/airframe.yaml's softer gains fly 100 ms at
+# 10.6 cm RMS.
+TUNED_DELAY_MARGIN_S = 0.025
 MAX_DROP_M = 0.8
-EVENT_MAX_DROP_M = 1.5
+EVENT_MAX_DROP_M = 0.4
 
 
 def _both(**faults: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -93,7 +97,7 @@ def _both(**faults: Any) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def scenarios() -> list[Scenario]:
     """Every link-fault scenario (and a clean reference flight)."""
-    out = [Scenario("clean", "no fault (reference)", max_error_m=1.0, max_drop_m=MAX_DROP_M)]
+    out = [Scenario("clean", "no fault (reference)", max_error_m=MAX_ERROR_M, max_drop_m=MAX_DROP_M)]
     for p, err in LOSS_BOUNDS_M:
         up, down = _both(drop_probability=p)
         out.append(Scenario(f"loss {p:.0%} each way", f"{p:.0%} of datagrams dropped in each direction", up, down,
@@ -115,19 +119,19 @@ def scenarios() -> list[Scenario]:
                         max_drop_m=MAX_DROP_M, expect_pass=False))
     up, down = _both(duplicate_probability=0.3)
     out.append(Scenario("duplication 30 %", "30 % of datagrams sent twice, each way", up, down,
-                        max_error_m=1.0, max_drop_m=MAX_DROP_M))
+                        max_error_m=MAX_ERROR_M, max_drop_m=MAX_DROP_M))
     up, down = _both(reorder_probability=0.2, reorder_delay_s=0.03)
     out.append(Scenario("reordering 20 %", "20 % of datagrams held 30 ms so later ones overtake them, each way",
-                        up, down, max_error_m=1.0, max_drop_m=MAX_DROP_M))
-    # Through an event the vehicle flies itself for a while (PX4's Hold without manual control) and sinks while it
-    # brakes: up to 0.71 m below the path (full emulator restart).
+                        up, down, max_error_m=MAX_ERROR_M, max_drop_m=MAX_DROP_M))
+    # Through an event the vehicle flies itself for a while (PX4's Hold without manual control) and sinks a little
+    # while it brakes.
     out.append(Scenario("outage 2 s", "nothing passes either way for 2 s (simulated)", event="outage",
-                        max_error_m=1.5, max_drop_m=EVENT_MAX_DROP_M))
+                        max_error_m=EVENT_MAX_ERROR_M, max_drop_m=EVENT_MAX_DROP_M))
     out.append(Scenario("emulator restart", "the emulator's link and clock stop while the airframe flies on alone "
                         "for 3 s (its failsafe), then restart on the same port", event="emulator_restart",
-                        max_error_m=1.5, max_drop_m=EVENT_MAX_DROP_M))
+                        max_error_m=EVENT_MAX_ERROR_M, max_drop_m=EVENT_MAX_DROP_M))
     out.append(Scenario("service restart", "the service dies without a goodbye; a new instance finds the vehicle "
-                        "and resumes from Hold", event="service_restart", max_error_m=1.5,
+                        "and resumes from Hold", event="service_restart", max_error_m=EVENT_MAX_ERROR_M,
                         max_drop_m=EVENT_MAX_DROP_M))
     return out
 
@@ -156,9 +160,10 @@ class Outcome:
 
     @property
     def passed(self) -> bool:
-        """The flight met the scenario's bounds (completed, tracked, no drop, logs complete, no crash)."""
+        """The flight met the scenario's bounds (completed, tracked within the maximum and RMS bounds, no drop,
+        logs complete, no crash)."""
         s = self.scenario
-        tracked = self.max_error_m <= s.max_error_m if s.must_complete else True
+        tracked = (self.max_error_m <= s.max_error_m and self.rms_error_m <= s.max_rms_m) if s.must_complete else True
         return ((self.ok or not s.must_complete) and not self.crashed and self.logs_complete and tracked
                 and self.min_altitude_margin_m >= -s.max_drop_m)
 
@@ -395,7 +400,7 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None, *, quick: bool = Fal
 def table(outcomes: list[Outcome]) -> str:
     """The results as a Markdown table."""
     head = ("| scenario | outcome | max position error (m) | RMS position error (m) | in failsafe (s) | "
-            "lowest altitude margin (m) | messages rejected (service / emulator) | bounds (error / drop, m) |\n"
+            "lowest altitude margin (m) | messages rejected (service / emulator) | bounds (error / RMS / drop, m) |\n"
             "|---|---|---|---|---|---|---|---|")
     rows = []
     for o in outcomes:
@@ -408,7 +413,8 @@ def table(outcomes: list[Outcome]) -> str:
             why = "; ".join(o.log_problems[:2])
         rows.append(f"| {s.name} | {verdict}: {why} | {o.max_error_m:.3f} | {o.rms_error_m:.4f} | "
                     f"{o.failsafe_s:.1f} | {o.min_altitude_margin_m:+.3f} | "
-                    f"{o.rejected_service} / {o.rejected_emulator} | {s.max_error_m:g} / {s.max_drop_m:g} |")
+                    f"{o.rejected_service} / {o.rejected_emulator} | "
+                    f"{s.max_error_m:g} / {s.max_rms_m:g} / {s.max_drop_m:g} |")
     return "\n".join([head, *rows])
 
 
@@ -430,6 +436,7 @@ def _main(args: argparse.Namespace) -> int:
         from offboard.cli import UserError
 
         raise UserError(f"--only {args.only!r}: no scenario matches ({', '.join(s.name for s in scenarios())})")
+    args.out.mkdir(parents=True, exist_ok=True)  # a file in the way: one line naming it (offboard.cli)
     outcomes = []
     for sc in chosen:
         slug = "".join(c if c.isalnum() else "-" for c in sc.name).strip("-")

@@ -13,11 +13,11 @@ tuning:
   - name: default vehicle
     factors: {}
     seed: 0
-  - name: +20 % mass, 2x noise, 20 ms estimator delay
+  - name: +20 % mass, 2x noise, 60 ms state delay
     factors:
       mass_error: 0.2
       noise_scale: 2.0
-      estimator_delay_s: 0.02
+      estimator_delay_s: 0.06
     seed: 1
   constraints: every flight ok (no crash, divergence, error over 5 m); setpoint saturated (tilt over the service's
     max_tilt_deg or thrust limits) at most 2% of each flight; every linearized position-loop pole stable and at
@@ -26,53 +26,53 @@ tuning:
   px4-position: PX4's MPC_* position-loop gains within PX4's allowed ranges (a range from 0 searched from 0.05);
     bandwidth of PX4's cascade linearized about hover (s^3 + K_v s^2 + (K_v K_p + K_i) s + K_i K_p per axis); its
     saturation is the vehicle's, not reported, so not counted
-  command: python -m offboard.baselines.tuning --budget 60 --seed 1 --workers 2 --out configs/baselines/gains.yaml
+  command: python -m offboard.baselines.tuning --budget 60 --seed 1 --workers 2 --out /tmp/fq/gains.yaml
 controllers:
   nab:
     gains:
-      Lambda1: 2.975442234367502
-      K_r1: 6.650805164156026
-      K_i1: 8.699236959028601
-    score: 0.02410846426242219
-    fastest_pole_rad_s: 2.975
+      Lambda1: 2.4820973623262517
+      K_r1: 5.847496644578836
+      K_i1: 4.229353519672862
+    score: 0.02308523036798798
+    fastest_pole_rad_s: 2.482
     per_scenario_rms_m:
-      default vehicle: 0.018110473591649322
-      +20 % mass, 2x noise, 20 ms estimator delay: 0.030106454933195057
+      default vehicle: 0.01939577624228049
+      +20 % mass, 2x noise, 60 ms state delay: 0.026774684493695466
     start_gains:
       Lambda1: 1.0
       K_r1: 3.0
       K_i1: 0.5
-    start_score: 0.27800197971839347
+    start_score: 0.22425625189194615
     evaluations: 60
-    feasible_evaluations: 50
-    wall_s: 81.1
+    feasible_evaluations: 51
+    wall_s: 217.0
   nab-frozen:
     gains:
-      Lambda1: 4.17437354858169
-      K_r1: 7.539772830834275
+      Lambda1: 2.4820973623262517
+      K_r1: 5.847496644578836
       K_i1: 4.229353519672862
-    score: 0.02602992399441813
-    fastest_pole_rad_s: 4.174
+    score: 0.02323659372775416
+    fastest_pole_rad_s: 2.482
     per_scenario_rms_m:
-      default vehicle: 0.020237578613515862
-      +20 % mass, 2x noise, 20 ms estimator delay: 0.0318222693753204
+      default vehicle: 0.019546332480286328
+      +20 % mass, 2x noise, 60 ms state delay: 0.02692685497522199
     start_gains:
       Lambda1: 1.0
       K_r1: 3.0
       K_i1: 0.5
-    start_score: 0.30287080347758777
+    start_score: 0.25120213549715914
     evaluations: 60
-    feasible_evaluations: 46
-    wall_s: 83.5
+    feasible_evaluations: 51
+    wall_s: 216.5
   se3:
     gains:
       k_x_1_s2:
-      - 18.75671187076746
-      - 18.75671187076746
+      - 13.262998156581887
+      - 13.262998156581887
       - 30.0
       k_v_1_s:
-      - 6.299371202567815
-      - 6.299371202567815
+      - 4.454328094546958
+      - 4.454328094546958
       - 8.4971212082677
       k_r_1_s2:
       - 40.0
@@ -87,11 +87,11 @@ controllers:
       - 0.0
       - 0.0
       integral_limit_m_s2: 2.0
-    score: 0.05821644074001105
+    score: 0.06161357642600313
     fastest_pole_rad_s: 5.477
     per_scenario_rms_m:
-      default vehicle: 0.042857216668506094
-      +20 % mass, 2x noise, 20 ms estimator delay: 0.073575664811516
+      default vehicle: 0.04579557489400085
+      +20 % mass, 2x noise, 60 ms state delay: 0.07743157795800541
     start_gains:
       k_x_1_s2:
       - 4.0
@@ -114,20 +114,20 @@ controllers:
       - 0.0
       - 0.0
       integral_limit_m_s2: 2.0
-    start_score: 0.27651004260040585
+    start_score: 0.28536072758243647
     evaluations: 60
     feasible_evaluations: 41
-    wall_s: 214.1
+    wall_s: 157.9
   se3-integral:
     gains:
       k_x_1_s2:
-      - 11.737996657353884
-      - 11.737996657353884
-      - 30.0
+      - 10.68253241260303
+      - 10.68253241260303
+      - 29.27028259690861
       k_v_1_s:
-      - 4.707331591678272
-      - 4.707331591678272
-      - 5.7573159072061575
+      - 4.615372833080515
+      - 4.615372833080515
+      - 8.037832361672724
       k_r_1_s2:
       - 40.0
       - 40.0
@@ -137,15 +137,15 @@ controllers:
       - 10.0
       - 5.0
       k_i_1_s3:
-      - 10.0
-      - 10.0
+      - 3.738908988134423
+      - 3.738908988134423
       - 10.0
       integral_limit_m_s2: 2.0
-    score: 0.02696886564830943
-    fastest_pole_rad_s: 5.299
+    score: 0.02809971180626629
+    fastest_pole_rad_s: 5.135
     per_scenario_rms_m:
-      default vehicle: 0.021610844962297072
-      +20 % mass, 2x noise, 20 ms estimator delay: 0.032326886334321785
+      default vehicle: 0.023643540182871712
+      +20 % mass, 2x noise, 60 ms state delay: 0.03255588342966087
     start_gains:
       k_x_1_s2:
       - 4.0
@@ -168,23 +168,23 @@ controllers:
       - 1.0
       - 1.5
       integral_limit_m_s2: 2.0
-    start_score: 0.12126476252858134
+    start_score: 0.11047368189790704
     evaluations: 60
-    feasible_evaluations: 51
-    wall_s: 218.3
+    feasible_evaluations: 44
+    wall_s: 167.4
   px4-position:
     gains:
-      MPC_XY_P: 0.5279012671577065
+      MPC_XY_P: 2.0
       MPC_Z_P: 2.0
       MPC_XY_VEL_P_ACC: 4.999999999999999
-      MPC_XY_VEL_I_ACC: 12.07621431465613
-      MPC_Z_VEL_P_ACC: 5.809414633239898
+      MPC_XY_VEL_I_ACC: 1.4243876461991112
+      MPC_Z_VEL_P_ACC: 2.7644602232814535
       MPC_Z_VEL_I_ACC: 3.0
-    score: 0.039323792838011844
-    fastest_pole_rad_s: 3.523
+    score: 0.025536895488575878
+    fastest_pole_rad_s: 3.177
     per_scenario_rms_m:
-      default vehicle: 0.030159486679036864
-      +20 % mass, 2x noise, 20 ms estimator delay: 0.04848809899698682
+      default vehicle: 0.02472510345772186
+      +20 % mass, 2x noise, 60 ms state delay: 0.026348687519429894
     start_gains:
       MPC_XY_P: 0.95
       MPC_Z_P: 1.0
@@ -192,7 +192,7 @@ controllers:
       MPC_XY_VEL_I_ACC: 0.4
       MPC_Z_VEL_P_ACC: 4.0
       MPC_Z_VEL_I_ACC: 2.0
-    start_score: 0.11920337536868177
+    start_score: 0.09712642780585343
     evaluations: 60
     feasible_evaluations: 60
-    wall_s: 134.8
+    wall_s: 192.2

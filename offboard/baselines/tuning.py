@@ -86,8 +86,10 @@ class TuningScenario:
 
 SCENARIOS = (
     TuningScenario("default vehicle", {}, 0),
-    TuningScenario("+20 % mass, 2x noise, 20 ms estimator delay",
-                   {"mass_error": 0.2, "noise_scale": 2.0, "estimator_delay_s": 0.02}, 1),
+    # The state 60 ms late: an estimator 10 ms late plus a link 20-30 ms late each way (the delay margin the tuned
+    # gains must have to fly ``offboard faults``' delay row).
+    TuningScenario("+20 % mass, 2x noise, 60 ms state delay",
+                   {"mass_error": 0.2, "noise_scale": 2.0, "estimator_delay_s": 0.06}, 1),
 )
 
 

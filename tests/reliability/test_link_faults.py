@@ -28,9 +28,16 @@ def _fly(name: str, tmp_path: Path) -> Outcome:
     assert o.logs_complete, detail
     assert o.ok, detail
     assert o.max_error_m <= o.scenario.max_error_m, f"max error {o.max_error_m:.3f} m; {detail}"
+    assert o.rms_error_m <= o.scenario.max_rms_m, f"RMS {o.rms_error_m:.4f} m; {detail}"
     assert o.min_altitude_margin_m >= -o.scenario.max_drop_m, f"margin {o.min_altitude_margin_m:.3f} m; {detail}"
     assert o.passed
     return o
+
+
+def test_a_clean_flight_tracks_within_its_bounds_and_rejects_nothing(tmp_path: Path) -> None:
+    o = _fly("clean", tmp_path)
+    assert o.rms_error_m <= o.scenario.max_rms_m and o.failsafe_s == 0.0
+    assert o.rejected_service == 0 and o.rejected_emulator == 0
 
 
 @pytest.mark.parametrize("name", ["loss 5% each way", "loss 20% each way", "loss 50% each way"])
@@ -57,7 +64,8 @@ def test_beyond_the_margin_the_same_checks_fail_without_a_crash(name: str, tmp_p
 def test_duplicated_datagrams_are_ignored_and_the_flight_stays_on_path(tmp_path: Path) -> None:
     o = _fly("duplication 30 %", tmp_path)
     assert o.fault_counters["downlink.duplicated"] > 0
-    assert o.rejected_service > 0  # duplicated state samples: counted out of order, never stepped twice
+    # duplicated state samples: counted as repeats of the instant last stepped, never stepped twice, not rejected
+    assert o.results[-1].metrics["loop"]["repeated_samples"] > 0
 
 
 def test_reordered_datagrams_stay_on_path(tmp_path: Path) -> None:
@@ -71,6 +79,8 @@ def test_two_second_outage_fails_safe_and_resumes(tmp_path: Path) -> None:
     # vehicle's offboard-loss failsafe takes it, and the flight resumes after the outage
     assert o.fault_counters["downlink.outage_dropped"] > 0
     assert o.results[-1].metrics["resumes"] >= 1
+    # the vehicle flew its failsafe for part of the outage (after COM_OF_LOSS_T), timed apart from the tracking
+    assert 0.0 < o.failsafe_s < 2.0
 
 
 def test_emulator_restart_mid_flight_is_found_again_and_resumed(tmp_path: Path) -> None:

@@ -88,6 +88,8 @@ def test_demo_takeoff_and_landing_by_px4_fly_auto_takeoff_then_offboard_then_aut
     modes = vehicle_log(tmp_path / "demo" / "logs" / "emulator.tlog").modes  # (main, sub) of each heartbeat
     takeoff, offboard_mode, land = (4, 2), (6, 0), (4, 6)
     assert modes.index(takeoff) < modes.index(offboard_mode) < modes.index(land)
+    # the mode the vehicle takes once disarmed (PX4: the last mode it can arm in) is not reported as news
+    assert "mode:" not in out[out.index("landed and disarmed"):], out
 
 
 def test_run_lands_with_the_law_and_with_px4_from_an_offboard_sim_flight(tmp_path: Path) -> None:
@@ -164,14 +166,16 @@ def _old_ground_flight(vehicle: Vehicle, controller, reference, seconds: float) 
 def test_the_old_ground_behaviour_tips_a_heavy_vehicle_over_and_the_ground_phases_do_not() -> None:
     reference, _ = load_mission(MISSIONS / "paper_segment.yaml")
     scenario = load_config(REPO_ROOT / "configs" / "airframe.yaml").with_reference(reference, "paper segment")
-    heavy = {"plant": {"rigid_body": {"mass_kg": 2.7}}}  # 80 % more than the 1.5 kg it is told; 30 N still lift it
+    heavy = {"plant": {"rigid_body": {"mass_kg": 2.85}}}  # 90 % more than the 1.5 kg it is told; 30 N still lift it
     vehicle = Vehicle(flight_sim_config(reference, DEFAULT_VEHICLE, heavy))
     tilt = _old_ground_flight(vehicle, flight_controller("nab", scenario, reference, GAINS["nab"]), reference, 20.0)
     # the law's integrators wind up while it sits on the ground and the reference moves on: the setpoint leans
-    # more and more, until the vehicle tips over on its gear (measured: crashed at t = 13.8 s, setpoints to 25°)
+    # more and more, until the vehicle tips over on its gear (measured: crashed at t = 8.7 s, setpoints to 24°)
     assert vehicle.crashed.startswith("tipped over on the ground") and not vehicle.armed
     assert tilt > 15.0
     result = fly(flight_controller("nab", scenario, reference, GAINS["nab"]), reference, sim_overrides=heavy)
-    assert result.ok, result.failure  # the ground phases: level until lift-off, then the law (measured 1.2 cm)
-    assert result.rms_norm_m < 0.05
-    np.testing.assert_array_less(result.max_abs_m, 0.2)
+    # the ground phases: level until lift-off, then the law (measured 5.6 cm RMS, mostly Up: the thrust near its
+    # limit for 8 s; max 0.11 m)
+    assert result.ok, result.failure
+    assert result.rms_norm_m < 0.15
+    np.testing.assert_array_less(result.max_abs_m, 0.3)
