@@ -132,6 +132,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UserError, FileNotFoundError, PermissionError) as exc:
         print(f"offboard {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except (FileExistsError, NotADirectoryError) as exc:  # an output directory where a file is (e.g. --out FILE)
+        print(f"offboard {args.command}: error: {exc.filename}: a file is where a directory must be",
+              file=sys.stderr)
+        return 2
     except Exception as exc:
         from offboard.configtools import ConfigError
 

@@ -233,8 +233,9 @@ def _has_yaw(reference: Any) -> bool:
 def _handle(args: argparse.Namespace) -> int:
     cfg = _scenario_from_flags(args)
     _refuse_unstable(cfg, args)
-    result = run_replication(cfg)
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)  # before the run: a file in the way is one line (offboard.cli)
+    result = run_replication(cfg)
     m = write_outputs(result, cfg, out, figures=not args.no_figures)
     rms = m["rms_error_m"]
     if args.mission is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import time
 from pathlib import Path
 
@@ -54,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="who lands at the end (--end land): law (descent at MPC_LAND_SPEED, touchdown, thrust cut,"
                           " disarm; default mission.landing) or px4 (AUTO.LAND)")
     run.add_argument("--target-system", type=int, default=None, help="system id of the vehicle to fly")
-    run.add_argument("--log-dir", type=Path, default=None, help="logs directory (default logs/run-<time>)")
+    run.add_argument("--log-dir", type=Path, default=None, help="logs directory (default out/logs/run-<time>)")
     run.add_argument("--mission", type=Path, default=None, metavar="FILE",
                      help="fly the reference of this mission file (a reference: section, e.g. configs/missions/"
                           "figure8.yaml) instead of the controller config's")
@@ -125,6 +126,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from offboard.link import EndpointError, LinkError, endpoint_from_flags
     from offboard.service.runner import build_service, run_flight
+    from offboard.service.summary import estimate_summary_lines
 
     def user_error(exc: Exception) -> int:
         # Printed here rather than raised: the link's errors are one line already, exit status 2 like the CLI's.
@@ -161,7 +163,7 @@ def _run(args: argparse.Namespace) -> int:
         message = _unstable(scenario, cfg.output, args.mode, cfg.controller, cfg.gains)
         if message is not None:
             raise UserError(message)
-    log_dir = args.log_dir or Path("logs") / time.strftime("run-%Y%m%d-%H%M%S")
+    log_dir = args.log_dir or Path("out") / "logs" / time.strftime("run-%Y%m%d-%H%M%S")
     service = build_service(cfg, log_dir, scenario=scenario, mode=args.mode, mission=args.mission)
     service.signing_key = key
     sends = "position targets" if cfg.controller == PX4_POSITION else f"output {cfg.output}"
@@ -173,12 +175,19 @@ def _run(args: argparse.Namespace) -> int:
 
         print(f"offboard run: mission {args.mission}: {describe(service.reference_template)} "
               f"(trajectory_start: {cfg.trajectory_start})")
+    signals: list[int] = []
     try:
-        result = asyncio.run(run_flight(service, endpoint, handle_signals=True))
+        result = asyncio.run(run_flight(service, endpoint, handle_signals=True, signals_received=signals))
     except LinkError as exc:
         return user_error(exc)
     (log_dir / "metrics.json").write_text(json.dumps(result.metrics, indent=2, default=str) + "\n")
+    if signals:
+        name = signal.Signals(signals[0]).name
+        print(f"offboard run: stopped by {name}: {result.message}; logs and metrics.json in {log_dir}")
+        return 128 + signals[0]  # 130 for Ctrl-C, as a shell reports it
     print(f"offboard run: {result.message}; logs and metrics.json in {log_dir}")
+    for line in estimate_summary_lines(result.metrics):
+        print(f"  {line}")
     return 0 if result.ok else 1
 
 

@@ -20,6 +20,7 @@ from offboard.evaluation.sitl import TrueTrack
 from offboard.service.autopilot import PX4
 from offboard.service.config import load_service_config
 from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_service
+from offboard.service.summary import format_length
 
 SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "sim" / "default.yaml",
                "torque": REPO_ROOT / "configs" / "sim" / "paper.yaml"}
@@ -153,15 +154,6 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
         lines.append(f"crashed: {report['crashed']}")
     return lines or ["no tracking error: the flight ended before the vehicle flew a reference"]
 
-
-
-def format_length(length_m: float) -> str:
-    """A length with the unit that shows it (``1.2 cm``, ``4.5 µm``): three significant digits."""
-    a = abs(length_m)
-    for scale, unit in ((1.0, "m"), (1e-2, "cm"), (1e-3, "mm"), (1e-6, "µm")):
-        if a >= scale:
-            return f"{length_m / scale:.3g} {unit}"
-    return f"{length_m / 1e-9:.3g} nm"
 
 
 def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,

@@ -82,7 +82,9 @@ class LoopStats:
     period_s: float
     steps: int = 0
     skipped_rate: int = 0        # samples above max_rate_hz (not stepped)
-    out_of_order: int = 0        # samples not newer than the last step
+    out_of_order: int = 0        # samples older than the last step
+    repeated_samples: int = 0    # samples of the instant last stepped (a duplicated datagram, or the same instant
+                                 # in another message kind): not stepped twice, not a rejection
     invalid_samples: int = 0     # NaN/Inf or degenerate state
     invalid_commands: int = 0    # non-finite controller output (replaced by the failsafe setpoint)
     overruns: int = 0            # steps whose latency exceeded the period

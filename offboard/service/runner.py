@@ -141,18 +141,25 @@ def build_service(cfg: ServiceConfig, log_dir: Path | None, say: Callable[[str],
     return service
 
 
-async def run_flight(service: OffboardService, endpoint: str | Endpoint, *,
-                     handle_signals: bool = False) -> FlightResult:
+async def run_flight(service: OffboardService, endpoint: str | Endpoint, *, handle_signals: bool = False,
+                     signals_received: list[int] | None = None) -> FlightResult:
     """Open the link, fly, close (logs flushed). With ``handle_signals``, SIGINT/SIGTERM end the flight
-    cleanly (vehicle left in the configured exit action, acknowledged)."""
+    cleanly (vehicle left in the configured exit action, acknowledged); the signal's number is appended to
+    ``signals_received`` (a shell's exit status for it is 128 + the number)."""
     await service.open(endpoint)
     loop = asyncio.get_running_loop()
     task = loop.create_task(service.fly())
     installed: list[int] = []
+
+    def stop(sig: int) -> None:
+        if signals_received is not None:
+            signals_received.append(int(sig))
+        task.cancel()
+
     if handle_signals:
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):
-                loop.add_signal_handler(sig, task.cancel)
+                loop.add_signal_handler(sig, stop, sig)
                 installed.append(sig)
     try:
         return await task

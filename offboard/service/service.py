@@ -165,6 +165,7 @@ class OffboardService:
         self.last_sample: StateSample | None = None
         self._gate = RateGate(cfg.max_rate_hz)
         self._last_step_t = -math.inf
+        self._disarmed_after_arming = False  # the vehicle was seen armed, then disarmed
         self._last_step_wall = 0.0
         self._arrival = 0.0
         self.law_setpoints_sent = 0
@@ -337,8 +338,9 @@ class OffboardService:
         r = self.rejections()
         t = self.vehicle_time()
         when = f"t={t:.1f} s" if math.isfinite(t) else "no state yet"
-        return (f"status: {when} {self.phase.value}, {self.stats.steps} steps; rejected {sum(r.values())}: "
-                + " ".join(f"{k}={v}" for k, v in r.items()))
+        rejected = sum(r.values())
+        counts = (": " + " ".join(f"{k}={v}" for k, v in r.items() if v)) if rejected else ""
+        return f"status: {when} {self.phase.value}, {self.stats.steps} steps; rejected {rejected}{counts}"
 
     def status_text(self) -> str:
         """The same counters in a STATUSTEXT's 50 characters (for the vehicle's GCS)."""
@@ -458,10 +460,13 @@ class OffboardService:
                 fut.set_result(float(msg.param_value))
 
     def _on_heartbeat(self, msg: mavlink2.MAVLink_heartbeat_message, comp: int) -> None:
+        was_armed = self.view.armed
         event = self.view.on_heartbeat(msg, comp)
         if not event.accepted:
             self.ignored_other_component += 1
             return
+        if was_armed and not self.view.armed:
+            self._disarmed_after_arming = True
         if event.discovered:
             if self.commands is not None:
                 self.commands.target_component = comp
@@ -469,7 +474,9 @@ class OffboardService:
                 # From now on the link talks to this vehicle's address only (see offboard.link.link).
                 self.link.lock_peer(_PEER_SILENCE_S, self.say)
         if event.mode_changed:
-            if event.previous_mode is not None:
+            # (the mode a vehicle takes once disarmed after its flight is not news: PX4 goes back to the last mode
+            # it can arm in)
+            if event.previous_mode is not None and (self.view.armed or not self._disarmed_after_arming):
                 self.say(f"mode: {self.view.mode_name(event.previous_mode)} -> {self.view.mode_name()}")
             self._on_mode_change()
         self._check_waiters()
@@ -501,7 +508,10 @@ class OffboardService:
             self._enter_stale("NaN/Inf or degenerate state sample")
             return
         if s.t_s <= self._last_step_t:
-            self.stats.out_of_order += 1
+            if s.t_s == self._last_step_t:
+                self.stats.repeated_samples += 1
+            else:
+                self.stats.out_of_order += 1
             return
         first = self.last_sample is None
         self.last_sample = s

@@ -198,3 +198,10 @@ def test_plot_of_a_run_without_samples_is_one_line(tmp_path: Path) -> None:
 
 def test_plot_of_a_directory_without_a_trajectory_is_one_line(tmp_path: Path) -> None:
     assert "no trajectory.csv in" in one_line_error(offboard("plot", tmp_path))
+
+
+@pytest.mark.parametrize("command", ["demo", "replicate", "faults"])
+def test_out_onto_a_file_is_one_line_naming_it(command: str, tmp_path: Path) -> None:
+    (tmp_path / "a_file").write_text("not a directory\n")
+    err = one_line_error(offboard(command, "--out", tmp_path / "a_file"))
+    assert "a_file: a file is where a directory must be" in err

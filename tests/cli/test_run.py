@@ -74,6 +74,13 @@ def test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_lande
     assert v.landed_states[-1] == MAV_LANDED_STATE_ON_GROUND
     assert "touchdown at t =" in f.run.stdout and "landed and disarmed" in f.run.stdout
     assert _rate_hz(f.log_dir) > 75.0  # one step per state sample, well above the 50 Hz of the test of --rate
+    # it ends with the flight's figures, one line per window, as the demo does (from the vehicle's estimate)
+    tail = f.run.stdout[f.run.stdout.index("flight complete"):]
+    for window in ("take-off climb", "trajectory and hold", "landing descent"):
+        assert f"{window} (the vehicle's estimate): RMS " in tail, tail
+    # a clean loopback flight rejects nothing (the same instant in two message kinds is not out of order)
+    loop = _metrics(f.log_dir)["loop"]
+    assert loop["out_of_order"] == 0 and loop["invalid_samples"] == 0, loop
 
 
 def test_run_without_arm_waits_for_the_pilot_and_never_arms(tmp_path) -> None:
@@ -89,7 +96,7 @@ def test_run_without_arm_waits_for_the_pilot_and_never_arms(tmp_path) -> None:
                        "--log-dir", tmp_path / "logs"], tmp_path, "run")
         assert run.wait_for_output("waiting for the vehicle to be armed", 120.0), run.stdout + run.stderr
         rc = run.stop(signal.SIGINT)
-        assert rc != 0 and "stopped by the user" in run.stdout, run.stdout
+        assert rc == 130 and "stopped by SIGINT" in run.stdout, (rc, run.stdout)  # as a shell reports Ctrl-C
     finally:
         if run is not None:
             run.stop(signal.SIGKILL)
@@ -266,3 +273,16 @@ def test_run_takeoff_reference_flies_the_leg_from_the_ground_after_the_spool_up(
     assert abs(float(rows[0]["z"])) < 0.05  # the trajectory's first sample: on the ground
     v = vehicle_log(f.sim_tlog)
     assert v.ever_armed and not v.armed[-1] and v.landed_states[-1] == MAV_LANDED_STATE_ON_GROUND
+
+
+def test_run_flies_the_controller_file_offboard_tune_writes_as_it_is(tmp_path) -> None:
+    """`offboard tune V --out C`, then `offboard run --controller-config C`: the file has only a controller section
+    (the plant is the one it is told, the trajectory the mission's)."""
+    tuned = tmp_path / "tuned.yaml"
+    written = offboard("tune", REPO / "configs" / "vehicles" / "paper_1kg_tune.yaml", "--out", tuned)
+    assert written.returncode == 0, written.stderr
+    mission = REPO / "tests" / "campaigns" / "data" / "short_move.yaml"
+    f = fly(tmp_path, ["--arm", "--end", "land", "--controller-config", tuned, "--mission", mission])
+    assert f.run.returncode == 0, f.output
+    assert "flight complete" in f.run.stdout and "landed and disarmed" in f.run.stdout
+    assert str(tuned) in f.run.stdout  # what flew is named

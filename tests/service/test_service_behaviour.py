@@ -447,7 +447,9 @@ def test_rejection_counters_are_reported_in_a_status_line_and_a_statustext(make_
     assert r["bad_crc"] == 3 and r["other_system"] == 3
     status = [m for m in messages if m.startswith("status: ")]
     assert len(status) >= 3
-    assert "bad_crc=3 " in status[-1] and f"other_system={r['other_system']} " in status[-1]
+    counts = status[-1].split(": ", 1)[1].split()  # only the counts that are not zero
+    assert "bad_crc=3" in counts and f"other_system={r['other_system']}" in counts
+    assert all(not c.endswith("=0") for c in counts), status[-1]
     assert f"rejected {sum(r.values())}:" in status[-1]  # the last line is written at close, with the totals
     texts = [t for t in fake.texts_from_service if t.startswith("offb rej ")]
     assert texts and all(len(t) <= 50 for t in texts)
