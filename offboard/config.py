@@ -463,6 +463,10 @@ def load_controller_config(path: str | Path, output: str | None = None,
 def load_config(path: str | Path | None = None, output: str | None = None) -> ScenarioConfig:
     """Load and validate a scenario file (default ``configs/paper.yaml``).
 
+    Only ``controller`` is required: without ``plant`` the paper's model is the plant the controller is told (its
+    mass, gravity and inertia), and without ``reference`` (or ``trajectory``) and ``simulation`` those of
+    ``configs/paper.yaml`` are used, so a file ``offboard tune`` writes is flown as it is.
+
     Parameters
     ----------
     path : str or Path, optional
@@ -476,25 +480,36 @@ def load_config(path: str | Path | None = None, output: str | None = None) -> Sc
     root.expect(("plant", "controller", "reference", "trajectory", "simulation"))
     base_dir = p.resolve().parent
 
-    # plant
-    ps = root.section("plant", required=True)
-    ps.string("model", "paper", choices=["paper"])
-    plant = read_paper_plant(ps)
-    ps.close()
-
     # controller
     ctrl = read_controller(root.section("controller", required=True), base_dir, output)
     law, L, max_tilt = ctrl.law, ctrl.law.v1.shape[1], ctrl.envelope_max_tilt_rad
 
-    # reference: the reference section (offboard.missions), or the older trajectory section of the same schema
+    # plant: without the section (a controller file alone, as offboard tune writes it), the paper's model with the
+    # mass, gravity and inertia the controller is told
+    if root.has("plant"):
+        ps = root.section("plant", required=True)
+        ps.string("model", "paper", choices=["paper"])
+        plant = read_paper_plant(ps)
+    else:
+        ps = Section({"mass_kg": law.mass_kg, "gravity_m_s2": law.gravity_m_s2,
+                      "sigma_kg_m2": ctrl.sigma_kg_m2.tolist()}, f"{source} (plant: the controller's)")
+        plant = read_paper_plant(ps)
+    ps.close()
+
+    # reference: the reference section (offboard.missions), or the older trajectory section of the same schema;
+    # without either, configs/paper.yaml's (the paper's trajectory), as is its simulation section without one
     if root.has("reference") and root.has("trajectory"):
         raise root.error("trajectory", "give either reference or trajectory (the older name), not both")
-    ref_key = "trajectory" if root.has("trajectory") else "reference"
-    reference = read_reference(root.section(ref_key, required=True), base_dir)
-    check_tilt(reference, max_tilt, law.gravity_m_s2, source, ref_key, "controller.attitude_envelope.max_tilt_rad")
+    own_reference = root.has("reference") or root.has("trajectory")
+    paper = Section(load_yaml(DEFAULT_CONFIG), str(DEFAULT_CONFIG))  # the sections a file leaves out
+    ref_root, ref_dir = (root, base_dir) if own_reference else (paper, DEFAULT_CONFIG.resolve().parent)
+    ref_key = "trajectory" if ref_root.has("trajectory") else "reference"
+    reference = read_reference(ref_root.section(ref_key, required=True), ref_dir)
+    check_tilt(reference, max_tilt, law.gravity_m_s2, ref_root.source, ref_key,
+               "controller.attitude_envelope.max_tilt_rad")
 
     # simulation
-    ss = root.section("simulation", required=True)
+    ss = (root if root.has("simulation") else paper).section("simulation", required=True)
     duration = ss.number("duration_s", positive=True)
     dt = ss.number("dt_s", positive=True)
     check_timing(source, dt, duration, reference.tf_s - reference.t0_s, L)
