@@ -9,9 +9,15 @@ OUT ?= out/demo
 
 .PHONY: run test bench lint replicate warm clean
 
+# The project alone flies the demo; the tests add the dev tools and Ray (the campaign's optional extra, which the
+# suite exercises).
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+$(BIN)/.installed-test: $(BIN)/.installed
 	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
 	touch $@
 
@@ -24,13 +30,13 @@ run: warm
 replicate: warm
 	$(BIN)/offboard replicate --out out/replicate
 
-test: warm
+test: warm $(BIN)/.installed-test
 	$(BIN)/python -m pytest -q
 
 bench: warm
 	$(BIN)/python -m bench
 
-lint: $(BIN)/.installed
+lint: $(BIN)/.installed-test
 	$(BIN)/ruff check offboard sim_bridge tests bench
 
 clean:
