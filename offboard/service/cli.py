@@ -84,6 +84,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     demo.add_argument("--mission", type=Path, default=None, metavar="FILE",
                       help="fly the reference of this mission file (configs/missions/*.yaml) instead of the paper's"
                            " segment")
+    demo.add_argument("--vehicle", type=Path, default=None, metavar="FILE",
+                      help="the emulator's vehicle file (configs/sim/*.yaml; default configs/sim/default.yaml)")
+    demo.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
+                      help="the law's file (e.g. written by offboard tune for that vehicle), flown with its own "
+                           "gains instead of the demo's tuned ones")
     demo.set_defaults(handler=_demo)
 
 
@@ -230,4 +235,5 @@ def _demo(args: argparse.Namespace) -> int:
     from offboard.service.demo import run_demo
 
     return run_demo(args.out, output=args.output, lockstep=not args.realtime, figures=not args.no_figures,
-                    mission=args.mission, controller=args.controller, takeoff=args.takeoff, landing=args.landing)
+                    mission=args.mission, controller=args.controller, takeoff=args.takeoff, landing=args.landing,
+                    vehicle=args.vehicle, controller_config=args.controller_config)

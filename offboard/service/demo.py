@@ -42,7 +42,8 @@ SIM_CLOCK = {"attitude": {}, "torque": {"controller_latency_s": 0.0}}
 
 
 async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[str, Any] | None = None,
-               service_overrides: dict[str, Any] | None = None, mission: Path | None = None) -> dict[str, Any]:
+               service_overrides: dict[str, Any] | None = None, mission: Path | None = None,
+               vehicle: Path | None = None, controller_config: Path | None = None) -> dict[str, Any]:
     from sim_bridge import Emulator, load_sim_config
 
     logs = out / "logs"
@@ -51,13 +52,16 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
     for key, value in (sim_overrides or {}).items():
         both = isinstance(value, dict) and isinstance(overrides.get(key), dict)
         overrides[key] = {**overrides[key], **value} if both else value
-    sim_cfg = load_sim_config(SIM_CONFIGS[output], overrides=overrides)
+    sim_path = vehicle if vehicle is not None else SIM_CONFIGS[output]
+    sim_cfg = load_sim_config(sim_path, overrides=overrides)
     # Every state sample answered: in lockstep the vehicle waits at each one for its answer.
     changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=STATE_RATE_HZ)
     if CONTROLLER_CONFIGS[output] is not None:
         changes["controller_config"] = CONTROLLER_CONFIGS[output]
     if GAINS[output] is not None:
         changes["gains"] = GAINS[output]
+    if controller_config is not None:  # the user's law, with its own gains (not those tuned for the demo's vehicle)
+        changes.update(controller_config=controller_config, gains=None)
     if lockstep:
         changes.update(LOCKSTEP_SAFETY)
     changes.update(service_overrides or {})
@@ -70,7 +74,7 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
                         tlog_path=logs / "emulator.tlog") as emu:
         emu.on_step(track)
         _, port = emu.local_address
-        say(f"emulator: {SIM_CONFIGS[output].name} ({clock}) on udp 127.0.0.1:{port}; service output: {output}")
+        say(f"emulator: {sim_path.name} ({clock}) on udp 127.0.0.1:{port}; service output: {output}")
         await service.open(f"udpout://127.0.0.1:{port}")
         wall0 = time.perf_counter()
         sim0 = emu.time_s
@@ -105,8 +109,13 @@ def true_metrics(track: TrueTrack) -> dict[str, Any]:
 def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
              quiet: bool = False, sim_overrides: dict[str, Any] | None = None,
              service_overrides: dict[str, Any] | None = None,
-             say: Callable[[str], None] | None = None, mission: Path | None = None) -> dict[str, Any]:
+             say: Callable[[str], None] | None = None, mission: Path | None = None, vehicle: Path | None = None,
+             controller_config: Path | None = None) -> dict[str, Any]:
     """Fly the demo into ``out``; returns the metrics written to ``out/metrics.json``.
+
+    ``vehicle``: the emulator's vehicle file (default ``configs/sim/default.yaml``, or the paper's plant for
+    torque output); ``controller_config``: the law's file (e.g. what ``offboard tune`` wrote for that vehicle),
+    flown with its own gains instead of the demo's tuned ones.
 
     ``say`` receives the service's progress lines (default: printed, or dropped when ``quiet``). With a
     ``mission`` file the vehicle flies its reference as written (``trajectory_start: config``: a join from the
@@ -117,7 +126,8 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
         say = (lambda _m: None) if quiet else (lambda m: print(f"  {m}", flush=True))
     if mission is not None:
         service_overrides = {"trajectory_start": "config", **(service_overrides or {})}
-    report = asyncio.run(_fly(out, output, lockstep, say, sim_overrides, service_overrides, mission))
+    report = asyncio.run(_fly(out, output, lockstep, say, sim_overrides, service_overrides, mission, vehicle,
+                              controller_config))
     if figures:
         try:
             from offboard.plots import TableError, paper_figures, read_table
@@ -157,14 +167,20 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
 
 
 def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,
-             mission: Path | None = None, controller: str = "nab", takeoff: str = "law", landing: str = "law") -> int:
+             mission: Path | None = None, controller: str = "nab", takeoff: str = "law", landing: str = "law",
+             vehicle: Path | None = None, controller_config: Path | None = None) -> int:
     """The CLI's ``offboard demo`` (``controller``: ``offboard.service.config.CONTROLLERS``); prints where
     everything is. Exit status 0 when the flight completed."""
     kind = "position targets" if controller == "px4-position" else f"{output} setpoints"
     print(f"offboard demo: emulator + service over loopback UDP ({'lockstep' if lockstep else 'real time'}), "
           f"controller {controller}, {kind}" + (f", mission {mission}" if mission is not None else "")
           + f", take-off by {takeoff}, landing by {landing}; writing {out}")
-    report = fly_demo(out, output=output, lockstep=lockstep, figures=figures, mission=mission,
+    if vehicle is not None:
+        print(f"offboard demo: vehicle {vehicle}" + (f", law {controller_config}" if controller_config else ""))
+    elif controller_config is not None:
+        print(f"offboard demo: law {controller_config}")
+    report = fly_demo(out, output=output, lockstep=lockstep, figures=figures, mission=mission, vehicle=vehicle,
+                      controller_config=controller_config,
                       service_overrides={"controller": controller, "takeoff": takeoff, "landing": landing})
     print(f"offboard demo: {report['message']}: {report['sim_time_s']:.1f} s flown in {report['flight_wall_s']:.1f} s"
           f" wall")

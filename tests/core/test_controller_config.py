@@ -17,8 +17,10 @@ from tests.core.test_check import PAPER_YAML, write_config
 
 def test_a_controller_section_alone_builds_the_law(tmp_path):
     path = write_config(tmp_path, {}, only_controller=True)
-    with pytest.raises(ConfigError, match="plant: missing"):
-        load_config(path)  # a simulation still needs its plant
+    scenario = load_config(path)  # a scenario too: the plant the controller is told, the paper's trajectory
+    assert scenario.plant.mass_kg == scenario.law.mass_kg
+    np.testing.assert_array_equal(scenario.plant.sigma_kg_m2, scenario.controller.sigma_kg_m2)
+    assert scenario.reference.tf_s == load_config(PAPER_YAML).reference.tf_s
     ctrl = load_controller_config(path)
     law = NeuroAdaptiveBackstepping(ctrl.law, hover(np.zeros(3)))
     cmd = law.update(0.0, VehicleState(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)))

@@ -67,6 +67,19 @@ def test_demo_figure_eight_the_law_is_not_worse_than_se3_with_an_integral(tmp_pa
     assert rms["nab"] <= rms["se3-integral"] and rms["nab"] < 0.03
 
 
+def test_demo_flies_an_airframe_with_the_law_offboard_tune_wrote_for_it(tmp_path) -> None:
+    """`offboard tune` for the 2 kg X500-like vehicle, then `offboard demo --vehicle --controller-config` along the
+    figure-eight, ground to ground: the law told the vehicle's mass flies it (measured 1.5 mm RMS, 1.7 cm max)."""
+    tuned = tmp_path / "x500.yaml"
+    written = offboard("tune", REPO_ROOT / "configs" / "vehicles" / "x500_2kg_tune.yaml", "--out", tuned)
+    assert written.returncode == 0, written.stderr
+    m, out = _demo(tmp_path, "--vehicle", str(REPO_ROOT / "configs" / "sim" / "x500_2kg.yaml"),
+                   "--controller-config", str(tuned), "--mission", str(MISSIONS / "figure8.yaml"))
+    assert m["ok"] and not m["armed_at_end"], m["message"]
+    assert "x500_2kg.yaml" in out and str(tuned) in out
+    assert m["true"]["mission"]["rms_m"] < 0.01 and m["true"]["flight"]["max_error_m"] < 0.06
+
+
 def test_demo_takeoff_by_the_reference_flies_the_papers_climb_from_the_ground_on_the_papers_plant(tmp_path) -> None:
     m, out = _demo(tmp_path, "--output", "torque", "--takeoff", "reference")
     assert m["ok"] and not m["armed_at_end"], m["message"]
