@@ -203,8 +203,9 @@ def load_gains(path: str | Path) -> dict[str, Gains]:
         if name not in GAINS_CONTROLLERS:
             raise controllers.error(str(name), f"unknown controller: choose from {', '.join(GAINS_CONTROLLERS)}")
         entry = controllers.section(name, required=True)
-        for extra in ("score", "fastest_pole_rad_s", "per_scenario_rms_m", "start_gains", "start_score", "evaluations",
-                      "feasible_evaluations", "wall_s"):  # how the gains were found (offboard.baselines.tuning)
+        # how the gains were found (offboard.baselines.tuning)
+        for extra in ("score", "fastest_pole_rad_s", "per_scenario_rms_m", "start_gains", "start_score",
+                      "moved_from_start", "evaluations", "feasible_evaluations", "wall_s"):
             entry.raw(extra, None)
         out[name] = gains_from_mapping(name, entry.section("gains", required=True))
         entry.close()

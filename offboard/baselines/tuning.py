@@ -258,6 +258,11 @@ class TuningResult:
     wall_s: float
     mass_kg: float = 1.0
 
+    @property
+    def moved(self) -> bool:
+        """The search left its start: the tuned gains differ from the start gains."""
+        return self.gains.as_dict() != self.start_gains.as_dict()
+
 
 def evaluate_gains(name: str, gains: Gains, controller_config: str | Path = DEFAULT_CONTROLLER_CONFIG,
                    sim_config: str | Path = DEFAULT_SIM_CONFIG) -> tuple[float, dict[str, float]]:
@@ -348,6 +353,7 @@ def results_document(results: Sequence[TuningResult], budget: int, seed: int, co
                 "per_scenario_rms_m": {k: _finite_or_none(v) for k, v in r.per_scenario_rms_m.items()},
                 "start_gains": r.start_gains.as_dict(),
                 "start_score": _finite_or_none(r.start_score_m),
+                "moved_from_start": r.moved,
                 "evaluations": r.evaluations,
                 "feasible_evaluations": r.feasible,
                 "wall_s": round(r.wall_s, 1),
@@ -392,6 +398,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for r in results:
         print(f"{r.name:13s} RMS {r.score_m:.4f} m (start {r.start_score_m:.4f} m) after {r.evaluations} evaluations "
               f"({r.feasible} feasible), {r.wall_s:.0f} s: {r.gains.as_dict()}")
+        if not r.moved:
+            print(f"{r.name:13s} note: the gains did not move from their start (no candidate beat it): they are "
+                  "the start gains, not tuned ones")
     argv_text = " ".join(sys.argv[1:] if argv is None else argv)
     doc = results_document(results, args.budget, args.seed, f"python -m offboard.baselines.tuning {argv_text}")
     out = Path(args.out)

@@ -26,7 +26,7 @@ import hashlib
 import itertools
 import json
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -111,6 +111,20 @@ class Run:
     @property
     def needs_link(self) -> bool:
         return any(FACTORS[k].link and not _same(v, FACTORS[k].neutral) for k, v in self.scenario)
+
+
+def spread(runs: Sequence[Run], limit: int) -> list[Run]:
+    """At most ``limit`` of ``runs`` spread over the campaign's cells (controller × mission × scenario): every
+    cell's first seed before any cell's second, and so on; in the campaign's order within a round."""
+    by_cell: dict[tuple[str, str, tuple[tuple[str, float], ...]], list[Run]] = {}
+    for run in runs:
+        by_cell.setdefault((run.controller, run.mission, run.scenario), []).append(run)
+    chosen: list[Run] = []
+    for depth in range(max((len(c) for c in by_cell.values()), default=0)):
+        for cell in by_cell.values():
+            if depth < len(cell) and len(chosen) < limit:
+                chosen.append(cell[depth])
+    return sorted(chosen, key=lambda r: r.index)
 
 
 def _same(a: float, b: float) -> bool:

@@ -22,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                      "--ray-address); needs the ray extra")
     p.add_argument("--ray-address", default=None, metavar="ADDR", help="the Ray cluster to join (implies --ray)")
     p.add_argument("--limit", type=int, default=None, metavar="N",
-                   help="fly at most the first N runs of the campaign (a quick look; the rest on a rerun)")
+                   help="fly at most N runs spread over the campaign's cells (each cell's first seed first: a "
+                        "quick look at every comparison; the rest on a rerun)")
     p.add_argument("--no-figures", action="store_true", help="table and summary only")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(handler=_main)
@@ -30,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _main(args: argparse.Namespace) -> int:
     from offboard.cli import UserError
-    from offboard.evaluation.campaign import expand, load_campaign
+    from offboard.evaluation.campaign import expand, load_campaign, spread
     from offboard.evaluation.execute import run_campaign
     from offboard.evaluation.flights import check_scenarios, fly_campaign_run
     from offboard.evaluation.summary import mission_tables, summarize, write_figures, write_summary
@@ -42,7 +43,7 @@ def _main(args: argparse.Namespace) -> int:
     spec = load_campaign(args.campaign)
     runs = expand(spec)
     if args.limit is not None:
-        runs = runs[: args.limit]
+        runs = spread(runs, args.limit)
     progress = io.StringIO() if args.quiet else sys.stderr
     try:
         check_scenarios(spec, runs)

@@ -81,6 +81,9 @@ def vehicle_overrides(vehicle: Mapping[str, Any], factors: Mapping[str, float], 
     over["plant"]["wind"] = wind
     sensors = dict(vehicle.get("sensors") or {})
     scale = float(factors.get("noise_scale", 1.0))
+    if scale != 1.0 and not any(float(sensors.get(key) or 0.0) != 0.0 for key in SENSOR_KEYS):
+        raise ValueError(f"noise_scale={scale:g} would do nothing: the vehicle file has no sensor noise to scale "
+                         f"(sensors: {', '.join(SENSOR_KEYS)} all 0 or absent)")
     for key in SENSOR_KEYS:
         if key in sensors:
             over["sensors"][key] = float(sensors[key]) * scale

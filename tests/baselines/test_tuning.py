@@ -85,6 +85,9 @@ def test_the_tuning_command_writes_a_gains_file_with_how_they_were_found(tmp_pat
     assert "--budget 2" in how["command"]
     entry = doc["controllers"]["se3-integral"]
     assert entry["evaluations"] == 2 and entry["score"] <= entry["start_score"]
+    # whether the search left its start is stated, in the file and, when it did not, on the console
+    assert entry["moved_from_start"] == (entry["gains"] != entry["start_gains"])
+    assert ("did not move from their start" in proc.stdout) == (not entry["moved_from_start"])
     gains = load_gains(out)["se3-integral"]
     assert isinstance(gains, Se3Gains) and gains.has_integral
 

@@ -15,15 +15,20 @@ SMALL = DATA / "small.yaml"  # 2 controllers × 2 mass errors × 2 seeds of a 4 
 
 def test_campaign_flies_writes_table_summary_and_figures_and_a_rerun_resumes(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    first = offboard("campaign", SMALL, "--out", out, "--jobs", "2", "--limit", "3", "--no-figures",
+    first = offboard("campaign", SMALL, "--out", out, "--jobs", "2", "--limit", "4", "--no-figures",
                      timeout_s=FLIGHT_TIMEOUT_S)
     assert first.returncode == 0, first.stderr
-    assert "3 runs (3 flown now, 0 from the table)" in first.stdout
-    assert "campaign [" in first.stderr and "3/3 runs" in first.stderr
+    assert "4 runs (4 flown now, 0 from the table)" in first.stdout
+    assert "campaign [" in first.stderr and "4/4 runs" in first.stderr
     assert not list(out.glob("*.png"))
+    # --limit spreads over the cells: one run of each of the 4 (2 controllers × 2 masses), their first seed
+    limited = rows(out)
+    assert {(r["controller"], r["mass_error"]) for r in limited} == {
+        (c, m) for c in ("nab", "se3-integral") for m in ("0.0", "0.3")}
+    assert {r["seed"] for r in limited} == {"0"}
     second = offboard("campaign", SMALL, "--out", out, "--jobs", "1", "--quiet", timeout_s=FLIGHT_TIMEOUT_S)
     assert second.returncode == 0, second.stderr
-    assert "8 runs (5 flown now, 3 from the table)" in second.stdout and "campaign [" not in second.stderr
+    assert "8 runs (4 flown now, 4 from the table)" in second.stdout and "campaign [" not in second.stderr
     table = rows(out)
     assert [r["index"] for r in table] == [str(i) for i in range(8)]
     assert all(r["ok"] == "1" and r["path"] == "offline" for r in table), table
@@ -73,6 +78,8 @@ def test_campaign_joins_a_ray_cluster_at_its_address(tmp_path: Path) -> None:
     (("campaign", DATA / "short_move.yaml", "--out", "OUT"), "short_move.yaml: reference: unknown key"),
     (("campaign", DATA / "paper_wind.yaml", "--out", "OUT"),
      "paper_wind.yaml: scenario wind_m_s=2: wind_m_s = 2: the paper's plant (plant.model: paper) has no wind model"),
+    (("campaign", DATA / "x500_noise.yaml", "--out", "OUT"),
+     "x500_noise.yaml: scenario noise_scale=2: noise_scale=2 would do nothing: the vehicle file has no sensor noise"),
     (("campaign", SMALL, "--out", "OUT", "--ray-address", "127.0.0.1:1"),
      "cannot reach the Ray cluster at 127.0.0.1:1 (Connection refused)"),
 ])

@@ -32,9 +32,9 @@ def _spec(tmp_path: Path, gains: Path | None, name: str):
     return load_campaign(path)
 
 
-@pytest.mark.xfail(strict=True, reason="known: with the tuned MPC_* gains the link flight's vertical error is twice "
-                   "the offline flight's (Up RMS 3.6 against 1.9 cm; with PX4's defaults the two agree within 2 %): "
-                   "the two paths still differ for px4-position")
+@pytest.mark.xfail(strict=True, reason="known: with the tuned MPC_* gains the link flight and the offline one differ "
+                   "by 9 % (RMS 1.95 against 2.13 cm; with PX4's defaults they agree within 2 %): the two paths "
+                   "still differ for px4-position with gains set over PARAM_SET")
 def test_campaign_px4_position_runs_fly_the_gains_files_gains_offline_and_over_the_link(tmp_path: Path) -> None:
     tuned_spec = _spec(tmp_path, REPO / "configs" / "baselines" / "gains.yaml", "tuned")
     own_spec = _spec(tmp_path, None, "own")
@@ -48,7 +48,7 @@ def test_campaign_px4_position_runs_fly_the_gains_files_gains_offline_and_over_t
                               start_offset_m(run.factors, run.seed))
     print(f"px4-position: tuned offline {offline['rms_m'] * 100:.2f} cm, over the link "
           f"{over_link['rms_m'] * 100:.2f} cm; PX4's defaults offline {own['rms_m'] * 100:.2f} cm")
-    # measured: 2.56 cm offline, 4.01 cm over the link with the tuned gains; 8.03 cm with PX4's defaults
+    # measured: 2.13 cm offline, 1.95 cm over the link with the tuned gains; 8.03 cm with PX4's defaults
     assert offline["ok"] and over_link["ok"] and own["ok"], (offline["failure"], over_link["failure"])
     assert over_link["rms_m"] == pytest.approx(offline["rms_m"], rel=0.05)
     assert own["rms_m"] > 1.5 * offline["rms_m"]
