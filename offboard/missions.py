@@ -221,6 +221,18 @@ def load_mission(path: str | Path) -> tuple[ReferenceBase, str]:
     return ref, source
 
 
+def mission_files(path: str | Path) -> list[Path]:
+    """Every file a mission reads: the mission file, and the table a ``csv`` reference names (what a result
+    flown on the mission depends on; ``offboard.evaluation.campaign`` hashes them into its run ids)."""
+    p = Path(path)
+    data = load_yaml(p)
+    section = data.get("reference") if isinstance(data, dict) else None
+    out = [p]
+    if isinstance(section, dict) and section.get("type") == "csv" and isinstance(section.get("file"), str):
+        out.append(p.resolve().parent / section["file"])
+    return out
+
+
 def describe(reference: Any) -> str:
     """One line: the kind of reference, its duration and where it starts and ends (for the CLI's messages)."""
     start, end = reference.start_m, reference.end_m

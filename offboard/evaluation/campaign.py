@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from offboard.configtools import Section, load_yaml
+from offboard.missions import mission_files
 
 
 @dataclass(frozen=True)
@@ -252,7 +253,8 @@ def _fingerprint(spec: CampaignSpec) -> str:
 
 
 def _mission_digest(spec: CampaignSpec, mission: Path) -> str:
-    return _digest([(Path(spec.source).parent / mission).read_bytes()])
+    """The mission file's contents and those of every data file it reads (a CSV reference's table)."""
+    return _digest([f.read_bytes() for f in mission_files(Path(spec.source).parent / mission)])
 
 
 def scenarios(spec: CampaignSpec) -> list[tuple[tuple[str, float], ...]]:

@@ -149,3 +149,23 @@ def test_the_shipped_campaigns_load_and_expand_into_the_runs_their_headers_state
     spec = load_campaign(path)
     assert len(expand(spec)) == runs
     assert f"{runs} flights" in path.read_text()
+
+
+def test_editing_the_table_a_csv_mission_reads_changes_its_run_ids(tmp_path: Path) -> None:
+    """A rerun after the mission's data changed flies it again (its old rows no longer match)."""
+    t = np.linspace(0.0, 4.0, 41)
+
+    def write_table(height_m: float) -> None:
+        table = np.column_stack([t, 0.5 * t, np.zeros_like(t), np.full_like(t, height_m)])
+        np.savetxt(tmp_path / "path.csv", table, delimiter=",", header="t,north,east,up", comments="")
+
+    write_table(2.0)
+    (tmp_path / "mission.yaml").write_text("reference:\n  type: csv\n  file: path.csv\n")
+    (tmp_path / "campaign.yaml").write_text(
+        f"campaign:\n  vehicle: {VEHICLE}\n  controller_config: {REPO / 'configs' / 'airframe.yaml'}\n"
+        "  controllers: [nab]\n  missions: [mission.yaml]\n  seeds: 2\n")
+    first = [r.run_id for r in expand(load_campaign(tmp_path / "campaign.yaml"))]
+    assert first == [r.run_id for r in expand(load_campaign(tmp_path / "campaign.yaml"))]  # stable
+    write_table(2.5)  # the mission file itself is unchanged
+    edited = [r.run_id for r in expand(load_campaign(tmp_path / "campaign.yaml"))]
+    assert set(first).isdisjoint(edited)
