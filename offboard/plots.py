@@ -33,11 +33,13 @@ FIGURES = (
     ("fig5_tau2.png", "Torque τ2 (on θ)", "Torque (N·m)"),
     ("fig6_tau3.png", "Torque τ3 (on φ)", "Torque (N·m)"),
 )
+PLAN_VIEW = "plan_north_east.png"  # the flight from above, beside the paper's six figures
 OUTPUTS = ("attitude", "torque")
 
 
 def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", output: str | None = None) -> list[Path]:
-    """Draw Figures 1-6 from a (N, 17) trajectory table into ``out_dir``; returns the PNG paths.
+    """Draw Figures 1-6 and the plan view (:func:`plan_view`) from a (N, 17) trajectory table into ``out_dir``;
+    returns the PNG paths.
 
     Parameters
     ----------
@@ -96,7 +98,35 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", outp
         fig.savefig(path)
         plt.close(fig)
         paths.append(path)
+    paths.append(plan_view(t, pos, des, out_dir, title_suffix))
     return paths
+
+
+def plan_view(t: np.ndarray, position_m: np.ndarray, desired_m: np.ndarray, out_dir: Path,
+              title_suffix: str = "") -> Path:
+    """The flight seen from above: North against East (paper frame x, y; m), desired dashed over actual, equal
+    axes, the start and the end marked. Written as ``PLAN_VIEW`` in ``out_dir``; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 6.0), dpi=110)
+    ax.plot(position_m[:, 1], position_m[:, 0], color="C0", lw=3.0, alpha=0.6, label="actual")
+    ax.plot(desired_m[:, 1], desired_m[:, 0], "k--", lw=1.2, label="desired")
+    ax.plot(position_m[0, 1], position_m[0, 0], "o", color="C2", label=f"start (t = {t[0]:.1f} s)")
+    ax.plot(position_m[-1, 1], position_m[-1, 0], "s", color="C3", label=f"end (t = {t[-1]:.1f} s)")
+    ax.set_xlabel("East (m)")
+    ax.set_ylabel("North (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, ls="-.", alpha=0.6)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title("Plan view, North against East" + title_suffix, fontsize=11)
+    fig.tight_layout()
+    path = out_dir / PLAN_VIEW
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 class TableError(ValueError):

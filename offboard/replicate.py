@@ -248,7 +248,8 @@ def _handle(args: argparse.Namespace) -> int:
     print(f"thrust (N): {m['thrust_n']['min']:.4f} .. {m['thrust_n']['max']:.4f}")
     if result.failure:
         print(f"stopped early: {result.failure}")
-    print(f"wrote {out / 'trajectory.csv'}, {out / 'metrics.json'}" + ("" if args.no_figures else ", fig1-6 PNG"))
+    figures = "" if args.no_figures else ", fig1-6 and plan_north_east PNG"
+    print(f"wrote {out / 'trajectory.csv'}, {out / 'metrics.json'}{figures}")
     return 1 if result.failure else 0
 
 

@@ -65,6 +65,7 @@ def test_demo_writes_metrics_logs_and_figures_of_an_attitude_flight(tmp_path) ->
     assert m["final_mode"] in ("AUTO.LAND", "AUTO.LOITER", "OFFBOARD", "POSCTL")  # PX4's names, not Mode.X
     assert "ground to ground (lift-off to touchdown): RMS " in proc.stdout and " cm" in proc.stdout
     assert sorted(p.name for p in out.glob("fig*.png")) == FIGURE_NAMES
+    assert (out / "plan_north_east.png").stat().st_size > 0  # the flight from above, every flight
     for name in ("controller.csv", "trajectory.csv", "flight.tlog", "emulator.tlog"):
         assert (out / "logs" / name).stat().st_size > 0
     assert m["sim_time_s"] > 3.0 * m["flight_wall_s"]  # lockstep: faster than the wall clock (the demo's default)
@@ -204,7 +205,7 @@ def test_plot_redraws_the_figures_into_out(tmp_path) -> None:
     proc = offboard("plot", tmp_path / "rep", "--out", tmp_path / "figs")
     assert proc.returncode == 0, proc.stderr
     assert "replication" in proc.stdout
-    assert sorted(p.name for p in (tmp_path / "figs").glob("*.png")) == FIGURE_NAMES
+    assert sorted(p.name for p in (tmp_path / "figs").glob("*.png")) == [*FIGURE_NAMES, "plan_north_east.png"]
     assert not list((tmp_path / "rep").glob("*.png"))
 
 
