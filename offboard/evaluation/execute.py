@@ -223,7 +223,10 @@ def _run_on_ray(spec: CampaignSpec, todo: list[Run], fly: FlightFunction, addres
         raise RuntimeError("Ray is not installed: pip install 'offboard-nab[ray]' (or run without --ray)") from None
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        # Without an address, a runtime of our own ("local"): never a cluster that happens to run on this machine
+        # (a `ray start`, or RAY_ADDRESS), which plain ray.init() would join without a word.
+        ray.init(address=address if address is not None else "local", include_dashboard=False,
+                 log_to_driver=False, configure_logging=False)
     try:
         remote = ray.remote(num_cpus=1)(fly_safely)
         pending = {remote.remote(fly, spec, run) for run in todo}

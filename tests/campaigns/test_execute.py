@@ -122,3 +122,16 @@ def test_a_local_ray_runtime_gives_the_same_table_as_local_processes(tmp_path: P
     run_campaign(spec, tmp_path / "local", fly, jobs=1, progress=io.StringIO(), runs=runs)
     run_campaign(spec, tmp_path / "ray", fly, use_ray=True, progress=io.StringIO(), runs=runs)
     assert table_bytes(tmp_path / "local") == table_bytes(tmp_path / "ray")
+
+
+def test_a_local_ray_runtime_is_our_own_even_when_the_environment_names_a_cluster(tmp_path: Path,
+                                                                                 monkeypatch) -> None:
+    """``--ray`` without an address starts a runtime for the campaign: RAY_ADDRESS (nothing listens there) is not
+    joined, as plain ``ray.init()`` would."""
+    pytest.importorskip("ray")
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
+    spec = load_campaign(write_campaign(tmp_path, GRID))
+    runs = expand(spec)[:4]
+    run_campaign(spec, tmp_path / "local", fly, jobs=1, progress=io.StringIO(), runs=runs)
+    run_campaign(spec, tmp_path / "ray", fly, use_ray=True, progress=io.StringIO(), runs=runs)
+    assert table_bytes(tmp_path / "local") == table_bytes(tmp_path / "ray")
