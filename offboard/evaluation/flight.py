@@ -463,10 +463,12 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     Parameters
     ----------
     controller
-        Anything with the law's interface (:func:`flight_controller`, ``offboard.baselines.make_controller``); it is
-        given ``reference``. A ``PositionTargetStreamer`` (``px4-position``) streams position targets from the
-        prestream on, its ``vehicle_params`` (MPC_* gains) are the vehicle's parameters, and its flight's
-        ``saturated_s`` is 0 (the vehicle's controller saturates unseen).
+        Anything with the law's interface (:func:`flight_controller`, ``offboard.baselines.make_controller``:
+        ``offboard.control.types.TrackingController``, its ``mass_kg`` the mass its thrust is computed for, which
+        normalizes the thrust as the service does); it is given ``reference``. A ``PositionTargetStreamer``
+        (``px4-position``) streams position targets from the prestream on, its ``vehicle_params`` (MPC_* gains)
+        are the vehicle's parameters, and its flight's ``saturated_s`` is 0 (the vehicle's controller saturates
+        unseen).
     reference : Reference
         ``offboard.references.base`` protocol, paper frame.
     sim_config : path
@@ -500,6 +502,8 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     ------
     ValueError
         Bad arguments (an unknown output, a non-positive rate, hold or bound).
+    TypeError
+        A controller without ``mass_kg``.
     """
     if not (math.isfinite(hold_s) and hold_s >= 0.0):
         raise ValueError(f"hold_s must be >= 0, got {hold_s}")
@@ -511,7 +515,11 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     if isinstance(controller, PositionTargetStreamer):  # position targets from the prestream on
         cfg = cfg.with_overrides(controller=PX4_POSITION)
     else:  # thrust normalized by the controller's own mass, as the service does
-        cfg = cfg.normalizing_for(controller.mass_kg)
+        mass_kg = getattr(controller, "mass_kg", None)
+        if not isinstance(mass_kg, (int, float)):
+            raise TypeError(f"{type(controller).__name__} has no mass_kg: the mass its thrust is computed for "
+                            "(offboard.control.types.TrackingController), which normalizes the thrust it sends")
+        cfg = cfg.normalizing_for(float(mass_kg))
     latency = sim.clock.controller_latency_s if controller_latency_s is None else float(controller_latency_s)
     uplink = _Uplink(vehicle)
     period = 1.0 / cfg.max_rate_hz

@@ -63,6 +63,8 @@ FLAG_TESTS: dict[str, str] = {
     "demo --mission": MISSION_FLIGHTS + "test_demo_mission_flies_the_square_from_the_ground_on_the_default_vehicle",
     "demo --takeoff": GROUND + "test_demo_takeoff_and_landing_by_px4_fly_auto_takeoff_then_offboard_then_auto_land",
     "demo --landing": GROUND + "test_demo_takeoff_and_landing_by_px4_fly_auto_takeoff_then_offboard_then_auto_land",
+    "demo --vehicle": GROUND + "test_demo_flies_an_airframe_with_the_law_offboard_tune_wrote_for_it",
+    "demo --controller-config": GROUND + "test_demo_flies_an_airframe_with_the_law_offboard_tune_wrote_for_it",
     # offboard sim
     "sim --help": HELP,
     "sim --config": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",

@@ -80,6 +80,7 @@ class _Weak:
     def __init__(self, inner):
         self.inner = inner
         self.freeze_learning = False
+        self.mass_kg = inner.mass_kg  # what its thrust is computed for: the service's normalization
 
     def update(self, t_s, state):
         cmd = self.inner.update(t_s, state)
