@@ -501,7 +501,9 @@ def load_config(path: str | Path | None = None, output: str | None = None) -> Sc
     if root.has("reference") and root.has("trajectory"):
         raise root.error("trajectory", "give either reference or trajectory (the older name), not both")
     own_reference = root.has("reference") or root.has("trajectory")
-    paper = Section(load_yaml(DEFAULT_CONFIG), str(DEFAULT_CONFIG))  # the sections a file leaves out
+    # configs/paper.yaml, for the sections this file leaves out (read only when it leaves one out)
+    complete = own_reference and root.has("simulation")
+    paper = root if complete else Section(load_yaml(DEFAULT_CONFIG), str(DEFAULT_CONFIG))
     ref_root, ref_dir = (root, base_dir) if own_reference else (paper, DEFAULT_CONFIG.resolve().parent)
     ref_key = "trajectory" if ref_root.has("trajectory") else "reference"
     reference = read_reference(ref_root.section(ref_key, required=True), ref_dir)

@@ -188,8 +188,9 @@ def _sim_config(sc: Scenario, quick: bool) -> Any:
 
 
 def _service_config(sc: Scenario, signing_key_file: Path | None = None) -> Any:
+    from offboard.evaluation.sitl import LOCKSTEP_SAFETY
     from offboard.service.config import load_service_config
-    from offboard.service.demo import GAINS, LOCKSTEP_SAFETY, STATE_RATE_HZ
+    from offboard.service.demo import GAINS, STATE_RATE_HZ
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG
 
     # The demo's controller: its gains tuned for this vehicle (offboard.baselines.tuning).
@@ -313,8 +314,7 @@ async def _fly(sc: Scenario, out_dir: Path, quick: bool, say: Callable[[str], No
 async def _restart_emulator(emu: Any, port: int, sim_cfg: Any, sc: Scenario, out_dir: Path, track: Any) -> Any:
     """Stop the emulator's link and clock; fly the airframe on, alone, for 3 s (its offboard-loss failsafe takes
     over after COM_OF_LOSS_T and brakes to a hover); restart it on the same port."""
-    from offboard.evaluation.sitl import open_emulator
-    from offboard.service.demo import LOCKSTEP_SAFETY
+    from offboard.evaluation.sitl import LOCKSTEP_SAFETY, open_emulator
 
     vehicle = emu.vehicle
     await emu.stop()

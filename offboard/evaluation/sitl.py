@@ -36,6 +36,9 @@ import numpy as np
 from offboard.frames import ned_to_paper, thrust_axis_ned
 from sim_bridge.px4 import Mode
 
+# In lockstep a busy machine may pause the vehicle's clock for a while: wall-clock staleness is judged loosely by
+# every service flown against the lockstep emulator (the demo, the campaigns' link runs, offboard faults).
+LOCKSTEP_SAFETY = {"max_state_age_s": 1.0, "failsafe_after_s": 1.0}
 # A state sample waits this long (wall s) for the service's answer before the vehicle's clock goes on without it.
 LOCKSTEP_TIMEOUT_S = 2.0
 # The vehicle on the ground while the reference is higher than this (after it left the ground): crashed.
@@ -267,7 +270,6 @@ def link_service(cfg: Any, reference: Any, log_dir: Path | None, say: Callable[[
 def _link_service_config(spec: Any, controller: str) -> Any:
     from offboard.baselines.factory import load_gains
     from offboard.service.config import load_service_config
-    from offboard.service.demo import LOCKSTEP_SAFETY
     from offboard.service.runner import DEFAULT_SERVICE_CONFIG
 
     gains = None

@@ -16,11 +16,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from offboard.evaluation.sitl import TrueTrack
+from offboard.evaluation.sitl import LOCKSTEP_SAFETY, TrueTrack
 from offboard.service.autopilot import PX4
 from offboard.service.config import load_service_config
 from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_service
-from offboard.service.summary import format_length
+from offboard.service.summary import summary_lines
 
 SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "sim" / "default.yaml",
                "torque": REPO_ROOT / "configs" / "sim" / "paper.yaml"}
@@ -31,8 +31,6 @@ CONTROLLER_CONFIGS = {"attitude": None, "torque": REPO_ROOT / "configs" / "paper
 # The rigid body's controllers fly the gains the one tuning procedure gave each of them on this vehicle
 # (configs/baselines/gains.yaml, offboard.baselines.tuning); the paper's plant flies the paper's own.
 GAINS = {"attitude": REPO_ROOT / "configs" / "baselines" / "gains.yaml", "torque": None}
-# In lockstep a busy machine may pause the vehicle's clock for a while: wall-clock staleness is judged loosely.
-LOCKSTEP_SAFETY = {"max_state_age_s": 1.0, "failsafe_after_s": 1.0}
 # The state stream the service asks for and answers sample by sample: PX4's estimator output rate (EKF2, 100 Hz).
 STATE_RATE_HZ = 100.0
 # The emulator's clock per demo vehicle. The paper's plant is simulated as the paper does (its torque applied at
@@ -143,27 +141,6 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
                                                                    output=output)]
     (out / "metrics.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
     return report
-
-
-def summary_lines(report: dict[str, Any]) -> list[str]:
-    """The flight's figures as a user reads them: the true tracking error over each window (RMS of the error's
-    norm and its largest value), and on the ground the attitude setpoint's largest tilt."""
-    true = report.get("true") or {}
-    lines = []
-    for name, what in (("flight", "ground to ground (lift-off to touchdown)"), ("takeoff", "take-off climb"),
-                       ("mission", "trajectory and hold"), ("landing", "landing descent")):
-        w = true.get(name) or {}
-        if w:
-            lines.append(f"{what}: RMS {format_length(w['rms_m'])}, max {format_length(w['max_error_m'])}")
-    if "ground_setpoint_tilt_max_deg" in true:
-        lines.append(f"on the ground before lift-off: attitude setpoint tilt at most "
-                     f"{true['ground_setpoint_tilt_max_deg']:.2f}°, body {true['ground_tilt_max_deg']:.2f}°; at "
-                     f"touchdown {true['touchdown_setpoint_tilt_max_deg']:.1f}° and "
-                     f"{true['touchdown_tilt_max_deg']:.1f}°")
-    if report.get("crashed"):
-        lines.append(f"crashed: {report['crashed']}")
-    return lines or ["no tracking error: the flight ended before the vehicle flew a reference"]
-
 
 
 def run_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figures: bool = True,

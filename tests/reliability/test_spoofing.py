@@ -23,9 +23,10 @@ from pymavlink.dialects.v20 import common as mav
 
 from offboard.config import load_config
 from offboard.control.trajectory import MinimumJerk
+from offboard.evaluation.sitl import LOCKSTEP_SAFETY
 from offboard.service.autopilot import PX4_AUTO_SUB, PX4_MAIN
 from offboard.service.config import load_service_config
-from offboard.service.demo import LOCKSTEP_SAFETY, SIM_CONFIGS
+from offboard.service.demo import SIM_CONFIGS
 from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
 from offboard.service.service import Phase
 from sim_bridge import Emulator, load_sim_config
