@@ -1,11 +1,11 @@
 """Offline flights per second per core: a 60 s flight of each controller on the emulator's vehicle, in process.
 
 The flight: Section V's displacement (20, 5, 10) m as a 55 s minimum-jerk move from 5 m up, then a 5 s hold, on
-``configs/sim/default.yaml`` (rigid body at 250 Hz with 1 kHz physics, noise, wind, estimator delay), the
+``configs/vehicles/default.yaml`` (rigid body at 250 Hz with 1 kHz physics, noise, wind, estimator delay), the
 controller at 100 Hz with attitude output; one process (one core). CPU time (``time.process_time``: the figure
 per core, whatever else the machine runs), median of a few flights after a warm-up.
 Targets: >= 1 flight per second per core with the rigid body, >= 5 with the paper's plant. The paper's plant is
-timed two ways: through the same offline flight (the emulator's vehicle with ``configs/sim/paper.yaml``, the law at
+timed two ways: through the same offline flight (the emulator's vehicle with ``configs/vehicles/paper.yaml``, the law at
 100 Hz, torque output; its engaged phase is ``offboard.evaluation.compiled_flight``'s compiled loop, the same
 flight as the Python loop), and as the replication's compiled closed loop (``offboard.simulation``: the law and the
 plant in one compiled RK4 loop at the paper's 0.01 s, the law only).
@@ -55,7 +55,7 @@ def bench_paper_plant(repeats: int = 3) -> dict[str, float]:
 
     cfg = load_config(REPO_ROOT / "configs" / "paper.yaml")
     ref = MinimumJerk(np.array([0.0, 0.0, 5.0]), np.array([20.0, 5.0, 15.0]), 0.0, FLIGHT_S - HOLD_S)
-    sim = REPO_ROOT / "configs" / "sim" / "paper.yaml"
+    sim = REPO_ROOT / "configs" / "vehicles" / "paper.yaml"
     fly(make_controller("nab", cfg, ref), ref, hold_s=0.5, sim_config=sim, output="torque")
     flight, compiled = [], []
     for _ in range(repeats):
@@ -72,7 +72,8 @@ def bench_paper_plant(repeats: int = 3) -> dict[str, float]:
 
 def main() -> list[dict[str, object]]:
     cpu = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set(range(os.cpu_count() or 1))
-    print(f"   60 s flight on configs/sim/default.yaml, 100 Hz attitude output, one process ({len(cpu)} cores here)")
+    print(f"   60 s flight on configs/vehicles/default.yaml, 100 Hz attitude output, one process "
+          f"({len(cpu)} cores here)")
     rows = []
     for name in CONTROLLER_NAMES:
         r = bench_flight(name)
@@ -83,7 +84,7 @@ def main() -> list[dict[str, object]]:
         rows.append(figure(f"60 s offline flight, rigid body, {name}", f"{r['flights_per_s']:.2f} flights/s/core",
                            f">= {TARGET_FLIGHTS_PER_S:g}", met))
     p = bench_paper_plant()
-    for label, key in (("offline flight, configs/sim/paper.yaml, torque", "flight_s"),
+    for label, key in (("offline flight, configs/vehicles/paper.yaml, torque", "flight_s"),
                        ("replication's compiled loop (the law only)", "compiled_s")):
         rate = 1.0 / p[key]
         met = rate >= TARGET_PAPER_FLIGHTS_PER_S

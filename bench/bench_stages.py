@@ -15,7 +15,7 @@ cool down between samples); back to back: the same code in a hot loop. The event
 cost are the latency harness' ``raw`` row (an asyncio echo that decodes nothing). The figures go to
 ``out/bench/stages.json`` (``python -m bench.tables`` puts them in docs/service.md).
 
-The emulator's side of the same loop, on the default vehicle (configs/sim/default.yaml) flying SET_ATTITUDE_TARGET
+The emulator's side of the same loop, on the default vehicle (configs/vehicles/default.yaml) flying SET_ATTITUDE_TARGET
 in Offboard, back to back: a vehicle step (4 ms: inner loops, 1 kHz physics, wind, sensors) with the compiled
 inner loops and with their Python composition, building and encoding the ODOMETRY of a state sample (fast path and
 pymavlink), decoding the answer (fast path and pymavlink) and handing it to the vehicle; with the cost of one
@@ -170,7 +170,7 @@ def _flying_vehicle(fused: bool):
     from sim_bridge.config import load_sim_config
     from sim_bridge.vehicle import Vehicle
 
-    v = Vehicle(load_sim_config(REPO / "configs" / "sim" / "default.yaml",
+    v = Vehicle(load_sim_config(REPO / "configs" / "vehicles" / "default.yaml",
                                 {"vehicle": {"estimator_init_s": 0.0}}))
     v.loops.fused = fused and v.loops.fused
     for msg in (mavlink2.MAVLink_command_long_message(1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0,

@@ -1,7 +1,6 @@
 # offboard run: the service's settings (every key is described in docs/service.md).
 controller_config: airframe.yaml         # the law's gains and the trajectory (relative to this file); airframe.yaml:
                                          # gains for a vehicle's own attitude loop (PX4 defaults); paper.yaml: Section V
-vehicle: vehicles/paper_quad.yaml        # thrust model and limits used to normalize the outputs
 
 link:
   system_id: 1            # our ids: an onboard computer of vehicle 1

@@ -186,7 +186,7 @@ def offline_flight_kernels() -> None:
     cfg = load_config()
     reference = hover(np.array([0.0, 0.0, 5.0]))
     for controller in ("nab", "se3"):
-        fly(make_controller(controller, cfg, reference), reference, sim_config=REPO_ROOT / "configs" / "sim" /
+        fly(make_controller(controller, cfg, reference), reference, sim_config=REPO_ROOT / "configs" / "vehicles" /
             "paper.yaml", output="torque", hold_s=0.1)
 
 
@@ -229,7 +229,7 @@ def warm_up_emulator(config: Any = None, say: Callable[[str], None] | None = pri
 
 
 def warm_all(say: Callable[[str], None] | None = print) -> None:
-    """Every kernel of the project: the service's step, the emulator's plants (every ``configs/sim`` file's),
+    """Every kernel of the project: the service's step, the emulator's plants (every ``configs/vehicles`` file's),
     the replication; one line (:data:`COMPILING_LINE`) when anything has to compile."""
     said: list[str] = []
 
@@ -241,7 +241,7 @@ def warm_all(say: Callable[[str], None] | None = print) -> None:
     warm_up(service_kernels, "service", once)
     root = Path(__file__).resolve().parent.parent
     seen: set[str] = set()
-    for path in sorted((root / "configs" / "sim").glob("*.yaml")):
+    for path in sorted((root / "configs" / "vehicles").glob("*.yaml")):
         cfg = _sim_config(path)
         if cfg.plant.model not in seen:
             seen.add(cfg.plant.model)

@@ -22,14 +22,28 @@ def _handle(args: argparse.Namespace) -> int:
             raise UserError(f"--inner-bandwidth must be finite and > 0 rad/s, got {bandwidth:g}")
         if args.output == "torque":
             raise UserError("--inner-bandwidth models the vehicle's attitude loop: it goes with --output attitude")
+        if args.vehicle is not None:
+            raise UserError("--inner-bandwidth and --vehicle both give the attitude loop's bandwidth: give one")
+    source = "PX4's default MC_ROLL_P"
+    if args.vehicle is not None:
+        from offboard.tune import load_vehicle_description
+
+        try:
+            described = load_vehicle_description(args.vehicle)
+        except ValueError as exc:  # ConfigError: one line naming the file and the key
+            raise UserError(f"--vehicle: {exc}") from None
+        bandwidth = described.attitude_bandwidth_rad_s
+        source = f"MC_ROLL_P, MC_PITCH_P of {args.vehicle}"
+    elif bandwidth is not None:
+        source = "--inner-bandwidth"
     outputs = [args.output] if args.output else ["attitude", "torque"]
     ok = True
     for output in outputs:
         ctrl = load_controller_config(args.config, output=output, check_theorem=False)
         w = DEFAULT_INNER_BANDWIDTH_RAD_S if bandwidth is None else bandwidth
         report = check_controller(ctrl, output, w)
-        inner = (f", the vehicle's attitude loop modelled as first order at {w:g} rad/s"
-                 + (" (PX4's default MC_ROLL_P)" if bandwidth is None else "") if output == "attitude" else "")
+        inner = (f", the vehicle's attitude loop modelled as first order at {w:g} rad/s ({source})"
+                 if output == "attitude" else "")
         print(f"{args.config}: {output} output{inner}; linearized at hover at the origin")
         for line in report.lines():
             print(f"  {line}")
@@ -50,4 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--inner-bandwidth", type=float, default=None, metavar="RAD_S",
                    help="bandwidth of the vehicle's attitude loop, modelled as first order, for --output attitude "
                         "(default 6.5 rad/s, PX4's MC_ROLL_P)")
+    p.add_argument("--vehicle", type=Path, default=None, metavar="FILE",
+                   help="the vehicle file (configs/vehicles/*.yaml) whose attitude loop (MC_ROLL_P, MC_PITCH_P) "
+                        "the law drives, for --output attitude")
     p.set_defaults(handler=_handle)

@@ -1,8 +1,10 @@
 """``offboard tune VEHICLE.yaml``: a controller config from a vehicle description, its poles placed at hover.
 
-The vehicle description (``configs/vehicles/*_tune.yaml``; its keys below) gives mass, inertia and what limits the
-loops: the bandwidth of the vehicle's own attitude loop (attitude output) or its motors' time constant (torque
-output), and the control rate. The design, all of it at hover (``offboard.analysis``):
+The vehicle file (``configs/vehicles/*.yaml``, the one every tool reads: ``offboard.vehicles``) gives what the design
+takes (:func:`description_from_vehicle`): the mass and inertia the controller is told (``plant.told``, else the
+plant's), what limits the loops (the bandwidth of the vehicle's own attitude loop, PX4's MC_ROLL_P and MC_PITCH_P,
+for attitude output; the motors' time constant for torque output) and the control rate (the estimator's rate, at
+most the service's 100 Hz). The design, all of it at hover (``offboard.analysis``):
 
 position loop
     ``Λ1 = ω_p``, ``K_r1 = 3 m ω_p``, ``K_i1 = m ω_p²`` per axis: the poles ``−Λ1`` and the roots of
@@ -41,7 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
-from offboard.configtools import ConfigError, Section, load_yaml
+from offboard.configtools import ConfigError
+from offboard.vehicles import load_vehicle_file
+from sim_bridge.config import SimConfig
 
 SEPARATION = 3.0  # each loop at least this many times faster than the loop it drives
 DELAY_FACTOR = 4.0  # torque output: ω_a = 1 / (this · (τ_m + 1/f_c)), the motor lag and one control period
@@ -85,6 +89,9 @@ class VehicleDescription:
         The position bandwidth wanted (None: the largest the margins allow), rad/s.
     control_rate_hz : float
         The law's update rate, Hz.
+    state_delay_s : float
+        How late the state the law sees is (the estimator's delay), s: written into the file as an assumption; the
+        design does not yet take it into account.
     """
 
     source: str
@@ -96,28 +103,32 @@ class VehicleDescription:
     motor_time_constant_s: float | None
     position_bandwidth_rad_s: float | None
     control_rate_hz: float
+    state_delay_s: float = 0.0
+
+
+def description_from_vehicle(vehicle: SimConfig) -> VehicleDescription:
+    """What ``tune`` designs for on ``vehicle``: the told mass and inertia; the attitude loop's bandwidth, the slower
+    of MC_ROLL_P and MC_PITCH_P (PX4's attitude loop is first order at that gain); the motors' time constant (the
+    paper's plant has none: its step, dt_s); the control rate, the estimator's rate at most
+    ``DEFAULT_CONTROL_RATE_HZ`` (the service steps once per state sample)."""
+    params = vehicle.build_params()
+    told = vehicle.plant.nominal
+    motor_s = (vehicle.plant.rigid_body.motor_time_constant_s if vehicle.plant.model == "rigid_body"
+               else vehicle.plant.dt_s)
+    rate = vehicle.estimator.rate_hz
+    return VehicleDescription(
+        source=vehicle.source, name=vehicle.name, mass_kg=float(told.mass_kg), gravity_m_s2=float(told.gravity_m_s2),
+        inertia_kg_m2=np.asarray(told.inertia_kg_m2, dtype=float),
+        attitude_bandwidth_rad_s=float(min(params["MC_ROLL_P"], params["MC_PITCH_P"])),
+        motor_time_constant_s=float(motor_s), position_bandwidth_rad_s=None,
+        control_rate_hz=float(min(rate, DEFAULT_CONTROL_RATE_HZ)) if rate > 0.0 else DEFAULT_CONTROL_RATE_HZ,
+        state_delay_s=float(vehicle.estimator.delay_s))
 
 
 def load_vehicle_description(path: str | Path) -> VehicleDescription:
-    """Read a vehicle description; ``ConfigError`` naming the file and the key on any problem."""
-    src = str(path)
-    root = Section(load_yaml(path), src)
-    inner = root.raw("attitude_bandwidth_rad_s", None)
-    motor = root.raw("motor_time_constant_s", None)
-    wanted = root.raw("position_bandwidth_rad_s", None)
-    v = VehicleDescription(
-        source=src,
-        name=root.string("name", Path(path).stem),
-        mass_kg=root.number("mass_kg", positive=True),
-        gravity_m_s2=root.number("gravity_m_s2", 9.81, positive=True),
-        inertia_kg_m2=root.matrix("inertia_kg_m2", 3, positive_definite=True),
-        attitude_bandwidth_rad_s=None if inner is None else root.number("attitude_bandwidth_rad_s", positive=True),
-        motor_time_constant_s=None if motor is None else root.number("motor_time_constant_s", min_value=0.0),
-        position_bandwidth_rad_s=None if wanted is None else root.number("position_bandwidth_rad_s", positive=True),
-        control_rate_hz=root.number("control_rate_hz", DEFAULT_CONTROL_RATE_HZ, positive=True),
-    )
-    root.close()
-    return v
+    """Read a vehicle file (``offboard.vehicles``) as ``tune`` takes it; ``ConfigError`` naming the file and the key on
+    any problem."""
+    return description_from_vehicle(load_vehicle_file(path))
 
 
 @dataclass(frozen=True)
@@ -242,14 +253,18 @@ def controller_yaml(v: VehicleDescription, d: Design, f1: float = DEFAULT_F1, f2
     raised = (" (raised for Theorem 1 over the envelope)" if d.theorem1_raised else "")
     if d.output == "attitude":
         inner = f"the vehicle's attitude loop ({v.attitude_bandwidth_rad_s:g} rad/s, first order)"
-        check = f"--output attitude --inner-bandwidth {v.attitude_bandwidth_rad_s:g}"
+        check = f"--output attitude --vehicle {v.source}"
     else:
         inner = f"the attitude loop ({d.attitude_bandwidth_rad_s:.4g} rad/s)"
         check = "--output torque"
     w_p, w_a = d.position_bandwidth_rad_s, d.attitude_bandwidth_rad_s
+    motor_s = v.motor_time_constant_s
     return f"""\
 # Generated by `offboard tune {v.source} --output {d.output}` for {v.name} (m = {v.mass_kg:g} kg).
 # Check it: `offboard check <this file> {check}`.
+# Assumed of the vehicle: told m = {v.mass_kg:g} kg, inertia {sigma} kg m^2;
+#   attitude loop first order at {v.attitude_bandwidth_rad_s:g} rad/s; motors first order, {motor_s:g} s;
+#   the law at {v.control_rate_hz:g} Hz; the state {v.state_delay_s * 1000:g} ms late (not designed for).
 # Design at hover (offboard/tune.py):
 #   position loop: Lambda1 = w_p, K_r1 = 3 m w_p, K_i1 = m w_p^2: a triple pole at -w_p = -{w_p:.4g} rad/s
 #   attitude loop: Lambda2 = w_a, K_r2 = 3 w_a J0, K_i2 = w_a^2 J0 (J0 = diag(Izz, Iyy, Ixx)): a triple pole at
@@ -346,12 +361,13 @@ def _handle(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``tune`` to the ``offboard`` command."""
     p = sub.add_parser("tune", help="write a controller config whose poles suit a vehicle description",
-                       description="From a vehicle description (mass, inertia, the attitude loop's bandwidth or the "
-                                   "motors' time constant), write a controller: section whose linearized poles at "
+                       description="From a vehicle file (the told mass and inertia, the attitude loop's bandwidth "
+                                   "MC_ROLL_P, the motors' time constant, the estimator's rate), write a "
+                                   "controller: section whose linearized poles at "
                                    "hover are placed at the position bandwidth asked for (default: the largest that "
                                    "keeps the attitude loop 3x faster), with Theorem 1 satisfied and learning rates "
                                    "normalized by mass and inertia; the file is checked as `offboard check` does.")
-    p.add_argument("vehicle", type=Path, metavar="VEHICLE", help="a vehicle description (configs/vehicles/*_tune.yaml)")
+    p.add_argument("vehicle", type=Path, metavar="VEHICLE", help="a vehicle file (configs/vehicles/*.yaml)")
     p.add_argument("--output", choices=OUTPUTS, default="attitude",
                    help="the setpoint the law will drive (default attitude)")
     p.add_argument("--bandwidth", type=float, default=None, metavar="RAD_S",

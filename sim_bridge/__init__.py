@@ -2,7 +2,7 @@
 
 Command line::
 
-    offboard sim [--config configs/sim/default.yaml] [--udp-out HOST:PORT] [--udp-in [HOST]:PORT]
+    offboard sim [--vehicle configs/vehicles/default.yaml] [--udp-out HOST:PORT] [--udp-in [HOST]:PORT]
                  [--lockstep [--controller-latency S] | --realtime [--speed X]] [--duration S] [--airborne ALT_M]
                  [--gcs-udp-out HOST:PORT | --no-gcs] [--tlog PATH]
 
@@ -10,7 +10,7 @@ In-process API (tests, ``offboard demo``)::
 
     from sim_bridge import Emulator, load_sim_config
 
-    cfg = load_sim_config("configs/sim/paper.yaml")            # or None for defaults; overrides={...} merges
+    cfg = load_sim_config("configs/vehicles/paper.yaml")            # or None for defaults; overrides={...} merges
     async with Emulator(cfg, link_url="udpin://127.0.0.1:0", clock="lockstep") as emu:
         host, port = emu.local_address                          # the ephemeral port it bound
         # ... point the service at udpout://127.0.0.1:{port} (it must talk first: udpin answers the

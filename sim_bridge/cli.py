@@ -20,7 +20,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "sends to 127.0.0.1:14540 from local port 14580 and answers whichever address talks "
                     "to it (with only --udp-in it listens there and answers whoever sends last), and a ground "
                     "station link sends to 127.0.0.1:14550 (QGroundControl's port) with its own streams.")
-    p.add_argument("--config", type=Path, help="emulator YAML (configs/sim/*.yaml); default: built-in defaults")
+    p.add_argument("--vehicle", dest="config", type=Path, metavar="FILE",
+                   help="the vehicle file (configs/vehicles/*.yaml); default: the emulator's built-in vehicle, "
+                        "configs/vehicles/ideal.yaml's with the estimator at PX4's 100 Hz (offboard demo flies "
+                        "configs/vehicles/default.yaml)")
     p.add_argument("--udp-out", metavar="HOST:PORT", help=f"send to HOST:PORT (default {DEFAULT_UDP_OUT})")
     p.add_argument("--udp-in", metavar="[HOST]:PORT",
                    help=f"local address to bind (default {DEFAULT_UDP_IN}); alone: listen only")

@@ -1,4 +1,4 @@
-"""The emulator's YAML configuration (``configs/sim/*.yaml``) → typed, validated dataclasses.
+"""The emulator's YAML configuration (``configs/vehicles/*.yaml``) → typed, validated dataclasses.
 
 Every key is optional (defaults: the 1.5 kg rigid body, PX4's parameter defaults, real-time clock); an
 unknown or misspelt key, a wrong type or a bad value raises ``ConfigError`` naming file and dotted key.
@@ -20,7 +20,7 @@ from offboard.dynamics import ground, paper_plant, rigid_body
 from sim_bridge import wire
 from sim_bridge.estimator import EstimatorConfig
 from sim_bridge.mixer import QuadXGeometry
-from sim_bridge.params import default_specs
+from sim_bridge.params import ParamStore, default_specs
 from sim_bridge.plants import (
     NoisySensors,
     NominalModel,
@@ -195,6 +195,7 @@ class SimConfig:
     faults: FaultConfig
     gcs: GcsConfig = field(default_factory=GcsConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    name: str = "vehicle"  # the file's ``name:`` (default: the file's stem)
 
     def build_plant(self) -> Plant:
         """A fresh plant at the configured initial state (in the air, at hover thrust, when started airborne)."""
@@ -211,6 +212,16 @@ class SimConfig:
 
     def build_sensors(self) -> NoisySensors:
         return NoisySensors(self.sensors)
+
+    def build_params(self) -> ParamStore:
+        """The parameters the vehicle publishes: PX4's defaults, the ones ``vehicle.params`` sets and those derived
+        from the plant (SIM_*, MPC_THR_HOVER, ...). Raises ValueError naming the file and the parameter."""
+        store = ParamStore(default_specs())
+        for name, value in self.vehicle.params.items():
+            problem = store.set(name, value)
+            if problem:
+                raise ValueError(f"{self.source}: vehicle.params.{name}: {problem}")
+        return store
 
 
 def check_airborne_start(altitude_m: float, mode: str, plant: PlantConfig) -> None:
@@ -248,8 +259,9 @@ def parse_sim_config(data: dict[str, Any], source: str) -> SimConfig:
     clock = _clock(root.section("clock"))
     faults = _faults(root.section("faults"))
     gcs = _gcs(root.section("gcs"))
+    name = root.string("name", Path(source).stem if source != "<defaults>" else "vehicle")
     root.close()
-    return SimConfig(source, plant, sensors, vehicle, clock, faults, gcs, estimator)
+    return SimConfig(source, plant, sensors, vehicle, clock, faults, gcs, estimator, name)
 
 
 def _plant(s: Section) -> PlantConfig:

@@ -35,7 +35,7 @@ from sim_bridge.estimator import Estimator
 from sim_bridge.inner_loops import GroundState, InnerLoops, yaw_of
 from sim_bridge.land_detector import LandDetectorInput
 from sim_bridge.moves import MoveLimits
-from sim_bridge.params import ParamStore, decode_value, default_specs, encode_value
+from sim_bridge.params import decode_value, encode_value
 from sim_bridge.plants import Plant, TrueState
 from sim_bridge.px4 import Mode, mode_from_main_sub, mode_name
 from sim_bridge.rtl import ReturnToLaunch, RtlGoal, RtlParams
@@ -91,11 +91,7 @@ class Vehicle:
         self.plant = cfg.build_plant() if plant is None else plant
         self.system_id = cfg.vehicle.system_id
         self.component_id = cfg.vehicle.component_id
-        self.params = ParamStore(default_specs())
-        for name, value in cfg.vehicle.params.items():
-            problem = self.params.set(name, value)
-            if problem:
-                raise ValueError(f"{cfg.source}: vehicle.params.{name}: {problem}")
+        self.params = cfg.build_params()
         self.dt_s = cfg.plant.dt_s
         self.step_count = 0
         self.counters: Counter[str] = Counter()

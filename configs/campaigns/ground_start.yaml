@@ -4,7 +4,7 @@
 # wind 0 / 2.5 / 5 m/s, 20 seeds: 900 flights.
 #   offboard campaign configs/campaigns/ground_start.yaml --out out/ground_start        (resumes when rerun)
 campaign:
-  vehicle: ../sim/default.yaml
+  vehicle: ../vehicles/default.yaml
   controller_config: ../airframe.yaml
   gains: ../baselines/gains.yaml
   controllers: [nab, nab-frozen, se3, se3-integral, px4-position]

@@ -1,5 +1,5 @@
 # The robustness campaign of docs/evaluation.md: every controller, every mission of configs/missions, on the
-# emulator's default vehicle (configs/sim/default.yaml: sensor noise, a 10 ms late estimator at 100 Hz, gusts of
+# emulator's default vehicle (configs/vehicles/default.yaml: sensor noise, a 10 ms late estimator at 100 Hz, gusts of
 # 0.8 m/s, THR_MDL_FAC off the motors' curve), with the vehicle's mass and inertia 30 % below, equal to or 30 %
 # above what the controllers are told and a steady wind of 0, 2.5 or 5 m/s from a direction drawn per seed.
 # Every controller flies the gains the one tuning procedure gave it (configs/baselines/gains.yaml); px4-position is
@@ -8,7 +8,7 @@
 # seeds: 3600 flights.
 #   offboard campaign configs/campaigns/robustness.yaml --out out/robustness        (resumes when rerun)
 campaign:
-  vehicle: ../sim/default.yaml
+  vehicle: ../vehicles/default.yaml
   controller_config: ../airframe.yaml
   gains: ../baselines/gains.yaml
   controllers: [nab, nab-frozen, se3, se3-integral, px4-position]

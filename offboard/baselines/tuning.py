@@ -2,7 +2,7 @@
 
 Each controller's position-loop gains are searched (log scale, within the bounds of ``SPACES``) to minimize the
 mean RMS position error of an offline flight (``offboard.evaluation.flight``, attitude output at 100 Hz) of
-``TUNING_MISSION`` over ``SCENARIOS`` — the non-ideal default vehicle (``configs/sim/default.yaml``: 10 % heavier
+``TUNING_MISSION`` over ``SCENARIOS`` — the non-ideal default vehicle (``configs/vehicles/default.yaml``: 10 % heavier
 than told, wind with gusts, sensor noise, a 10 ms late estimator) and the same vehicle 20 % heavier than told,
 with twice the noise and a 20 ms estimator delay. A candidate is infeasible (score ``inf``) when any flight fails
 or when its setpoint is saturated (tilt beyond the service's ``max_tilt_deg`` or thrust beyond its limits) for

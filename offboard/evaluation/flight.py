@@ -32,7 +32,6 @@ Example
 
 from __future__ import annotations
 
-import dataclasses
 import heapq
 import itertools
 import math
@@ -51,7 +50,7 @@ from offboard.frames import thrust_axis_ned
 from offboard.references import hover
 from offboard.references.base import Reference
 from offboard.references.core import ReferenceBase
-from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config
+from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config, published_param_names
 from offboard.service.ground import (
     GROUND_PARAMS,
     LiftOffDetector,
@@ -80,7 +79,7 @@ from sim_bridge.px4 import Mode
 from sim_bridge.vehicle import PhysicsDivergedError, Vehicle
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_SIM_CONFIG = REPO_ROOT / "configs" / "sim" / "default.yaml"
+DEFAULT_SIM_CONFIG = REPO_ROOT / "configs" / "vehicles" / "default.yaml"
 DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
 PRESTREAM_S = 0.2  # hover setpoints streamed before OFFBOARD (PX4 wants a live setpoint stream first)
 MIN_AIRBORNE_START_M = 0.05  # a reference starting lower than this starts the vehicle on the ground
@@ -214,14 +213,10 @@ def service_config_for(vehicle: Vehicle, output: str, control_rate_hz: float,
     if not (math.isfinite(control_rate_hz) and control_rate_hz > 0.0):
         raise ValueError(f"control_rate_hz must be > 0, got {control_rate_hz}")
     cfg = service_config if service_config is not None else load_service_config(DEFAULT_SERVICE_CONFIG)
-    v = cfg.vehicle
     p = vehicle.params
-    if output == "attitude" and v.thrust_model == "hover":
-        v = dataclasses.replace(v, hover_thrust=float(p["MPC_THR_HOVER"]))
-    elif output == "torque":
-        v = dataclasses.replace(v, max_thrust_n=float(p["SIM_THR_MAX_N"]), max_torque_nm=np.array(
-            [p["SIM_TAU_MAX_R"], p["SIM_TAU_MAX_P"], p["SIM_TAU_MAX_Y"]], dtype=float))
-    return cfg.with_overrides(output=output, max_rate_hz=float(control_rate_hz), vehicle=v)
+    published = {n: p[n] for n in published_param_names(output, cfg.vehicle.thrust_model)}
+    return cfg.with_overrides(output=output, max_rate_hz=float(control_rate_hz),
+                              vehicle=cfg.vehicle.with_published(published, output))
 
 
 def _message(sp: Any, t_s: float, cfg: ServiceConfig) -> mav.MAVLink_message:
@@ -472,7 +467,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     reference : Reference
         ``offboard.references.base`` protocol, paper frame.
     sim_config : path
-        The vehicle file (default ``configs/sim/default.yaml``: noise, estimator delay, wind, mass error).
+        The vehicle file (default ``configs/vehicles/default.yaml``: noise, estimator delay, wind, mass error).
     sim_overrides : mapping, optional
         Nested changes to it (``sim_bridge.config.load_sim_config``'s ``overrides``; a campaign's scenario).
     output : str

@@ -25,6 +25,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--config", type=Path, default=None, help="service settings (default configs/service.yaml)")
     run.add_argument("--controller-config", type=Path, default=None,
                      help="the law's scenario file (default: controller_config of the service settings)")
+    run.add_argument("--vehicle", type=Path, default=None, metavar="FILE",
+                     help="the vehicle file (configs/vehicles/*.yaml): the mass, hover thrust and actuator limits "
+                          "the outputs are normalized with until the vehicle publishes its own (default: the "
+                          "paper's 1 kg vehicle)")
     run.add_argument("--mode", choices=("paper", "faithful"), default=None, help="the law's mode")
     run.add_argument("--controller", choices=CONTROLLERS, default=None,
                      help="what flies the vehicle (default loop.controller of the service settings, nab): the law"
@@ -85,7 +89,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="fly the reference of this mission file (configs/missions/*.yaml) instead of the paper's"
                            " segment")
     demo.add_argument("--vehicle", type=Path, default=None, metavar="FILE",
-                      help="the emulator's vehicle file (configs/sim/*.yaml; default configs/sim/default.yaml)")
+                      help="the vehicle file (configs/vehicles/*.yaml; default configs/vehicles/default.yaml)")
     demo.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
                       help="the law's file (e.g. written by offboard tune for that vehicle), flown with its own "
                            "gains instead of the demo's tuned ones")
@@ -98,6 +102,8 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
 
     cfg = load_service_config(args.config or DEFAULT_SERVICE_CONFIG)
     changes: dict[str, object] = {}
+    if args.vehicle is not None:
+        changes["vehicle"] = _vehicle_model(args.vehicle)
     if args.controller_config is not None:
         changes["controller_config"] = args.controller_config
     if args.output is not None:
@@ -123,6 +129,17 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
     if args.target_system is not None:
         changes["target_system"] = args.target_system
     return cfg.with_overrides(**changes)
+
+
+def _vehicle_model(path: Path):  # -> VehicleModel
+    """``--vehicle FILE``: what the service normalizes with (``offboard.vehicles.service_vehicle``)."""
+    from offboard.cli import UserError
+    from offboard.vehicles import load_vehicle_file, service_vehicle
+
+    try:
+        return service_vehicle(load_vehicle_file(path))
+    except ValueError as exc:  # a ConfigError (one line naming the file and key) or a parameter out of range
+        raise UserError(f"--vehicle: {exc}") from None
 
 
 def _run(args: argparse.Namespace) -> int:

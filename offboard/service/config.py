@@ -1,29 +1,44 @@
 """``offboard run`` configuration: link ids, control loop, outputs, mission, safety, vehicle thrust model.
 
-Loaded from YAML with ``offboard.configtools`` (one-line errors naming the key). Two files:
-``configs/service.yaml`` (this module's keys, documented in ``docs/service.md``) and a vehicle file
-(``configs/vehicles/*.yaml``) referenced from it, holding what the service must know of the airframe to
-normalize its outputs.
+Loaded from YAML with ``offboard.configtools`` (one-line errors naming the key): ``configs/service.yaml``, this
+module's keys, documented in ``docs/service.md``. What the service must know of the airframe to normalize its
+outputs (:class:`VehicleModel`) comes from the parameters the vehicle publishes (:meth:`VehicleModel.with_published`),
+and before that from the vehicle file ``offboard run --vehicle`` names (``offboard.vehicles``); without either it is
+the paper's 1 kg vehicle.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from offboard.configtools import ConfigError, Section, load_yaml
+from offboard.configtools import Section, load_yaml
 from offboard.service.names import CONTROLLERS, LANDING_BY, PX4_POSITION, TAKEOFF_BY
 
 __all__ = ["ACTIONS", "CONTROLLERS", "LANDING_BY", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY",
-           "ServiceConfig", "VehicleModel", "load_service_config", "load_vehicle"]
+           "ServiceConfig", "VehicleModel", "load_service_config", "published_param_names"]
 
 GRAVITY_M_S2 = 9.81
 OUTPUTS = ("attitude", "torque")
 STATE_SOURCES = ("auto", "odometry", "local_position")
 ACTIONS = ("hold", "land")
+# The parameters a vehicle publishes that set the constants the service normalizes by: PX4's hover thrust (attitude
+# output with the hover thrust model) and the emulator's actuator limits (torque output).
+HOVER_THRUST_PARAM = "MPC_THR_HOVER"
+LIMIT_PARAMS = ("SIM_THR_MAX_N", "SIM_TAU_MAX_R", "SIM_TAU_MAX_P", "SIM_TAU_MAX_Y")
+HOVER_THRUST_RANGE = (0.05, 0.95)  # a published hover thrust outside this is not believed
+
+
+def published_param_names(output: str, thrust_model: str) -> tuple[str, ...]:
+    """The parameters whose published values set the normalization of ``output`` (see
+    :meth:`VehicleModel.with_published`)."""
+    if output == "torque":
+        return LIMIT_PARAMS
+    return (HOVER_THRUST_PARAM,) if thrust_model == "hover" else ()
 
 
 @dataclass(frozen=True)
@@ -58,6 +73,22 @@ class VehicleModel:
     def hover_thrust_normalized(self) -> float:
         """The normalized thrust of the model's weight ``m g`` (unclipped)."""
         return self.normalized_thrust(self.mass_kg * GRAVITY_M_S2)
+
+    def with_published(self, params: Mapping[str, float], output: str) -> VehicleModel:
+        """A copy normalizing ``output`` with the vehicle's published parameters: MPC_THR_HOVER for attitude output
+        (hover thrust model; believed within 0.05..0.95), SIM_THR_MAX_N and SIM_TAU_MAX_R/P/Y for torque output
+        (all four, each > 0). A value missing or not believed keeps this model's. The one rule the service over a
+        link, the offline flight and a vehicle file (``offboard.vehicles``) all normalize by."""
+        names = published_param_names(output, self.thrust_model)
+        if not names or any(n not in params for n in names):
+            return self
+        values = [float(params[n]) for n in names]
+        if output == "torque":
+            if all(math.isfinite(x) and x > 0.0 for x in values):
+                return replace(self, max_thrust_n=values[0], max_torque_nm=np.array(values[1:], dtype=float))
+            return self
+        low, high = HOVER_THRUST_RANGE
+        return replace(self, hover_thrust=values[0]) if low <= values[0] <= high else self
 
 
 @dataclass(frozen=True)
@@ -144,28 +175,6 @@ class ServiceConfig:
         return replace(self, vehicle=replace(self.vehicle, mass_kg=float(controller_mass_kg)))
 
 
-def load_vehicle(path: str | Path) -> VehicleModel:
-    """Read a vehicle file (``configs/vehicles/*.yaml``)."""
-    src = str(path)
-    root = Section(load_yaml(path), src)
-    model = root.string("thrust_model", "hover", choices=("hover", "max"))
-    vehicle = VehicleModel(
-        name=root.string("name", Path(path).stem),
-        mass_kg=root.number("mass_kg", positive=True),
-        thrust_model=model,
-        hover_thrust=root.number("hover_thrust", 0.5, min_value=0.01, max_value=1.0),
-        max_thrust_n=root.number("max_thrust_n", positive=True),
-        max_torque_nm=root.vector("max_torque_nm", 3),
-    )
-    if np.any(vehicle.max_torque_nm <= 0.0):
-        raise ConfigError(src, "max_torque_nm", "every limit must be > 0")
-    if vehicle.max_thrust_n <= vehicle.mass_kg * GRAVITY_M_S2:
-        weight_n = vehicle.mass_kg * GRAVITY_M_S2
-        raise ConfigError(src, "max_thrust_n", f"must exceed the weight m·g = {weight_n:g} N")
-    root.close()
-    return vehicle
-
-
 def _gains_path(loop: Section, base: Path) -> Path | None:
     """``loop.gains``: a gains file relative to the service file (None when absent or null)."""
     name = loop.raw("gains", None)
@@ -192,10 +201,9 @@ def load_service_config(path: str | Path) -> ServiceConfig:
     base = Path(path).parent
     root = Section(load_yaml(path), src)
     controller = root.string("controller_config", "airframe.yaml")
-    vehicle_file = root.string("vehicle", "vehicles/paper_quad.yaml")
-    vehicle_path = base / vehicle_file
-    if not vehicle_path.is_file():
-        raise root.error("vehicle", f"file not found: {vehicle_path}")
+    if root.raw("vehicle", None) is not None:
+        raise root.error("vehicle", "the service's vehicle is a vehicle file given to offboard run --vehicle "
+                                    "(configs/vehicles/*.yaml), not a key of this file")
     link = root.section("link")
     loop = root.section("loop")
     mission = root.section("mission")
@@ -204,7 +212,6 @@ def load_service_config(path: str | Path) -> ServiceConfig:
     cfg = ServiceConfig(
         source=src,
         controller_config=base / controller,
-        vehicle=load_vehicle(vehicle_path),
         system_id=link.integer("system_id", 1, min_value=1),
         component_id=link.integer("component_id", 191, min_value=0),
         target_system=link.integer("target_system", 1, min_value=1),

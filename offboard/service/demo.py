@@ -22,8 +22,8 @@ from offboard.service.config import load_service_config
 from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_service
 from offboard.service.summary import summary_lines
 
-SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "sim" / "default.yaml",
-               "torque": REPO_ROOT / "configs" / "sim" / "paper.yaml"}
+SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "vehicles" / "default.yaml",
+               "torque": REPO_ROOT / "configs" / "vehicles" / "paper.yaml"}
 # The law's configuration per demo vehicle: the rigid body flies PX4's default attitude loop (MC_*_P = 6.5/s) with
 # the service's default (configs/airframe.yaml) and the tuned position gains below; the paper's plant takes
 # torques, and flies the paper's own gains (configs/paper.yaml).
@@ -42,6 +42,7 @@ SIM_CLOCK = {"attitude": {}, "torque": {"controller_latency_s": 0.0}}
 async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[str, Any] | None = None,
                service_overrides: dict[str, Any] | None = None, mission: Path | None = None,
                vehicle: Path | None = None, controller_config: Path | None = None) -> dict[str, Any]:
+    from offboard.vehicles import service_vehicle
     from sim_bridge import Emulator, load_sim_config
 
     logs = out / "logs"
@@ -62,6 +63,7 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
         changes.update(controller_config=controller_config, gains=None)
     if lockstep:
         changes.update(LOCKSTEP_SAFETY)
+    changes["vehicle"] = service_vehicle(sim_cfg)  # as offboard run --vehicle: the file's, until the vehicle says
     changes.update(service_overrides or {})
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(**changes)
     service = build_service(cfg, logs, say, mission=mission)
@@ -111,7 +113,7 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
              controller_config: Path | None = None) -> dict[str, Any]:
     """Fly the demo into ``out``; returns the metrics written to ``out/metrics.json``.
 
-    ``vehicle``: the emulator's vehicle file (default ``configs/sim/default.yaml``, or the paper's plant for
+    ``vehicle``: the emulator's vehicle file (default ``configs/vehicles/default.yaml``, or the paper's plant for
     torque output); ``controller_config``: the law's file (e.g. what ``offboard tune`` wrote for that vehicle),
     flown with its own gains instead of the demo's tuned ones.
 

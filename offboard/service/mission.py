@@ -42,7 +42,7 @@ from offboard.references import Chain, LinearYaw, hover, join_duration_s, quinti
 from offboard.references.core import ReferenceBase
 from offboard.service.autopilot import ARDUPILOT, GUID_OPTIONS_THRUST_AS_THRUST, result_name
 from offboard.service.commands import wait_future
-from offboard.service.config import PX4_POSITION
+from offboard.service.config import PX4_POSITION, published_param_names
 from offboard.service.failsafe import RESUME_MAX_SPEED_M_S
 from offboard.service.ground import (
     GROUND_CLEARANCE_M,
@@ -98,26 +98,30 @@ class Mission:
         self._mission_start: tuple[float, float] | None = None  # (vehicle s, wall s) when the trajectory started
 
     async def _vehicle_params(self) -> None:
-        """Normalize outputs with the vehicle's own constants when it publishes them: PX4's MPC_THR_HOVER
-        (attitude output, hover thrust model) and the emulator's SIM_THR_MAX_N / SIM_TAU_MAX_R/P/Y (torque)."""
+        """Normalize outputs with the vehicle's own constants when it publishes them
+        (``VehicleModel.with_published``: MPC_THR_HOVER for attitude output, SIM_THR_MAX_N / SIM_TAU_MAX_R/P/Y for
+        torque output)."""
         svc = self.svc
         v = svc.cfg.vehicle
+        names = published_param_names(svc.cfg.output, v.thrust_model)
+        if not names:
+            return
         try:
-            if svc.cfg.output == "attitude" and v.thrust_model == "hover":
-                hover_thrust = await svc.read_param("MPC_THR_HOVER", 1.0, 1)
-                if 0.05 <= hover_thrust <= 0.95:
-                    v = dataclasses.replace(v, hover_thrust=hover_thrust)
-                    svc.say(f"hover thrust from the vehicle: MPC_THR_HOVER = {hover_thrust:.3f}")
-            elif svc.cfg.output == "torque":
-                names = ("SIM_THR_MAX_N", "SIM_TAU_MAX_R", "SIM_TAU_MAX_P", "SIM_TAU_MAX_Y")
-                values = [await svc.read_param(n, 1.0, 1) for n in names]
-                if all(x > 0.0 for x in values):
-                    v = dataclasses.replace(v, max_thrust_n=values[0], max_torque_nm=np.array(values[1:]))
-                    svc.say(f"actuator limits from the vehicle: thrust {values[0]:g} N, torques "
-                            f"{values[1]:g}, {values[2]:g}, {values[3]:g} N·m")
+            found = {n: await svc.read_param(n, 1.0, 1) for n in names}
         except ServiceError:
             svc.say(f"vehicle does not publish its limits; using {v.name} from the configuration")
-        svc.cfg = dataclasses.replace(svc.cfg, vehicle=v)
+            return
+        published = v.with_published(found, svc.cfg.output)
+        if published is v:
+            svc.say(f"vehicle publishes limits out of range ({found}); using {v.name} from the configuration")
+            return
+        if svc.cfg.output == "torque":
+            t = published.max_torque_nm
+            svc.say(f"actuator limits from the vehicle: thrust {published.max_thrust_n:g} N, torques "
+                    f"{t[0]:g}, {t[1]:g}, {t[2]:g} N·m")
+        else:
+            svc.say(f"hover thrust from the vehicle: MPC_THR_HOVER = {published.hover_thrust:.3f}")
+        svc.cfg = dataclasses.replace(svc.cfg, vehicle=published)
         svc.failsafe.cfg = svc.cfg
 
     async def _ground_params(self) -> None:

@@ -14,7 +14,7 @@ from offboard.evaluation.scenario import start_offset_m, vehicle_overrides
 from sim_bridge.config import load_sim_config
 
 REPO = Path(__file__).resolve().parents[2]
-VEHICLE = REPO / "configs" / "sim" / "default.yaml"
+VEHICLE = REPO / "configs" / "vehicles" / "default.yaml"
 
 
 def write_campaign(tmp_path: Path, body: str, mission_text: str = "reference: {}\n") -> Path:

@@ -24,25 +24,21 @@ pytestmark = pytest.mark.sitl
 
 REPO = Path(__file__).resolve().parents[2]
 SHORT_MOVE = Path(__file__).resolve().parent / "data" / "short_move.yaml"
-# (emulator vehicle file, `offboard tune` description): 30 g, 1 kg, 2 kg
-VEHICLES = {
-    "micro-30g": ("micro_30g.yaml", "micro_30g_tune.yaml"),
-    "paper-1kg": ("paper.yaml", "paper_1kg_tune.yaml"),
-    "x500-2kg": ("x500_2kg.yaml", "x500_2kg_tune.yaml"),
-}
+# the vehicle files (the emulator flies them, `offboard tune` designs for them): 30 g, 1 kg, 2 kg
+VEHICLES = {"micro-30g": "micro_30g.yaml", "paper-1kg": "paper.yaml", "x500-2kg": "x500_2kg.yaml"}
 CONTROLLERS = ("nab", "se3-integral", "px4-position")
 
 
 def _campaign(tmp_path: Path, vehicle: str) -> Path:
     """A campaign of the three controllers on ``vehicle``, the law's file written by ``offboard tune`` for it
     (its controller section on configs/airframe.yaml's plant and trajectory sections)."""
-    sim, description = VEHICLES[vehicle]
+    sim = VEHICLES[vehicle]
     tuned = tmp_path / "tuned.yaml"
-    tune(REPO / "configs" / "vehicles" / description, tuned, output="attitude")
+    tune(REPO / "configs" / "vehicles" / sim, tuned, output="attitude")
     law_file = load_yaml(REPO / "configs" / "airframe.yaml")
     law_file["controller"] = load_yaml(tuned)["controller"]
     (tmp_path / "law.yaml").write_text(yaml.safe_dump(law_file))
-    campaign = {"campaign": {"vehicle": str(REPO / "configs" / "sim" / sim), "controller_config": "law.yaml",
+    campaign = {"campaign": {"vehicle": str(REPO / "configs" / "vehicles" / sim), "controller_config": "law.yaml",
                              "controllers": list(CONTROLLERS), "missions": [str(SHORT_MOVE)], "seeds": 1,
                              "hold_s": 1.0}}
     path = tmp_path / "campaign.yaml"

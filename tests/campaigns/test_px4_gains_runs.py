@@ -21,7 +21,7 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 def _spec(tmp_path: Path, gains: Path | None, name: str):
-    campaign = {"vehicle": str(REPO / "configs" / "sim" / "default.yaml"),
+    campaign = {"vehicle": str(REPO / "configs" / "vehicles" / "default.yaml"),
                 "controller_config": str(REPO / "configs" / "airframe.yaml"),
                 "controllers": ["px4-position"], "missions": [str(DATA / "short_move.yaml")], "seeds": 1,
                 "hold_s": 1.0}

@@ -129,7 +129,7 @@ def fly(tmp_path: Path, run_args: Sequence[object], *, sim_args: Sequence[object
     run_port, sim_port = free_udp_port(), free_udp_port()
     (tmp_path / "sim_port").write_text(str(sim_port))
     log_dir, tlog = tmp_path / "logs", tmp_path / "emulator.tlog"
-    sim_cmd: list[object] = ["sim", "--lockstep", "--config", sim_config, "--tlog", tlog, *sim_args]
+    sim_cmd: list[object] = ["sim", "--lockstep", "--vehicle", sim_config, "--tlog", tlog, *sim_args]
     if link == "udp":
         sim_cmd += ["--udp-out", f"127.0.0.1:{run_port}", "--udp-in", f"127.0.0.1:{sim_port}"]
         link_args: list[object] = ["--udp", f"127.0.0.1:{run_port}"]
@@ -334,8 +334,8 @@ def compiled_kernels(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]
     script = ("from offboard.config import load_config; from offboard.service.runner import controller_factory;"
               f"controller_factory(load_config({str(SCENARIO_YAML)!r}))")
     subprocess.run([sys.executable, "-c", script], check=True, timeout=600, capture_output=True)
-    for cfg in (SIM_YAML, REPO / "configs" / "sim" / "paper.yaml"):
-        proc = offboard("sim", "--lockstep", "--config", cfg, "--udp-in", "127.0.0.1:0", "--duration", "0.05",
+    for cfg in (SIM_YAML, REPO / "configs" / "vehicles" / "paper.yaml"):
+        proc = offboard("sim", "--lockstep", "--vehicle", cfg, "--udp-in", "127.0.0.1:0", "--duration", "0.05",
                         "--tlog", tmp / "warm.tlog", timeout_s=600)
         assert proc.returncode == 0, proc.stderr
     yield

@@ -111,7 +111,7 @@ def test_demo_realtime_paces_the_vehicle_by_the_wall_clock(tmp_path) -> None:
 def test_sim_duration_stops_by_itself_and_verbose_logs_at_info(tmp_path) -> None:
     """``--duration S`` (with --lockstep --config --udp-in -v --tlog): it stops after S simulated seconds."""
     tlog = tmp_path / "sim.tlog"
-    proc = offboard("sim", "--lockstep", "--config", SIM_YAML, "--udp-in", "127.0.0.1:0", "--duration", "0.2",
+    proc = offboard("sim", "--lockstep", "--vehicle", SIM_YAML, "--udp-in", "127.0.0.1:0", "--duration", "0.2",
                     "-v", "--tlog", tlog, timeout_s=FLIGHT_TIMEOUT_S)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("offboard sim: lockstep ")  # the emulator's clock, as it runs
@@ -130,7 +130,7 @@ def test_sim_realtime_with_speed_paces_by_the_wall_clock(tmp_path) -> None:
     """``--realtime --speed 0.25`` over a config in lockstep mode with a 1 ms step timeout: at a quarter of real
     time, 0.5 simulated seconds take at least 2 s of wall time (lockstep with that timeout: a fraction of it)."""
     cfg = sim_config(tmp_path, clock={"mode": "lockstep", "lockstep_timeout_s": 0.001})
-    sim = Process(["sim", "--realtime", "--speed", "0.25", "--config", cfg, "--udp-in", "127.0.0.1:0",
+    sim = Process(["sim", "--realtime", "--speed", "0.25", "--vehicle", cfg, "--udp-in", "127.0.0.1:0",
                    "--duration", "0.5"], tmp_path, "sim")
     try:
         assert sim.wait_for_output("Ctrl-C stops", FLIGHT_TIMEOUT_S), sim.stderr
@@ -145,7 +145,7 @@ def test_sim_realtime_with_speed_paces_by_the_wall_clock(tmp_path) -> None:
 
 def test_sim_airborne_starts_armed_and_hovering_at_the_altitude(tmp_path) -> None:
     tlog = tmp_path / "sim.tlog"
-    proc = offboard("sim", "--lockstep", "--config", SIM_YAML, "--airborne", "5", "--udp-in", "127.0.0.1:0",
+    proc = offboard("sim", "--lockstep", "--vehicle", SIM_YAML, "--airborne", "5", "--udp-in", "127.0.0.1:0",
                     "--duration", "0.2", "--tlog", tlog, timeout_s=FLIGHT_TIMEOUT_S)
     assert proc.returncode == 0, proc.stderr
     v = vehicle_log(tlog)

@@ -36,6 +36,7 @@ FLAG_TESTS: dict[str, str] = {
     "run --serial": RUN + "test_run_over_a_serial_port",
     "run --config": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "run --controller-config": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
+    "run --vehicle": TUNE + "test_offboard_run_flies_the_tuned_30_g_vehicle_against_offboard_sim_within_2_cm",
     "run --mode": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --output": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "run --rate": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
@@ -67,7 +68,7 @@ FLAG_TESTS: dict[str, str] = {
     "demo --controller-config": GROUND + "test_demo_flies_an_airframe_with_the_law_offboard_tune_wrote_for_it",
     # offboard sim
     "sim --help": HELP,
-    "sim --config": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
+    "sim --vehicle": RUN + "test_run_torque_faithful_target_system_2_controller_config_and_end_hold",
     "sim --udp-out": RUN + "test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_landed_and_disarmed",
     "sim --udp-in": RUN + "test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed_vehicle",
     "sim --lockstep": CMD + "test_sim_duration_stops_by_itself_and_verbose_logs_at_info",
@@ -99,6 +100,7 @@ FLAG_TESTS: dict[str, str] = {
     "check CONFIG": CHECK + "test_check_prints_the_margins_the_poles_of_each_loop_and_an_ok_verdict",
     "check --output": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
     "check --inner-bandwidth": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
+    "check --vehicle": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",
     # offboard tune
     "tune --help": TUNE + "test_tune_help_names_the_vehicle_and_its_options",
     "tune VEHICLE": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",

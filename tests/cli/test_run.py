@@ -86,7 +86,7 @@ def test_run_with_arm_and_end_land_flies_the_config_and_leaves_the_vehicle_lande
 def test_run_without_arm_waits_for_the_pilot_and_never_arms(tmp_path) -> None:
     """No --arm: the service streams and waits; the vehicle stays disarmed until Ctrl-C (bounded)."""
     sim_port, run_port = free_udp_port(), free_udp_port()
-    sim = Process(["sim", "--lockstep", "--config", sim_config(tmp_path),
+    sim = Process(["sim", "--lockstep", "--vehicle", sim_config(tmp_path),
                    "--udp-out", f"127.0.0.1:{run_port}", "--udp-in", f"127.0.0.1:{sim_port}",
                    "--tlog", tmp_path / "emulator.tlog"], tmp_path, "sim")
     run = None
@@ -129,7 +129,7 @@ def test_run_rate_caps_the_control_rate_and_udp_out_and_signing_key_fly_a_signed
 
 def test_run_torque_faithful_target_system_2_controller_config_and_end_hold(tmp_path) -> None:
     """--output torque, --mode faithful, --target-system 2, --controller-config, --end hold."""
-    sim_cfg = sim_config(tmp_path, base=REPO / "configs" / "sim" / "paper.yaml",
+    sim_cfg = sim_config(tmp_path, base=REPO / "configs" / "vehicles" / "paper.yaml",
                          vehicle={"system_id": 2, "estimator_init_s": 0.0})
     leg = scenario_config(tmp_path, "leg.yaml", trajectory={"end_m": [0.5, -0.5, 0.8], "tf_s": 2.0},
                           controller={"K_r1": 15.0, "K_i1": 5.0}, simulation={"duration_s": 2.0})
@@ -279,7 +279,7 @@ def test_run_flies_the_controller_file_offboard_tune_writes_as_it_is(tmp_path) -
     """`offboard tune V --out C`, then `offboard run --controller-config C`: the file has only a controller section
     (the plant is the one it is told, the trajectory the mission's)."""
     tuned = tmp_path / "tuned.yaml"
-    written = offboard("tune", REPO / "configs" / "vehicles" / "paper_1kg_tune.yaml", "--out", tuned)
+    written = offboard("tune", REPO / "configs" / "vehicles" / "paper.yaml", "--out", tuned)
     assert written.returncode == 0, written.stderr
     mission = REPO / "tests" / "campaigns" / "data" / "short_move.yaml"
     f = fly(tmp_path, ["--arm", "--end", "land", "--controller-config", tuned, "--mission", mission])

@@ -45,7 +45,7 @@ async def fly(controller: str = "nab", output: str = "attitude") -> dict[str, ob
     cfg = load_service_config(CLI_DATA / "service.yaml").with_overrides(arm=True, controller=controller,
                                                                           output=output)
     if output == "torque":
-        sim = load_sim_config(REPO / "configs" / "sim" / "paper.yaml", overrides={
+        sim = load_sim_config(REPO / "configs" / "vehicles" / "paper.yaml", overrides={
             "clock": {"controller_latency_s": 0.0}})
     else:
         sim = load_sim_config(CLI_DATA / "sim.yaml")

@@ -14,8 +14,9 @@ from offboard.config import load_controller_config
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
 from offboard.missions import load_mission
-from offboard.service.config import load_service_config, load_vehicle
+from offboard.service.config import load_service_config
 from offboard.tune import tune
+from offboard.vehicles import load_vehicle_file, service_vehicle
 
 ROOT = Path(__file__).resolve().parents[2]
 VEHICLES = {"micro_30g": (0.03, [1.43e-5, 1.43e-5, 2.89e-5]), "x500_2kg": (2.0, [0.0217, 0.0217, 0.040])}
@@ -25,7 +26,7 @@ def _flight(tmp_path: Path, vehicle: str, output: str, frozen: bool, inputs: str
             offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> float:
     path = tmp_path / f"{vehicle}_{output}.yaml"
     if not path.exists():
-        tune(ROOT / "configs" / "vehicles" / f"{vehicle}_tune.yaml", path, output)
+        tune(ROOT / "configs" / "vehicles" / f"{vehicle}.yaml", path, output)
     data = yaml.safe_load(path.read_text())
     data["controller"]["network_inputs"]["position"] = inputs
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(data))
@@ -35,9 +36,9 @@ def _flight(tmp_path: Path, vehicle: str, output: str, frozen: bool, inputs: str
     wind_and_mass = {"plant": {"wind": {"constant_ned_m_s": [2.0, 0.0, 0.0]}, "rigid_body": {"mass_kg": 1.2 * mass},
                                "told": {"mass_kg": mass, "inertia_kg_m2": inertia}}}
     svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        vehicle=load_vehicle(ROOT / "configs" / "vehicles" / f"{vehicle}.yaml"))
+        vehicle=service_vehicle(load_vehicle_file(ROOT / "configs" / "vehicles" / f"{vehicle}.yaml")))
     controller = FrozenNetworks(law, reference) if frozen else NeuroAdaptiveBackstepping(law, reference)
-    m = fly(controller, reference, sim_config=ROOT / "configs" / "sim" / f"{vehicle}.yaml",
+    m = fly(controller, reference, sim_config=ROOT / "configs" / "vehicles" / f"{vehicle}.yaml",
             sim_overrides=wind_and_mass, output=output, hold_s=2.0, service_config=svc).metrics()
     assert m["ok"], m["failure"]
     return float(m["rms_m"])

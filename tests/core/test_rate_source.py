@@ -25,8 +25,9 @@ from offboard.control.law import (
 )
 from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
 from offboard.missions import load_mission
-from offboard.service.config import load_service_config, load_vehicle
+from offboard.service.config import load_service_config
 from offboard.tune import tune
+from offboard.vehicles import load_vehicle_file, service_vehicle
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def _tuned(tmp_path: Path, rate_source: str, output: str = "torque", vehicle: str = "x500_2kg"):
     path = tmp_path / f"{vehicle}_{output}.yaml"
     if not path.exists():
-        tune(ROOT / "configs" / "vehicles" / f"{vehicle}_tune.yaml", path, output)
+        tune(ROOT / "configs" / "vehicles" / f"{vehicle}.yaml", path, output)
     data = yaml.safe_load(path.read_text())
     data["controller"]["rate_source"] = rate_source
     out = tmp_path / f"{rate_source}.yaml"
@@ -114,9 +115,9 @@ def test_under_wind_and_mass_error_the_observer_removes_the_bias_of_the_desired_
     ctrl = _tuned(tmp_path, rate_source)
     reference, _ = load_mission(ROOT / "configs" / "missions" / "figure8.yaml")
     svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        vehicle=load_vehicle(ROOT / "configs" / "vehicles" / "x500_2kg.yaml"))
+        vehicle=service_vehicle(load_vehicle_file(ROOT / "configs" / "vehicles" / "x500_2kg.yaml")))
     rec = _Recorder(NeuroAdaptiveBackstepping(ctrl.law, reference))
-    m = fly(rec, reference, sim_config=ROOT / "configs" / "sim" / "x500_2kg.yaml", sim_overrides=WIND_AND_MASS,
+    m = fly(rec, reference, sim_config=ROOT / "configs" / "vehicles" / "x500_2kg.yaml", sim_overrides=WIND_AND_MASS,
             output="torque", hold_s=2.0, service_config=svc).metrics()
     assert m["ok"], m["failure"]
     rows = np.array(rec.rows)

@@ -1,4 +1,4 @@
-"""``offboard tune``: gains from a vehicle description, their hover poles where asked, Theorem 1, the learning rates
+"""``offboard tune``: gains from a vehicle file, their hover poles where asked, Theorem 1, the learning rates
 normalized by mass and inertia, the written file accepted by ``offboard check``, and each vehicle flown with them."""
 
 from __future__ import annotations
@@ -17,13 +17,14 @@ from offboard.config import load_controller_config, network_scales
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
 from offboard.missions import load_mission
-from offboard.service.config import load_service_config, load_vehicle
+from offboard.service.config import load_service_config
 from offboard.tune import ENVELOPE_MAX_TILT_RAD, SEPARATION, BandwidthError, design, load_vehicle_description, tune
+from offboard.vehicles import load_vehicle_file, service_vehicle
 
 ROOT = Path(__file__).resolve().parents[2]
 VEHICLES = ROOT / "configs" / "vehicles"
 OFFBOARD = str(Path(sys.executable).with_name("offboard"))
-NAMES = ("paper_1kg", "micro_30g", "x500_2kg")
+NAMES = ("paper", "micro_30g", "x500_2kg")
 
 
 def offboard(*args: object) -> subprocess.CompletedProcess[str]:
@@ -31,7 +32,7 @@ def offboard(*args: object) -> subprocess.CompletedProcess[str]:
 
 
 def description(name: str) -> Path:
-    return VEHICLES / f"{name}_tune.yaml"
+    return VEHICLES / f"{name}.yaml"
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -94,6 +95,12 @@ def test_offboard_tune_writes_a_config_offboard_check_accepts(tmp_path, name):
     for output in ("attitude", "torque"):
         c = offboard("check", out, "--output", output)
         assert c.returncode == 0, c.stdout + c.stderr
+    # checked against the vehicle file's own attitude loop, as the written file says
+    assert f"--vehicle {description(name)}" in text
+    c = offboard("check", out, "--output", "attitude", "--vehicle", description(name))
+    assert c.returncode == 0 and f"6.5 rad/s (MC_ROLL_P, MC_PITCH_P of {description(name)})" in c.stdout, c.stderr
+    both = _one_line(offboard("check", out, "--vehicle", description(name), "--inner-bandwidth", "5"))
+    assert "--inner-bandwidth and --vehicle" in both
 
 
 def test_tune_help_names_the_vehicle_and_its_options():
@@ -124,21 +131,38 @@ def test_tune_refuses_bad_input_in_one_line_naming_the_key(tmp_path):
     zero = _one_line(offboard("tune", description("micro_30g"), "--bandwidth", "0", "--out", tmp_path / "c.yaml"))
     assert "--bandwidth" in zero and "> 0" in zero
     bad = tmp_path / "v.yaml"
-    bad.write_text("mass_kg: 0.03\ninertia_kg_m2: [1, 1]\nattitude_bandwidth_rad_s: 6.5\n")
-    assert "inertia_kg_m2" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
-    bad.write_text("mass_kg: -1\ninertia_kg_m2: 1e-5\nattitude_bandwidth_rad_s: 6.5\n")
-    assert "mass_kg: must be > 0" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
-    bad.write_text("mass_kg: 1\ninertia_kg_m2: 1e-2\nattitude_bandwith_rad_s: 6.5\n")
-    assert "attitude_bandwith_rad_s: unknown key" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
-    bad.write_text("mass_kg: 1\ninertia_kg_m2: 1e-2\nattitude_bandwidth_rad_s: 6.5\n")
-    missing = _one_line(offboard("tune", bad, "--output", "torque", "--out", tmp_path / "c.yaml"))
-    assert "motor_time_constant_s: missing" in missing
-    bad.write_text("mass_kg: 1\ninertia_kg_m2: 1e-2\nattitude_bandwidth_rad_s: 6.5\nposition_bandwidth_rad_s: 9\n")
-    assert "position_bandwidth_rad_s: 9 rad/s is faster" in _one_line(offboard("tune", bad, "--out",
-                                                                              tmp_path / "c.yaml"))
+    bad.write_text("plant:\n  rigid_body:\n    mass_kg: 1.5\n    inertia_kg_m2: [1, 1]\n")
+    assert "plant.rigid_body.inertia_kg_m2" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
+    bad.write_text("plant:\n  rigid_body:\n    mass_kg: -1\n")
+    assert "plant.rigid_body.mass_kg: must be > 0" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
+    bad.write_text("plant:\n  rigid_body:\n    mass_kgs: 1.5\n")
+    assert "plant.rigid_body.mass_kgs: unknown key" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
+    bad.write_text("vehicle:\n  params:\n    MC_ROLL_P: 99\n")
+    assert "MC_ROLL_P" in _one_line(offboard("tune", bad, "--out", tmp_path / "c.yaml"))
     assert "--out" in _one_line(offboard("tune", description("micro_30g"), "--out", tmp_path / "no" / "c.yaml"))
     assert "file not found" in _one_line(offboard("tune", tmp_path / "none.yaml", "--out", tmp_path / "c.yaml"))
     assert not (tmp_path / "c.yaml").exists()
+
+
+def test_tune_takes_the_told_mass_the_attitude_loop_and_the_estimator_of_the_vehicle_file(tmp_path):
+    # configs/vehicles/default.yaml: 1.65 kg flown, 1.5 kg told; estimator 100 Hz, 10 ms late
+    v = load_vehicle_description(VEHICLES / "default.yaml")
+    assert v.mass_kg == 1.5 and v.inertia_kg_m2[0, 0] == 0.029 and v.name == "quad-1.5kg"
+    assert v.attitude_bandwidth_rad_s == 6.5 and v.motor_time_constant_s == 0.02
+    assert v.control_rate_hz == 100.0 and v.state_delay_s == 0.01
+    slow = tmp_path / "slow.yaml"
+    slow.write_text(yaml.safe_dump({"vehicle": {"params": {"MC_ROLL_P": 8.0, "MC_PITCH_P": 4.5}},
+                                    "estimator": {"rate_hz": 50.0}}))
+    s = load_vehicle_description(slow)
+    assert s.attitude_bandwidth_rad_s == 4.5 and s.control_rate_hz == 50.0
+    assert design(s).position_bandwidth_rad_s == pytest.approx(4.5 / 3)
+    tune(slow, tmp_path / "c.yaml")
+    text = (tmp_path / "c.yaml").read_text()
+    assert "attitude loop first order at 4.5 rad/s" in text and "the law at 50 Hz" in text
+    assert f"--vehicle {slow}" in text
+    # the paper's plant: its mass and inertia, its step as the motors' lag
+    p = load_vehicle_description(VEHICLES / "paper.yaml")
+    assert p.mass_kg == 1.0 and p.inertia_kg_m2[0, 0] == 5.0 and p.motor_time_constant_s == 0.01
 
 
 def test_the_vehicle_file_bandwidth_is_used_and_a_faster_argument_is_refused():
@@ -152,25 +176,23 @@ def test_the_vehicle_file_bandwidth_is_used_and_a_faster_argument_is_refused():
 # Flown offline on each vehicle's emulator (no wind, told the true mass), figure-eight, tuned gains. Measured RMS,
 # attitude output: paper 1 kg (the paper's plant) 0.24 cm, 30 g 0.15 cm, 2 kg 0.14 cm (max 0.52, 0.31, 0.32 cm);
 # torque output: paper 1 kg 0.018 cm (max 0.04 cm), 30 g 0.08 cm, 2 kg 0.12 cm (max 0.12, 0.17 cm).
-FLIGHTS = [("paper_1kg", "paper", "paper_quad", "attitude", 0.0075),
-           ("micro_30g", "micro_30g", "micro_30g", "attitude", 0.0045),
-           ("x500_2kg", "x500_2kg", "x500_2kg", "attitude", 0.0045),
-           ("paper_1kg", "paper", "paper_quad", "torque", 0.0006),
-           ("micro_30g", "micro_30g", "micro_30g", "torque", 0.0025),
-           ("x500_2kg", "x500_2kg", "x500_2kg", "torque", 0.0035)]
+FLIGHTS = [("paper", "attitude", 0.0075),
+           ("micro_30g", "attitude", 0.0045),
+           ("x500_2kg", "attitude", 0.0045),
+           ("paper", "torque", 0.0006),
+           ("micro_30g", "torque", 0.0025),
+           ("x500_2kg", "torque", 0.0035)]
 
 
-@pytest.mark.parametrize("name, sim, service_vehicle, output, rms_bound_m", FLIGHTS)
-def test_each_tuned_vehicle_tracks_the_figure_eight_within_2_cm_on_its_emulator(tmp_path, name, sim, service_vehicle,
-                                                                              output, rms_bound_m):
+@pytest.mark.parametrize("name, output, rms_bound_m", FLIGHTS)
+def test_each_tuned_vehicle_tracks_the_figure_eight_within_2_cm_on_its_emulator(tmp_path, name, output, rms_bound_m):
     tune(description(name), tmp_path / "c.yaml", output)
     ctrl = load_controller_config(tmp_path / "c.yaml", output=output)
     reference, _ = load_mission(ROOT / "configs" / "missions" / "figure8.yaml")
     svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        vehicle=load_vehicle(VEHICLES / f"{service_vehicle}.yaml"))
-    m = fly(NeuroAdaptiveBackstepping(ctrl.law, reference), reference,
-            sim_config=ROOT / "configs" / "sim" / f"{sim}.yaml", output=output, hold_s=2.0,
-            service_config=svc).metrics()
+        vehicle=service_vehicle(load_vehicle_file(description(name))))
+    m = fly(NeuroAdaptiveBackstepping(ctrl.law, reference), reference, sim_config=description(name), output=output,
+            hold_s=2.0, service_config=svc).metrics()
     print(f"{name} {output}: RMS {m['rms_m'] * 100:.3f} cm, max {m['max_error_m'] * 100:.3f} cm")
     assert m["ok"], m["failure"]
     assert m["rms_m"] < rms_bound_m < 0.02
@@ -178,28 +200,21 @@ def test_each_tuned_vehicle_tracks_the_figure_eight_within_2_cm_on_its_emulator(
 
 
 def test_offboard_run_flies_the_tuned_30_g_vehicle_against_offboard_sim_within_2_cm(tmp_path):
-    # the console scripts: `offboard tune`, then `offboard run --mission figure8 --arm` against `offboard sim
-    # --lockstep --config configs/sim/micro_30g.yaml`, the service told the 30 g vehicle
-    # (configs/vehicles/micro_30g.yaml). Measured: RMS 0.22 cm, max 0.57 cm (the climb to the start included).
+    # the console scripts, one vehicle file: `offboard tune V`, then `offboard run --vehicle V --controller-config
+    # tuned --mission figure8 --arm` against `offboard sim --lockstep --vehicle V`.
+    # Measured: RMS 0.22 cm, max 0.57 cm (the climb to the start included).
     from tests.cli.conftest import SERVICE_YAML
     from tests.cli.conftest import fly as fly_against_sim
 
+    vehicle = VEHICLES / "micro_30g.yaml"
     tuned = tmp_path / "micro_30g.yaml"
-    assert offboard("tune", description("micro_30g"), "--out", tuned).returncode == 0
+    assert offboard("tune", vehicle, "--out", tuned).returncode == 0
     mission = ROOT / "configs" / "missions" / "figure8.yaml"
-    # `offboard run` reads a scenario file: the tuned controller: section with the reference, a plant and a
-    # simulation section beside it (only the controller and the reference are flown)
-    scenario = {"controller": yaml.safe_load(tuned.read_text())["controller"],
-                "plant": {"mass_kg": 0.03, "gravity_m_s2": 9.81, "sigma_kg_m2": [1.43e-5, 1.43e-5, 2.89e-5]},
-                "reference": yaml.safe_load(mission.read_text())["reference"],
-                "simulation": {"duration_s": 30.0, "dt_s": 0.01}}
-    (tmp_path / "scenario.yaml").write_text(yaml.safe_dump(scenario))
     service = yaml.safe_load(SERVICE_YAML.read_text())
-    service.update(controller_config=str(tmp_path / "scenario.yaml"), vehicle=str(VEHICLES / "micro_30g.yaml"))
     service["mission"]["trajectory_start"] = "config"
     (tmp_path / "service.yaml").write_text(yaml.safe_dump(service))
-    f = fly_against_sim(tmp_path, ["--arm", "--mission", mission],
-                        sim_config=ROOT / "configs" / "sim" / "micro_30g.yaml", config=tmp_path / "service.yaml",
+    f = fly_against_sim(tmp_path, ["--arm", "--mission", mission, "--controller-config", tuned,
+                                   "--vehicle", vehicle], sim_config=vehicle, config=tmp_path / "service.yaml",
                         timeout_s=300.0)
     assert f.run.returncode == 0, f.output
     assert "flight complete" in f.output

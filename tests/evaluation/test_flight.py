@@ -16,7 +16,7 @@ from offboard.evaluation.flight import fly
 ROOT = Path(__file__).resolve().parents[2]
 AIRFRAME = ROOT / "configs" / "airframe.yaml"
 PAPER = ROOT / "configs" / "paper.yaml"
-SIM = ROOT / "configs" / "sim"
+SIM = ROOT / "configs" / "vehicles"
 
 
 @pytest.fixture(scope="module")

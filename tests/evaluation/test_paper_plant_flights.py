@@ -1,4 +1,4 @@
-"""Offline flights on the paper's plant (``configs/sim/paper.yaml``): pinned metrics.
+"""Offline flights on the paper's plant (``configs/vehicles/paper.yaml``): pinned metrics.
 
 The metrics of ``paper_plant_pinned.json`` were measured with the offline flight as it stood before its speed work
 (the Python loop over ``sim_bridge.vehicle.Vehicle`` and the service's step); a faster flight must give the same
@@ -33,7 +33,7 @@ from offboard.references import MinimumJerk
 from offboard.service.config import load_service_config
 
 ROOT = Path(__file__).resolve().parents[2]
-SIM = ROOT / "configs" / "sim" / "paper.yaml"
+SIM = ROOT / "configs" / "vehicles" / "paper.yaml"
 PINNED = json.loads((Path(__file__).parent / "paper_plant_pinned.json").read_text())
 REFERENCE_TAKEOFF = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(takeoff="reference")
 NOISE = {"sensors": {"seed": 3, "position_m": 0.005, "velocity_m_s": 0.01, "attitude_rad": 0.0005,

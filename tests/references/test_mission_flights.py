@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[2]
 SERVICE = Path(__file__).resolve().parent / "data" / "service.yaml"
 
 
-# measured (tests/cli/data/scenario.yaml's gains, paper_quad, lockstep): figure8 RMS 2.2 cm and at most 4.9 cm;
+# measured (tests/cli/data/scenario.yaml's gains, the paper's vehicle, lockstep): figure8 RMS 2.2 cm and at most 4.9 cm;
 # square 1.7 cm and 4.9 cm. Bounds about 3x.
 @pytest.mark.parametrize("mission, rms_bound_m, north_span_m", [("figure8", 0.065, 6.0), ("square", 0.05, 4.0)])
 def test_run_mission_flies_the_missions_reference_against_the_emulator(tmp_path: Path, mission: str,

@@ -7,7 +7,7 @@ import pytest
 
 from offboard.config import load_config
 from offboard.configtools import ConfigError
-from offboard.service.config import load_service_config
+from offboard.service.config import VehicleModel, load_service_config
 from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT
 
 
@@ -18,20 +18,36 @@ def test_shipped_service_config_loads() -> None:
 
 
 def test_unknown_key_is_a_one_line_error(tmp_path: Path) -> None:
-    (tmp_path / "vehicles").mkdir()
-    (tmp_path / "vehicles" / "v.yaml").write_text("mass_kg: 1\nmax_thrust_n: 20\nmax_torque_nm: [1, 1, 1]\n")
     p = tmp_path / "s.yaml"
-    p.write_text("vehicle: vehicles/v.yaml\nloop:\n  max_rate: 100\n")
+    p.write_text("loop:\n  max_rate: 100\n")
     with pytest.raises(ConfigError) as info:
         load_service_config(p)
     assert str(info.value).startswith(f"{p}: loop.max_rate: unknown key")
 
 
-def test_vehicle_that_cannot_hover_is_rejected(tmp_path: Path) -> None:
-    (tmp_path / "v.yaml").write_text("mass_kg: 3\nmax_thrust_n: 20\nmax_torque_nm: [1, 1, 1]\n")
-    (tmp_path / "s.yaml").write_text("vehicle: v.yaml\n")
-    with pytest.raises(ConfigError, match="max_thrust_n: must exceed the weight"):
+def test_a_vehicle_key_points_to_the_run_flag_in_one_line(tmp_path: Path) -> None:
+    (tmp_path / "s.yaml").write_text("vehicle: vehicles/v.yaml\n")
+    with pytest.raises(ConfigError, match="vehicle: the service's vehicle is a vehicle file given to offboard run "
+                                          "--vehicle") as info:
         load_service_config(tmp_path / "s.yaml")
+    assert "\n" not in str(info.value)
+
+
+def test_published_parameters_set_the_normalization_of_each_output_and_nothing_else() -> None:
+    v = VehicleModel(mass_kg=2.0, max_thrust_n=40.0)
+    published = {"MPC_THR_HOVER": 0.62, "SIM_THR_MAX_N": 31.0, "SIM_TAU_MAX_R": 1.0, "SIM_TAU_MAX_P": 1.1,
+                 "SIM_TAU_MAX_Y": 0.3}
+    att = v.with_published(published, "attitude")
+    assert att.hover_thrust == 0.62 and att.max_thrust_n == 40.0 and att.mass_kg == 2.0
+    tq = v.with_published(published, "torque")
+    assert tq.hover_thrust == 0.5 and tq.max_thrust_n == 31.0 and list(tq.max_torque_nm) == [1.0, 1.1, 0.3]
+    # not believed, or missing: this model's own
+    assert v.with_published({"MPC_THR_HOVER": 0.99}, "attitude") is v
+    assert v.with_published({"SIM_THR_MAX_N": 31.0}, "torque") is v
+    assert v.with_published({**published, "SIM_TAU_MAX_Y": 0.0}, "torque") is v
+    # the max thrust model reads no hover thrust
+    m = VehicleModel(thrust_model="max")
+    assert m.with_published(published, "attitude") is m
 
 
 def _position_poles_rad_s(path: Path) -> np.ndarray:

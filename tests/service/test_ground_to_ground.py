@@ -28,8 +28,9 @@ from tests.service.emulated_run import fly as fly_run
 pytestmark = pytest.mark.sitl
 
 MISSIONS = REPO_ROOT / "configs" / "missions"
+HERE = Path(__file__).resolve().parent
 GAINS = load_gains(REPO_ROOT / "configs" / "baselines" / "gains.yaml")
-DEFAULT_VEHICLE = REPO_ROOT / "configs" / "sim" / "default.yaml"
+DEFAULT_VEHICLE = REPO_ROOT / "configs" / "vehicles" / "default.yaml"
 
 
 def _demo(tmp_path: Path, *flags: str) -> tuple[dict, str]:
@@ -68,16 +69,34 @@ def test_demo_figure_eight_the_law_is_not_worse_than_se3_with_an_integral(tmp_pa
 
 
 def test_demo_flies_an_airframe_with_the_law_offboard_tune_wrote_for_it(tmp_path) -> None:
-    """`offboard tune` for the 2 kg X500-like vehicle, then `offboard demo --vehicle --controller-config` along the
-    figure-eight, ground to ground: the law told the vehicle's mass flies it (measured 1.5 mm RMS, 1.7 cm max)."""
+    """`offboard tune` for the 2 kg X500-like vehicle file, then `offboard demo --vehicle --controller-config` with the
+    same file along the figure-eight, ground to ground: the law told the vehicle's mass flies it (measured 1.5 mm
+    RMS, 1.7 cm max)."""
+    vehicle = REPO_ROOT / "configs" / "vehicles" / "x500_2kg.yaml"
     tuned = tmp_path / "x500.yaml"
-    written = offboard("tune", REPO_ROOT / "configs" / "vehicles" / "x500_2kg_tune.yaml", "--out", tuned)
+    written = offboard("tune", vehicle, "--out", tuned)
     assert written.returncode == 0, written.stderr
-    m, out = _demo(tmp_path, "--vehicle", str(REPO_ROOT / "configs" / "sim" / "x500_2kg.yaml"),
-                   "--controller-config", str(tuned), "--mission", str(MISSIONS / "figure8.yaml"))
+    m, out = _demo(tmp_path, "--vehicle", str(vehicle), "--controller-config", str(tuned),
+                   "--mission", str(MISSIONS / "figure8.yaml"))
     assert m["ok"] and not m["armed_at_end"], m["message"]
     assert "x500_2kg.yaml" in out and str(tuned) in out
     assert m["true"]["mission"]["rms_m"] < 0.01 and m["true"]["flight"]["max_error_m"] < 0.06
+
+
+def test_a_new_airframe_in_one_file_flies_the_figure_eight_within_2_cm_with_the_gains_tune_writes(tmp_path) -> None:
+    """A 1.5 kg quadrotor of its own (tests/service/data/own_quad_1500g.yaml: wind and gusts, sensor noise, the
+    estimator 10 ms late, the motors' thrust curve): `offboard tune FILE`, then `offboard demo --vehicle FILE
+    --controller-config` along the figure-eight, ground to ground. Measured: 7.1 mm RMS, 1.6 cm max."""
+    vehicle = HERE / "data" / "own_quad_1500g.yaml"
+    tuned = tmp_path / "own.yaml"
+    written = offboard("tune", vehicle, "--out", tuned)
+    assert written.returncode == 0, written.stderr
+    assert "for my-quad-1.5kg (m = 1.5 kg)" in tuned.read_text()
+    m, _ = _demo(tmp_path, "--vehicle", str(vehicle), "--controller-config", str(tuned),
+                 "--mission", str(MISSIONS / "figure8.yaml"))
+    print(f"own 1.5 kg airframe: RMS {m['true']['mission']['rms_m'] * 100:.2f} cm")
+    assert m["ok"] and not m["armed_at_end"], m["message"]
+    assert m["true"]["mission"]["rms_m"] < 0.02 and m["true"]["flight"]["max_error_m"] < 0.06
 
 
 def test_demo_takeoff_by_the_reference_flies_the_papers_climb_from_the_ground_on_the_papers_plant(tmp_path) -> None:

@@ -50,7 +50,7 @@ def test_attitude_mode_on_the_non_ideal_rigid_body_tracks_within_its_measured_rm
     report = fly_demo(tmp_path, output="attitude", figures=False, quiet=True)
     assert report["ok"], report["message"]
     for axis in "xyz":
-        # about 3x the RMS measured on configs/sim/default.yaml (x 0.103, y 0.035, z 0.087 m: wind, gusts, +10 %
+        # about 3x the RMS measured on configs/vehicles/default.yaml (x 0.103, y 0.035, z 0.087 m: wind, gusts, +10 %
         # mass, noise, estimator delay)
         bound = {"x": 0.3, "y": 0.1, "z": 0.25}[axis]
         assert report[f"rms_{axis}_m"] <= bound, f"RMS {axis} = {report[f'rms_{axis}_m']:.3f} m"
@@ -107,7 +107,7 @@ def test_offboard_run_flies_offboard_sim_with_px4_default_gains_through_the_whol
 
     from sim_bridge import load_sim_config
 
-    sim_yaml = REPO_ROOT / "configs" / "sim" / "default.yaml"
+    sim_yaml = REPO_ROOT / "configs" / "vehicles" / "default.yaml"
     params = load_sim_config(sim_yaml).vehicle.params
     assert params.get("MC_ROLL_P", 6.5) == 6.5 and params.get("MC_PITCH_P", 6.5) == 6.5  # PX4's defaults
     assert "SIM_RATE_P" not in params
@@ -115,14 +115,13 @@ def test_offboard_run_flies_offboard_sim_with_px4_default_gains_through_the_whol
     shipped = (REPO_ROOT / "configs" / "service.yaml").read_text()
     configs = REPO_ROOT / "configs"
     cfg_text = (shipped.replace("controller_config: airframe.yaml", f"controller_config: {configs / 'airframe.yaml'}")
-                .replace("vehicle: vehicles/paper_quad.yaml", f"vehicle: {configs / 'vehicles' / 'paper_quad.yaml'}")
                 .replace("max_state_age_s: 0.2", "max_state_age_s: 1.0").replace("hold_s: 5.0", "hold_s: 1.0"))
-    assert cfg_text.count(str(REPO_ROOT)) == 2 and "max_state_age_s: 1.0" in cfg_text
+    assert cfg_text.count(str(REPO_ROOT)) == 1 and "max_state_age_s: 1.0" in cfg_text
     (tmp_path / "service.yaml").write_text(cfg_text)
     port = _free_udp_port()
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     cli = [sys.executable, "-m", "offboard.cli"]
-    sim = subprocess.Popen([*cli, "sim", "--config", str(sim_yaml), "--lockstep", "--udp-out", f"127.0.0.1:{port}",
+    sim = subprocess.Popen([*cli, "sim", "--vehicle", str(sim_yaml), "--lockstep", "--udp-out", f"127.0.0.1:{port}",
                             "--udp-in", "127.0.0.1:0"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     try:
         run = subprocess.run([*cli, "run", "--udp", f"127.0.0.1:{port}", "--config", str(tmp_path / "service.yaml"),

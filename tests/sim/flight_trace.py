@@ -84,7 +84,7 @@ def flight_trace(config_path: str | None, seconds: float = 40.0, fused: bool = T
 
 
 def main(argv: list[str]) -> int:
-    for path in argv or ["configs/sim/default.yaml", "configs/sim/gusty.yaml"]:
+    for path in argv or ["configs/vehicles/default.yaml", "configs/vehicles/gusty.yaml"]:
         published, true_states = flight_trace(path)
         print(f"{path}: published {published} truth {true_states}")
     return 0

@@ -271,7 +271,7 @@ def _sim(tmp_path: Path, *args: str, gcs_port: int, seconds: float = 0.3) -> str
     cfg = tmp_path / "sim.yaml"
     cfg.write_text(f"vehicle:\n  estimator_init_s: 0.0\ngcs:\n  udp_out: 127.0.0.1:{gcs_port}\n"
                    "clock:\n  lockstep_timeout_s: 0.01\n")
-    proc = subprocess.run([str(OFFBOARD_BIN), "sim", "--lockstep", "--config", str(cfg), "--udp-in", "127.0.0.1:0",
+    proc = subprocess.run([str(OFFBOARD_BIN), "sim", "--lockstep", "--vehicle", str(cfg), "--udp-in", "127.0.0.1:0",
                            "--duration", str(seconds), *args], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout

@@ -13,7 +13,7 @@ from sim_bridge.plants import PaperPlant, RigidBodyPlant
 from sim_bridge.px4 import Mode
 from sim_bridge.vehicle import Vehicle
 
-CONFIGS = sorted((Path(__file__).resolve().parents[2] / "configs" / "sim").glob("*.yaml"))
+CONFIGS = sorted((Path(__file__).resolve().parents[2] / "configs" / "vehicles").glob("*.yaml"))
 
 
 def test_shipped_configs_exist():
@@ -93,8 +93,41 @@ def test_offboard_sim_reports_a_bad_estimator_key_in_one_line(tmp_path):
     bad = tmp_path / "sim.yaml"
     bad.write_text("estimator:\n  delay_s: 5\n")
     cli = Path(sys.executable).with_name("offboard")
-    proc = subprocess.run([str(cli), "sim", "--config", str(bad), "--duration", "1"], capture_output=True,
+    proc = subprocess.run([str(cli), "sim", "--vehicle", str(bad), "--duration", "1"], capture_output=True,
                           text=True, timeout=60)
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "estimator.delay_s" in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_the_built_in_vehicle_is_the_ideal_vehicle_file() -> None:
+    """``offboard sim`` without ``--vehicle`` flies the emulator's built-in vehicle: configs/vehicles/ideal.yaml's but
+    for the estimator, at PX4's 100 Hz (ideal.yaml's publishes every 4 ms vehicle step)."""
+    import dataclasses
+
+    import numpy as np
+
+    def same(a: object, b: object) -> bool:
+        if dataclasses.is_dataclass(a) and not isinstance(a, type):
+            return all(same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+        if isinstance(a, np.ndarray):
+            return bool(np.array_equal(a, b))
+        if isinstance(a, dict):
+            return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)  # type: ignore[union-attr]
+        if isinstance(a, (tuple, list)):
+            return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))  # type: ignore[arg-type]
+        return a == b
+
+    built_in = load_sim_config(None)
+    ideal = load_sim_config(Path(__file__).resolve().parents[2] / "configs" / "vehicles" / "ideal.yaml")
+    assert built_in.estimator.rate_hz == 100.0 and ideal.estimator.rate_hz == 250.0
+
+    def published(c):  # the parameters as the vehicle publishes them (a file may spell out a default)
+        store = c.build_params()
+        return dataclasses.replace(c, vehicle=dataclasses.replace(c.vehicle, params={n: store[n] for n in
+                                                                                      store.names()}))
+
+    as_ideal = dataclasses.replace(built_in, source=ideal.source, name=ideal.name, estimator=ideal.estimator)
+    assert same(published(as_ideal), published(ideal))
+    assert not same(built_in, load_sim_config(Path(__file__).resolve().parents[2] / "configs" / "vehicles" /
+                                              "default.yaml"))

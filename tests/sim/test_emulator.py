@@ -150,7 +150,7 @@ def test_cli_runs_for_a_duration_and_reports_bad_config(tmp_path, capsys):
     assert "stopped" in capsys.readouterr().out
     bad = tmp_path / "bad.yaml"
     bad.write_text("plant:\n  modle: paper\n")
-    assert main(["sim", "--config", str(bad), "--udp-in", "127.0.0.1:0"]) == 2
+    assert main(["sim", "--vehicle", str(bad), "--udp-in", "127.0.0.1:0"]) == 2
     err = capsys.readouterr().err
     assert "plant.modle" in err and "unknown key" in err
     assert main(["sim", "--udp-in", "127.0.0.1:0", "--lockstep", "--speed", "2"]) == 2

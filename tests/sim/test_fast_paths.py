@@ -17,7 +17,7 @@ from .conftest import attitude_sp, command
 from .flight_trace import flight_trace
 
 
-@pytest.mark.parametrize("config", ["configs/sim/default.yaml", "configs/sim/ideal.yaml"])
+@pytest.mark.parametrize("config", ["configs/vehicles/default.yaml", "configs/vehicles/ideal.yaml"])
 def test_compiled_inner_loops_fly_the_python_loops_flight_to_the_bit(config):
     # attitude (with rates and thrust), position and actuator setpoints, takeoff and hold: same bytes, same truth
     assert flight_trace(config, seconds=24.0, fused=True) == flight_trace(config, seconds=24.0, fused=False)
@@ -43,7 +43,7 @@ def test_compiled_gust_is_the_gauss_markov_recursion_on_the_seeded_draws():
 def test_compiled_inner_loops_fly_body_rate_setpoints_as_the_python_loops():
     # attitude ignored (type_mask 128): the rate loop and the mixer alone, from the setpoint's rates
     def fly(fused: bool) -> np.ndarray:
-        v = Vehicle(load_sim_config("configs/sim/default.yaml", {"vehicle": {"estimator_init_s": 0.0}}))
+        v = Vehicle(load_sim_config("configs/vehicles/default.yaml", {"vehicle": {"estimator_init_s": 0.0}}))
         v.loops.fused = fused
         command(v, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         attitude_sp(v, 0.6, type_mask=128, rates=(0.0, 0.0, 0.0))

@@ -23,7 +23,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _default(**over: object) -> Vehicle:
     """The default (non-ideal) vehicle, its estimator ready at once, armed nowhere yet."""
-    cfg = load_sim_config(REPO / "configs" / "sim" / "default.yaml", {"vehicle": {"estimator_init_s": 0.0}, **over})
+    cfg = load_sim_config(REPO / "configs" / "vehicles" / "default.yaml",
+                          {"vehicle": {"estimator_init_s": 0.0}, **over})
     return Vehicle(cfg)
 
 

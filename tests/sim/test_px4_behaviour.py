@@ -294,12 +294,12 @@ def test_estimator_samples_are_the_true_state_delay_s_earlier():
 
 
 def test_default_config_is_non_ideal_and_ideal_config_is_ideal():
-    d = load_sim_config("configs/sim/default.yaml")
+    d = load_sim_config("configs/vehicles/default.yaml")
     assert d.plant.rigid_body.mass_kg == pytest.approx(1.1 * d.plant.nominal.mass_kg)
     assert d.sensors.position_m > 0 and d.estimator.delay_s > 0 and d.plant.wind.gust_std_m_s > 0
     assert d.estimator.rate_hz == 100.0 and d.plant.physics_dt_s == 0.001
     assert d.vehicle.params["THR_MDL_FAC"] != d.plant.thrust_curve_factor
-    i = load_sim_config("configs/sim/ideal.yaml")
+    i = load_sim_config("configs/vehicles/ideal.yaml")
     assert i.plant.rigid_body.mass_kg == i.plant.nominal.mass_kg and i.sensors.position_m == 0
     assert i.estimator.delay_s == 0 and i.plant.wind.gust_std_m_s == 0
 

@@ -19,7 +19,7 @@ from sim_bridge.telemetry import Published, attitude, attitude_quaternion, local
 
 from .conftest import command, run
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "sim"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "vehicles"
 
 ARM, SET_MODE = mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_CMD_DO_SET_MODE
 RNG = np.random.default_rng(2026)

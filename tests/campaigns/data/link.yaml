@@ -1,7 +1,7 @@
 # A campaign through the link for the tests: the law and PX4's position controller, without and with 20 % packet
 # loss each way (one seed: 4 flights of 4 s; the loss-free runs fly offline, the lossy ones over MAVLink).
 campaign:
-  vehicle: ../../../configs/sim/default.yaml
+  vehicle: ../../../configs/vehicles/default.yaml
   controller_config: ../../../configs/airframe.yaml
   controllers: [nab, px4-position]
   missions: [short_move.yaml]

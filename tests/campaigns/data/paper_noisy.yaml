@@ -1,4 +1,4 @@
-# configs/sim/paper.yaml (the paper's Lagrangian plant, stepped at its 0.01 s) with white noise on the estimate.
+# configs/vehicles/paper.yaml (the paper's Lagrangian plant, stepped at its 0.01 s) with white noise on the estimate.
 plant:
   model: paper
   dt_s: 0.01

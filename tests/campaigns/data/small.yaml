@@ -1,6 +1,6 @@
 # A small campaign for the tests: two controllers, two mass errors, two seeds (8 flights of 4 s).
 campaign:
-  vehicle: ../../../configs/sim/default.yaml
+  vehicle: ../../../configs/vehicles/default.yaml
   controller_config: ../../../configs/airframe.yaml
   controllers: [nab, se3-integral]
   missions: [short_move.yaml]

@@ -1,6 +1,6 @@
 # A campaign whose factor cannot act: noise_scale on the X500-like vehicle, whose file has no sensor noise.
 campaign:
-  vehicle: ../../../configs/sim/x500_2kg.yaml
+  vehicle: ../../../configs/vehicles/x500_2kg.yaml
   controller_config: ../../../configs/airframe.yaml
   controllers: [nab]
   missions: [short_move.yaml]

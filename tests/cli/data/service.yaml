@@ -1,6 +1,5 @@
 # offboard run settings for the CLI tests: a short mission against the lockstep emulator.
 controller_config: scenario.yaml
-vehicle: ../../../configs/vehicles/paper_quad.yaml
 loop:
   max_rate_hz: 250          # the emulator's physics rate: one step per sample in lockstep
 mission:

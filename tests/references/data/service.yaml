@@ -1,7 +1,6 @@
 # offboard run settings for the mission flights: tests/cli/data's short settings, the mission flown as written
 # (trajectory_start: config: a join from the ground to the mission's start, then the mission).
 controller_config: ../../cli/data/scenario.yaml
-vehicle: ../../../configs/vehicles/paper_quad.yaml
 loop:
   max_rate_hz: 250          # the emulator's physics rate: one step per sample in lockstep
 mission:

@@ -1,6 +1,5 @@
 # offboard run for the saturation flight: tests/service/data/jump.yaml, a long hold to fly the 30 m.
 controller_config: jump.yaml
-vehicle: ../../../configs/vehicles/paper_quad.yaml
 loop:
   max_rate_hz: 250          # the emulator's physics rate: one step per sample in lockstep
 mission:

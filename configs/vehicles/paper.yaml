@@ -5,6 +5,7 @@
 #   controls[0..2] = tau_body_frd_nm / max_torque_nm      (body torques, FRD; the plant applies
 #                                                           tau_generalized = frames.generalized_from_body_torque)
 #   controls[3]    = thrust_n / max_thrust_n
+name: paper-1kg
 plant:
   model: paper
   dt_s: 0.01

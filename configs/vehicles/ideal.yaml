@@ -2,6 +2,7 @@
 # delay, the motors' thrust curve exactly compensated; the estimator publishes the true state every vehicle step.
 # For flights whose figures must not depend on the vehicle's imperfections. Every key is optional;
 # docs/emulator.md lists them all with units.
+name: quad-1.5kg-ideal
 plant:
   model: rigid_body
   dt_s: 0.004                     # 250 Hz inner loops (PX4 SITL's rate loop)

@@ -1,8 +1,9 @@
 # The emulator's default vehicle: a 1.5 kg-class quadrotor (x500-like) flown as PX4 SITL's offboard link, on a
 # day that is not ideal: the vehicle is 10 % heavier and its inertia 10 % larger than the controller is told
 # (plant.told), its motors' thrust curve is not the one PX4 compensates (THR_MDL_FAC), a steady wind with
-# gusts, sensor noise and an estimator 10 ms late at 100 Hz. configs/sim/ideal.yaml is the ideal vehicle.
+# gusts, sensor noise and an estimator 10 ms late at 100 Hz. configs/vehicles/ideal.yaml is the ideal vehicle.
 # Every key is optional; docs/emulator.md lists them all with units.
+name: quad-1.5kg
 plant:
   model: rigid_body
   dt_s: 0.004                     # 250 Hz inner loops (PX4 SITL's rate loop)

@@ -1,4 +1,5 @@
 # A harder day: steady wind with seeded gusts, sensor noise, and a controller told the wrong mass and inertia.
+name: quad-1.5kg-gusty
 plant:
   model: rigid_body
   told:
