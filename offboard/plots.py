@@ -5,9 +5,12 @@ replication, or the ``trajectory.csv`` a flight writes into its log directory), 
 y east, z up (m). The tracking error is the paper's e1 = ζ_d − ζ (eq. 6): desired minus actual, the sign of the
 ``e_*_m`` columns of a flight's ``controller.csv``.
 
-What the torque figures show depends on what was flown: in a replication and in a flight with torque setpoints
-the law's torques drove the plant; in a flight with attitude setpoints the vehicle's own attitude loop made its
-torques, and the law's τ were computed but never sent: those figures say so.
+What Figures 3-6 show depends on what was flown. In a replication and in a flight with torque setpoints the law's
+thrust u and torques τ drove the plant: they are drawn as the paper draws them. A flight with attitude setpoints
+sent an attitude and a normalized thrust, and the vehicle's own attitude loop made the torques: Figure 3 is the
+thrust sent in the vehicle's own terms (0..1) and Figures 4-6 the attitude sent against the vehicle's, per angle
+(``ATTITUDE_FIGURES``, from the ``sp_*`` columns of the flight's ``controller.csv``: :func:`read_sent`). Without
+that file the law's τ are drawn, labelled as computed and not sent.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from offboard.frames import paper_angles_from_quat
 from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
 AXES = ("North", "East", "Up")
@@ -33,11 +37,40 @@ FIGURES = (
     ("fig5_tau2.png", "Torque τ2 (on θ)", "Torque (N·m)"),
     ("fig6_tau3.png", "Torque τ3 (on φ)", "Torque (N·m)"),
 )
+# A flight with attitude setpoints: what was sent, in place of Figures 3-6 of the law's u and τ.
+ATTITUDE_FIGURES = (
+    ("fig3_thrust.png", "Thrust sent, normalized (the vehicle's own terms)", "Thrust (0..1)"),
+    ("fig4_psi.png", "Heading ψ: attitude setpoint sent vs. vehicle", "ψ (deg)"),
+    ("fig5_theta.png", "θ (pitch): attitude setpoint sent vs. vehicle", "θ (deg)"),
+    ("fig6_phi.png", "φ (roll): attitude setpoint sent vs. vehicle", "φ (deg)"),
+)
 PLAN_VIEW = "plan_north_east.png"  # the flight from above, beside the paper's six figures
 OUTPUTS = ("attitude", "torque")
+SENT_PHASES = ("trajectory", "hold")  # the rows of controller.csv that trajectory.csv has (its t = 0 at the first)
 
 
-def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", output: str | None = None) -> list[Path]:
+class SentSetpoints:
+    """The attitude setpoints a flight sent over the trajectory and the hold (``controller.csv``), on
+    ``trajectory.csv``'s time axis.
+
+    Attributes
+    ----------
+    t_s : ndarray (N,)
+        Seconds from the trajectory's start.
+    thrust : ndarray (N,)
+        The normalized thrust sent (0..1).
+    eta_setpoint_rad, eta_rad : ndarray (N, 3)
+        (ψ, θ, φ) of the attitude sent (its q_ned_frd in the paper's angles) and of the vehicle (the state the
+        service read), rad.
+    """
+
+    def __init__(self, t_s: np.ndarray, thrust: np.ndarray, eta_setpoint_rad: np.ndarray, eta_rad: np.ndarray):
+        self.t_s, self.thrust = t_s, thrust
+        self.eta_setpoint_rad, self.eta_rad = eta_setpoint_rad, eta_rad
+
+
+def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", output: str | None = None,
+                  sent: SentSetpoints | None = None) -> list[Path]:
     """Draw Figures 1-6 and the plan view (:func:`plan_view`) from a (N, 17) trajectory table into ``out_dir``;
     returns the PNG paths.
 
@@ -50,8 +83,11 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", outp
     title_suffix : str
         Appended to every title (e.g. " (flight over MAVLink)").
     output : {"attitude", "torque"} or None
-        The setpoints a flight sent; None for a replication. With ``"attitude"`` the torque figures are
-        labelled as computed by the law and not sent.
+        The setpoints a flight sent; None for a replication. With ``"attitude"`` and ``sent``, Figures 3-6 are
+        ``ATTITUDE_FIGURES``; with ``"attitude"`` alone the torque figures are labelled as computed by the law and
+        not sent.
+    sent : SentSetpoints, optional
+        What an attitude flight sent (:func:`read_sent`).
     """
     import matplotlib
 
@@ -63,7 +99,8 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", outp
     u, tau = table[:, 13], table[:, 14:17]
     torque_sent = output != "attitude"
     paths = []
-    for k, (name, title, ylabel) in enumerate(FIGURES):
+    figures = FIGURES if torque_sent or sent is None else FIGURES[:2]
+    for k, (name, title, ylabel) in enumerate(figures):
         if k == 0:
             fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), dpi=110, sharex=True)
             for i, ax in enumerate(axes):
@@ -98,8 +135,59 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", outp
         fig.savefig(path)
         plt.close(fig)
         paths.append(path)
+    if not torque_sent and sent is not None:
+        paths.extend(_attitude_figures(sent, out_dir, title_suffix))
     paths.append(plan_view(t, pos, des, out_dir, title_suffix))
     return paths
+
+
+def _attitude_figures(sent: SentSetpoints, out_dir: Path, title_suffix: str) -> list[Path]:
+    """``ATTITUDE_FIGURES``: the thrust sent, and each angle's setpoint sent against the vehicle's."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for k, (name, title, ylabel) in enumerate(ATTITUDE_FIGURES):
+        fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+        if k == 0:
+            ax.plot(sent.t_s, sent.thrust, lw=1.2, label="sent")
+            ax.legend(fontsize=8, loc="best")
+        else:
+            i = k - 1
+            ax.plot(sent.t_s, np.degrees(sent.eta_rad[:, i]), color=f"C{i}", lw=3.0, alpha=0.6, label="vehicle")
+            ax.plot(sent.t_s, np.degrees(sent.eta_setpoint_rad[:, i]), "k--", lw=1.0, label="setpoint sent")
+            ax.legend(fontsize=8, loc="best")
+        ax.set_title(title + title_suffix, fontsize=11)
+        ax.set_xlabel("Time (s)")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, ls="-.", alpha=0.6)
+        fig.tight_layout()
+        path = out_dir / name
+        fig.savefig(path)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def read_sent(controller_csv: Path) -> SentSetpoints | None:
+    """The attitude setpoints of a flight's ``controller.csv`` over the trajectory and the hold, on
+    ``trajectory.csv``'s time axis; None when the file is missing or unreadable, or sent no attitude there."""
+    try:
+        with open(controller_csv, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.DictReader(fh) if r.get("phase") in SENT_PHASES]
+        data = np.array([[float(r[c]) for c in ("t_s", "sp_qw", "sp_qx", "sp_qy", "sp_qz", "sp_thrust", "psi_rad",
+                                                 "theta_rad", "phi_rad")] for r in rows], dtype=float)
+    except (OSError, ValueError, KeyError, TypeError, csv.Error):
+        return None
+    if data.ndim != 2 or len(data) == 0:
+        return None
+    data = data[np.all(np.isfinite(data[:, 1:6]), axis=1)]
+    if len(data) == 0:
+        return None
+    eta_sp = np.array([paper_angles_from_quat(q) for q in data[:, 1:5]])
+    return SentSetpoints(data[:, 0] - data[0, 0], data[:, 5], eta_sp, data[:, 6:9])
 
 
 def plan_view(t: np.ndarray, position_m: np.ndarray, desired_m: np.ndarray, out_dir: Path,
@@ -207,11 +295,12 @@ def _handle(args: argparse.Namespace) -> int:
     except TableError as exc:
         raise UserError(str(exc)) from None
     output = output_of(csv_path)
+    sent = read_sent(csv_path.parent / "controller.csv") if output == "attitude" else None
     out = Path(args.out) if args.out else csv_path.parent
     out.mkdir(parents=True, exist_ok=True)
     note = "replication" if output is None else f"flight with {output} setpoints"
     print(f"offboard plot: {len(table)} samples of a {note} from {csv_path}")
-    for p in paper_figures(table, out, output=output):
+    for p in paper_figures(table, out, output=output, sent=sent):
         print(p)
     return 0
 

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import csv
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+PANELS_PER_ROW = 4  # box-plot panels (scenarios) per row of a figure
 SUMMARY_COLUMNS = ("mission", "scenario", "controller", "runs", "failures", "failure_rate", "rms_median_m",
                    "rms_p95_m", "max_error_median_m", "max_tilt_p95_deg", "saturated_median_s")
 
@@ -139,13 +141,20 @@ def write_figures(rows: Sequence[Mapping[str, str]], out_dir: Path) -> list[Path
     for mission in dict.fromkeys(r["mission"] for r in rows):
         mine = [r for r in rows if r["mission"] == mission]
         labels = list(dict.fromkeys(r["scenario"] for r in mine))
-        fig, axes = plt.subplots(1, len(labels), figsize=(max(4.0, 2.2 * len(labels) * max(1, len(controllers) / 3)),
-                                                          3.6), sharey=True, squeeze=False)
-        for ax, scenario in zip(axes[0], labels, strict=True):
+        # a grid of panels of one size, at most PANELS_PER_ROW wide: readable at any number of scenarios
+        columns = min(len(labels), PANELS_PER_ROW)
+        grid_rows = math.ceil(len(labels) / columns)
+        panel_w = max(2.4, 0.45 * len(controllers) + 0.8)
+        fig, grid = plt.subplots(grid_rows, columns, figsize=(panel_w * columns + 0.6, 3.1 * grid_rows + 0.5),
+                                 sharey=True, squeeze=False)
+        axes = grid.reshape(1, -1)
+        for ax in axes[0][len(labels):]:
+            ax.set_visible(False)
+        for ax, scenario in zip(axes[0], labels, strict=False):
             data = [[100.0 * float(r["rms_m"]) for r in mine if r["scenario"] == scenario and r["controller"] == c
                      and r["ok"] == "1"] for c in controllers]
             ax.boxplot([d if d else [math.nan] for d in data], tick_labels=controllers)
-            ax.set_title(scenario, fontsize=8)
+            ax.set_title(textwrap.fill(scenario, width=max(16, int(panel_w * 9))), fontsize=8)
             ax.tick_params(axis="x", labelrotation=45, labelsize=7)
             ax.set_yscale("log")
             for i, c in enumerate(controllers):
@@ -153,7 +162,8 @@ def write_figures(rows: Sequence[Mapping[str, str]], out_dir: Path) -> list[Path
                 if failed:
                     ax.annotate(f"{failed} failed", (i + 1, 1.0), xycoords=("data", "axes fraction"),
                                 ha="center", va="top", fontsize=6, color="C3")
-        axes[0][0].set_ylabel("position RMS (cm)")
+        for row in grid:
+            row[0].set_ylabel("position RMS (cm)")
         fig.suptitle(f"{Path(mission).stem}: RMS position error per controller")
         fig.tight_layout()
         path = out_dir / f"rms_{Path(mission).stem}.png"

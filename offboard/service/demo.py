@@ -130,7 +130,7 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
                               controller_config))
     if figures:
         try:
-            from offboard.plots import TableError, paper_figures, read_table
+            from offboard.plots import TableError, paper_figures, read_sent, read_table
         except ImportError:
             report["figures"] = []
         else:
@@ -139,8 +139,9 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
             except TableError:  # no samples: the flight failed before its trajectory
                 report["figures"] = []
             else:
+                sent = read_sent(out / "logs" / "controller.csv") if output == "attitude" else None
                 report["figures"] = [str(p) for p in paper_figures(table, out, " (flight over MAVLink)",
-                                                                   output=output)]
+                                                                   output=output, sent=sent)]
     (out / "metrics.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
     return report
 

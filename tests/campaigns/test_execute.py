@@ -135,3 +135,22 @@ def test_a_local_ray_runtime_is_our_own_even_when_the_environment_names_a_cluste
     run_campaign(spec, tmp_path / "local", fly, jobs=1, progress=io.StringIO(), runs=runs)
     run_campaign(spec, tmp_path / "ray", fly, use_ray=True, progress=io.StringIO(), runs=runs)
     assert table_bytes(tmp_path / "local") == table_bytes(tmp_path / "ray")
+
+
+def test_box_plots_stay_readable_at_any_grid_size(tmp_path: Path) -> None:
+    """Twelve scenarios of five controllers wrap into rows of at most four panels of one size (the figure was one row
+    4840 px wide); each panel title fits its panel."""
+    import matplotlib.image as mpimg
+
+    controllers = ["nab", "nab-frozen", "se3", "se3-integral", "px4-position"]
+    scenarios = [f"mass +{k * 10} %, wind {k % 3 * 2.5:g} m/s, noise x{k % 2 + 1}" for k in range(12)]
+    rows = [{"mission": "m.yaml", "scenario": s, "controller": c, "ok": "1", "rms_m": str(0.01 * (1 + i + j)),
+             "mass_error": "0.0"} for i, s in enumerate(scenarios) for j, c in enumerate(controllers) for _ in range(3)]
+    (tmp_path / "many").mkdir()
+    (tmp_path / "one").mkdir()
+    (path,) = write_figures(rows, tmp_path / "many")
+    height, width = mpimg.imread(path).shape[:2]
+    (single,) = write_figures([r for r in rows if r["scenario"] == scenarios[0]], tmp_path / "one")
+    one_h, one_w = mpimg.imread(single).shape[:2]
+    assert width <= 1600 and height >= 2.5 * one_h  # three rows of four, each about one panel high
+    assert width >= 3.5 * one_w * 0.8  # four panels of the single panel's width

@@ -31,6 +31,9 @@ pytestmark = pytest.mark.usefixtures("compiled_kernels")
 SUBCOMMANDS = tuple(name for name, _, _ in _COMMANDS)
 FIGURE_NAMES = ["fig1_trajectories.png", "fig2_errors.png", "fig3_thrust.png", "fig4_tau1.png", "fig5_tau2.png",
                 "fig6_tau3.png"]
+# a flight with attitude setpoints: the thrust and the attitude sent, not the law's torques
+ATTITUDE_FIGURE_NAMES = ["fig1_trajectories.png", "fig2_errors.png", "fig3_thrust.png", "fig4_psi.png",
+                         "fig5_theta.png", "fig6_phi.png"]
 
 
 # ------------------------------------------------------------------------------------------------- help
@@ -64,7 +67,7 @@ def test_demo_writes_metrics_logs_and_figures_of_an_attitude_flight(tmp_path) ->
     assert 0.0 < max(m["rms_x_m"], m["rms_y_m"], m["rms_z_m"]) < 0.05
     assert m["final_mode"] in ("AUTO.LAND", "AUTO.LOITER", "OFFBOARD", "POSCTL")  # PX4's names, not Mode.X
     assert "ground to ground (lift-off to touchdown): RMS " in proc.stdout and " cm" in proc.stdout
-    assert sorted(p.name for p in out.glob("fig*.png")) == FIGURE_NAMES
+    assert sorted(p.name for p in out.glob("fig*.png")) == ATTITUDE_FIGURE_NAMES
     assert (out / "plan_north_east.png").stat().st_size > 0  # the flight from above, every flight
     for name in ("controller.csv", "trajectory.csv", "flight.tlog", "emulator.tlog"):
         assert (out / "logs" / name).stat().st_size > 0
@@ -209,23 +212,32 @@ def test_plot_redraws_the_figures_into_out(tmp_path) -> None:
     assert not list((tmp_path / "rep").glob("*.png"))
 
 
-def test_plot_of_an_attitude_flight_says_its_torques_were_not_sent(tmp_path) -> None:
-    """A flight log directory with metrics.json's ``output: attitude``: the torque figures are drawn as
-    "computed by the law, not sent" (they differ from the same table drawn as a torque flight's)."""
+def test_plot_of_an_attitude_flight_draws_the_attitude_and_thrust_it_sent_not_torques(tmp_path) -> None:
+    """A flight log directory with metrics.json's ``output: attitude``: Figures 3-6 are the normalized thrust and
+    the attitude sent (against the vehicle's); without its controller.csv, the law's torques labelled "computed by
+    the law, not sent" (they differ from the same table drawn as a torque flight's)."""
     import matplotlib.image as mpimg
 
-    from offboard.plots import paper_figures, read_table
+    from offboard.plots import paper_figures, read_sent, read_table
 
     f = fly(tmp_path, ["--arm"])
     assert f.run.returncode == 0, f.run.stdout + f.run.stderr
     proc = offboard("plot", f.log_dir, "--out", tmp_path / "figs")
     assert proc.returncode == 0 and "flight with attitude setpoints" in proc.stdout, proc.stdout + proc.stderr
-    paper_figures(read_table(f.log_dir / "trajectory.csv"), tmp_path, output="torque")
-    labelled = mpimg.imread(tmp_path / "figs" / "fig4_tau1.png")
-    plain = mpimg.imread(tmp_path / "fig4_tau1.png")
+    assert sorted(p.name for p in (tmp_path / "figs").glob("fig*.png")) == ATTITUDE_FIGURE_NAMES
+    sent = read_sent(f.log_dir / "controller.csv")
+    table = read_table(f.log_dir / "trajectory.csv")
+    assert sent is not None and len(sent.t_s) == len(table) and sent.t_s[0] == 0.0
+    assert np.all((sent.thrust > 0.0) & (sent.thrust < 1.0))
+    # the vehicle follows the attitude sent: within a few degrees on a calm flight
+    assert np.max(np.abs(sent.eta_setpoint_rad[:, 1:] - sent.eta_rad[:, 1:])) < np.radians(10.0)
+    (tmp_path / "t").mkdir()
+    (tmp_path / "a").mkdir()
+    paper_figures(table, tmp_path / "t", output="torque")
+    paper_figures(table, tmp_path / "a", output="attitude")  # no controller.csv: the law's torques, labelled
+    labelled = mpimg.imread(tmp_path / "a" / "fig4_tau1.png")
+    plain = mpimg.imread(tmp_path / "t" / "fig4_tau1.png")
     assert labelled.shape == plain.shape and not np.array_equal(labelled, plain)
-    thrust = [mpimg.imread(d / "fig3_thrust.png") for d in (tmp_path / "figs", tmp_path)]
-    assert np.array_equal(*thrust)  # the thrust was sent either way: the same figure
 
 
 # ------------------------------------------------------------------------------------------------- faults

@@ -109,7 +109,7 @@ FLAG_TESTS: dict[str, str] = {
     "tune --out": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",
     # offboard plot
     "plot --help": HELP,
-    "plot LOG_DIR": CMD + "test_plot_of_an_attitude_flight_says_its_torques_were_not_sent",
+    "plot LOG_DIR": CMD + "test_plot_of_an_attitude_flight_draws_the_attitude_and_thrust_it_sent_not_torques",
     "plot --out": CMD + "test_plot_redraws_the_figures_into_out",
     # offboard faults
     "faults --help": HELP,
