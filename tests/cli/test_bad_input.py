@@ -29,7 +29,8 @@ def test_a_binary_config_file_is_refused_by_name(command: str, tmp_path: Path) -
     bad = tmp_path / "binary.yaml"
     bad.write_bytes(BINARY)
     extra = ["--out", tmp_path] if command == "replicate" else ["--udp-in", "127.0.0.1:0"] if command == "sim" else []
-    err = one_line_error(offboard(command, "--config", bad, *extra))
+    flag = "--vehicle" if command == "sim" else "--config"
+    err = one_line_error(offboard(command, flag, bad, *extra))
     assert "binary.yaml" in err and "not a YAML text file" in err
 
 
