@@ -151,7 +151,6 @@ def service_config(tmp_path: Path, name: str = "service.yaml", **sections: dict[
     ``tmp_path`` with its file references made absolute."""
     data = yaml.safe_load(SERVICE_YAML.read_text())
     data["controller_config"] = str(SCENARIO_YAML)
-    data["vehicle"] = str((DATA / data["vehicle"]).resolve())
     _merge(data, sections)
     path = tmp_path / name
     path.write_text(yaml.safe_dump(data))

@@ -211,7 +211,6 @@ def test_run_refuses_an_unstable_linearization_unless_force(tmp_path):
     controller = write_config(tmp_path, {"Lambda1": 1.5, "Lambda2": 1.5}, name="unstable.yaml")
     service = yaml.safe_load(SERVICE_YAML.read_text())
     service["controller_config"] = str(controller)
-    service["vehicle"] = str(SERVICE_YAML.parent / service["vehicle"])
     service["mission"]["discovery_timeout_s"] = 0.5
     service_yaml = tmp_path / "service.yaml"
     service_yaml.write_text(yaml.safe_dump(service))

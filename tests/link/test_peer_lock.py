@@ -283,3 +283,23 @@ def test_lock_on_a_fixed_udpout_link_filters_but_keeps_its_remote(sockets: list[
         await link.close()
 
     run(main())
+
+
+def test_a_datagram_hook_that_raises_leaves_the_datagram_to_the_decoded_path(sockets: list[_Vehicle]) -> None:
+    """An exception in the fast path (``set_on_datagram``) is counted and the datagram is decoded and delivered to
+    ``on_message`` as if no hook were set: nothing is dropped because the fast path failed."""
+    async def main() -> None:
+        link, rx, vehicle = await _locked(sockets)
+
+        def broken(data: bytes, _link: Link) -> bool:
+            raise OverflowError("a fast path that fails")
+
+        link.set_on_datagram(broken)
+        vehicle.send(link, _odometry(1.5))
+        assert await until(lambda: any(m.get_type() == "ODOMETRY" for m in rx.got))
+        odometry = [m for m in rx.got if m.get_type() == "ODOMETRY"]
+        assert len(odometry) == 1 and odometry[0].x == 1.5
+        assert link.stats.rx_callback_errors == 1
+        await link.close()
+
+    run(main())

@@ -35,7 +35,6 @@ def test_run_on_a_busy_port_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
 
 
 def test_run_with_a_bad_config_key_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
-    (tmp_path / "v.yaml").write_text("mass_kg: 1\nmax_thrust_n: 20\nmax_torque_nm: [1, 1, 1]\n")
-    (tmp_path / "s.yaml").write_text("vehicle: v.yaml\nsafety:\n  max_tilt: 30\n")
+    (tmp_path / "s.yaml").write_text("safety:\n  max_tilt: 30\n")
     assert main(["run", "--config", str(tmp_path / "s.yaml"), "--log-dir", str(tmp_path)]) == 2
     assert "safety.max_tilt: unknown key" in capsys.readouterr().err

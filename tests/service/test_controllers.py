@@ -38,7 +38,6 @@ def _metrics(tmp_path: Path) -> dict:
 def _service_yaml(tmp_path: Path, **loop: object) -> Path:
     cfg = yaml.safe_load((CLI_DATA / "service.yaml").read_text())
     cfg["controller_config"] = str(CLI_DATA / "scenario.yaml")
-    cfg["vehicle"] = str((CLI_DATA / cfg["vehicle"]).resolve())
     cfg["loop"].update(loop)
     path = tmp_path / "service.yaml"
     path.write_text(yaml.safe_dump(cfg))

@@ -200,12 +200,11 @@ def test_min_vertical_force_key_is_read_from_the_service_config_and_checked(tmp_
     from offboard.configtools import ConfigError
     from offboard.service.config import load_service_config
 
-    (tmp_path / "v.yaml").write_text("mass_kg: 1\nmax_thrust_n: 20\nmax_torque_nm: [1, 1, 1]\n")
     p = tmp_path / "s.yaml"
-    p.write_text("vehicle: v.yaml\nsafety:\n  min_vertical_force_frac: 0.4\n")
+    p.write_text("safety:\n  min_vertical_force_frac: 0.4\n")
     assert load_service_config(p).min_vertical_force_frac == 0.4
     for bad, problem in (("0", "must be > 0"), ("1.5", "must be <= 1")):
-        p.write_text(f"vehicle: v.yaml\nsafety:\n  min_vertical_force_frac: {bad}\n")
+        p.write_text(f"safety:\n  min_vertical_force_frac: {bad}\n")
         with pytest.raises(ConfigError) as info:
             load_service_config(p)
         assert str(info.value) == f"{p}: safety.min_vertical_force_frac: {problem}, got {float(bad):g}"

@@ -62,7 +62,6 @@ def test_config_keys_takeover_and_end_tolerance_reach_the_flight(tmp_path: Path)
 
     cfg = yaml.safe_load((CLI_DATA / "service.yaml").read_text())
     cfg["controller_config"] = str(CLI_DATA / "scenario.yaml")
-    cfg["vehicle"] = str((CLI_DATA / cfg["vehicle"]).resolve())
     cfg["mission"].update(takeover=True, end_tolerance_m=0.001)
     path = tmp_path / "service.yaml"
     path.write_text(yaml.safe_dump(cfg))
