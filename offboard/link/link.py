@@ -197,7 +197,8 @@ class Link:
     def set_on_datagram(self, on_datagram: OnDatagram | None) -> None:
         """A hook that may answer a datagram whole before it is decoded: ``on_datagram(data, link)`` returns True
         when it took the datagram (then it is counted as one received message and logged, not decoded or
-        dispatched to ``on_message``), False to leave it to the parser. Called only on UDP links locked to a peer,
+        dispatched to ``on_message``), False to leave it to the parser; a hook that raises is counted
+        (``rx_callback_errors``) and leaves it to the parser too. Called only on UDP links locked to a peer,
         for datagrams from that peer, while the parser would take them whole (unsigned, no partial frame)."""
         self._on_datagram = on_datagram
 
@@ -376,10 +377,11 @@ class Link:
         try:
             if not self._on_datagram(data, self):
                 return False
-        except Exception:
+        except Exception:  # counted, and the datagram goes to the parser as if there were no hook: never dropped
             self.stats.rx_callback_errors += 1
             if self._may_warn("callback"):
-                _log.exception("%s: on_datagram raised", self.endpoint.url)
+                _log.exception("%s: on_datagram raised; the datagram is decoded instead", self.endpoint.url)
+            return False
         finally:
             self._dispatching = None
         lock.heard_at_s = self._loop.time()

@@ -125,7 +125,7 @@ def peek_time_s(frame: bytes) -> float:
 def _crc_accumulate(crc: int, data: np.ndarray, start: int, stop: int) -> int:
     """MAVLink's CRC-16/MCRF4XX (pymavlink's ``x25crc``) of ``data[start:stop]`` continued from ``crc``."""
     for i in range(start, stop):
-        tmp = (data[i] ^ (crc & 0xFF)) & 0xFF
+        tmp = (int(data[i]) ^ (crc & 0xFF)) & 0xFF  # int: a uint8 item would overflow uncompiled (NumPy 2)
         tmp = (tmp ^ (tmp << 4)) & 0xFF
         crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
     return crc
@@ -133,7 +133,7 @@ def _crc_accumulate(crc: int, data: np.ndarray, start: int, stop: int) -> int:
 
 @njit(cache=True)
 def _crc_byte(crc: int, b: int) -> int:
-    tmp = (b ^ (crc & 0xFF)) & 0xFF
+    tmp = (int(b) ^ (crc & 0xFF)) & 0xFF
     tmp = (tmp ^ (tmp << 4)) & 0xFF
     return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
 
