@@ -1,4 +1,4 @@
-"""Write the benchmark tables of README.md and docs/service.md from one run's figures.
+"""Write the benchmark tables of README.md, docs/benchmarks.md and docs/service.md from one run's figures.
 
 ``python -m bench.tables [LATENCY_JSON]`` reads ``out/bench/summary.json`` (every bench's figures, written by
 ``python -m bench``, with the latency and stage figures of the same run), and replaces what lies between the
@@ -142,16 +142,17 @@ def main(argv: list[str]) -> int:
                   "bench; the README's summary table is left as it is", file=sys.stderr)
         else:
             readme.write_text(replace_block(readme.read_text(), "summary", summary_table(summary)))
-    readme_body = "\n\n".join([provenance(results), latency_table(results, ("echo", "offboard", "mavsdk"),
-                                                                 internal=False), verdict_line(results)])
-    readme.write_text(replace_block(readme.read_text(), "latency", readme_body))
+    benchmarks = REPO / "docs" / "benchmarks.md"
+    body = "\n\n".join([provenance(results), latency_table(results, ("echo", "offboard", "mavsdk"), internal=False),
+                         verdict_line(results)])
+    benchmarks.write_text(replace_block(benchmarks.read_text(), "latency", body))
     docs = REPO / "docs" / "service.md"
     text = replace_block(docs.read_text(), "latency",
                          "\n\n".join([provenance(results), latency_table(results), verdict_line(results)]))
     if stages is not None:
         text = replace_block(text, "stages", f"{stages['date']}, same machine:\n\n" + stages_table(stages))
     docs.write_text(text)
-    print(f"README.md and docs/service.md: tables of {results['date']} from {source}")
+    print(f"README.md, docs/benchmarks.md and docs/service.md: tables of {results['date']} from {source}")
     return 0
 
 if __name__ == "__main__":

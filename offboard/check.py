@@ -13,8 +13,8 @@ from pathlib import Path
 
 def _handle(args: argparse.Namespace) -> int:
     from offboard.analysis import DEFAULT_INNER_BANDWIDTH_RAD_S, check_controller
-    from offboard.cli import UserError
     from offboard.config import load_controller_config
+    from offboard.errors import UserError
 
     bandwidth = args.inner_bandwidth
     if bandwidth is not None:

@@ -12,9 +12,9 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 from offboard import __version__
+from offboard.errors import UserError
 
 # The modules whose ``register(subparsers)`` adds subcommands, in --help order.
 _REGISTRARS: tuple[str, ...] = (
@@ -39,34 +39,9 @@ _COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("plot", "offboard.plots", "draw the paper's Figures 1-6 from a replication or a flight log directory"),
     ("faults", "offboard.faults", "fly the link-fault scenarios against the emulator and print the table"),
     ("check", "offboard.check", "Theorem 1's margins and the law's poles at hover for a controller config"),
-    ("tune", "offboard.tune", "write a controller config whose poles suit a vehicle description"),
+    ("tune", "offboard.tune", "write a controller config whose poles suit a vehicle file"),
     ("campaign", "offboard.evaluation.cli", "fly a robustness campaign (controllers × missions × scenarios × seeds)"),
 )
-
-
-class UserError(Exception):
-    """An error with a one-line message for the user (exit status 2)."""
-
-
-def signing_key_option(path: Path | None, flag: str = "--signing-key") -> bytes | None:
-    """The 32-byte MAVLink 2 signing key of a ``--signing-key FILE`` option (None without the option).
-
-    The one check of a key file for every subcommand (``offboard.link.signing.load_signing_key``: a regular
-    file of the user's own, mode 600 or stricter, 32 raw bytes or 64 hex digits).
-
-    Raises
-    ------
-    UserError
-        One line naming the flag and what is wrong with the file (never its content).
-    """
-    if path is None:
-        return None
-    from offboard.link.signing import load_signing_key
-
-    try:
-        return load_signing_key(path)
-    except (OSError, ValueError) as exc:
-        raise UserError(f"{flag}: {exc}") from None
 
 
 def _base_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:

@@ -29,19 +29,14 @@ import numpy as np
 
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.control.law import MODES, NN1_INPUTS, NN2_INPUTS, OUTPUT_SIZE, RATE_SOURCES, LawParams, state_size
-from offboard.dynamics.paper_plant import (
-    CORIOLIS_CHRISTOFFEL,
-    CORIOLIS_LISTING,
-    STATE_SIZE,
-    PaperPlantParams,
-)
+from offboard.dynamics.paper_plant import STATE_SIZE, PaperPlantParams
+from offboard.dynamics.plant_params import read_paper_plant
 from offboard.frames import paper_rate_matrix
 from offboard.missions import check_tilt, read_reference
 from offboard.references.base import SAMPLE_SIZE
 from offboard.references.core import ReferenceBase
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.yaml"
-CORIOLIS_FORMS = {"listing": CORIOLIS_LISTING, "christoffel": CORIOLIS_CHRISTOFFEL}
 OUTPUTS = ("attitude", "torque")
 POSITION_GAINS = ("Lambda1", "K_r1", "K_i1")
 LEARNING_RATE_UNITS = ("absolute", "normalized")
@@ -290,23 +285,6 @@ def check_theorem1(ctrl: ControllerConfig, key_prefix: str = "") -> None:
             f"Theorem 1 needs K_r2 - J(eta)*Lambda2 > 0 over |theta|, |phi| <= {ctrl.envelope_max_tilt_rad:g} rad; "
             f"fails at theta={th_w:.2f}, phi={phi_w:.2f} rad (smallest eigenvalue {margin2:.3g})",
         )
-
-
-def read_paper_plant(section: Section, defaults: PaperPlantParams | None = None) -> PaperPlantParams:
-    """The paper plant's keys (``mass_kg, gravity_m_s2, sigma_kg_m2, uncertainty_*_gain, coriolis``) of a section.
-
-    Without ``defaults`` the physical parameters are required; the caller closes the section.
-    """
-    d = defaults
-    return PaperPlantParams(
-        mass_kg=section.number("mass_kg", ... if d is None else d.mass_kg, positive=True),
-        gravity_m_s2=section.number("gravity_m_s2", ... if d is None else d.gravity_m_s2, positive=True),
-        sigma_kg_m2=section.matrix("sigma_kg_m2", 3, ... if d is None else d.sigma_kg_m2.tolist(),
-                                   positive_definite=True),
-        uncertainty_xyz_gain=section.number("uncertainty_xyz_gain", 1.0 if d is None else d.uncertainty_xyz_gain),
-        uncertainty_eta_gain=section.number("uncertainty_eta_gain", 1.0 if d is None else d.uncertainty_eta_gain),
-        coriolis=CORIOLIS_FORMS[section.string("coriolis", "listing", choices=CORIOLIS_FORMS)],
-    )
 
 
 def _semidefinite(cs: Section, name: str, size: int) -> np.ndarray:

@@ -433,7 +433,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _main(args: argparse.Namespace) -> int:
     chosen = [s for s in scenarios() if args.only is None or args.only.lower() in s.name.lower()]
     if not chosen:
-        from offboard.cli import UserError
+        from offboard.errors import UserError
 
         raise UserError(f"--only {args.only!r}: no scenario matches ({', '.join(s.name for s in scenarios())})")
     args.out.mkdir(parents=True, exist_ok=True)  # a file in the way: one line naming it (offboard.cli)

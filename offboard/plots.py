@@ -280,7 +280,7 @@ def output_of(csv_path: Path) -> str | None:
 
 
 def _handle(args: argparse.Namespace) -> int:
-    from offboard.cli import UserError
+    from offboard.errors import UserError
 
     log_dir = Path(args.log_dir)
     if log_dir.is_dir():

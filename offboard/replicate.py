@@ -167,7 +167,7 @@ _TIMING_FLAGS = {DT_KEY: "--dt", DURATION_KEY: "--duration"}
 
 def _scenario_from_flags(args: argparse.Namespace) -> ScenarioConfig:
     """The scenario of ``--config`` with the options applied; errors in an option name the option."""
-    from offboard.cli import UserError
+    from offboard.errors import UserError
 
     if args.seed is not None and (args.v1 or args.v2):
         raise UserError("--seed draws V1 and V2; it cannot be combined with --v1/--v2")
@@ -214,7 +214,7 @@ def _refuse_unstable(cfg: ScenarioConfig, args: argparse.Namespace) -> None:
     import dataclasses
 
     from offboard.analysis import check_controller, refusal
-    from offboard.cli import UserError
+    from offboard.errors import UserError
 
     if args.force or cfg.controller is None:
         return

@@ -341,7 +341,7 @@ def tune(vehicle_path: str | Path, out_path: str | Path, output: str = "attitude
 
 
 def _handle(args: argparse.Namespace) -> int:
-    from offboard.cli import UserError
+    from offboard.errors import UserError
 
     if args.out.is_dir():
         raise UserError(f"--out: {args.out} is a directory; give the controller file to write")
@@ -360,7 +360,7 @@ def _handle(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``tune`` to the ``offboard`` command."""
-    p = sub.add_parser("tune", help="write a controller config whose poles suit a vehicle description",
+    p = sub.add_parser("tune", help="write a controller config whose poles suit a vehicle file",
                        description="From a vehicle file (the told mass and inertia, the attitude loop's bandwidth "
                                    "MC_ROLL_P, the motors' time constant, the estimator's rate), write a "
                                    "controller: section whose linearized poles at "

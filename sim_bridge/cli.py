@@ -67,7 +67,7 @@ def gcs_link_url(udp_out: str | None) -> str | None:
 
 
 def _host_port(text: str, flag: str) -> None:
-    from offboard.cli import UserError
+    from offboard.errors import UserError
 
     host, sep, port = text.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
@@ -82,7 +82,7 @@ def _with_host(text: str, default_host: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from offboard.cli import UserError
+    from offboard.errors import UserError
     from offboard.link import EndpointError, LinkError
     from sim_bridge.config import load_sim_config
     from sim_bridge.emulator import Emulator
@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     url = link_url_from_flags(args.udp_out, args.udp_in)
     gcs_url = gcs_link_url(None if args.no_gcs or (not cfg.gcs.enabled and args.gcs_udp_out is None)
                            else args.gcs_udp_out or cfg.gcs.udp_out)
-    from offboard.cli import signing_key_option
+    from offboard.link.signing import signing_key_option
 
     key = signing_key_option(args.signing_key)
     from offboard._jit import warm_up_emulator  # before the clock and the first heartbeat

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from offboard.config import read_paper_plant
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.dynamics import ground, paper_plant, rigid_body
+from offboard.dynamics.plant_params import read_paper_plant
 from sim_bridge import wire
 from sim_bridge.estimator import EstimatorConfig
 from sim_bridge.mixer import QuadXGeometry

@@ -76,7 +76,7 @@ PX4_GAIN_FLOOR = 0.05  # where the log-scale search of a PX4 gain whose allowed 
 
 @dataclass(frozen=True)
 class TuningScenario:
-    """A vehicle the candidates are flown on: campaign factors over the default sim config (see
+    """A vehicle the candidates are flown on: campaign factors over the default vehicle file (see
     ``offboard.evaluation.scenario.vehicle_overrides``)."""
 
     name: str

@@ -4,7 +4,7 @@ one table, resumable, run on local processes or on Ray.
 A campaign file::
 
     campaign:
-      vehicle: ../vehicles/default.yaml          # the emulator's vehicle every run starts from (sim config)
+      vehicle: ../vehicles/default.yaml          # the emulator's vehicle every run starts from (a vehicle file)
       controller_config: ../airframe.yaml   # the law's gains (and the baselines' vehicle description)
       controllers: [nab, nab-frozen, se3, se3-integral]
       missions: [../missions/figure8.yaml, ../missions/square.yaml]

@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from offboard.cli import UserError
+    from offboard.errors import UserError
     from offboard.evaluation.campaign import expand, load_campaign, spread
     from offboard.evaluation.execute import run_campaign
     from offboard.evaluation.flights import check_scenarios, fly_campaign_run

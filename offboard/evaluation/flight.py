@@ -1,6 +1,6 @@
 """One offline flight: any controller with the law's interface, on the emulator's vehicle, in one process.
 
-The plant is the one ``offboard sim`` flies (``sim_bridge.vehicle.Vehicle`` from a sim config: physics, wind,
+The plant is the one ``offboard sim`` flies (``sim_bridge.vehicle.Vehicle`` from a vehicle file: physics, wind,
 mass error, PX4-like inner loops, the late and noisy estimator), driven without sockets: the vehicle's clock is
 stepped here, each state sample the controller answers is its estimator's (stamped with the time it describes),
 the command goes through the service's own step (``offboard.service.step.law_setpoint``: tilt and thrust
@@ -20,7 +20,7 @@ take-off's height) and followed for its duration plus ``hold_s``, the window mea
 is the vehicle's. A flight ends early
 when it fails: ``diverged`` (the physics became non-finite), ``crashed`` (ground contact in flight, disarmed, or
 the vehicle left OFFBOARD), ``error beyond bound`` (position error above ``max_error_m``), ``controller`` (no
-usable command for ``failsafe_after_s`` in a row). With the same inputs (the sim config holds the seeds) a
+usable command for ``failsafe_after_s`` in a row). With the same inputs (the vehicle file holds the seeds) a
 flight is repeated exactly.
 
 Example
@@ -481,7 +481,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
     max_error_m : float
         Position error norm beyond which the flight has failed, m.
     controller_latency_s : float, optional
-        From a sample's delivery to its setpoint's effect, s (default: the sim config's ``clock`` value).
+        From a sample's delivery to its setpoint's effect, s (default: the vehicle file's ``clock`` value).
     service_config : ServiceConfig, optional
         Saturation and normalization settings (default ``configs/service.yaml``).
     fast : bool

@@ -32,7 +32,7 @@ def _seed_for(seed: int, stream: int) -> int:
 
 
 def vehicle_overrides(vehicle: Mapping[str, Any], factors: Mapping[str, float], seed: int) -> dict[str, Any]:
-    """The overrides that make ``vehicle`` (a sim config mapping) fly the scenario ``factors`` with ``seed``.
+    """The overrides that make ``vehicle`` (a vehicle file's mapping) fly the scenario ``factors`` with ``seed``.
 
     Parameters
     ----------

@@ -13,6 +13,8 @@ import stat
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from offboard.errors import UserError
+
 if TYPE_CHECKING:
     from offboard.link.codec import Codec
 
@@ -86,3 +88,22 @@ def signature_problem(codec: Codec, system_id: int) -> str | None:
         return (f"system {system_id} signs its frames and this link does not: it refuses our unsigned "
                 f"commands; give its key with --signing-key")
     return None
+
+
+def signing_key_option(path: Path | None, flag: str = "--signing-key") -> bytes | None:
+    """The 32-byte MAVLink 2 signing key of a ``--signing-key FILE`` option (None without the option).
+
+    The one check of a key file for every subcommand (:func:`load_signing_key`: a regular file of the user's own,
+    mode 600 or stricter, 32 raw bytes or 64 hex digits).
+
+    Raises
+    ------
+    UserError
+        One line naming the flag and what is wrong with the file (never its content).
+    """
+    if path is None:
+        return None
+    try:
+        return load_signing_key(path)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{flag}: {exc}") from None

@@ -133,7 +133,7 @@ def _service_config(args: argparse.Namespace):  # -> ServiceConfig
 
 def _vehicle_model(path: Path):  # -> VehicleModel
     """``--vehicle FILE``: what the service normalizes with (``offboard.vehicles.service_vehicle``)."""
-    from offboard.cli import UserError
+    from offboard.errors import UserError
     from offboard.vehicles import load_vehicle_file, service_vehicle
 
     try:
@@ -164,9 +164,10 @@ def _run(args: argparse.Namespace) -> int:
         return user_error(ValueError(f"--rate must be > 0 and finite, got {args.rate:g}"))
     if args.target_system is not None and not 1 <= args.target_system <= 255:
         return user_error(ValueError(f"--target-system must be a MAVLink system id, 1..255, got {args.target_system}"))
-    from offboard.cli import UserError, signing_key_option
     from offboard.config import load_config
     from offboard.configtools import ConfigError
+    from offboard.errors import UserError
+    from offboard.link.signing import signing_key_option
 
     key = signing_key_option(args.signing_key)
     if args.gains is not None and not args.gains.is_file():

@@ -36,11 +36,13 @@ def test_replace_block_fills_between_the_markers_and_refuses_a_document_without_
         tables.replace_block("no markers here", "summary", "new")
 
 
-def test_readme_carries_the_summary_latency_blocks_and_service_doc_the_stage_block() -> None:
+def test_readme_carries_the_summary_block_benchmarks_doc_the_latency_and_service_doc_the_stage_block() -> None:
     repo = Path(tables.REPO)
     readme = (repo / "README.md").read_text()
-    for name in ("summary", "latency"):
-        assert f"<!-- bench:{name} -->" in readme and f"<!-- /bench:{name} -->" in readme
+    assert "<!-- bench:summary -->" in readme and "<!-- /bench:summary -->" in readme
+    assert "<!-- bench:latency -->" not in readme  # the history and the per-rate tables live in docs/benchmarks.md
+    benchmarks = (repo / "docs" / "benchmarks.md").read_text()
+    assert "<!-- bench:latency -->" in benchmarks and "<!-- /bench:latency -->" in benchmarks
     service = (repo / "docs" / "service.md").read_text()
     assert "<!-- bench:stages -->" in service
 
