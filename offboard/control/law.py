@@ -36,8 +36,9 @@ written once here and shared by the offline replication (``offboard.replicate``)
 
 Network inputs: ``X1 = (ζ, r1, η, η̇)`` and ``X2 = (η, r1, r2)`` as printed by default. With
 ``nn_relative_position`` the position input is ``ζ − ζ_d`` instead of ``ζ`` (so the sigmoids do not saturate far
-from the origin); the position input is divided by ``nn_length_m`` and r1 (both networks) by ``nn_speed_m_s``
-(1 and 1: as printed).
+from the origin) and the heading input of both networks ``ψ − ψ_d`` wrapped into [−π, π) instead of the measured ψ
+(which jumps by 2π where the heading crosses south); the position input is divided by ``nn_length_m`` and r1 (both
+networks) by ``nn_speed_m_s`` (1 and 1: as printed).
 
 Units of the networks: ``weight_scale1`` (kg) and ``weight_scale2`` (kg m²) are the networks' natural units
 (1 and 1: absolute, as printed). The tuning laws use ``κ / weight_scale`` for each network, and the weight bound of
@@ -181,6 +182,12 @@ def _wrap(a: float) -> float:
 
 
 @njit(cache=True)
+def reference_yaw(ref: np.ndarray) -> float:
+    """ψ_d (rad) of a reference row: ``ref[12]``, or 0 for a 12-element (position-only) row."""
+    return ref[12] if ref.shape[0] > 12 else 0.0
+
+
+@njit(cache=True)
 def reference_yaw_rate(ref: np.ndarray) -> float:
     """ψ̇_d (rad/s) of a reference row: ``ref[13]``, or 0 for a 12-element (position-only) row."""
     return ref[13] if ref.shape[0] > 13 else 0.0
@@ -207,6 +214,8 @@ def position_loop(
         X1[i] = pos / p.nn_length_m
         X1[3 + i] = r1[i] / p.nn_speed_m_s
     X1[6:12] = x[6:12]
+    if p.nn_relative_position:
+        X1[6] = _wrap(x[6] - reference_yaw(ref))
     mu1 = hidden_layer(p.v1, X1)
     y1 = network_output(z, o_w1, L, NN_OUTPUTS, mu1)
     sign = 1.0 if p.mode == MODE_PAPER else -1.0
@@ -282,6 +291,8 @@ def desired_angle_rates(
         X1_dot[i] = vel / p.nn_length_m
         X1_dot[3 + i] = r1_dot[i] / p.nn_speed_m_s
     X1_dot[6:9] = x[9:12]
+    if p.nn_relative_position:
+        X1_dot[6] = x[9] - reference_yaw_rate(ref)
     mu1_dot = mu1 * (1.0 - mu1) * mtv(p.v1, X1_dot)
     y1_dot = network_output(z, _offsets(L)[2], L, NN_OUTPUTS, mu1_dot)
     F_dot = (
@@ -357,6 +368,8 @@ def evaluate(
     r2 = e2_dot + mv(p.lambda2, e2)
     X2 = np.empty(NN2_INPUTS)
     X2[0:3] = eta
+    if p.nn_relative_position:
+        X2[0] = _wrap(eta[0] - reference_yaw(ref))
     for i in range(3):
         X2[3 + i] = r1[i] / p.nn_speed_m_s
     X2[6:9] = r2

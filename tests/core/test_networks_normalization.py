@@ -135,3 +135,33 @@ def test_each_network_is_bounded_in_its_own_units():
     before = z.copy()
     bound_weights(z, L, math.inf, 3.0, 0.5)
     np.testing.assert_array_equal(z, before)
+
+
+def _heading_step(law, heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """The law's outputs and dz/dt at rest, heading ``heading_rad``, on a reference heading south (ψ_d = π)."""
+    L = law.v1.shape[1]
+    z = np.zeros(state_size(L))
+    _, _, o_w1, _, o_f = _offsets(L)
+    z[o_w1:o_f] = 0.5 * np.linspace(-1.0, 1.0, o_f - o_w1)
+    x = np.zeros(12)
+    x[0], x[3], x[6] = -0.2, 0.1, heading_rad
+    ref = np.zeros(14)
+    ref[12] = math.pi
+    out, z_dot = np.zeros(OUTPUT_SIZE), np.zeros(state_size(L))
+    evaluate(0.0, x, ref, math.pi, z, np.zeros(MEMORY_SIZE), law, out, z_dot, True)
+    return out, z_dot
+
+
+def test_relative_inputs_see_the_heading_error_wrapped_so_crossing_south_changes_nothing(tmp_path):
+    """Heading 179.9° and −179.9° are 0.2° apart: with relative inputs the networks see ψ − ψ_d wrapped and the law
+    answers both alike; with the printed inputs the measured ψ jumps by 2π and the networks' answer with it."""
+    rel = load_controller_config(_controller(tmp_path, network_inputs={"position": "relative"})).law
+    absolute = load_controller_config(_controller(tmp_path, "a.yaml")).law
+    east, west = math.pi - 0.0017, -math.pi + 0.0017
+    jumps = {}
+    for name, law in (("relative", rel), ("absolute", absolute)):
+        (out_e, zd_e), (out_w, zd_w) = _heading_step(law, east), _heading_step(law, west)
+        jumps[name] = (float(np.max(np.abs(zd_e - zd_w))) / float(np.max(np.abs(zd_e))),
+                       float(np.max(np.abs(out_e - out_w))))
+    assert jumps["relative"][0] < 1e-2 < jumps["absolute"][0], jumps  # what the networks learn
+    assert jumps["relative"][1] < 0.2 * jumps["absolute"][1], jumps  # what the law commands
