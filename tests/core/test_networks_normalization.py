@@ -118,8 +118,9 @@ def test_the_weight_bound_is_on_by_default_and_null_turns_it_off(tmp_path):
     off["controller"]["weight_norm_max"] = None
     (tmp_path / "off.yaml").write_text(yaml.safe_dump(off))
     assert math.isinf(load_controller_config(tmp_path / "off.yaml").law.weight_norm_max)
-    # the paper's own config keeps it off (the replication), and so does the airframe one
-    assert math.isinf(load_config(ROOT / "configs" / "paper.yaml").law.weight_norm_max)
+    # every shipped config has it on; the paper's flight never reaches it (the replication matches the listing)
+    for name in ("paper.yaml", "airframe.yaml"):
+        assert load_config(ROOT / "configs" / name).law.weight_norm_max == DEFAULT_WEIGHT_NORM_MAX
 
 
 def test_each_network_is_bounded_in_its_own_units():
