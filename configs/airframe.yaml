@@ -51,7 +51,7 @@ controller:                   # alone enough for the law in your own simulation 
     damping: 1.0
   min_vertical_force_n: 1.0e-6  # N: below this upward force the inverse kinematics is degenerate (an error)
   weight_norm_max: 2.0        # bound on ||W||_F (projection; N, N m); null = unbounded, as in the paper. Never
-                              # reached in Section V (||W1|| < 0.02, ||W2|| < 0.3): on, so that noise and delay cannot
+                              # reached in Section V (||W1|| < 3e-6, ||W2|| < 1e-5): on, so that noise and delay cannot
                               # grow the weights without bound
   # output_gains:             # optional: position gains (Lambda1, K_r1, K_i1) for one output, chosen by the output
   #   torque: {K_r1: 15.0, K_i1: 5.0}   # flown (offboard run --output, load_controller_config(output=...))
