@@ -166,7 +166,9 @@ async def test_realtime_speed_factor_runs_simulated_time_faster():
 @async_test
 async def test_offboard_rules_on_the_wire_refusal_then_loss_to_land_with_statustext():
     cfg = sim_config(vehicle={"params": {"COM_OBL_RC_ACT": 4, "COM_OF_LOSS_T": 0.5}})
-    async with Emulator(cfg, link_url="udpin://127.0.0.1:0", clock="realtime", speed=4.0) as emu:
+    # real time (speed 1): a setpoint every 40 ms against a 0.5 s loss timeout, so that only the end of the stream,
+    # never a busy machine's late wake-up, loses offboard
+    async with Emulator(cfg, link_url="udpin://127.0.0.1:0", clock="realtime", speed=1.0) as emu:
         gcs = await UdpGcs.open(emu.local_address)
         try:
             set_offboard = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
@@ -182,7 +184,7 @@ async def test_offboard_rules_on_the_wire_refusal_then_loss_to_land_with_statust
                 await asyncio.sleep(0.02)
             gcs.send(set_offboard)
             await gcs.recv("COMMAND_ACK", where=lambda m: m.command == mav.MAV_CMD_DO_SET_MODE and m.result == 0)
-            for _ in range(25):  # ~1 s wall = 4 s simulated of climbing
+            for _ in range(25):  # ~1 s of climbing
                 gcs.send(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.7))
                 await asyncio.sleep(0.04)
             gcs.drain()
