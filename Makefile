@@ -22,7 +22,7 @@ $(BIN)/.installed-test: $(BIN)/.installed
 	touch $@
 
 warm: $(BIN)/.installed
-	$(BIN)/python -m offboard._jit
+	$(BIN)/python -m offboard.warm
 
 run: warm
 	$(BIN)/offboard demo --out $(OUT)

@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     from offboard.link.signing import signing_key_option
 
     key = signing_key_option(args.signing_key)
-    from offboard._jit import warm_up_emulator  # before the clock and the first heartbeat
+    from sim_bridge.warm import warm_up_emulator  # before the clock and the first heartbeat
 
     warm_up_emulator(cfg, lambda text: print(f"offboard sim: {text}", flush=True))
 

@@ -188,9 +188,9 @@ class Emulator:
         """Compile (or load) the vehicle's kernels, then open the link(s) and start the clock (returns self).
 
         The compilation comes first so that no kernel compiles once the clock runs: on a cold Numba cache a
-        first compilation mid-flight stalls virtual time for seconds (``offboard._jit.warm_up_emulator``).
+        first compilation mid-flight stalls virtual time for seconds (``sim_bridge.warm.warm_up_emulator``).
         """
-        from offboard._jit import warm_up_emulator
+        from sim_bridge.warm import warm_up_emulator
 
         warm_up_emulator(self.config, say=None)
         tx = self._tx_filter  # also without faults: the digest and the lockstep's sample deliveries

@@ -1,4 +1,4 @@
-"""Numba's source-keyed caches of older source trees are pruned by the warm-up (``python -m offboard._jit``)."""
+"""Numba's source-keyed caches of older source trees are pruned by the warm-up (``python -m offboard.warm``)."""
 
 from __future__ import annotations
 

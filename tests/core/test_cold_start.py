@@ -164,12 +164,12 @@ def test_offboard_run_says_in_one_line_that_it_compiles_when_the_cache_is_cold(t
 
 
 def test_the_services_warm_up_leaves_every_controller_warm_for_offboard_run(tmp_path: Path) -> None:
-    """``python -m offboard._jit`` (``make run``/``make test``) warms the service with every controller, so that
+    """``python -m offboard.warm`` (``make run``/``make test``) warms the service with every controller, so that
     no later ``offboard run --controller ...`` says it compiles."""
     from offboard.service.names import CONTROLLERS
 
     cache, env = _unwarmed_cache(tmp_path)
-    proc = subprocess.run([sys.executable, "-c", "from offboard._jit import service_kernels; service_kernels()"],
+    proc = subprocess.run([sys.executable, "-c", "from offboard.warm import service_kernels; service_kernels()"],
                           capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert sorted(p.name for p in cache.glob("warm-service-*")) == sorted(f"warm-service-{c}" for c in CONTROLLERS)

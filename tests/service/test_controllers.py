@@ -178,12 +178,12 @@ def test_every_controller_warms_up_and_restarts_through_the_services_interface(n
 
 
 def test_the_services_warm_up_loads_the_se3_kernel_before_any_flight() -> None:
-    """``python -m offboard._jit`` (and the service's start) warm the SE(3) controller's kernel too: in a fresh
+    """``python -m offboard.warm`` (and the service's start) warm the SE(3) controller's kernel too: in a fresh
     process, after the service's warm-up, the kernel has its compiled signature without having flown."""
     import subprocess
     import sys
 
-    code = ("from offboard._jit import service_kernels; service_kernels(); "
+    code = ("from offboard.warm import service_kernels; service_kernels(); "
             "from offboard.baselines.se3 import se3_step; print(len(getattr(se3_step, 'signatures', [None])))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=FLIGHT_TIMEOUT_S)
     assert r.returncode == 0, r.stderr
