@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     print(f"  service RSS         start {r['rss_start_mib']:.1f} MiB, at 10 s {r['rss_10s_mib']:.1f}, end "
           f"{r['rss_end_mib']:.1f}, max {r['rss_max_mib']:.1f}; growth {r['rss_growth_mib']:+.2f} MiB "
           f"(target <= {TARGET_RSS_GROWTH_MIB:g})  [{verdict(r['rss_growth_mib'] <= TARGET_RSS_GROWTH_MIB)}]")
-    print(f"  (service stopped by SIGTERM after the measurement: exit status {r['exit_status']}, 1 = interrupted, "
+    print(f"  (service stopped by SIGTERM after the measurement: exit status {r['exit_status']} (143: SIGTERM), "
           f"vehicle left in Hold; logs in {r['log_dir']})")
     flood = " + 3 kHz other telemetry" if not args.no_flood else ""
     return [figure(f"{RATE_HZ / 1000:g} kHz state{flood}, {RATE_HZ / 1000:g} kHz control, {args.duration:g} s: "

@@ -161,8 +161,8 @@ def figures(results: dict[str, object]) -> list[dict[str, object]]:
         if r["client"] == "offboard" and r["rate_hz"] == TARGET_RATE_HZ and r["round_trip_us"]["n"] and floor:
             s = r["round_trip_us"]
             ratio = s["p50"] / floor["p50"]
-            rows.append(figure(f"`offboard run` socket to socket at {TARGET_RATE_HZ:g} Hz (table below): p50 / floor, "
-                               "p99", f"{ratio:.2f}× / {s['p99'] / 1000:.1f} ms",
+            rows.append(figure(f"`offboard run` socket to socket at {TARGET_RATE_HZ:g} Hz (docs/benchmarks.md): "
+                               "p50 / floor, p99", f"{ratio:.2f}× / {s['p99'] / 1000:.1f} ms",
                                f"≤ {TARGET_RATIO_P50:g}× / ≤ {TARGET_P99_US / 1000:g} ms",
                                ratio <= TARGET_RATIO_P50 and s["p99"] <= TARGET_P99_US))
     lock = results.get("lockstep")
