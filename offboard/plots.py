@@ -20,6 +20,7 @@ import csv
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -127,14 +128,8 @@ def paper_figures(table: np.ndarray, out_dir: Path, title_suffix: str = "", outp
                 ax.legend(fontsize=8, loc="best")
                 title = f"{title}: {NOT_SENT.split(' (')[0]}"
             ax.set_title(title + title_suffix, fontsize=11 if torque_sent or k < 3 else 9.5)
-            ax.set_xlabel("Time (s)")
-            ax.set_ylabel(ylabel)
-            ax.grid(True, ls="-.", alpha=0.6)
-        fig.tight_layout()
-        path = out_dir / name
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
+            _time_axes(ax, ylabel)
+        paths.append(_save(fig, out_dir / name))
     if not torque_sent and sent is not None:
         paths.extend(_attitude_figures(sent, out_dir, title_suffix))
     paths.append(plan_view(t, pos, des, out_dir, title_suffix))
@@ -160,15 +155,26 @@ def _attitude_figures(sent: SentSetpoints, out_dir: Path, title_suffix: str) -> 
             ax.plot(sent.t_s, np.degrees(sent.eta_setpoint_rad[:, i]), "k--", lw=1.0, label="setpoint sent")
             ax.legend(fontsize=8, loc="best")
         ax.set_title(title + title_suffix, fontsize=11)
-        ax.set_xlabel("Time (s)")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, ls="-.", alpha=0.6)
-        fig.tight_layout()
-        path = out_dir / name
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
+        _time_axes(ax, ylabel)
+        paths.append(_save(fig, out_dir / name))
     return paths
+
+
+def _time_axes(ax: Any, ylabel: str) -> None:
+    """A figure's axes against time: labels and the grid every figure has."""
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, ls="-.", alpha=0.6)
+
+
+def _save(fig: Any, path: Path) -> Path:
+    """Lay out, write and close ``fig``; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def read_sent(controller_csv: Path) -> SentSetpoints | None:
@@ -210,11 +216,7 @@ def plan_view(t: np.ndarray, position_m: np.ndarray, desired_m: np.ndarray, out_
     ax.grid(True, ls="-.", alpha=0.6)
     ax.legend(fontsize=8, loc="best")
     ax.set_title("Plan view, North against East" + title_suffix, fontsize=11)
-    fig.tight_layout()
-    path = out_dir / PLAN_VIEW
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / PLAN_VIEW)
 
 
 class TableError(ValueError):
