@@ -14,7 +14,7 @@ from bench._common import figure
 from offboard.config import load_config
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.control.types import VehicleState
-from offboard.replicate import run_replication
+from offboard.simulation import run_replication
 
 STEP_TARGET_US = 20.0
 REPLICATION_TARGET_S = 0.25

@@ -19,11 +19,12 @@ import time
 import numpy as np
 
 from bench._common import figure
-from offboard.baselines import CONTROLLER_NAMES, make_controller
+from offboard.baselines import make_controller
 from offboard.config import load_config
+from offboard.configtools import REPO_ROOT
+from offboard.control.names import TRACKING_CONTROLLERS
 from offboard.evaluation.flight import fly
 from offboard.references import MinimumJerk
-from offboard.service.runner import REPO_ROOT
 
 TARGET_FLIGHTS_PER_S = 1.0
 TARGET_PAPER_FLIGHTS_PER_S = 5.0
@@ -51,7 +52,7 @@ def bench_flight(name: str, repeats: int = 3) -> dict[str, float]:
 def bench_paper_plant(repeats: int = 3) -> dict[str, float]:
     """CPU time of a 60 s flight of the law on the paper's plant: through the offline flight, and as the
     replication's compiled closed loop (median of ``repeats`` each)."""
-    from offboard.replicate import run_replication
+    from offboard.simulation import run_replication
 
     cfg = load_config(REPO_ROOT / "configs" / "paper.yaml")
     ref = MinimumJerk(np.array([0.0, 0.0, 5.0]), np.array([20.0, 5.0, 15.0]), 0.0, FLIGHT_S - HOLD_S)
@@ -75,7 +76,7 @@ def main() -> list[dict[str, object]]:
     print(f"   60 s flight on configs/vehicles/default.yaml, 100 Hz attitude output, one process "
           f"({len(cpu)} cores here)")
     rows = []
-    for name in CONTROLLER_NAMES:
+    for name in TRACKING_CONTROLLERS:
         r = bench_flight(name)
         met = r["flights_per_s"] >= TARGET_FLIGHTS_PER_S
         ok = "ok" if met else "BELOW TARGET"

@@ -63,8 +63,7 @@ class Peer(AcceptsCommands, asyncio.DatagramProtocol):
     """PX4-looking peer: 1 kHz ODOMETRY along the reference plus a telemetry flood; records answered states."""
 
     def __init__(self, dest: tuple[str, int]) -> None:
-        from offboard.service.config import load_service_config
-        from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+        from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 
         self.dest = dest
         self.mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)

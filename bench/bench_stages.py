@@ -63,18 +63,18 @@ def _frames(n: int) -> list[bytes]:
 
 def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     """Median and p99 (µs) of each stage over ``n`` samples."""
-    from offboard.link.codec import FrameParser, LinkStats, encode_set_attitude_target, new_codec
+    from offboard.link.codec import CodecStats, FrameParser, encode_set_attitude_target, new_codec
     from offboard.link.tlog import TlogWriter
-    from offboard.service.config import load_service_config
+    from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
     from offboard.service.hot_path import AttitudeHotPath, peek_time_s
     from offboard.service.mission import START_WITHIN_M, join_into
     from offboard.service.phases import Phase
-    from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
+    from offboard.service.runner import build_service
     from offboard.service.state import sample_from_odometry
     from offboard.service.step import attitude_target_fields, control_step
 
     service = build_service(load_service_config(DEFAULT_SERVICE_CONFIG), None, say=lambda _: None)
-    fast = FrameParser(new_codec(255, 190), LinkStats())
+    fast = FrameParser(new_codec(255, 190), CodecStats())
     frames = _frames(n)
     # the reference the mission flies from the first sample (the trajectory moved to it, or a join into it)
     template = service.reference_template
@@ -85,7 +85,7 @@ def measure_stages(n: int, paced: bool) -> dict[str, dict[str, float]]:
     fused_controller = service.make_controller()
     fused_controller.set_reference(flown)
     hot = AttitudeHotPath(255, 190)
-    slow = FrameParser(new_codec(255, 190), LinkStats(), fast=False)
+    slow = FrameParser(new_codec(255, 190), CodecStats(), fast=False)
     tx = new_codec(255, 190)
     ref_tx = new_codec(255, 190)
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -198,14 +198,14 @@ def _attitude_target(k: int, thrust: float) -> mavlink2.MAVLink_set_attitude_tar
 def measure_emulator(n: int = N_EMULATOR) -> dict[str, dict[str, float]]:
     """Median and p99 (µs) of the emulator's stages over ``n`` steps of two identical flights (compiled and Python
     inner loops, taking turns), and the cost of a simulated second (ms) from the medians."""
-    from offboard.link.codec import FrameParser, LinkStats, encode, new_codec
+    from offboard.link.codec import CodecStats, FrameParser, encode, new_codec
     from sim_bridge import telemetry as tm
 
     fast_v, slow_v = _flying_vehicle(True), _flying_vehicle(False)
     tx, ref_tx = new_codec(1, 1), new_codec(1, 1)
     service_tx = new_codec(255, 190)
-    fast = FrameParser(new_codec(1, 1), LinkStats())
-    slow = FrameParser(new_codec(1, 1), LinkStats(), fast=False)
+    fast = FrameParser(new_codec(1, 1), CodecStats())
+    slow = FrameParser(new_codec(1, 1), CodecStats(), fast=False)
     names = ("vehicle step (compiled inner loops)", "vehicle step (Python inner loops)", "ODOMETRY build",
              "ODOMETRY encode (fast path)", "ODOMETRY encode (pymavlink)", "SET_ATTITUDE_TARGET decode (fast path)",
              "SET_ATTITUDE_TARGET decode (pymavlink)", "SET_ATTITUDE_TARGET into the vehicle")

@@ -107,10 +107,10 @@ async def mavsdk_client(port: int, duration_s: float) -> None:
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     from offboard.frames import euler_zyx_from_quat
-    from offboard.service.config import load_service_config
+    from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
     from offboard.service.phases import Phase
-    from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
-    from offboard.service.setpoints import AttitudeSetpoint
+    from offboard.service.runner import build_service
+    from offboard.service.setpoints import AttitudeTarget
     from offboard.service.state import make_sample
     from offboard.service.step import control_step
 
@@ -133,7 +133,7 @@ async def mavsdk_client(port: int, duration_s: float) -> None:
                             np.array((w.roll_rad_s, w.pitch_rad_s, w.yaw_rad_s)), "odometry")
             out = control_step(Phase.TRAJECTORY, cfg, s, controller, airborne=True, learning=True)
             sp = out.setpoint
-            assert isinstance(sp, AttitudeSetpoint)
+            assert isinstance(sp, AttitudeTarget)
             roll, pitch, yaw = euler_zyx_from_quat(sp.q_ned_frd)
             await offboard.set_attitude(Attitude(float(roll) * deg, float(pitch) * deg, float(yaw) * deg,
                                                  thrust_with_id(float(sp.thrust), round(odom.time_usec / 1000))))

@@ -22,7 +22,8 @@ sys.path.insert(0, str(ROOT))
 
 def main(argv: list[str] | None = None) -> int:
     from offboard.config import load_config
-    from offboard.service.runner import REPO_ROOT, controller_factory
+    from offboard.configtools import REPO_ROOT
+    from offboard.service.runner import controller_factory
     from tests.reliability.hostile import KINDS, EmulatorTarget, ServiceTarget, hostile_input
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

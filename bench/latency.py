@@ -48,8 +48,7 @@ WARMUP_S = 1.0  # answers are measured from this long after the client first ans
 
 def _service_reference():
     from offboard.config import load_config
-    from offboard.service.config import load_service_config
-    from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+    from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 
     return load_config(load_service_config(DEFAULT_SERVICE_CONFIG).controller_config).reference
 

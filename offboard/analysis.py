@@ -43,8 +43,8 @@ from offboard.control.law import (
     RATE_COMMAND_FILTER,
     RATE_OBSERVER,
     LawParams,
-    _offsets,
     inverse_kinematics,
+    law_offsets,
     observer_offset,
     position_loop,
     state_size,
@@ -258,7 +258,7 @@ class _Coordinates:
     def __init__(self, law: LawParams, plant_states: range, integrals: tuple[bool, bool], networks: tuple[bool, bool],
                  command_filter: bool, observer: bool = False) -> None:
         L = int(law.v1.shape[1])
-        o_i1, o_i2, o_w1, o_w2, o_f = _offsets(L)
+        o_i1, o_i2, o_w1, o_w2, o_f = law_offsets(L)
         n_full = STATE_SIZE + state_size(L)
         cols: list[np.ndarray] = []
         rows: list[np.ndarray] = []
@@ -318,7 +318,7 @@ def _learns(gain: np.ndarray) -> bool:
 
 def _network1_rate(law: LawParams, z: np.ndarray, mu1: np.ndarray, r1: np.ndarray, L: int) -> np.ndarray:
     """dŴ1/dt of law (35) (packed, the whole controller state's length), with ‖r‖ = ‖r1‖."""
-    o_w1 = _offsets(L)[2]
+    o_w1 = law_offsets(L)[2]
     out = np.zeros(z.shape[0])
     tuning_law(law.gain1, mu1, r1, z, o_w1, law.kappa / law.weight_scale1, float(np.linalg.norm(r1)), out, o_w1)
     return out

@@ -26,7 +26,7 @@ def _handle(args: argparse.Namespace) -> int:
             raise UserError("--inner-bandwidth and --vehicle both give the attitude loop's bandwidth: give one")
     source = "PX4's default MC_ROLL_P"
     if args.vehicle is not None:
-        from offboard.tune import load_vehicle_description
+        from offboard.vehicles import load_vehicle_description
 
         try:
             described = load_vehicle_description(args.vehicle)

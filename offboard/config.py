@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from offboard.configtools import ConfigError, Section, load_yaml
+from offboard.configtools import REPO_ROOT, ConfigError, Section, load_yaml
 from offboard.control.law import MODES, NN1_INPUTS, NN2_INPUTS, OUTPUT_SIZE, RATE_SOURCES, LawParams, state_size
 from offboard.dynamics.paper_plant import STATE_SIZE, PaperPlantParams
 from offboard.dynamics.plant_params import read_paper_plant
@@ -36,7 +36,7 @@ from offboard.missions import check_tilt, read_reference
 from offboard.references.base import SAMPLE_SIZE
 from offboard.references.core import ReferenceBase
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper.yaml"
+DEFAULT_CONFIG = REPO_ROOT / "configs" / "paper.yaml"
 OUTPUTS = ("attitude", "torque")
 POSITION_GAINS = ("Lambda1", "K_r1", "K_i1")
 LEARNING_RATE_UNITS = ("absolute", "normalized")

@@ -15,6 +15,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+# The checkout the package runs from (an editable install): the shipped configurations are under configs/.
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
 
 class ConfigError(ValueError):
     """A configuration problem; ``str()`` is one line naming the file and the dotted key."""

@@ -179,24 +179,22 @@ class Outcome:
 
 
 def _sim_config(sc: Scenario, quick: bool) -> Any:
-    from offboard.service.demo import SIM_CONFIGS
+    from offboard.evaluation.sitl import DEMO_VEHICLES
     from sim_bridge import load_sim_config
 
     # The demo's vehicle (rigid body, PX4's default inner-loop gains). A lost sample or setpoint costs no wall
     # time in lockstep (the fault injector says so at once).
-    return load_sim_config(SIM_CONFIGS["attitude"])
+    return load_sim_config(DEMO_VEHICLES["attitude"])
 
 
 def _service_config(sc: Scenario, signing_key_file: Path | None = None) -> Any:
-    from offboard.evaluation.sitl import LOCKSTEP_SAFETY
-    from offboard.service.config import load_service_config
-    from offboard.service.demo import GAINS, STATE_RATE_HZ
-    from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+    from offboard.evaluation.sitl import DEMO_GAINS, LOCKSTEP_SAFETY, STATE_RATE_HZ
+    from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 
     # The demo's controller: its gains tuned for this vehicle (offboard.baselines.tuning).
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
-        arm=True, output="attitude", controller=sc.controller, gains=GAINS["attitude"], end_action="hold", hold_s=1.0,
-        max_rate_hz=STATE_RATE_HZ, prestream_s=0.5, discovery_timeout_s=20.0, command_timeout_s=1.0,
+        arm=True, output="attitude", controller=sc.controller, gains=DEMO_GAINS["attitude"], end_action="hold",
+        hold_s=1.0, max_rate_hz=STATE_RATE_HZ, prestream_s=0.5, discovery_timeout_s=20.0, command_timeout_s=1.0,
         command_retries=5)
     if sc.clock == "lockstep":
         cfg = cfg.with_overrides(**LOCKSTEP_SAFETY)
@@ -333,9 +331,7 @@ async def _kill_service(svc: Any, task: asyncio.Task[Any]) -> None:
     """The service dies: its socket closes first (nothing more goes out), then its task ends."""
     assert svc.link is not None
     await svc.link.close()
-    for timer in (svc._heartbeat_timer, svc._watchdog):
-        if timer is not None:
-            timer.cancel()
+    svc.stop_timers()
     task.cancel()
     with contextlib.suppress(asyncio.CancelledError, Exception):
         await asyncio.wait_for(task, 30.0)

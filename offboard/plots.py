@@ -219,7 +219,7 @@ def plan_view(t: np.ndarray, position_m: np.ndarray, desired_m: np.ndarray, out_
     return _save(fig, out_dir / PLAN_VIEW)
 
 
-class TableError(ValueError):
+class TrajectoryTableError(ValueError):
     """A file that is not a trajectory table, or one without samples; ``str()`` is one line."""
 
 
@@ -228,20 +228,20 @@ def read_table(path: Path) -> np.ndarray:
 
     Raises
     ------
-    TableError
+    TrajectoryTableError
         Not a text CSV, columns missing, a value that is not a number, or no rows.
     """
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
     except UnicodeDecodeError:
-        raise TableError(f"{path}: not a trajectory CSV (not text)") from None
+        raise TrajectoryTableError(f"{path}: not a trajectory CSV (not text)") from None
     except csv.Error as exc:
-        raise TableError(f"{path}: not a trajectory CSV ({exc})") from None
+        raise TrajectoryTableError(f"{path}: not a trajectory CSV ({exc})") from None
     header = [c.strip() for c in rows[0]] if rows else []
     missing = [c for c in TRAJECTORY_COLUMNS if c not in header]
     if missing:
-        raise TableError(f"{path}: not a trajectory CSV (missing columns {', '.join(missing)})")
+        raise TrajectoryTableError(f"{path}: not a trajectory CSV (missing columns {', '.join(missing)})")
     cols = [header.index(c) for c in TRAJECTORY_COLUMNS]
     data = []
     for line, row in enumerate(rows[1:], start=2):
@@ -250,9 +250,9 @@ def read_table(path: Path) -> np.ndarray:
         try:
             data.append([float(row[c]) for c in cols])
         except (ValueError, IndexError):
-            raise TableError(f"{path}: line {line} is not a row of {len(header)} numbers") from None
+            raise TrajectoryTableError(f"{path}: line {line} is not a row of {len(header)} numbers") from None
     if not data:
-        raise TableError(f"{path}: no samples (the header only: the flight never started its trajectory)")
+        raise TrajectoryTableError(f"{path}: no samples (the header only: the flight never started its trajectory)")
     return np.array(data, dtype=float)
 
 
@@ -294,7 +294,7 @@ def _handle(args: argparse.Namespace) -> int:
         raise UserError(f"no trajectory.csv in {log_dir}")
     try:
         table = read_table(csv_path)
-    except TableError as exc:
+    except TrajectoryTableError as exc:
         raise UserError(str(exc)) from None
     output = output_of(csv_path)
     sent = read_sent(csv_path.parent / "controller.csv") if output == "attitude" else None

@@ -6,25 +6,31 @@ constant V — integrated with the project's RK4 on a given time grid.
 Any reference (``offboard.references``) flies here: ``reference_table(reference, t_grid)`` samples it once, with
 ``sample_many``, at every time the RK4 stages evaluate the law (each grid time and each step's midpoint), and the
 compiled loop reads that table: row ``2i`` is ``t_grid[i]``, row ``2i + 1`` the midpoint of step ``i → i + 1``.
+:func:`run_replication` flies a whole scenario (``offboard.config.ScenarioConfig``) so.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from offboard._jit import njit
+from offboard.config import ScenarioConfig
 from offboard.control.law import (
     MEMORY_SIZE,
     OUT_TAU,
     OUT_U,
     OUTPUT_SIZE,
+    STATUS_NO_UPWARD_FORCE,
     STATUS_NOT_FINITE,
     STATUS_OK,
     LawParams,
     evaluate,
     initialize_filter,
+    state_size,
     uses_backward_difference,
 )
 from offboard.dynamics.paper_plant import STATE_SIZE, PaperPlantParams, plant_derivative
@@ -161,3 +167,67 @@ def controls_on_grid(
         evaluate(t_grid[i], x, ref, ref[SAMPLE_YAW], z, memory, law, out, z_dot, True)
         outputs[i] = out
     return outputs
+
+
+STATUS_TEXT = {STATUS_NO_UPWARD_FORCE: "desired force with no upward component (inverse kinematics degenerate)",
+               STATUS_NOT_FINITE: "state or command became non-finite (diverged)"}
+
+
+@dataclass(frozen=True)
+class ReplicationResult:
+    """Histories on the output grid (rows past a failure are NaN).
+
+    Attributes
+    ----------
+    t_s : ndarray (N,)
+    state : ndarray (N, 12 + state_size(L))
+        Plant state then controller state (``offboard.simulation``).
+    outputs : ndarray (N, OUTPUT_SIZE)
+        The law re-evaluated on the grid (``offboard.control.law`` ``OUT_*`` columns).
+    desired_m : ndarray (N, 3)
+    steps_done : int
+    failure : str | None
+        Why the run stopped early, with the time, or None.
+    wall_s : float
+        Wall time of the simulation proper (integration + control recomputation), s.
+    """
+
+    t_s: np.ndarray
+    state: np.ndarray
+    outputs: np.ndarray
+    desired_m: np.ndarray
+    steps_done: int
+    failure: str | None
+    failure_t_s: float | None
+    wall_s: float
+
+    def table(self) -> np.ndarray:
+        """(N, 17) array in ``TRAJECTORY_COLUMNS`` order."""
+        return np.column_stack([
+            self.t_s, self.state[:, 0:9], self.desired_m, self.outputs[:, OUT_U], self.outputs[:, OUT_TAU:OUT_TAU + 3]
+        ])
+
+
+def run_replication(cfg: ScenarioConfig) -> ReplicationResult:
+    """Simulate ``cfg`` (plant, law and reference) over its grid; compiled, a fraction of a second for 60 s.
+
+    The reference (any ``offboard.references`` reference) is sampled once on the RK4 stage times
+    (``offboard.simulation.reference_table``); ``wall_s`` includes that sampling."""
+    t_grid = cfg.time_grid()
+    xz0 = np.zeros(STATE_SIZE + state_size(cfg.hidden_units))
+    xz0[:STATE_SIZE] = cfg.initial_state
+    status = np.zeros(2)
+    # compile (or load from Numba's cache) outside the timed section
+    warm_table = reference_table(cfg.reference, t_grid[:2])
+    warm, warm_done = simulate(t_grid[:2], xz0, cfg.plant, cfg.law, warm_table, np.zeros(2))
+    controls_on_grid(t_grid[:2], warm, warm_done, cfg.law, warm_table)
+    start = time.perf_counter()
+    table = reference_table(cfg.reference, t_grid)
+    XZ, n_done = simulate(t_grid, xz0, cfg.plant, cfg.law, table, status)
+    outputs = controls_on_grid(t_grid, XZ, n_done, cfg.law, table)
+    wall = time.perf_counter() - start
+    desired = table[0::2, 0:3].copy()
+    code = int(status[0])
+    failure = None if code == STATUS_OK else f"{STATUS_TEXT.get(code, 'failed')} at t = {status[1]:.3f} s"
+    return ReplicationResult(t_grid, XZ, outputs, desired, n_done, failure,
+                             None if code == STATUS_OK else float(status[1]), wall)

@@ -1,8 +1,8 @@
 """``offboard tune VEHICLE.yaml``: a controller config from a vehicle description, its poles placed at hover.
 
-The vehicle file (``configs/vehicles/*.yaml``, the one every tool reads: ``offboard.vehicles``) gives what the design
-takes (:func:`description_from_vehicle`): the mass and inertia the controller is told (``plant.told``, else the
-plant's), what limits the loops (the bandwidth of the vehicle's own attitude loop, PX4's MC_ROLL_P and MC_PITCH_P,
+The vehicle file (``configs/vehicles/*.yaml``, the one every tool reads) gives what the design takes
+(``offboard.vehicles.description_from_vehicle``): the mass and inertia the controller is told (``plant.told``, else
+the plant's), what limits the loops (the bandwidth of the vehicle's own attitude loop, PX4's MC_ROLL_P and MC_PITCH_P,
 for attitude output; the motors' time constant for torque output) and the control rate (the estimator's rate, at
 most the service's 100 Hz). The design, all of it at hover (``offboard.analysis``):
 
@@ -44,8 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from offboard.configtools import ConfigError
-from offboard.vehicles import load_vehicle_file
-from sim_bridge.config import SimConfig
+from offboard.vehicles import VehicleDescription, load_vehicle_description
 
 SEPARATION = 3.0  # each loop at least this many times faster than the loop it drives
 DELAY_FACTOR = 4.0  # torque output: ω_a = 1 / (this · (τ_m + 1/f_c)), the motor lag and one control period
@@ -59,76 +58,12 @@ DEFAULT_F1 = 1.0
 DEFAULT_F2 = 1.0
 DEFAULT_KAPPA = 0.01
 DEFAULT_HIDDEN_UNITS = 10
-DEFAULT_CONTROL_RATE_HZ = 100.0
 LENGTH_PER_BANDWIDTH = 1.0  # network input scales: speed 1 m/s, length (1 m/s) / ω_p, at least 0.5 m
 OUTPUTS = ("attitude", "torque")
 
 
 class BandwidthError(ValueError):
     """A position bandwidth asked for (a flag or an argument) that the margins do not allow; one line."""
-
-
-@dataclass(frozen=True)
-class VehicleDescription:
-    """What ``offboard tune`` needs of a vehicle (SI units, FRD body axes).
-
-    Attributes
-    ----------
-    source : str
-        The file.
-    name : str
-    mass_kg : float
-    gravity_m_s2 : float
-    inertia_kg_m2 : ndarray (3, 3)
-        Body inertia, body order (Ixx, Iyy, Izz).
-    attitude_bandwidth_rad_s : float or None
-        The vehicle's attitude loop as a first-order lag (PX4: MC_ROLL_P), rad/s; needed for attitude output.
-    motor_time_constant_s : float or None
-        First-order motor lag, s (0: none); needed for torque output.
-    position_bandwidth_rad_s : float or None
-        The position bandwidth wanted (None: the largest the margins allow), rad/s.
-    control_rate_hz : float
-        The law's update rate, Hz.
-    state_delay_s : float
-        How late the state the law sees is (the estimator's delay), s: written into the file as an assumption; the
-        design does not yet take it into account.
-    """
-
-    source: str
-    name: str
-    mass_kg: float
-    gravity_m_s2: float
-    inertia_kg_m2: np.ndarray
-    attitude_bandwidth_rad_s: float | None
-    motor_time_constant_s: float | None
-    position_bandwidth_rad_s: float | None
-    control_rate_hz: float
-    state_delay_s: float = 0.0
-
-
-def description_from_vehicle(vehicle: SimConfig) -> VehicleDescription:
-    """What ``tune`` designs for on ``vehicle``: the told mass and inertia; the attitude loop's bandwidth, the slower
-    of MC_ROLL_P and MC_PITCH_P (PX4's attitude loop is first order at that gain); the motors' time constant (the
-    paper's plant has none: its step, dt_s); the control rate, the estimator's rate at most
-    ``DEFAULT_CONTROL_RATE_HZ`` (the service steps once per state sample)."""
-    params = vehicle.build_params()
-    told = vehicle.plant.nominal
-    motor_s = (vehicle.plant.rigid_body.motor_time_constant_s if vehicle.plant.model == "rigid_body"
-               else vehicle.plant.dt_s)
-    rate = vehicle.estimator.rate_hz
-    return VehicleDescription(
-        source=vehicle.source, name=vehicle.name, mass_kg=float(told.mass_kg), gravity_m_s2=float(told.gravity_m_s2),
-        inertia_kg_m2=np.asarray(told.inertia_kg_m2, dtype=float),
-        attitude_bandwidth_rad_s=float(min(params["MC_ROLL_P"], params["MC_PITCH_P"])),
-        motor_time_constant_s=float(motor_s), position_bandwidth_rad_s=None,
-        control_rate_hz=float(min(rate, DEFAULT_CONTROL_RATE_HZ)) if rate > 0.0 else DEFAULT_CONTROL_RATE_HZ,
-        state_delay_s=float(vehicle.estimator.delay_s))
-
-
-def load_vehicle_description(path: str | Path) -> VehicleDescription:
-    """Read a vehicle file (``offboard.vehicles``) as ``tune`` takes it; ``ConfigError`` naming the file and the key on
-    any problem."""
-    return description_from_vehicle(load_vehicle_file(path))
 
 
 @dataclass(frozen=True)

@@ -9,20 +9,26 @@ delay. ``offboard sim``, ``demo`` and ``campaign`` fly it as it is; from the sam
 - :func:`service_vehicle` gives what ``offboard run --vehicle`` normalizes its outputs with: the told mass, and the
   hover thrust and actuator limits the vehicle publishes for that file (``VehicleModel.with_published``, the rule
   the service applies to a live vehicle's parameters and the offline flight to the emulator's);
-- ``offboard.tune.description_from_vehicle`` gives what ``offboard tune`` and ``offboard check --vehicle`` design and
-  check for.
+- :func:`description_from_vehicle` gives what ``offboard tune`` and ``offboard check --vehicle`` design and check
+  for.
 
 The file is parsed once, by the emulator's reader (``sim_bridge.config``), so that every tool sees one airframe.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from offboard.service.config import HOVER_THRUST_PARAM, LIMIT_PARAMS, VehicleModel
 from sim_bridge.config import SimConfig, load_sim_config
 
-__all__ = ["load_vehicle_file", "service_vehicle"]
+__all__ = ["VehicleDescription", "description_from_vehicle", "load_vehicle_description", "load_vehicle_file",
+           "service_vehicle"]
+
+DEFAULT_CONTROL_RATE_HZ = 100.0  # the service's state rate: the law steps once per sample
 
 
 def load_vehicle_file(path: str | Path) -> SimConfig:
@@ -41,3 +47,66 @@ def service_vehicle(vehicle: SimConfig) -> VehicleModel:
     published = {n: params[n] for n in (HOVER_THRUST_PARAM, *LIMIT_PARAMS)}
     model = VehicleModel(name=vehicle.name, mass_kg=float(vehicle.plant.nominal.mass_kg))
     return model.with_published(published, "attitude").with_published(published, "torque")
+
+
+@dataclass(frozen=True)
+class VehicleDescription:
+    """What ``offboard tune`` needs of a vehicle (SI units, FRD body axes).
+
+    Attributes
+    ----------
+    source : str
+        The file.
+    name : str
+    mass_kg : float
+    gravity_m_s2 : float
+    inertia_kg_m2 : ndarray (3, 3)
+        Body inertia, body order (Ixx, Iyy, Izz).
+    attitude_bandwidth_rad_s : float or None
+        The vehicle's attitude loop as a first-order lag (PX4: MC_ROLL_P), rad/s; needed for attitude output.
+    motor_time_constant_s : float or None
+        First-order motor lag, s (0: none); needed for torque output.
+    position_bandwidth_rad_s : float or None
+        The position bandwidth wanted (None: the largest the margins allow), rad/s.
+    control_rate_hz : float
+        The law's update rate, Hz.
+    state_delay_s : float
+        How late the state the law sees is (the estimator's delay), s: written into the file as an assumption; the
+        design does not yet take it into account.
+    """
+
+    source: str
+    name: str
+    mass_kg: float
+    gravity_m_s2: float
+    inertia_kg_m2: np.ndarray
+    attitude_bandwidth_rad_s: float | None
+    motor_time_constant_s: float | None
+    position_bandwidth_rad_s: float | None
+    control_rate_hz: float
+    state_delay_s: float = 0.0
+
+
+def description_from_vehicle(vehicle: SimConfig) -> VehicleDescription:
+    """What ``tune`` designs for on ``vehicle``: the told mass and inertia; the attitude loop's bandwidth, the slower
+    of MC_ROLL_P and MC_PITCH_P (PX4's attitude loop is first order at that gain); the motors' time constant (the
+    paper's plant has none: its step, dt_s); the control rate, the estimator's rate at most
+    ``DEFAULT_CONTROL_RATE_HZ`` (the service steps once per state sample)."""
+    params = vehicle.build_params()
+    told = vehicle.plant.nominal
+    motor_s = (vehicle.plant.rigid_body.motor_time_constant_s if vehicle.plant.model == "rigid_body"
+               else vehicle.plant.dt_s)
+    rate = vehicle.estimator.rate_hz
+    return VehicleDescription(
+        source=vehicle.source, name=vehicle.name, mass_kg=float(told.mass_kg), gravity_m_s2=float(told.gravity_m_s2),
+        inertia_kg_m2=np.asarray(told.inertia_kg_m2, dtype=float),
+        attitude_bandwidth_rad_s=float(min(params["MC_ROLL_P"], params["MC_PITCH_P"])),
+        motor_time_constant_s=float(motor_s), position_bandwidth_rad_s=None,
+        control_rate_hz=float(min(rate, DEFAULT_CONTROL_RATE_HZ)) if rate > 0.0 else DEFAULT_CONTROL_RATE_HZ,
+        state_delay_s=float(vehicle.estimator.delay_s))
+
+
+def load_vehicle_description(path: str | Path) -> VehicleDescription:
+    """Read a vehicle file (``offboard.vehicles``) as ``tune`` takes it; ``ConfigError`` naming the file and the key on
+    any problem."""
+    return description_from_vehicle(load_vehicle_file(path))

@@ -14,20 +14,19 @@ from collections.abc import Callable
 from pathlib import Path
 
 from offboard._jit import cache_dir, prune_caches, source_keyed_cache_dir, warm_up
+from offboard.configtools import REPO_ROOT
 
 __all__ = ["offline_flight_kernels", "replication_kernels", "service_kernels", "warm_all"]
-
-REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def service_kernels() -> None:
     """The service's control step, every compiled path (``offboard.service.step.warm_up``), with every controller
-    the service flies (``offboard.service.names.CONTROLLERS``: the law, the geometric SE(3) controller's kernel,
+    the service flies (``offboard.control.names.CONTROLLERS``: the law, the geometric SE(3) controller's kernel,
     which ``se3`` and ``se3-integral`` share, position targets); each leaves its ``service-<controller>`` marker,
     so that ``offboard run`` says nothing of compiling afterwards."""
-    from offboard.service.config import load_service_config
-    from offboard.service.names import CONTROLLERS
-    from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
+    from offboard.control.names import CONTROLLERS
+    from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
+    from offboard.service.runner import build_service
 
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG)
     for controller in CONTROLLERS:
@@ -37,7 +36,7 @@ def service_kernels() -> None:
 def replication_kernels() -> None:
     """The replication of the paper's run (``offboard replicate``)."""
     from offboard.config import load_config
-    from offboard.replicate import run_replication
+    from offboard.simulation import run_replication
 
     cfg = load_config()
     for mode in ("faithful", "paper"):

@@ -20,9 +20,9 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import common as mav
 
+from offboard.px4.params import ParamStore
 from sim_bridge import telemetry as tm
 from sim_bridge.land_detector import Hysteresis, LandDetector, LandDetectorInput
-from sim_bridge.params import ParamStore
 from sim_bridge.px4 import Mode
 
 log = logging.getLogger("sim_bridge")

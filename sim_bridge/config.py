@@ -17,10 +17,11 @@ import numpy as np
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.dynamics import ground, paper_plant, rigid_body
 from offboard.dynamics.plant_params import read_paper_plant
+from offboard.px4.params import ParamStore
 from sim_bridge import wire
 from sim_bridge.estimator import EstimatorConfig
 from sim_bridge.mixer import QuadXGeometry
-from sim_bridge.params import ParamStore, default_specs
+from sim_bridge.params import default_specs
 from sim_bridge.plants import (
     NoisySensors,
     NominalModel,

@@ -123,16 +123,16 @@ class RateController:
 
     def reset(self) -> None:
         self.integral = np.zeros(3)
-        self._prev_rate: np.ndarray | None = None
+        self.prev_rate_rad_s: np.ndarray | None = None
 
     def update(self, rate_sp_frd: np.ndarray, rate_frd: np.ndarray, dt_s: float) -> np.ndarray:
         rate = np.array(rate_frd, dtype=float)
-        prev = self._prev_rate
+        prev = self.prev_rate_rad_s
         torque, self.integral = _rate_pid(
             np.asarray(rate_sp_frd, dtype=float), rate, rate if prev is None else prev, prev is not None,
             self.integral, self.inertia, self.max_torque, float(self.p), float(self.i), float(self.d),
             float(self.integral_limit), float(dt_s))
-        self._prev_rate = rate
+        self.prev_rate_rad_s = rate
         return torque
 
 
@@ -367,7 +367,7 @@ class Px4RateGains:
 
 
 @njit(cache=True)
-def _px4_rate_pid(rate_sp: np.ndarray, rate: np.ndarray, prev_rate: np.ndarray, accel_prev: np.ndarray,
+def px4_rate_pid(rate_sp: np.ndarray, rate: np.ndarray, prev_rate: np.ndarray, accel_prev: np.ndarray,
                   alpha: float, has_prev: bool, integral: np.ndarray, p: np.ndarray, i: np.ndarray, d: np.ndarray,
                   ff: np.ndarray, lim: np.ndarray, sat_pos: np.ndarray, sat_neg: np.ndarray, landed: bool,
                   dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -411,8 +411,8 @@ class Px4RateControl:
 
     def reset(self) -> None:
         self.integral = np.zeros(3)
-        self._prev_rate: np.ndarray | None = None
-        self._accel = np.zeros(3)
+        self.prev_rate_rad_s: np.ndarray | None = None
+        self.accel_rad_s2 = np.zeros(3)
         self.saturated_positive = np.zeros(3, dtype=bool)
         self.saturated_negative = np.zeros(3, dtype=bool)
 
@@ -423,12 +423,12 @@ class Px4RateControl:
 
     def update(self, rate_sp_frd: np.ndarray, rate_frd: np.ndarray, dt_s: float, landed: bool = False) -> np.ndarray:
         rate = np.array(rate_frd, dtype=float)
-        has_prev = self._prev_rate is not None and dt_s > 0.0
+        has_prev = self.prev_rate_rad_s is not None and dt_s > 0.0
         alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * self.dgyro_cutoff_hz)) if has_prev else 0.0
-        prev = rate if self._prev_rate is None else self._prev_rate
-        self._prev_rate = rate
+        prev = rate if self.prev_rate_rad_s is None else self.prev_rate_rad_s
+        self.prev_rate_rad_s = rate
         g = self.gains
-        torque, self.integral, self._accel = _px4_rate_pid(
-            np.asarray(rate_sp_frd, dtype=float), rate, prev, self._accel, alpha, has_prev, self.integral, g.p, g.i,
-            g.d, g.ff, g.integral_limit, self.saturated_positive, self.saturated_negative, landed, float(dt_s))
+        torque, self.integral, self.accel_rad_s2 = px4_rate_pid(
+            np.asarray(rate_sp_frd, dtype=float), rate, prev, self.accel_rad_s2, alpha, has_prev, self.integral, g.p,
+            g.i, g.d, g.ff, g.integral_limit, self.saturated_positive, self.saturated_negative, landed, float(dt_s))
         return torque

@@ -3,7 +3,7 @@
 The vehicle owns virtual time: physics at its fixed step (``plant.dt_s``), state samples (ODOMETRY /
 LOCAL_POSITION_NED) and telemetry at their intervals, PX4's timers (COM_OF_LOSS_T, auto-disarm, ...) all on
 that clock. What comes in over the link takes effect when it arrives, on the same clock; a setpoint that is lost
-leaves the last one in force. Link faults (``faults.uplink`` / ``faults.downlink``, :mod:`sim_bridge.faults`)
+leaves the last one in force. Link faults (``faults.uplink`` / ``faults.downlink``, :mod:`sim_bridge.fault_injection`)
 are applied here, on the virtual clock: a delayed datagram is queued until virtual time reaches its arrival, so a
 seeded fault run is reproducible.
 
@@ -49,7 +49,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from offboard.link import Link, open_link
 from sim_bridge.config import LINK_MODE_STREAMS_HZ, SimConfig, load_sim_config
-from sim_bridge.faults import DOWNLINK, LOOP, OTHER, UPLINK, FaultInjector
+from sim_bridge.fault_injection import DOWNLINK, LOOP, OTHER, UPLINK, FaultInjector
 from sim_bridge.plants import TrueState
 from sim_bridge.streams import Streams
 from sim_bridge.vehicle import Message, PhysicsDivergedError, Vehicle
@@ -550,7 +550,7 @@ class Emulator:
     # ------------------------------------------------------------------------------------------ GCS link
 
     def _build_for_gcs(self, name: str) -> Message | None:
-        return self.vehicle._build(name)
+        return self.vehicle.build_message(name)
 
     def _send_gcs(self, msgs: Iterable[Message]) -> None:
         gcs = self.gcs_link

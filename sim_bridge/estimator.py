@@ -45,6 +45,26 @@ class Estimator:
     def delay_s(self) -> float:
         return self.cfg.delay_s
 
+    @property
+    def history(self) -> list[tuple[float, TrueState]]:
+        """The true states kept for the delay, oldest first, as ``(vehicle time s, state)``."""
+        return list(self._history)
+
+    @property
+    def history_capacity(self) -> int:
+        """How many true states the delay keeps (one more than the delay in vehicle steps)."""
+        return self._history.maxlen or 1
+
+    @property
+    def sensors(self) -> NoisySensors:
+        """The noise the samples carry (the IMU's is apart)."""
+        return self._sensors
+
+    @property
+    def next_sample_s(self) -> float:
+        """The vehicle time at or after which the next sample is made."""
+        return self._next_s
+
     def update(self, time_s: float, truth: TrueState) -> bool:
         """Record the true state at ``time_s``; True if a new sample was made (then in :attr:`sample`)."""
         self._history.append((time_s, truth))

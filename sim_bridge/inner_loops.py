@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from offboard._jit import njit
+from offboard.px4.params import ParamStore
 from sim_bridge import mixer as mx
 from sim_bridge import wire
 from sim_bridge.control import (
@@ -32,17 +33,16 @@ from sim_bridge.control import (
     Px4AttitudeGains,
     Px4RateControl,
     Px4RateGains,
-    _px4_rate_pid,
     px4_attitude_rate_setpoint,
     px4_attitude_rates,
+    px4_rate_pid,
 )
 from sim_bridge.hover_thrust import HoverThrustEstimator
 from sim_bridge.land_detector import DESCENT_FACTOR
 from sim_bridge.moves import LineMove, MoveLimits
-from sim_bridge.params import ParamStore
 from sim_bridge.plants import NominalModel, TrueState, VehicleLimits
 from sim_bridge.px4 import Mode
-from sim_bridge.setpoints import ActuatorSetpoint, AttitudeSetpoint, Setpoint
+from sim_bridge.setpoints import ActuatorSetpoint, Setpoint, VehicleAttitudeSetpoint
 from sim_bridge.takeoff import WANT_TAKEOFF_ABOVE_M, WANT_TAKEOFF_CLIMB_M_S, TakeoffHandling
 
 _AXES = ("ROLL", "PITCH", "YAW")
@@ -70,7 +70,7 @@ def _attitude_rates_mix(
 ) -> None:
     """One step of attitude P (when ``use_attitude``) → rate PID → clip → mixer, in one compiled call.
 
-    The same functions in the same order as the Python composition (``px4_attitude_rates``, ``_px4_rate_pid``,
+    The same functions in the same order as the Python composition (``px4_attitude_rates``, ``px4_rate_pid``,
     ``np.clip`` to ±1, ``mixer.motors_to_wrench``, ``Px4RateControl.set_saturation``), so the same numbers.
     Writes in place: ``rate_sp`` (rad/s, FRD; read as given when not ``use_attitude``), the rate loop's state
     (``prev_rate`` becomes ``omega_frd_rad_s``, ``integral``, ``accel``, the saturation flags), ``torque_sp``
@@ -83,7 +83,7 @@ def _attitude_rates_mix(
         for k in range(3):
             rate_sp[k] = r[k]
     rate = omega_frd_rad_s.copy()
-    torque, new_integral, new_accel = _px4_rate_pid(
+    torque, new_integral, new_accel = px4_rate_pid(
         rate_sp, rate, prev_rate, accel, alpha, has_prev, integral, rate_gains[0], rate_gains[1], rate_gains[2],
         rate_gains[3], rate_gains[4], sat_pos, sat_neg, landed, dt_s)
     control = np.empty(4)
@@ -314,12 +314,12 @@ class InnerLoops:
             self.thrust_sp = 0.0
             self.torque_sp = np.zeros(3)
             return 0.0, np.zeros(3)
-        if mode is Mode.OFFBOARD and isinstance(sp, (ActuatorSetpoint, AttitudeSetpoint)):
+        if mode is Mode.OFFBOARD and isinstance(sp, (ActuatorSetpoint, VehicleAttitudeSetpoint)):
             # PX4: without position control the takeoff handling is skipped (flight once armed)
             self.takeoff.start_in_air()
         if mode is Mode.OFFBOARD and isinstance(sp, ActuatorSetpoint):
             return self._actuators(sp)
-        if mode is Mode.OFFBOARD and isinstance(sp, AttitudeSetpoint):
+        if mode is Mode.OFFBOARD and isinstance(sp, VehicleAttitudeSetpoint):
             thrust = sp.thrust
             if sp.q_ned_frd is not None:
                 self.q_sp = sp.q_ned_frd
@@ -470,10 +470,10 @@ class InnerLoops:
         if self._gains_version != self.params.version:
             self._refresh_gains()
         rc = self.rate_ctrl
-        has_prev = rc._prev_rate is not None and dt > 0.0
+        has_prev = rc.prev_rate_rad_s is not None and dt > 0.0
         alpha = dt / (dt + 1.0 / (2.0 * math.pi * rc.dgyro_cutoff_hz)) if has_prev else 0.0
-        if rc._prev_rate is None:
-            rc._prev_rate = np.zeros(3)  # not read (no previous rate); the call writes this step's rate into it
+        if rc.prev_rate_rad_s is None:
+            rc.prev_rate_rad_s = np.zeros(3)  # not read (no previous rate); the call writes this step's rate into it
         out_rate_sp = self._fused_rate_sp
         if rate_sp is not None:
             out_rate_sp[:] = rate_sp
@@ -481,8 +481,8 @@ class InnerLoops:
         wrench = self._fused_wrench
         _attitude_rates_mix(
             imu.q_ned_frd, _NO_ATTITUDE if q_sp is None else np.asarray(q_sp, dtype=float), self._att_packed,
-            float(yaw_rate_rad_s), q_sp is not None, out_rate_sp, imu.omega_frd_rad_s, rc._prev_rate, has_prev,
-            alpha, rc.integral, rc._accel, self._rate_packed, rc.saturated_positive, rc.saturated_negative,
+            float(yaw_rate_rad_s), q_sp is not None, out_rate_sp, imu.omega_frd_rad_s, rc.prev_rate_rad_s, has_prev,
+            alpha, rc.integral, rc.accel_rad_s2, self._rate_packed, rc.saturated_positive, rc.saturated_negative,
             bool(landed), float(dt), self.thrust_sp, self._mix, self._unmix, self._effectiveness,
             self._thr_mdl_fac, self._true_thrust_curve, self._fused_torque_sp,
             self._fused_unallocated, wrench)

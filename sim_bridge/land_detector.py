@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sim_bridge.params import ParamStore
+from offboard.px4.params import ParamStore
 
 FREEFALL_TRIGGER_S = 0.3
 FREEFALL_ACCEL_M_S2 = 2.0  # a specific force below this is free fall

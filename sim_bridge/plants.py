@@ -63,7 +63,7 @@ def _unpack_rigid_body(a: np.ndarray) -> rigid_body.RigidBodyParams:
                                       a[17:20].copy(), a[20])
 
 
-def _pack_paper(p: paper_plant.PaperPlantParams) -> np.ndarray:
+def pack_paper_params(p: paper_plant.PaperPlantParams) -> np.ndarray:
     return np.concatenate(([p.mass_kg, p.gravity_m_s2], np.asarray(p.sigma_kg_m2, float).ravel(),
                            [p.uncertainty_xyz_gain, p.uncertainty_eta_gain, p.coriolis])).astype(float)
 
@@ -120,7 +120,7 @@ def _rigid_body_step(
 
 
 @njit(cache=True)
-def _paper_step(
+def paper_step(
     x: np.ndarray, h_s: float, thrust_n: float, torque_frd_nm: np.ndarray, max_torque_nm: np.ndarray,
     packed_params: np.ndarray, ground_contact: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -248,8 +248,8 @@ class PaperPlant:
         """Integrate one RK4 step of ``h_s`` seconds with thrust (N) and body torque (N·m) held."""
         thrust = min(max(float(thrust_n), 0.0), self.limits.max_thrust_n)
         if self._packed_for is not self.params:
-            self._packed, self._packed_for = _pack_paper(self.params), self.params
-        self.x, self._last_xdot, tau_frd = _paper_step(
+            self._packed, self._packed_for = pack_paper_params(self.params), self.params
+        self.x, self._last_xdot, tau_frd = paper_step(
             self.x, h_s, thrust, np.asarray(torque_frd_nm, dtype=float), self.limits.max_torque_nm, self._packed,
             self.ground_contact,
         )
@@ -420,22 +420,26 @@ class NoisySensors:
         self.noise = noise
         self._rng = np.random.default_rng(noise.seed)
         self._draws = NormalDraws(self._rng, 15)
-        self._stds = np.array([noise.position_m, noise.velocity_m_s, noise.attitude_rad, noise.gyro_rad_s,
-                               noise.accel_m_s2], dtype=float)
-        self._active = bool(np.max(self._stds) > 0.0)
+        self.stds = np.array([noise.position_m, noise.velocity_m_s, noise.attitude_rad, noise.gyro_rad_s,
+                              noise.accel_m_s2], dtype=float)  # position, velocity, attitude, gyro, accelerometer
+        self.active = bool(np.max(self.stds) > 0.0)  # any noise at all
+
+    def next_draws(self) -> np.ndarray:
+        """The next 15 standard normals, the draws the next :meth:`measure` would take (``add_sensor_noise``'s r)."""
+        return self._draws.next()
 
     def measure(self, s: TrueState) -> TrueState:
-        if not self._active:
+        if not self.active:
             return s
         r = self._draws.next()
-        out = _add_noise(s.position_ned_m, s.velocity_ned_m_s, s.q_ned_frd, s.omega_frd_rad_s,
-                         s.specific_force_frd_m_s2, r, self._stds)
+        out = add_sensor_noise(s.position_ned_m, s.velocity_ned_m_s, s.q_ned_frd, s.omega_frd_rad_s,
+                         s.specific_force_frd_m_s2, r, self.stds)
         return TrueState(s.time_s, out[0:3], out[3:6], out[6:10], out[10:13], out[13:16], s.thrust_n,
                          s.torque_frd_nm)
 
 
 @njit(cache=True)
-def _add_noise(position: np.ndarray, velocity: np.ndarray, q: np.ndarray, omega: np.ndarray, force: np.ndarray,
+def add_sensor_noise(position: np.ndarray, velocity: np.ndarray, q: np.ndarray, omega: np.ndarray, force: np.ndarray,
                r: np.ndarray, stds: np.ndarray) -> np.ndarray:
     """The noisy copies, in one array (16,): position, velocity, attitude quaternion, body rates, specific force.
 

@@ -1,19 +1,22 @@
-"""PX4's flight modes as they appear on the wire (HEARTBEAT.custom_mode, DO_SET_MODE)."""
+"""The PX4 flight modes the emulator flies, and the names its status texts give modes (the numbers and their
+packing into HEARTBEAT.custom_mode are ``offboard.px4.modes``)."""
 
 from __future__ import annotations
 
 from enum import Enum
 
+from offboard.px4.modes import AUTO_SUB, MAIN, custom_mode
+
 
 class Mode(Enum):
     """The PX4 modes the emulator flies, as ``(main_mode, sub_mode)``."""
 
-    POSCTL = (3, 0)
-    OFFBOARD = (6, 0)
-    AUTO_TAKEOFF = (4, 2)
-    AUTO_LOITER = (4, 3)  # "Hold"
-    AUTO_RTL = (4, 5)  # "Return"
-    AUTO_LAND = (4, 6)
+    POSCTL = (MAIN["POSCTL"], 0)
+    OFFBOARD = (MAIN["OFFBOARD"], 0)
+    AUTO_TAKEOFF = (MAIN["AUTO"], AUTO_SUB["TAKEOFF"])
+    AUTO_LOITER = (MAIN["AUTO"], AUTO_SUB["LOITER"])  # "Hold"
+    AUTO_RTL = (MAIN["AUTO"], AUTO_SUB["RTL"])  # "Return"
+    AUTO_LAND = (MAIN["AUTO"], AUTO_SUB["LAND"])
 
     @property
     def main(self) -> int:
@@ -49,22 +52,12 @@ AUTO_SUB_MODE_NAMES = {1: "Ready", 2: "Takeoff", 3: "Hold", 4: "Mission", 5: "Re
                        8: "Follow target", 9: "Precision land"}
 
 
-def custom_mode(main: int, sub: int = 0) -> int:
-    """PX4's 32-bit custom mode: ``main << 16 | sub << 24``."""
-    return (int(main) & 0xFF) << 16 | (int(sub) & 0xFF) << 24
-
-
-def split_custom_mode(value: int) -> tuple[int, int]:
-    """``custom_mode`` → ``(main, sub)``."""
-    return (int(value) >> 16) & 0xFF, (int(value) >> 24) & 0xFF
-
-
 def mode_from_main_sub(main: int, sub: int) -> Mode | None:
     """The emulated mode for a DO_SET_MODE request, or None if the emulator does not fly it.
 
     PX4 ignores the sub mode outside AUTO, so ``(6, x)`` is OFFBOARD and ``(3, x)`` POSCTL.
     """
-    if main == 4:
+    if main == MAIN["AUTO"]:
         for m in (Mode.AUTO_TAKEOFF, Mode.AUTO_LOITER, Mode.AUTO_RTL, Mode.AUTO_LAND):
             if m.sub == sub:
                 return m
@@ -78,6 +71,6 @@ def mode_from_main_sub(main: int, sub: int) -> Mode | None:
 
 def mode_name(main: int, sub: int) -> str:
     """A readable name for any PX4 (main, sub) pair, for status texts."""
-    if main == 4:
+    if main == MAIN["AUTO"]:
         return "Auto " + AUTO_SUB_MODE_NAMES.get(sub, f"sub mode {sub}")
     return MAIN_MODE_NAMES.get(main, f"main mode {main}")

@@ -22,7 +22,7 @@ MAX_ACCEL_M_S2 = 100.0
 
 
 @dataclass
-class AttitudeSetpoint:
+class VehicleAttitudeSetpoint:
     """SET_ATTITUDE_TARGET as PX4's ``mavlink_receiver`` reads it.
 
     With an attitude: ``q_ned_frd`` and the yaw-rate feed-forward ``yaw_rate_rad_s`` (the body yaw rate field,
@@ -45,10 +45,10 @@ class ActuatorSetpoint:
     torque_frd_nm: np.ndarray
 
 
-Setpoint = AttitudeSetpoint | PositionSetpoint | ActuatorSetpoint
+Setpoint = VehicleAttitudeSetpoint | PositionSetpoint | ActuatorSetpoint
 
 
-def decode_attitude_target(m: mav.MAVLink_set_attitude_target_message) -> AttitudeSetpoint | str:
+def decode_attitude_target(m: mav.MAVLink_set_attitude_target_message) -> VehicleAttitudeSetpoint | str:
     """SET_ATTITUDE_TARGET → setpoint, as PX4 (type_mask bits: 1/2/4 roll/pitch/yaw rate, 32 thrust_body,
     64 thrust, 128 attitude ignored). With an attitude only the yaw rate is used; without one the roll and pitch
     rates must both be given; an ignored thrust is zero thrust."""
@@ -84,7 +84,7 @@ def decode_attitude_target(m: mav.MAVLink_set_attitude_target_message) -> Attitu
     if not (math.isfinite(thrust) and -1e-6 <= thrust <= 1.0 + 1e-6):
         return f"SET_ATTITUDE_TARGET: thrust {thrust} outside 0..1"
     thrust = min(max(thrust, 0.0), 1.0)
-    return AttitudeSetpoint(q, rates, thrust, yaw_rate)
+    return VehicleAttitudeSetpoint(q, rates, thrust, yaw_rate)
 
 
 def decode_position_target(m: mav.MAVLink_set_position_target_local_ned_message,

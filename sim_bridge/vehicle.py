@@ -26,6 +26,7 @@ from collections import Counter
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from offboard.px4.params import decode_value, encode_value
 from sim_bridge import telemetry as tm
 from sim_bridge import wire
 from sim_bridge.commander import Commander, Event
@@ -35,21 +36,21 @@ from sim_bridge.estimator import Estimator
 from sim_bridge.inner_loops import GroundState, InnerLoops, yaw_of
 from sim_bridge.land_detector import LandDetectorInput
 from sim_bridge.moves import MoveLimits
-from sim_bridge.params import decode_value, encode_value
 from sim_bridge.plants import Plant, TrueState
 from sim_bridge.px4 import Mode, mode_from_main_sub, mode_name
 from sim_bridge.rtl import ReturnToLaunch, RtlGoal, RtlParams
 from sim_bridge.setpoints import (
     ActuatorSetpoint,
-    AttitudeSetpoint,
     Setpoint,
+    VehicleAttitudeSetpoint,
     decode_actuator_target,
     decode_attitude_target,
     decode_position_target,
 )
 from sim_bridge.streams import STREAM_IDS, STREAM_NAMES, Streams
 
-__all__ = ["STREAM_IDS", "STREAM_NAMES", "ActuatorSetpoint", "AttitudeSetpoint", "Message", "Setpoint", "Vehicle"]
+__all__ = ["STREAM_IDS", "STREAM_NAMES", "ActuatorSetpoint", "Message", "Setpoint", "Vehicle",
+           "VehicleAttitudeSetpoint"]
 
 log = logging.getLogger("sim_bridge")
 
@@ -82,7 +83,7 @@ class Vehicle:
     always carry the latest sample, stamped with the time it describes; a lockstep clock that answers each state
     sample should force ODOMETRY only after such steps. A stream of those messages asked faster than the estimator
     is capped at its rate. Another link's streams (a ground station's) send each sample once too when built as
-    ``Streams(rates_hz, vehicle._build, vehicle.stream_version)``. ``estimate`` (the latest sample) is read-only;
+    ``Streams(rates_hz, vehicle.build_message, vehicle.stream_version)``. ``estimate`` (the latest sample) is read-only;
     the inner loops' state lives in ``loops`` (``q_sp``, ``rate_sp``, ``thrust_sp`` stay readable here).
     """
 
@@ -101,7 +102,7 @@ class Vehicle:
             for name in STATE_STREAMS:
                 if name in rates:
                     rates[name] = min(rates[name], cfg.estimator.rate_hz)
-        self.streams = Streams(rates, self._build, self.stream_version)
+        self.streams = Streams(rates, self.build_message, self.stream_version)
         self.home_ned_m: np.ndarray | None = None
         self.home_yaw_rad = 0.0  # the heading when home was set (Return lands facing it)
         self.rtl: ReturnToLaunch | None = None  # Return's phases while in Return and armed
@@ -506,7 +507,7 @@ class Vehicle:
         name = STREAM_NAMES.get(msg_id)
         if name is None:
             return mav.MAV_RESULT_UNSUPPORTED, []
-        msg = self._build(name)
+        msg = self.build_message(name)
         if msg is None:
             return mav.MAV_RESULT_TEMPORARILY_REJECTED, []
         return mav.MAV_RESULT_ACCEPTED, [msg]
@@ -619,7 +620,7 @@ class Vehicle:
         if self.home_ned_m is None and self.position_valid:
             self.home_ned_m = self.estimate.position_ned_m.copy()
             self.home_yaw_rad = yaw_of(self.estimate)
-            self._outbox.append(self._build("HOME_POSITION"))
+            self._outbox.append(self.build_message("HOME_POSITION"))
 
     def _land_detector_input(self) -> LandDetectorInput:
         """What PX4's land detector reads: the estimate's speeds, the gyro, the accelerometer and the commanded
@@ -689,7 +690,7 @@ class Vehicle:
         count); None for the other streams (sent whenever due)."""
         return self.estimator.sample_count if name in STATE_STREAMS else None
 
-    def _build(self, name: str) -> Message | None:
+    def build_message(self, name: str) -> Message | None:
         """One message of stream ``name`` now, or None when there is nothing valid to say yet."""
         if name == "ODOMETRY":  # every lockstep step: the short way
             return tm.odometry(self.published()) if self.position_valid else None

@@ -4,7 +4,6 @@ without a bounded position integral) and the law with its networks frozen at zer
 (``px4-position``) has its gains as the vehicle's MPC_* parameters: :class:`Px4PositionGains`."""
 
 from offboard.baselines.factory import (
-    CONTROLLER_NAMES,
     NabGains,
     TrackingController,
     default_gains,
@@ -16,7 +15,6 @@ from offboard.baselines.px4_position import Px4PositionGains
 from offboard.baselines.se3 import Se3Controller, Se3Gains, Se3Params
 
 __all__ = [
-    "CONTROLLER_NAMES",
     "FrozenNetworks",
     "NabGains",
     "Px4PositionGains",

@@ -33,12 +33,11 @@ from offboard.baselines.se3 import Se3Controller, Se3Gains, Se3Params
 from offboard.configtools import ConfigError, Section, load_yaml
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.control.law import LawParams
+from offboard.control.names import CONTROLLERS, TRACKING_CONTROLLERS
 from offboard.control.types import TrackingController
 
-CONTROLLER_NAMES = ("nab", "nab-frozen", "se3", "se3-integral")
 SE3_GAIN_KEYS = ("k_x_1_s2", "k_v_1_s", "k_r_1_s2", "k_omega_1_s", "k_i_1_s3")
 NAB_GAIN_KEYS = ("Lambda1", "K_r1", "K_i1")
-GAINS_CONTROLLERS = (*CONTROLLER_NAMES, PX4_POSITION)  # what a gains file may list
 
 # The integral variant's default integral gain (1/s³): a pole near 0.5 rad/s with the default k_x, k_v.
 DEFAULT_K_I_1_S3 = (1.0, 1.0, 1.5)
@@ -99,8 +98,8 @@ def default_gains(name: str, law: LawParams) -> Gains:
 
 def check_name(name: str) -> None:
     """ValueError naming the known controllers when ``name`` is not one."""
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLER_NAMES)}")
+    if name not in TRACKING_CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(TRACKING_CONTROLLERS)}")
 
 
 def make_controller(name: str, cfg: object, reference: Any, gains: Gains | None = None,
@@ -110,7 +109,7 @@ def make_controller(name: str, cfg: object, reference: Any, gains: Gains | None 
     Parameters
     ----------
     name : str
-        One of ``CONTROLLER_NAMES``.
+        One of ``TRACKING_CONTROLLERS``.
     cfg : ScenarioConfig
         From ``offboard.config.load_config``: mass, gravity, the law's parameters and (for ``nab`` and
         ``nab-frozen``) its gains unless ``gains`` is given.
@@ -200,8 +199,8 @@ def load_gains(path: str | Path) -> dict[str, Gains]:
     controllers = root.section("controllers", required=True)
     out: dict[str, Gains] = {}
     for name in list(controllers.data):
-        if name not in GAINS_CONTROLLERS:
-            raise controllers.error(str(name), f"unknown controller: choose from {', '.join(GAINS_CONTROLLERS)}")
+        if name not in CONTROLLERS:
+            raise controllers.error(str(name), f"unknown controller: choose from {', '.join(CONTROLLERS)}")
         entry = controllers.section(name, required=True)
         # how the gains were found (offboard.baselines.tuning)
         for extra in ("score", "fastest_pole_rad_s", "per_scenario_rms_m", "start_gains", "start_score",

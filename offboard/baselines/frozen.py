@@ -12,7 +12,7 @@ import numpy as np
 
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.control.law import LawParams
-from offboard.control.types import Command, VehicleState
+from offboard.control.types import Command, KernelState, VehicleState
 
 
 class FrozenNetworks:
@@ -100,3 +100,10 @@ class FrozenNetworks:
     def finish_compiled_update(self, t_s: float) -> Command:
         """As ``NeuroAdaptiveBackstepping.finish_compiled_update``."""
         return self._law.finish_compiled_update(t_s)
+
+    def kernel_state(self) -> KernelState:
+        """The law's (``NeuroAdaptiveBackstepping.kernel_state``); a compiled loop steps it with learning off."""
+        return self._law.kernel_state()
+
+    def set_clock(self, t_prev_s: float | None, after_failure: bool) -> None:
+        self._law.set_clock(t_prev_s, after_failure)

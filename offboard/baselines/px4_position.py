@@ -18,14 +18,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from offboard.service.names import PX4_POSITION
-
-if TYPE_CHECKING:
-    from sim_bridge.params import ParamSpec
+from offboard.control.names import PX4_POSITION
+from offboard.px4.params import ParamSpec, px4_specs
 
 __all__ = ["PARAM_NAMES", "PX4_POSITION", "Px4PositionGains", "param_specs", "position_loop_characteristic",
            "px4_position_poles"]
@@ -42,13 +39,8 @@ PARAM_NAMES = {
 
 
 def param_specs() -> dict[str, ParamSpec]:
-    """PX4's specification (default, allowed range) of each gain, by MPC_* name (``sim_bridge.params``).
-
-    The emulator's parameter table is PX4's (names, defaults, ranges); it is read when the gains are checked, so
-    that the online service, which checks a gains file, does not import the emulator when it starts."""
-    from sim_bridge.params import default_specs
-
-    specs = {s.name: s for s in default_specs()}
+    """PX4's specification (default, allowed range) of each gain, by MPC_* name (``offboard.px4.params``)."""
+    specs = {s.name: s for s in px4_specs()}
     return {name: specs[name] for name in PARAM_NAMES.values()}
 
 
@@ -75,7 +67,7 @@ class Px4PositionGains:
 
     @classmethod
     def defaults(cls) -> Px4PositionGains:
-        """PX4's default values (``sim_bridge.params.default_specs``)."""
+        """PX4's default values (``offboard.px4.params.px4_specs``)."""
         specs = param_specs()
         return cls(**{f: float(specs[p].value) for f, p in PARAM_NAMES.items()})
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from offboard._jit import njit
 from offboard.control.controller import DegenerateDemandError, NonFiniteError
-from offboard.control.types import Command, VehicleState
+from offboard.control.types import Command, KernelState, VehicleState
 from offboard.frames import (
     attitude_from_thrust_direction,
     body_rates_from_paper_rates,
@@ -379,6 +379,19 @@ class Se3Controller:
         if torque_axes is not None and len(tuple(torque_axes)) != 3:
             raise ValueError(f"torque_axes must have 3 flags, got {torque_axes!r}")
         self._hold_axes[:] = [1.0 if f else 0.0 for f in flags]  # north, east, up ↔ NED index 0, 1, 2
+
+    def kernel_state(self) -> KernelState:
+        """The state :func:`se3_step` takes after ``(x, ref, dt)``: ``(integral, previous error, held axes, gains,
+        model, inertia, out)``; the integral, the error, the held axes and ``out`` are written; and the clock."""
+        return KernelState((self._integral_m_s, self._e_prev_ned_m, self._hold_axes, self._gains, self._model,
+                            np.asarray(self.params.inertia_kg_m2, dtype=float), self._out),
+                           (self._integral_m_s, self._e_prev_ned_m, self._hold_axes, self._out),
+                           self._t_prev, self._after_failure)
+
+    def set_clock(self, t_prev_s: float | None, after_failure: bool) -> None:
+        """Take the clock a compiled loop left (``offboard.control.types.KernelState``)."""
+        self._t_prev = None if t_prev_s is None else float(t_prev_s)
+        self._after_failure = bool(after_failure)
 
     def update(self, t_s: float, state: VehicleState | np.ndarray) -> Command:
         """Advance to ``t_s`` (s) and return the command for ``state`` (paper frame).

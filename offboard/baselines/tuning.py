@@ -24,7 +24,7 @@ attitude, so SE(3)'s ``k_R``, ``k_Ω`` and the law's attitude-loop gains do not 
 
 ``px4-position`` (the vehicle's own position controller, sent the reference with velocity and acceleration
 feed-forward) is tuned by the same search over its MPC_* gains (``Px4PositionGains``), each within the range
-PX4 allows for it (``sim_bridge.params``: a PX4 user cannot set more); a range starting at 0 is searched from
+PX4 allows for it (``offboard.px4.params``: a PX4 user cannot set more); a range starting at 0 is searched from
 ``PX4_GAIN_FLOOR`` (the search is on a log scale). Its bandwidth limit is that of PX4's cascade (P position →
 PI velocity → acceleration) linearized per axis about hover. Its saturation is not seen: the vehicle's
 position controller limits tilt (MPC_TILTMAX_AIR) and thrust on its side and does not report it, so its
@@ -50,13 +50,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from offboard.baselines.factory import GAINS_CONTROLLERS, Gains, NabGains, default_gains, nab_gains_of
+from offboard.baselines.factory import Gains, NabGains, default_gains, nab_gains_of
 from offboard.baselines.px4_position import PARAM_NAMES as PX4_PARAM_NAMES
 from offboard.baselines.px4_position import PX4_POSITION, Px4PositionGains, param_specs, px4_position_poles
 from offboard.baselines.se3 import Se3Gains
 from offboard.config import load_config
-from offboard.configtools import ConfigError, load_yaml
-from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, REPO_ROOT, flight_controller, fly
+from offboard.configtools import REPO_ROOT, ConfigError, load_yaml
+from offboard.control.names import CONTROLLERS
+from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, flight_controller, fly
 from offboard.evaluation.scenario import vehicle_overrides
 from offboard.references import waypoints
 
@@ -293,7 +294,7 @@ def tune(name: str, budget: int = DEFAULT_BUDGET, seed: int = DEFAULT_SEED,
     """Tune controller ``name`` by the one procedure (module docstring), starting from its default gains
     (``px4-position``: PX4's default MPC_* values)."""
     if name not in SPACES:
-        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(GAINS_CONTROLLERS)}")
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}")
     t0 = time.perf_counter()
     law = load_config(controller_config).law
     if name == PX4_POSITION:
@@ -369,7 +370,7 @@ def _tune_args(args: tuple[str, int, int, str, str]) -> TuningResult:
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m offboard.baselines.tuning``: tune the controllers and write the gains file."""
     parser = argparse.ArgumentParser(prog="python -m offboard.baselines.tuning", description=__doc__.splitlines()[0])
-    parser.add_argument("--controllers", nargs="+", default=list(GAINS_CONTROLLERS), choices=GAINS_CONTROLLERS,
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
                         help="controllers to tune (default: all)")
     parser.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                         help=f"flight evaluations per controller (default {DEFAULT_BUDGET})")

@@ -56,12 +56,12 @@ from offboard.control.law import (
     STATUS_NO_UPWARD_FORCE,
     STATUS_OK,
     LawParams,
-    _offsets,
     controller_step,
     initialize_filter,
+    law_offsets,
     state_size,
 )
-from offboard.control.types import Command, VehicleState
+from offboard.control.types import Command, KernelState, VehicleState
 from offboard.frames import body_rates_from_paper_rates, body_torque_from_generalized, quat_from_paper_angles
 from offboard.references.base import SAMPLE_SIZE, SAMPLE_YAW, Reference
 from offboard.references.compiled import ROW_OFFSET, reference_program, row_program, sample_program
@@ -156,7 +156,7 @@ def work_layout(hidden_units: int) -> tuple[int, int, int, int, int, int, int]:
 
 
 @njit(cache=True)
-def _step(t: float, dt: float, learn: bool, x: np.ndarray, ref: np.ndarray, packed_law: np.ndarray,
+def packed_step(t: float, dt: float, learn: bool, x: np.ndarray, ref: np.ndarray, packed_law: np.ndarray,
           work: np.ndarray) -> int:
     """One update (see ``_advance_and_evaluate``) on the packed law (:func:`pack_law`) and the controller's work
     array (:func:`work_layout`); the saturation flags are cleared whatever the outcome.
@@ -337,7 +337,7 @@ class NeuroAdaptiveBackstepping:
         time gap, where integrating across the gap would be wrong but what the networks learned still holds.
         """
         L = int(self.law.v1.shape[1])
-        o_w1, o_f = _offsets(L)[2], _offsets(L)[4]
+        o_w1, o_f = law_offsets(L)[2], law_offsets(L)[4]
         self._z[:o_w1] = 0.0
         self._z[o_f:] = 0.0
         self._z_dot[:] = 0.0
@@ -402,7 +402,7 @@ class NeuroAdaptiveBackstepping:
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (Ŵ1, Ŵ2), each (L, 3)."""
         L = int(self.law.v1.shape[1])
-        _, _, o_w1, o_w2, o_f = _offsets(L)
+        _, _, o_w1, o_w2, o_f = law_offsets(L)
         return (self._z[o_w1:o_w2].reshape(3, L).T.copy(), self._z[o_w2:o_f].reshape(3, L).T.copy())
 
     @property
@@ -456,7 +456,7 @@ class NeuroAdaptiveBackstepping:
                 raise ValueError(f"time went backwards: {t:.6f} s after {self._t_prev:.6f} s")
             if self._after_failure:
                 dt = 0.0  # the interval since the last good update had no command of ours: integrate nothing
-        status = _step(t, dt, not self.freeze_learning, x, ref, self._packed_law, self._work)
+        status = packed_step(t, dt, not self.freeze_learning, x, ref, self._packed_law, self._work)
         if status != STATUS_OK:
             self._raise_for(status, t)
         return self.finish_compiled_update(t)
@@ -507,6 +507,17 @@ class NeuroAdaptiveBackstepping:
             o[OUT_ETA_D_RATE : OUT_ETA_D_RATE + 3],
             o[e + EXTRA_RATES : e + EXTRA_RATES + 3],
         )
+
+    def kernel_state(self) -> KernelState:
+        """The law's state as :func:`packed_step` takes it: ``(packed law, work, z, memory, saturation flags)``, the
+        work array written (z, memory and the flags are views of it), and the clock."""
+        return KernelState((self._packed_law, self._work, self._z, self._memory, self._saturated), (self._work,),
+                           self._t_prev, self._after_failure)
+
+    def set_clock(self, t_prev_s: float | None, after_failure: bool) -> None:
+        """Take the clock a compiled loop left (``offboard.control.types.KernelState``)."""
+        self._t_prev = None if t_prev_s is None else float(t_prev_s)
+        self._after_failure = bool(after_failure)
 
     def _raise_for(self, status: int, t: float) -> None:
         if status == STATUS_OK:

@@ -168,7 +168,7 @@ def uses_backward_difference(p: LawParams) -> bool:
 
 
 @njit(cache=True)
-def _offsets(L: int) -> tuple[int, int, int, int, int]:
+def law_offsets(L: int) -> tuple[int, int, int, int, int]:
     """(∫r1, ∫r2, Ŵ1, Ŵ2, filter) offsets in the packed state."""
     return 0, 3, 6, 6 + 3 * L, 6 + 6 * L
 
@@ -203,7 +203,7 @@ def position_loop(
     the network term is ``+`` (eq. (13)) in paper mode and ``−`` (the listing) in faithful mode.
     """
     L = p.v1.shape[1]
-    o_i1, _, o_w1, _, _ = _offsets(L)
+    o_i1, _, o_w1, _, _ = law_offsets(L)
     m = p.mass_kg
     e1 = ref[0:3] - x[0:3]
     e1_dot = ref[3:6] - x[3:6]
@@ -294,7 +294,7 @@ def desired_angle_rates(
     if p.nn_relative_position:
         X1_dot[6] = x[9] - reference_yaw_rate(ref)
     mu1_dot = mu1 * (1.0 - mu1) * mtv(p.v1, X1_dot)
-    y1_dot = network_output(z, _offsets(L)[2], L, NN_OUTPUTS, mu1_dot)
+    y1_dot = network_output(z, law_offsets(L)[2], L, NN_OUTPUTS, mu1_dot)
     F_dot = (
         m * ref[9:12]
         - m * mv(mm(p.lambda1, p.lambda1), e1_dot)
@@ -327,7 +327,7 @@ def evaluate(
     updates its globals (so every call counts, RK4 stages included). Returns a status code (``STATUS_OK`` = 0).
     """
     L = p.v1.shape[1]
-    _, o_i2, o_w1, o_w2, o_f = _offsets(L)
+    _, o_i2, o_w1, o_w2, o_f = law_offsets(L)
     F, e1, r1, mu1, y1 = position_loop(x, ref, z, p)
     u, th_d, phi_d, status = inverse_kinematics(F, yaw_d if p.mode == MODE_PAPER else 0.0, p.min_vertical_force_n)
     if status != STATUS_OK:
@@ -430,7 +430,7 @@ def evaluate(
 def initialize_filter(t: float, x: np.ndarray, ref: np.ndarray, yaw_d: float, z: np.ndarray, p: LawParams) -> int:
     """Start the command filter on the current command: ``η_c = η_d(t, x)``, ``η̇_c = (ψ̇_d, 0, 0)``."""
     L = p.v1.shape[1]
-    o_f = _offsets(L)[4]
+    o_f = law_offsets(L)[4]
     F, _, _, _, _ = position_loop(x, ref, z, p)
     _, th_d, phi_d, status = inverse_kinematics(F, yaw_d, p.min_vertical_force_n)
     if status != STATUS_OK:
@@ -450,7 +450,7 @@ def bound_weights(z: np.ndarray, L: int, weight_norm_max: float, scale1: float =
     infinite bound)."""
     if not math.isfinite(weight_norm_max):
         return
-    _, _, o_w1, o_w2, o_f = _offsets(L)
+    _, _, o_w1, o_w2, o_f = law_offsets(L)
     for lo, hi, scale in ((o_w1, o_w2, scale1), (o_w2, o_f, scale2)):
         bound = weight_norm_max * scale
         n = math.sqrt(np.sum(z[lo:hi] ** 2))
@@ -497,7 +497,7 @@ def controller_step(
     All zero: the plain ZOH step above.
     """
     L = p.v1.shape[1]
-    o_f = _offsets(L)[4]
+    o_f = law_offsets(L)[4]
     o_o = observer_offset(L)
     observer = p.mode == MODE_PAPER and p.rate_source == RATE_OBSERVER
     if observer and memory[MEM_OBSERVER_READY] == 0.0:

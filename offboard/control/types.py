@@ -106,3 +106,36 @@ class TrackingController(Protocol):
     def set_output_saturation(self, force_axes: object = None, torque_axes: object = None) -> None: ...
 
     def set_integral_force(self, force_paper_n: np.ndarray) -> None: ...
+
+
+@dataclass(frozen=True)
+class KernelState:
+    """A controller's state as a compiled loop composes its compiled step (``offboard.evaluation.compiled_flight``).
+
+    Attributes
+    ----------
+    arrays : tuple of ndarray
+        What the step takes, in the step's argument order, shared with the controller: the loop updates them in
+        place, so that the controller goes on from where the loop left it.
+    written : tuple of ndarray
+        Those of ``arrays`` the step writes (a loop that hands the flight back restores them).
+    t_prev_s : float or None
+        The time of the last update (None: the next update initializes).
+    after_failure : bool
+        The last update failed: the next one starts over its clock.
+    """
+
+    arrays: tuple[np.ndarray, ...]
+    written: tuple[np.ndarray, ...]
+    t_prev_s: float | None
+    after_failure: bool
+
+
+class CompiledController(TrackingController, Protocol):
+    """A controller a compiled loop can fly: its step is a compiled kernel over :class:`KernelState`'s arrays."""
+
+    def kernel_state(self) -> KernelState: ...
+
+    def set_clock(self, t_prev_s: float | None, after_failure: bool) -> None:
+        """Take the clock a compiled loop left (see :class:`KernelState`)."""
+        ...

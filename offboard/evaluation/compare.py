@@ -16,11 +16,12 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from offboard.baselines.factory import GAINS_CONTROLLERS, Gains, default_gains, load_gains
+from offboard.baselines.factory import Gains, default_gains, load_gains
 from offboard.baselines.px4_position import PX4_POSITION, Px4PositionGains
 from offboard.baselines.tuning import DEFAULT_CONTROLLER_CONFIG, SCENARIOS, TuningScenario
 from offboard.config import load_config
 from offboard.configtools import ConfigError, load_yaml
+from offboard.control.names import CONTROLLERS
 from offboard.evaluation.flight import DEFAULT_SIM_CONFIG, flight_controller, fly
 from offboard.evaluation.scenario import vehicle_overrides
 from offboard.missions import load_mission
@@ -40,7 +41,7 @@ def compare(gains_path: str | Path, missions: Sequence[str | Path],
     cfg = load_config(controller_config)
     tuned = load_gains(gains_path)
     vehicle = load_yaml(sim_config)
-    names = [n for n in GAINS_CONTROLLERS if n in tuned]
+    names = [n for n in CONTROLLERS if n in tuned]
     header = ["mission", "vehicle", *[f"{n} {kind}" for n in names for kind in ("default", "tuned")]]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for path in missions:

@@ -5,9 +5,12 @@ torque output.
 ``Vehicle`` (commander, inner loops, plant, estimator), the service's step (``law_setpoint``) and MAVLink
 setpoints on an uplink queue, about 115 µs per 10 ms control step. When the flight allows it, :func:`fly_engaged`
 flies the same engaged phase (from OFFBOARD to the end) in one numba call that repeats those units' arithmetic
-in their order, on the same compiled kernels (the law's ``_step`` and ``initialize_filter``, ``se3_step``, the plant's
-``_paper_step``, the noise's ``_add_noise``, the wire conversions, ``paper_state_from_ned_frd``), so that it gives
-the same flight to the last bit. The Python flight is the reference; ``tests/evaluation`` holds both to it.
+in their order, on the same compiled kernels (the law's ``packed_step`` and ``initialize_filter``, ``se3_step``, the
+plant's ``paper_step``, the noise's ``add_sensor_noise``, the wire conversions, ``paper_state_from_ned_frd``), so that
+it gives the same flight to the last bit. The controllers hand their state over through
+``offboard.control.types.CompiledController`` (``kernel_state``, ``set_clock``), the estimator through its public
+``history``, ``sensors`` and ``next_sample_s``. The Python flight is the reference; ``tests/evaluation`` holds both
+to it.
 
 What the compiled loop flies:
 
@@ -48,7 +51,7 @@ from offboard.baselines.se3 import OUT_THRUST as SE3_OUT_THRUST
 from offboard.baselines.se3 import OUT_TORQUE_FRD as SE3_OUT_TORQUE_FRD
 from offboard.baselines.se3 import STATUS_OK as SE3_STATUS_OK
 from offboard.baselines.se3 import Se3Controller, se3_step
-from offboard.control.controller import EXTRA_Q, EXTRA_TAU_BODY, NeuroAdaptiveBackstepping, _step, unpack_law
+from offboard.control.controller import EXTRA_Q, EXTRA_TAU_BODY, NeuroAdaptiveBackstepping, packed_step, unpack_law
 from offboard.control.law import (
     MEM_T_OLD,
     MODE_PAPER,
@@ -59,13 +62,14 @@ from offboard.control.law import (
     STATUS_OK,
     initialize_filter,
 )
+from offboard.control.types import CompiledController
 from offboard.frames import thrust_axis_ned
 from offboard.references.base import SAMPLE_YAW, Reference
 from offboard.service.config import ServiceConfig
 from offboard.service.hot_path import finite_sum
 from offboard.service.setpoints import level_hover_torque
 from sim_bridge import wire
-from sim_bridge.plants import PaperPlant, _add_noise, _pack_paper, _paper_step
+from sim_bridge.plants import PaperPlant, add_sensor_noise, pack_paper_params, paper_step
 from sim_bridge.px4 import Mode
 from sim_bridge.setpoints import ActuatorSetpoint, decode_actuator_target
 from sim_bridge.vehicle import Vehicle
@@ -139,7 +143,7 @@ def _law_update(t: float, xs: np.ndarray, ref: np.ndarray, learn: bool, packed_l
             return _BAIL_UPDATE
         if clock[2] != 0.0:
             dt = 0.0  # the interval since the last good update had no command of ours
-    if good and _step(t, dt, learn, xs, ref, packed_law, work) != STATUS_OK:
+    if good and packed_step(t, dt, learn, xs, ref, packed_law, work) != STATUS_OK:
         good = False
     if not good:
         saturated[:] = 0.0
@@ -341,7 +345,7 @@ def _engaged_torque_flight(
             code = BAIL
             break
         thrust_n = _py_min(_py_max(wrench[0], 0.0), plant_max_thrust_n)
-        x, _, _ = _paper_step(x, dt_s, thrust_n, wrench[1:4].copy(), plant_max_torque_nm, packed_plant,
+        x, _, _ = paper_step(x, dt_s, thrust_n, wrench[1:4].copy(), plant_max_torque_nm, packed_plant,
                               ground_contact)
         now_i += 1
         if now_i >= n_grid:
@@ -372,7 +376,7 @@ def _engaged_torque_flight(
                     code = BAIL
                     break
                 s = hist_state[oldest]
-                noisy_out = _add_noise(s[0:3].copy(), s[3:6].copy(), s[6:10].copy(), s[10:13].copy(), np.zeros(3),
+                noisy_out = add_sensor_noise(s[0:3].copy(), s[3:6].copy(), s[6:10].copy(), s[10:13].copy(), np.zeros(3),
                                        noise_rows[noise_i], noise_stds)
                 noise_i += 1
                 sample[:] = noisy_out[0:13]
@@ -391,15 +395,15 @@ def _grid_index(time_s: float, grid_s: np.ndarray, dt_s: float) -> int:
     return i if 0 <= i < grid_s.size and grid_s[i] == time_s else -1
 
 
-def _kind_of(controller: Any) -> tuple[int, Any, bool] | None:
-    """The controller kind the compiled loop flies, the object it updates, and whether it learns; None for any
-    other controller."""
+def _kind_of(controller: Any) -> tuple[int, bool] | None:
+    """The controller kind the compiled loop flies (its kernel state: ``CompiledController.kernel_state``) and
+    whether it learns; None for any other controller."""
     if type(controller) is NeuroAdaptiveBackstepping:
-        return LAW, controller, True
+        return LAW, True
     if type(controller) is FrozenNetworks:
-        return LAW, controller._law, False
+        return LAW, False
     if type(controller) is Se3Controller:
-        return SE3, controller, False
+        return SE3, False
     return None
 
 
@@ -421,7 +425,8 @@ def fly_engaged(controller: Any, reference: Reference, vehicle: Vehicle, cfg: Se
     """
     kind_of = _kind_of(controller)
     assert kind_of is not None
-    kind, ctl, learn = kind_of
+    kind, learn = kind_of
+    ctl: CompiledController = controller
     plant = vehicle.plant
     assert isinstance(plant, PaperPlant)
     dt = vehicle.dt_s
@@ -431,13 +436,13 @@ def fly_engaged(controller: Any, reference: Reference, vehicle: Vehicle, cfg: Se
     now_i = _grid_index(vehicle.time_s, grid, dt)
     t0 = float(reference.t0_s)
     est = vehicle.estimator
-    history = list(est._history)
+    history = est.history
     hist_idx = [_grid_index(t, grid, dt) for t, _ in history]
     sample_i = _grid_index(est.sample_time_s, grid, dt)
     if now_i < 0 or sample_i < 0 or min(hist_idx) < 0 or vehicle.step_count != now_i:
         return None
     ref_table = np.ascontiguousarray(reference.sample_many(t0 + (grid - engaged_s)), dtype=float)
-    cap = est._history.maxlen or 1
+    cap = est.history_capacity
     hist_i = np.zeros(cap, dtype=np.int64)
     hist_state = np.zeros((cap, 13))
     for j, (i, (_, s)) in enumerate(zip(hist_idx, history, strict=True)):
@@ -445,10 +450,10 @@ def fly_engaged(controller: Any, reference: Reference, vehicle: Vehicle, cfg: Se
         hist_state[j] = np.concatenate([s.position_ned_m, s.velocity_ned_m_s, s.q_ned_frd, s.omega_frd_rad_s])
     e = est.sample
     sample = np.concatenate([e.position_ned_m, e.velocity_ned_m_s, e.q_ned_frd, e.omega_frd_rad_s]).astype(float)
-    sensors = est._sensors
-    noisy = bool(sensors._active)
+    sensors = est.sensors
+    noisy = sensors.active
     n_rows = (n_end - now_i + 2) if noisy else 0
-    noise_rows = np.array([sensors._draws.next().copy() for _ in range(n_rows)]).reshape(n_rows, 15)
+    noise_rows = np.array([sensors.next_draws().copy() for _ in range(n_rows)]).reshape(n_rows, 15)
     p = vehicle.params
     tau_scale = np.array([p["SIM_TAU_MAX_R"], p["SIM_TAU_MAX_P"], p["SIM_TAU_MAX_Y"]], dtype=float)
     queue_due = np.zeros(len(pending) + n_end - now_i + 2)
@@ -465,38 +470,37 @@ def fly_engaged(controller: Any, reference: Reference, vehicle: Vehicle, cfg: Se
     wrench = np.array([current.thrust_n, *current.torque_frd_nm], dtype=float)
     truth = np.concatenate([vehicle.truth.position_ned_m, vehicle.truth.velocity_ned_m_s, vehicle.truth.q_ned_frd,
                             vehicle.truth.omega_frd_rad_s]).astype(float)
+    state = ctl.kernel_state()
     if kind == LAW:
-        law_arrays = (ctl._packed_law, ctl._work, ctl._z, ctl._memory, ctl._saturated)
-        se3_arrays = (np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((5, 3)), np.zeros(4), np.zeros(3), np.zeros(1))
-        saved_arrays: tuple[np.ndarray, ...] = (ctl._work,)
+        law_arrays = state.arrays
+        se3_arrays: tuple[np.ndarray, ...] = (np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((5, 3)), np.zeros(4),
+                                              np.zeros(3), np.zeros(1))
     else:
         law_arrays = (np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1))
-        se3_arrays = (ctl._integral_m_s, ctl._e_prev_ned_m, ctl._hold_axes, ctl._gains, ctl._model,
-                      np.asarray(ctl.params.inertia_kg_m2, dtype=float), ctl._out)
-        saved_arrays = (ctl._integral_m_s, ctl._e_prev_ned_m, ctl._hold_axes, ctl._out)
-    saved = ([a.copy() for a in saved_arrays], ctl._t_prev, ctl._after_failure, ctl.freeze_learning)
-    clock = np.array([0.0 if ctl._t_prev is None else 1.0, 0.0 if ctl._t_prev is None else ctl._t_prev,
-                      1.0 if ctl._after_failure else 0.0])
+        se3_arrays = state.arrays
+    saved = ([a.copy() for a in state.written], state.t_prev_s, state.after_failure, ctl.freeze_learning)
+    clock = np.array([0.0 if state.t_prev_s is None else 1.0, 0.0 if state.t_prev_s is None else state.t_prev_s,
+                      1.0 if state.after_failure else 0.0])
     sum_sq, max_abs, stats = np.zeros(3), np.zeros(3), np.zeros(STATS_SIZE)
     v = cfg.vehicle
     code = _engaged_torque_flight(
-        grid, ref_table, now_i, end_s, t0, engaged_s, plant.x.copy(), _pack_paper(plant.params),
+        grid, ref_table, now_i, end_s, t0, engaged_s, plant.x.copy(), pack_paper_params(plant.params),
         float(plant.limits.max_thrust_n), np.asarray(plant.limits.max_torque_nm, dtype=float), plant.ground_contact,
         dt, truth, hist_i, hist_state, len(history) - 1, len(history), sample, sample_i,
-        bool(vehicle.state_sample_ready), float(est._next_s), float(est.interval_s), noise_rows,
-        np.asarray(sensors._stds, dtype=float), noisy, queue_due, queue_wrench, 0, len(pending), wrench,
+        bool(vehicle.state_sample_ready), float(est.next_sample_s), float(est.interval_s), noise_rows,
+        np.asarray(sensors.stds, dtype=float), noisy, queue_due, queue_wrench, 0, len(pending), wrench,
         float(vehicle.last_setpoint_s), float(p["COM_OF_LOSS_T"]), float(latency_s), float(p["SIM_THR_MAX_N"]),
         tau_scale, kind, learn, *law_arrays, *se3_arrays, clock,
         np.asarray(v.max_torque_nm, dtype=float), float(v.max_thrust_n), float(cfg.thrust_min),
         float(cfg.thrust_max), float(level_hover_torque(cfg).thrust), 1.0 / cfg.max_rate_hz,
         float(cfg.failsafe_after_s), float(max_error_m), sum_sq, max_abs, stats)
     if code == BAIL:
-        for array, copy in zip(saved_arrays, saved[0], strict=True):
+        for array, copy in zip(state.written, saved[0], strict=True):
             array[:] = copy
-        ctl._t_prev, ctl._after_failure, ctl.freeze_learning = saved[1], saved[2], saved[3]
+        ctl.set_clock(saved[1], saved[2])
+        ctl.freeze_learning = saved[3]
         return None
-    ctl._t_prev = float(clock[1]) if clock[0] != 0.0 else None
-    ctl._after_failure = bool(clock[2] != 0.0)
+    ctl.set_clock(float(clock[1]) if clock[0] != 0.0 else None, bool(clock[2] != 0.0))
     ctl.freeze_learning = not learn if kind == LAW else False
     return code, {"sum_sq": sum_sq, "max_abs": max_abs, "max_norm": float(stats[_MAX_NORM]),
                   "max_tilt_rad": float(stats[_MAX_TILT]), "n": int(stats[_COUNT]),

@@ -43,14 +43,23 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from offboard.baselines.factory import CONTROLLER_NAMES, make_controller
+from offboard.baselines.factory import make_controller
 from offboard.baselines.px4_position import Px4PositionGains
+from offboard.configtools import REPO_ROOT
+from offboard.control.names import CONTROLLERS, TRACKING_CONTROLLERS
 from offboard.evaluation import compiled_flight
 from offboard.frames import thrust_axis_ned
 from offboard.references import hover
 from offboard.references.base import Reference
 from offboard.references.core import ReferenceBase
-from offboard.service.config import OUTPUTS, PX4_POSITION, ServiceConfig, load_service_config, published_param_names
+from offboard.service.config import (
+    DEFAULT_SERVICE_CONFIG,
+    OUTPUTS,
+    PX4_POSITION,
+    ServiceConfig,
+    load_service_config,
+    published_param_names,
+)
 from offboard.service.ground import (
     GROUND_PARAMS,
     LiftOffDetector,
@@ -78,9 +87,7 @@ from sim_bridge.config import SimConfig, load_sim_config
 from sim_bridge.px4 import Mode
 from sim_bridge.vehicle import PhysicsDivergedError, Vehicle
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SIM_CONFIG = REPO_ROOT / "configs" / "vehicles" / "default.yaml"
-DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
 PRESTREAM_S = 0.2  # hover setpoints streamed before OFFBOARD (PX4 wants a live setpoint stream first)
 MIN_AIRBORNE_START_M = 0.05  # a reference starting lower than this starts the vehicle on the ground
 GROUND_CLEARANCE_M = 0.3  # the reference above this and the vehicle on the ground: crashed
@@ -90,7 +97,7 @@ FAILURES = ("diverged", "crashed", "error beyond bound", "controller", "not enga
 
 
 @dataclass(frozen=True)
-class FlightResult:
+class FlightMetrics:
     """What one flight measured (paper frame: north, east, up; SI units).
 
     The errors are the reference minus the vehicle's *true* position at each control step from the engagement to
@@ -224,9 +231,6 @@ def _message(sp: Any, t_s: float, cfg: ServiceConfig) -> mav.MAVLink_message:
     return setpoint_message(sp, t_s, cfg.target_system, cfg.target_component)
 
 
-FLIGHT_CONTROLLERS = (*CONTROLLER_NAMES, PX4_POSITION)
-
-
 def flight_controller(name: str, cfg: Any, reference: Reference, gains: Any = None) -> Controller:
     """A controller by name for :func:`fly`: ``offboard.baselines.make_controller``'s, or ``px4-position`` (the
     reference streamed to the vehicle's own position controller as SET_POSITION_TARGET_LOCAL_NED).
@@ -247,8 +251,8 @@ def flight_controller(name: str, cfg: Any, reference: Reference, gains: Any = No
             raise ValueError(f"{PX4_POSITION} takes Px4PositionGains (MPC_* parameters), got {type(gains).__name__}")
         gains.check()
         return PositionTargetStreamer(reference, gains.as_dict())
-    if name not in CONTROLLER_NAMES:
-        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(FLIGHT_CONTROLLERS)}")
+    if name not in TRACKING_CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}: choose one of {', '.join(CONTROLLERS)}")
     return make_controller(name, cfg, reference, gains)
 
 
@@ -295,10 +299,10 @@ def _beyond_bound(max_norm_m: float, max_error_m: float, t_ref_s: float) -> str:
 
 
 def _result(ok: bool, failure: str, errors: _Errors, saturated_s: float, flown_s: float, steps: int,
-            controller_errors: int) -> FlightResult:
+            controller_errors: int) -> FlightMetrics:
     n = max(errors.n, 1)
     rms = np.sqrt(errors.sum_sq / n) if errors.n else np.full(3, math.nan)
-    return FlightResult(ok, failure, rms, errors.max_abs.copy(), errors.max_norm, math.degrees(errors.max_tilt_rad),
+    return FlightMetrics(ok, failure, rms, errors.max_abs.copy(), errors.max_norm, math.degrees(errors.max_tilt_rad),
                         saturated_s, flown_s, steps, controller_errors)
 
 
@@ -452,7 +456,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
         sim_overrides: Mapping[str, Any] | None = None, output: str = "attitude", control_rate_hz: float = 100.0,
         hold_s: float = 5.0, start_offset_m: np.ndarray | None = None, max_error_m: float = 5.0,
         controller_latency_s: float | None = None, service_config: ServiceConfig | None = None,
-        fast: bool = True) -> FlightResult:
+        fast: bool = True) -> FlightMetrics:
     """Fly ``controller`` along ``reference`` on the emulator's vehicle, offline (see the module docstring).
 
     Parameters
@@ -491,7 +495,7 @@ def fly(controller: Controller, reference: Reference, *, sim_config: str | Path 
 
     Returns
     -------
-    FlightResult
+    FlightMetrics
 
     Raises
     ------

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from offboard.configtools import REPO_ROOT
 from offboard.frames import ned_to_paper, thrust_axis_ned
 from sim_bridge.px4 import Mode
 
@@ -44,6 +45,24 @@ LOCKSTEP_TIMEOUT_S = 2.0
 # The vehicle on the ground while the reference is higher than this (after it left the ground): crashed.
 GROUND_CLEARANCE_M = 0.3
 PRESTREAM_S = 0.2  # as the offline flight
+
+# The demo's flight per output (``offboard demo``, and ``offboard faults`` on the attitude one): the vehicle file,
+# the law's configuration, the baselines' gains, the state rate and the emulator's clock.
+DEMO_VEHICLES = {"attitude": REPO_ROOT / "configs" / "vehicles" / "default.yaml",
+               "torque": REPO_ROOT / "configs" / "vehicles" / "paper.yaml"}
+# The law's configuration per demo vehicle: the rigid body flies PX4's default attitude loop (MC_*_P = 6.5/s) with
+# the service's default (configs/airframe.yaml) and the tuned position gains below; the paper's plant takes
+# torques, and flies the paper's own gains (configs/paper.yaml).
+DEMO_CONTROLLER_CONFIGS = {"attitude": None, "torque": REPO_ROOT / "configs" / "paper.yaml"}
+# The rigid body's controllers fly the gains the one tuning procedure gave each of them on this vehicle
+# (configs/baselines/gains.yaml, offboard.baselines.tuning); the paper's plant flies the paper's own.
+DEMO_GAINS = {"attitude": REPO_ROOT / "configs" / "baselines" / "gains.yaml", "torque": None}
+# The state stream the service asks for and answers sample by sample: PX4's estimator output rate (EKF2, 100 Hz).
+STATE_RATE_HZ = 100.0
+# The emulator's clock per demo vehicle. The paper's plant is simulated as the paper does (its torque applied at
+# the sample, no compute or link latency): it steps at 10 ms, so the default 4 ms latency would take effect one
+# whole step later, and with the paper's gains that delay makes the hold at the end point diverge.
+DEMO_SIM_CLOCK = {"attitude": {}, "torque": {"controller_latency_s": 0.0}}
 
 
 class ErrorWindow:
@@ -180,7 +199,7 @@ class TrueTrack:
         truth = vehicle.true_state()
         p = ned_to_paper(truth.position_ned_m)
         phase = svc.phase
-        installed = svc.active_reference is not None and svc._pending_reference is None
+        installed = svc.active_reference is not None and not svc.reference_pending
         # The service flies a reference up to the end of its hold: not while its end command waits for an
         # acknowledgement (wall time, longer in virtual time the more is lost).
         mission_time = (phase in (Phase.TRAJECTORY, Phase.HOLD) and installed
@@ -269,8 +288,7 @@ def link_service(cfg: Any, reference: Any, log_dir: Path | None, say: Callable[[
 
 def _link_service_config(spec: Any, controller: str) -> Any:
     from offboard.baselines.factory import load_gains
-    from offboard.service.config import load_service_config
-    from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+    from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 
     gains = None
     if spec.gains is not None and controller in load_gains(spec.gains):  # the controllers it lists (as offline)

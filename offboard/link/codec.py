@@ -1,7 +1,7 @@
 """MAVLink 2 codec on pymavlink's generated common dialect, with every rejection counted.
 
 :class:`FrameParser` feeds bytes to pymavlink's incremental parser in robust mode (bad data comes back
-as ``MAVLink_bad_data`` instead of raising) and sorts each rejection into a counter of :class:`LinkStats`.
+as ``MAVLink_bad_data`` instead of raising) and sorts each rejection into a counter of :class:`CodecStats`.
 After a frame fails its CRC, parsing resumes at the byte after that frame's start marker, so a stray 0xFD in
 garbage does not swallow the genuine frame that follows it.
 
@@ -43,7 +43,7 @@ class SignatureCounts:
     Attributes
     ----------
     unsigned : Counter[int]
-        Unsigned frames refused because this link signs (each also counted in ``LinkStats.rx_bad_signature``).
+        Unsigned frames refused because this link signs (each also counted in ``CodecStats.rx_bad_signature``).
     other_key : Counter[int]
         Signed frames refused: the signature does not verify with our key (another key), or a replay.
     unchecked : Counter[int]
@@ -56,7 +56,7 @@ class SignatureCounts:
 
 
 @dataclass
-class LinkStats:
+class CodecStats:
     """Counters of one link. Every byte or frame the link rejects lands in exactly one ``rx_*`` counter."""
 
     rx_messages: int = 0          # decoded, valid messages delivered to on_message
@@ -297,7 +297,7 @@ def encode_set_attitude_target(mav: mavlink2.MAVLink, time_boot_ms: int, target_
 class FrameParser:
     """Incremental MAVLink parser over one byte stream (or one datagram at a time), counting rejections."""
 
-    def __init__(self, mav: mavlink2.MAVLink, stats: LinkStats, fast: bool = True) -> None:
+    def __init__(self, mav: mavlink2.MAVLink, stats: CodecStats, fast: bool = True) -> None:
         self._mav = mav
         self._stats = stats
         self._fast = fast  # the fast path of feed_datagram (decode_fast); False: pymavlink for everything

@@ -35,8 +35,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.link.codec import FrameParser, encode, encode_set_attitude_target, new_codec
-from offboard.link.codec import LinkStats as CodecStats
+from offboard.link.codec import CodecStats, FrameParser, encode, encode_set_attitude_target, new_codec
 from offboard.link.endpoint import Endpoint, parse_endpoint
 from offboard.link.tlog import TlogWriter
 
@@ -61,7 +60,7 @@ class LinkError(OSError):
 
 @dataclass
 class LinkStats(CodecStats):
-    """The codec's counters (:class:`offboard.link.codec.LinkStats`) and those of the peer lock. Every frame
+    """The codec's counters (:class:`offboard.link.codec.CodecStats`) and those of the peer lock. Every frame
     the link rejects lands in exactly one ``rx_*`` counter."""
 
     rx_foreign_address: int = 0   # frames claiming the locked vehicle's system id from another address (dropped)

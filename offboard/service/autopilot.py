@@ -6,11 +6,10 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from offboard.px4 import modes as px4_modes
+
 CUSTOM_MODE_ENABLED = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
-# PX4 custom_mode = main << 16 | sub << 24 (px4_custom_mode.h)
-PX4_MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7}
-PX4_AUTO_SUB = {"READY": 1, "TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
 # ArduCopter modes (custom_mode is the mode number)
 ARDUCOPTER = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9,
               "BRAKE": 17, "GUIDED_NOGPS": 20}
@@ -47,20 +46,15 @@ class Flavor:
     def mode_name(self, custom_mode: int) -> str:
         """Human name of a HEARTBEAT custom_mode."""
         if self.autopilot == mavlink2.MAV_AUTOPILOT_PX4:
-            main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-            main_name = next((k for k, v in PX4_MAIN.items() if v == main), f"main{main}")
-            if main == PX4_MAIN["AUTO"]:
-                sub_name = next((k for k, v in PX4_AUTO_SUB.items() if v == sub), f"sub{sub}")
-                return f"AUTO.{sub_name}"
-            return main_name
+            return px4_modes.mode_name(custom_mode)
         return next((k for k, v in ARDUCOPTER.items() if v == custom_mode), f"mode{custom_mode}")
 
 
 def _px4(main: str, sub: str | None = None) -> ModeRequest:
-    m = PX4_MAIN[main]
-    s = PX4_AUTO_SUB[sub] if sub else 0
+    m = px4_modes.MAIN[main]
+    s = px4_modes.AUTO_SUB[sub] if sub else 0
     return ModeRequest(f"{main}.{sub}" if sub else main, (float(CUSTOM_MODE_ENABLED), float(m), float(s)),
-                       (m << 16) | (s << 24))
+                       px4_modes.custom_mode(m, s))
 
 
 def _apm(name: str) -> ModeRequest:

@@ -9,7 +9,8 @@ import signal
 import time
 from pathlib import Path
 
-from offboard.service.names import CONTROLLERS, LANDING_BY, PX4_POSITION, TAKEOFF_BY
+from offboard.control.names import CONTROLLERS, PX4_POSITION
+from offboard.service.names import LANDING_BY, TAKEOFF_BY
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -97,8 +98,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _service_config(args: argparse.Namespace):  # -> ServiceConfig
-    from offboard.service.config import load_service_config
-    from offboard.service.runner import DEFAULT_SERVICE_CONFIG
+    from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 
     cfg = load_service_config(args.config or DEFAULT_SERVICE_CONFIG)
     changes: dict[str, object] = {}

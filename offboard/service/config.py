@@ -16,13 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from offboard.configtools import Section, load_yaml
-from offboard.service.names import CONTROLLERS, LANDING_BY, PX4_POSITION, TAKEOFF_BY
+from offboard.configtools import REPO_ROOT, Section, load_yaml
+from offboard.control.names import CONTROLLERS, PX4_POSITION
+from offboard.service.names import LANDING_BY, TAKEOFF_BY
 
 __all__ = ["ACTIONS", "CONTROLLERS", "LANDING_BY", "OUTPUTS", "PX4_POSITION", "STATE_SOURCES", "TAKEOFF_BY",
            "ServiceConfig", "VehicleModel", "load_service_config", "published_param_names"]
 
 GRAVITY_M_S2 = 9.81
+DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
 OUTPUTS = ("attitude", "torque")
 STATE_SOURCES = ("auto", "odometry", "local_position")
 ACTIONS = ("hold", "land")

@@ -16,27 +16,19 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from offboard.evaluation.sitl import LOCKSTEP_SAFETY, TrueTrack
+from offboard.evaluation.sitl import (
+    DEMO_CONTROLLER_CONFIGS,
+    DEMO_GAINS,
+    DEMO_SIM_CLOCK,
+    DEMO_VEHICLES,
+    LOCKSTEP_SAFETY,
+    STATE_RATE_HZ,
+    TrueTrack,
+)
 from offboard.service.autopilot import PX4
-from offboard.service.config import load_service_config
-from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT, build_service
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
+from offboard.service.runner import build_service
 from offboard.service.summary import summary_lines
-
-SIM_CONFIGS = {"attitude": REPO_ROOT / "configs" / "vehicles" / "default.yaml",
-               "torque": REPO_ROOT / "configs" / "vehicles" / "paper.yaml"}
-# The law's configuration per demo vehicle: the rigid body flies PX4's default attitude loop (MC_*_P = 6.5/s) with
-# the service's default (configs/airframe.yaml) and the tuned position gains below; the paper's plant takes
-# torques, and flies the paper's own gains (configs/paper.yaml).
-CONTROLLER_CONFIGS = {"attitude": None, "torque": REPO_ROOT / "configs" / "paper.yaml"}
-# The rigid body's controllers fly the gains the one tuning procedure gave each of them on this vehicle
-# (configs/baselines/gains.yaml, offboard.baselines.tuning); the paper's plant flies the paper's own.
-GAINS = {"attitude": REPO_ROOT / "configs" / "baselines" / "gains.yaml", "torque": None}
-# The state stream the service asks for and answers sample by sample: PX4's estimator output rate (EKF2, 100 Hz).
-STATE_RATE_HZ = 100.0
-# The emulator's clock per demo vehicle. The paper's plant is simulated as the paper does (its torque applied at
-# the sample, no compute or link latency): it steps at 10 ms, so the default 4 ms latency would take effect one
-# whole step later, and with the paper's gains that delay makes the hold at the end point diverge.
-SIM_CLOCK = {"attitude": {}, "torque": {"controller_latency_s": 0.0}}
 
 
 async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[str, Any] | None = None,
@@ -47,18 +39,18 @@ async def _fly(out: Path, output: str, lockstep: bool, say, sim_overrides: dict[
 
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    overrides: dict[str, Any] = {"clock": dict(SIM_CLOCK[output])} if SIM_CLOCK[output] else {}
+    overrides: dict[str, Any] = {"clock": dict(DEMO_SIM_CLOCK[output])} if DEMO_SIM_CLOCK[output] else {}
     for key, value in (sim_overrides or {}).items():
         both = isinstance(value, dict) and isinstance(overrides.get(key), dict)
         overrides[key] = {**overrides[key], **value} if both else value
-    sim_path = vehicle if vehicle is not None else SIM_CONFIGS[output]
+    sim_path = vehicle if vehicle is not None else DEMO_VEHICLES[output]
     sim_cfg = load_sim_config(sim_path, overrides=overrides)
     # Every state sample answered: in lockstep the vehicle waits at each one for its answer.
     changes: dict[str, Any] = dict(arm=True, output=output, end_action="land", max_rate_hz=STATE_RATE_HZ)
-    if CONTROLLER_CONFIGS[output] is not None:
-        changes["controller_config"] = CONTROLLER_CONFIGS[output]
-    if GAINS[output] is not None:
-        changes["gains"] = GAINS[output]
+    if DEMO_CONTROLLER_CONFIGS[output] is not None:
+        changes["controller_config"] = DEMO_CONTROLLER_CONFIGS[output]
+    if DEMO_GAINS[output] is not None:
+        changes["gains"] = DEMO_GAINS[output]
     if controller_config is not None:  # the user's law, with its own gains (not those tuned for the demo's vehicle)
         changes.update(controller_config=controller_config, gains=None)
     if lockstep:
@@ -130,13 +122,13 @@ def fly_demo(out: Path, *, output: str = "attitude", lockstep: bool = True, figu
                               controller_config))
     if figures:
         try:
-            from offboard.plots import TableError, paper_figures, read_sent, read_table
+            from offboard.plots import TrajectoryTableError, paper_figures, read_sent, read_table
         except ImportError:
             report["figures"] = []
         else:
             try:
                 table = read_table(out / "logs" / "trajectory.csv")
-            except TableError:  # no samples: the flight failed before its trajectory
+            except TrajectoryTableError:  # no samples: the flight failed before its trajectory
                 report["figures"] = []
             else:
                 sent = read_sent(out / "logs" / "controller.csv") if output == "attitude" else None

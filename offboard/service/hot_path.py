@@ -9,7 +9,7 @@ receipt and its answer's ``sendto``:
 2. the state conversion, ``offboard.adapters.paper_state_from_ned_frd`` (NED/FRD → the paper frame), whose
    validity check is the service's finiteness check;
 3. the reference's sample (its compiled program, ``offboard.references.compiled``), the law's compiled update
-   (``offboard.control.controller._step``) and the command's finiteness check
+   (``offboard.control.controller.packed_step``) and the command's finiteness check
    (``offboard.service.setpoints.command_is_finite``);
 4. the attitude setpoint of ``offboard.service.setpoints.attitude_setpoint`` for a command within the limits
    (tilt, minimum vertical force, thrust clip, ``thrust_at_current_tilt``, ``feedforward_rates``), in that order;
@@ -31,7 +31,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard._jit import njit
 from offboard.adapters import paper_state_from_ned_frd
-from offboard.control.controller import EXTRA_Q, EXTRA_RATES, EXTRA_SIZE, EXTRA_TAU_BODY, _step
+from offboard.control.controller import EXTRA_Q, EXTRA_RATES, EXTRA_SIZE, EXTRA_TAU_BODY, packed_step
 from offboard.control.law import OUT_FORCE, OUT_U, OUTPUT_SIZE, STATUS_OK
 from offboard.references.base import SAMPLE_SIZE
 from offboard.references.compiled import sample_program
@@ -247,7 +247,7 @@ def odometry_to_attitude_target(frame: bytes, t_s: float, dt: float, learn: bool
         return STATE_INVALID
     saved = work.copy()
     x = state[S_CONVERTED + 1:S_CONVERTED + 13]
-    if _step(t_s, dt, learn, x, ref, packed_law, work) != STATUS_OK:
+    if packed_step(t_s, dt, learn, x, ref, packed_law, work) != STATUS_OK:
         work[:] = saved
         return LAW_FAILED
     status = _attitude_frame(t_s, work, state, limits, seq, out)

@@ -25,9 +25,6 @@ from offboard.service.position_target import PositionTargetStreamer
 from offboard.service.service import Controller, FlightResult, OffboardService
 from offboard.service.step import warm_up
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_SERVICE_CONFIG = REPO_ROOT / "configs" / "service.yaml"
-
 
 def controller_gains(name: str, gains_file: Path | None) -> Gains | None:
     """The gains of controller ``name`` in ``gains_file`` (None without a file: the controller's defaults).

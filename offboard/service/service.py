@@ -61,7 +61,7 @@ from offboard.service.logs import CsvLog, LoopStats
 from offboard.service.mission import Mission
 from offboard.service.outcome import FlightResult, ServiceError
 from offboard.service.phases import FLYING_PHASES, GROUND_PHASES, LAW_PHASES, MISSION_PHASES, Phase, PhaseMachine
-from offboard.service.setpoints import AttitudeSetpoint, TorqueSetpoint
+from offboard.service.setpoints import ActuatorControls, AttitudeTarget
 from offboard.service.state import PairAssembler, RateGate, StateSample, sample_from_odometry
 from offboard.service.step import (
     Controller,
@@ -231,6 +231,12 @@ class OffboardService:
         return self.view.armed
 
     @property
+    def reference_pending(self) -> bool:
+        """A reference was asked for (a mission phase or :meth:`fly`) and is not installed yet: it is built from
+        the next state sample."""
+        return self._pending_reference is not None
+
+    @property
     def custom_mode(self) -> int | None:
         return self.view.custom_mode
 
@@ -287,6 +293,13 @@ class OffboardService:
         if self.cfg.status_period_s > 0.0:
             self._status_timer = self._loop.call_later(self.cfg.status_period_s, self._send_status)
 
+    def stop_timers(self) -> None:
+        """Cancel the heartbeat, the state watchdog and the status line: nothing more is sent on a timer."""
+        for timer in (self._heartbeat_timer, self._watchdog, self._status_timer):
+            if timer is not None:
+                timer.cancel()
+        self._heartbeat_timer = self._watchdog = self._status_timer = None
+
     async def close(self) -> None:
         """Put the telemetry streams back, stop timers, close the link and the logs (flushed)."""
         if self._failsafe_task is not None and not self._failsafe_task.done():
@@ -294,10 +307,7 @@ class OffboardService:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await self._failsafe_task
         await self.restore_streams()
-        for timer in (self._heartbeat_timer, self._watchdog, self._status_timer):
-            if timer is not None:
-                timer.cancel()
-        self._heartbeat_timer = self._watchdog = self._status_timer = None
+        self.stop_timers()
         if self.link is not None and self.cfg.status_period_s > 0.0:
             self.say(self.status_line())
         if self.link is not None:
@@ -402,7 +412,7 @@ class OffboardService:
                         "odometry", converted[1:13])
         cmd = controller.finish_compiled_update(t_s)  # type: ignore[attr-defined]
         mask = int(state.item(S_TYPE_MASK))
-        sp = AttitudeSetpoint(cmd.q_ned_frd, state.item(S_THRUST),
+        sp = AttitudeTarget(cmd.q_ned_frd, state.item(S_THRUST),
                               cmd.body_rates_desired_frd_rad_s if mask == 0 else np.zeros(3), mask, False, False)
         self._arrival = arrival
         self.last_sample = s
@@ -623,7 +633,7 @@ class OffboardService:
         link = self.link
         assert link is not None
         target_comp = self.view.component or self.cfg.target_component
-        if type(sp) is AttitudeSetpoint:  # the control loop's message: packed from its numbers (the same frame)
+        if type(sp) is AttitudeTarget:  # the control loop's message: packed from its numbers (the same frame)
             link.send_set_attitude_target(*attitude_target_fields(sp, t_s, self.cfg.target_system, target_comp))
         else:
             link.send(setpoint_message(sp, t_s, self.cfg.target_system, target_comp))
@@ -641,9 +651,9 @@ class OffboardService:
                    *cmd.eta_desired_rad.tolist(), *cmd.force_desired_n.tolist())
         else:
             law = (*nan3, *nan3, *nan3, *nan3, math.nan, math.nan, math.nan, *nan3, *nan3, *nan3, *nan3)
-        if isinstance(sp, AttitudeSetpoint):
+        if isinstance(sp, AttitudeTarget):
             sent = (*sp.q_ned_frd.tolist(), sp.thrust, *nan3)
-        elif isinstance(sp, TorqueSetpoint):
+        elif isinstance(sp, ActuatorControls):
             sent = (math.nan, math.nan, math.nan, math.nan, sp.thrust, *sp.torque.tolist())
         else:  # a position target: attitude and thrust are the vehicle's
             sent = (math.nan, math.nan, math.nan, math.nan, math.nan, *nan3)

@@ -50,7 +50,7 @@ _NOT_SATURATED = (False, False, False)
 _ALL_SATURATED = (True, True, True)
 
 
-class AttitudeSetpoint(NamedTuple):
+class AttitudeTarget(NamedTuple):
     """Fields of SET_ATTITUDE_TARGET: ``q_ned_frd`` (4,), thrust 0..1, body rates (rad/s) and the type mask
     (immutable; a named tuple because one is built per control step).
 
@@ -70,7 +70,7 @@ class AttitudeSetpoint(NamedTuple):
     force_axes_saturated: tuple[bool, bool, bool] = _NOT_SATURATED
 
 
-class TorqueSetpoint(NamedTuple):
+class ActuatorControls(NamedTuple):
     """Normalized controls: ``torque`` (3,) in [-1, 1] about FRD axes, ``thrust`` in [0, 1].
 
     ``force_axes_saturated`` (north, east, up): all three when the thrust was clipped (the collective force along
@@ -166,7 +166,7 @@ def _thrust_for_up_n(up_n: float, q_current_ned_frd: np.ndarray, max_tilt_rad: f
 
 
 def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig,
-                      q_current_ned_frd: np.ndarray | None = None) -> AttitudeSetpoint:
+                      q_current_ned_frd: np.ndarray | None = None) -> AttitudeTarget:
     """SET_ATTITUDE_TARGET fields from a controller command (paper frame → NED/FRD through offboard.frames).
 
     A desired force within the limits (tilt at most ``cfg.max_tilt_rad``, upward part at least
@@ -211,10 +211,10 @@ def attitude_setpoint(cmd: CommandLike, cfg: ServiceConfig,
         ff = np.asarray(cmd.body_rates_desired_frd_rad_s, dtype=float)
         if _finite_sum(ff):
             rates, mask = ff, 0
-    return AttitudeSetpoint(q, thrust, rates, mask, tilt_sat, thrust_sat, axes)
+    return AttitudeTarget(q, thrust, rates, mask, tilt_sat, thrust_sat, axes)
 
 
-def torque_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> TorqueSetpoint:
+def torque_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> ActuatorControls:
     """Normalized thrust and FRD body torques from a controller command."""
     limits = cfg.vehicle.max_torque_nm
     raw_tau = np.asarray(cmd.tau_body_frd_nm, dtype=float) / limits
@@ -223,18 +223,18 @@ def torque_setpoint(cmd: CommandLike, cfg: ServiceConfig) -> TorqueSetpoint:
     thrust = min(cfg.thrust_max, max(cfg.thrust_min, raw_thrust))
     clipped = tau != raw_tau  # FRD x, y, z
     thrust_sat = thrust != raw_thrust
-    return TorqueSetpoint(tau, thrust, bool(np.any(clipped)), thrust_sat,
+    return ActuatorControls(tau, thrust, bool(np.any(clipped)), thrust_sat,
                           _ALL_SATURATED if thrust_sat else _NOT_SATURATED,
                           (bool(clipped[2]), bool(clipped[1]), bool(clipped[0])))
 
 
-def level_hover_attitude(yaw_rad: float, cfg: ServiceConfig) -> AttitudeSetpoint:
+def level_hover_attitude(yaw_rad: float, cfg: ServiceConfig) -> AttitudeTarget:
     """The failsafe setpoint: level at ``yaw_rad``, hover thrust of the vehicle model."""
     q = quat_from_paper_angles(np.array([yaw_rad, 0.0, 0.0]))
-    return AttitudeSetpoint(q, _hover_thrust(cfg), np.zeros(3), IGNORE_BODY_RATES, False, False)
+    return AttitudeTarget(q, _hover_thrust(cfg), np.zeros(3), IGNORE_BODY_RATES, False, False)
 
 
-def current_attitude_hover(q_ned_frd: np.ndarray, cfg: ServiceConfig) -> AttitudeSetpoint:
+def current_attitude_hover(q_ned_frd: np.ndarray, cfg: ServiceConfig) -> AttitudeTarget:
     """What to stream to a vehicle that is already flying before it is ours: its attitude, hover thrust.
 
     ``q_ned_frd`` is the vehicle's current attitude (normalized here); the thrust is the hover thrust of the
@@ -245,7 +245,7 @@ def current_attitude_hover(q_ned_frd: np.ndarray, cfg: ServiceConfig) -> Attitud
     n = float(np.linalg.norm(q))
     if not (math.isfinite(n) and n > 0.5):
         raise ValueError(f"current attitude is not a unit quaternion: {q.tolist()}")
-    return AttitudeSetpoint(q / n, _hover_thrust(cfg), np.zeros(3), IGNORE_BODY_RATES, False, False)
+    return AttitudeTarget(q / n, _hover_thrust(cfg), np.zeros(3), IGNORE_BODY_RATES, False, False)
 
 
 def _hover_thrust(cfg: ServiceConfig) -> float:
@@ -253,27 +253,27 @@ def _hover_thrust(cfg: ServiceConfig) -> float:
     return min(cfg.thrust_max, max(cfg.thrust_min, raw))
 
 
-def level_hover_torque(cfg: ServiceConfig) -> TorqueSetpoint:
+def level_hover_torque(cfg: ServiceConfig) -> ActuatorControls:
     """Torque-mode failsafe: zero body torques, hover thrust (the vehicle's inner damping does the rest)."""
     thrust = min(cfg.thrust_max, max(cfg.thrust_min, cfg.vehicle.mass_kg * GRAVITY_M_S2 / cfg.vehicle.max_thrust_n))
-    return TorqueSetpoint(np.zeros(3), thrust, False, False)
+    return ActuatorControls(np.zeros(3), thrust, False, False)
 
 
-def level_attitude(yaw_rad: float, thrust: float) -> AttitudeSetpoint:
+def level_attitude(yaw_rad: float, thrust: float) -> AttitudeTarget:
     """Level at ``yaw_rad`` with the normalized ``thrust`` (the ground phases: the take-off ramp, zero after
     touchdown)."""
     q = quat_from_paper_angles(np.array([yaw_rad, 0.0, 0.0]))
-    return AttitudeSetpoint(q, float(thrust), np.zeros(3), IGNORE_BODY_RATES, False, False)
+    return AttitudeTarget(q, float(thrust), np.zeros(3), IGNORE_BODY_RATES, False, False)
 
 
-def idle_attitude(yaw_rad: float) -> AttitudeSetpoint:
+def idle_attitude(yaw_rad: float) -> AttitudeTarget:
     """Streamed before OFFBOARD is engaged to a vehicle on the ground (proof of life for PX4): level, zero thrust."""
     return level_attitude(yaw_rad, 0.0)
 
 
-def idle_torque() -> TorqueSetpoint:
+def idle_torque() -> ActuatorControls:
     """Torque-mode pre-offboard setpoint: nothing."""
-    return TorqueSetpoint(np.zeros(3), 0.0, False, False)
+    return ActuatorControls(np.zeros(3), 0.0, False, False)
 
 
 def _finite_sum(a: np.ndarray) -> bool:

@@ -33,8 +33,8 @@ from offboard.service.position_target import (
     hold_target,
 )
 from offboard.service.setpoints import (
-    AttitudeSetpoint,
-    TorqueSetpoint,
+    ActuatorControls,
+    AttitudeTarget,
     attitude_setpoint,
     command_is_finite,
     current_attitude_hover,
@@ -47,7 +47,7 @@ from offboard.service.setpoints import (
 )
 from offboard.service.state import StateSample
 
-Setpoint = AttitudeSetpoint | TorqueSetpoint | PositionTargetSetpoint
+Setpoint = AttitudeTarget | ActuatorControls | PositionTargetSetpoint
 
 
 Controller = TrackingController  # what the service needs of a controller (the law's interface)
@@ -89,7 +89,7 @@ def ground_setpoint(cfg: ServiceConfig, s: StateSample, thrust: float,
         return position_target if position_target is not None else hold_here(s.position_ned_m, s.q_ned_frd)
     t = min(cfg.thrust_max, max(0.0, float(thrust)))
     if cfg.output == "torque":
-        return TorqueSetpoint(np.zeros(3), t, False, False)
+        return ActuatorControls(np.zeros(3), t, False, False)
     yaw = float(euler_zyx_from_quat(s.q_ned_frd)[2]) if s.valid else 0.0
     return level_attitude(yaw, t)
 
@@ -150,7 +150,7 @@ def law_setpoint(cfg: ServiceConfig, s: StateSample, controller: Controller, lea
     return StepOutput(sp, cmd, saturated, None)
 
 
-def attitude_target_fields(sp: AttitudeSetpoint, t_s: float, target_system: int, target_component: int
+def attitude_target_fields(sp: AttitudeTarget, t_s: float, target_system: int, target_component: int
                            ) -> tuple[int, int, int, int, list[float], float, float, float, float]:
     """SET_ATTITUDE_TARGET's fields for ``sp`` at vehicle time ``t_s``, in the message constructor's order
     (``time_boot_ms``, target system and component, type mask, ``q``, body roll, pitch and yaw rates, thrust)."""
@@ -163,7 +163,7 @@ def setpoint_message(sp: Setpoint, t_s: float, target_system: int, target_compon
     """The MAVLink message of ``sp`` for vehicle ``target_system``/``target_component`` at vehicle time ``t_s``:
     SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET (group 0) or SET_POSITION_TARGET_LOCAL_NED
     (``MAV_FRAME_LOCAL_NED``)."""
-    if isinstance(sp, AttitudeSetpoint):
+    if isinstance(sp, AttitudeTarget):
         return mavlink2.MAVLink_set_attitude_target_message(
             *attitude_target_fields(sp, t_s, target_system, target_component))
     if isinstance(sp, PositionTargetSetpoint):

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from offboard.baselines import (
-    CONTROLLER_NAMES,
     FrozenNetworks,
     NabGains,
     Se3Controller,
@@ -20,6 +19,7 @@ from offboard.baselines import (
 from offboard.config import load_config
 from offboard.configtools import ConfigError
 from offboard.control.controller import NeuroAdaptiveBackstepping
+from offboard.control.names import TRACKING_CONTROLLERS
 from offboard.control.types import VehicleState
 from offboard.references import MinimumJerk
 
@@ -38,7 +38,7 @@ def _state(position_m) -> VehicleState:
 
 def test_each_name_gives_its_controller(cfg, min_jerk):
     ref = min_jerk([0, 0, 5], [0, 0, 5])
-    kinds = {name: type(make_controller(name, cfg, ref)) for name in CONTROLLER_NAMES}
+    kinds = {name: type(make_controller(name, cfg, ref)) for name in TRACKING_CONTROLLERS}
     assert kinds == {"nab": NeuroAdaptiveBackstepping, "nab-frozen": FrozenNetworks, "se3": Se3Controller,
                      "se3-integral": Se3Controller}
     assert make_controller("se3-integral", cfg, ref).params.gains.has_integral

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 import yaml
 
-from offboard.baselines import CONTROLLER_NAMES, NabGains, Se3Gains, load_gains
+from offboard.baselines import NabGains, Se3Gains, load_gains
 from offboard.baselines.tuning import SPACES, Param, gains_from_values, search, values_from_gains
+from offboard.control.names import TRACKING_CONTROLLERS
 
 SPACE = (Param("a", 0.1, 10.0), Param("b", 0.1, 10.0))
 
@@ -59,7 +60,7 @@ def test_a_budget_below_one_is_refused():
         search(_bowl, SPACE, [1.0, 1.0], budget=0, seed=1)
 
 
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("name", TRACKING_CONTROLLERS)
 def test_each_point_of_a_space_is_a_valid_gain_set_and_maps_back(name):
     rng = np.random.default_rng(0)
     for _ in range(20):

@@ -79,7 +79,7 @@ def test_replicate_duration_limit_is_stated_in_steps_and_memory(tmp_path: Path) 
     import numpy as np
 
     from offboard.config import load_config
-    from offboard.replicate import run_replication
+    from offboard.simulation import run_replication
 
     err = one_line_error(offboard("replicate", "--duration", "1e9", "--out", tmp_path))
     found = re.search(r"at most (\d+) steps \(512 MiB of histories with 10 hidden units\)", err)

@@ -3,7 +3,7 @@
 import json
 
 from offboard.cli import main
-from offboard.replicate import TRAJECTORY_COLUMNS
+from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
 
 def test_replicate_writes_trajectory_metrics_and_six_figures(tmp_path, capsys):

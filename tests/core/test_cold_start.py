@@ -166,7 +166,7 @@ def test_offboard_run_says_in_one_line_that_it_compiles_when_the_cache_is_cold(t
 def test_the_services_warm_up_leaves_every_controller_warm_for_offboard_run(tmp_path: Path) -> None:
     """``python -m offboard.warm`` (``make run``/``make test``) warms the service with every controller, so that
     no later ``offboard run --controller ...`` says it compiles."""
-    from offboard.service.names import CONTROLLERS
+    from offboard.control.names import CONTROLLERS
 
     cache, env = _unwarmed_cache(tmp_path)
     proc = subprocess.run([sys.executable, "-c", "from offboard.warm import service_kernels; service_kernels()"],

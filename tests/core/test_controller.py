@@ -18,7 +18,7 @@ from offboard.control.trajectory import MinimumJerk, hover
 from offboard.control.types import VehicleState
 from offboard.dynamics.paper_plant import plant_derivative_held_input
 from offboard.dynamics.rk4 import rk4_step
-from offboard.replicate import run_replication
+from offboard.simulation import run_replication
 
 
 def test_first_update_at_rest_commands_hover_thrust_and_level_attitude(paper_cfg):

@@ -12,9 +12,9 @@ import yaml
 from offboard.baselines.frozen import FrozenNetworks
 from offboard.config import load_controller_config
 from offboard.control.controller import NeuroAdaptiveBackstepping
-from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
+from offboard.evaluation.flight import fly
 from offboard.missions import load_mission
-from offboard.service.config import load_service_config
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 from offboard.tune import tune
 from offboard.vehicles import load_vehicle_file, service_vehicle
 

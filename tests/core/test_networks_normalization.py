@@ -14,9 +14,9 @@ from offboard.config import DEFAULT_WEIGHT_NORM_MAX, load_config, load_controlle
 from offboard.control.law import (
     MEMORY_SIZE,
     OUTPUT_SIZE,
-    _offsets,
     bound_weights,
     evaluate,
+    law_offsets,
     position_loop,
     state_size,
 )
@@ -78,7 +78,7 @@ def _weight_rates(law, scale_w: float) -> np.ndarray:
     """dŴ/dt of both networks (packed) at one state, Ŵ = scale_w × a fixed pattern, with forces scaled by m."""
     L = law.v1.shape[1]
     z = np.zeros(state_size(L))
-    _, _, o_w1, _, o_f = _offsets(L)
+    _, _, o_w1, _, o_f = law_offsets(L)
     z[o_w1:o_f] = scale_w * np.linspace(-1.0, 1.0, o_f - o_w1)
     x = np.zeros(12)
     x[0], x[3], x[7] = -0.2, 0.1, 0.01
@@ -126,7 +126,7 @@ def test_the_weight_bound_is_on_by_default_and_null_turns_it_off(tmp_path):
 def test_each_network_is_bounded_in_its_own_units():
     L = 4
     z = np.zeros(state_size(L))
-    _, _, o_w1, o_w2, o_f = _offsets(L)
+    _, _, o_w1, o_w2, o_f = law_offsets(L)
     z[o_w1:o_w2] = 10.0
     z[o_w2:o_f] = 10.0
     bound_weights(z, L, 2.0, 3.0, 0.5)  # ||W1|| <= 6, ||W2|| <= 1
@@ -142,7 +142,7 @@ def _heading_step(law, heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
     """The law's outputs and dz/dt at rest, heading ``heading_rad``, on a reference heading south (ψ_d = π)."""
     L = law.v1.shape[1]
     z = np.zeros(state_size(L))
-    _, _, o_w1, _, o_f = _offsets(L)
+    _, _, o_w1, _, o_f = law_offsets(L)
     z[o_w1:o_f] = 0.5 * np.linspace(-1.0, 1.0, o_f - o_w1)
     x = np.zeros(12)
     x[0], x[3], x[6] = -0.2, 0.1, heading_rad

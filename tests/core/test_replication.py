@@ -8,7 +8,8 @@ import pytest
 from offboard.analysis import torque_output_poles
 from offboard.config import load_config
 from offboard.control.law import MODE_FAITHFUL, MODE_PAPER, RATE_SOURCES
-from offboard.replicate import TRAJECTORY_COLUMNS, run_replication
+from offboard.simulation import run_replication
+from offboard.trajectory_table import TRAJECTORY_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_YAML = ROOT / "configs" / "paper.yaml"

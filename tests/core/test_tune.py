@@ -15,11 +15,11 @@ import yaml
 from offboard.analysis import check_controller, nominal_plant, position_loop_poles, torque_output_poles
 from offboard.config import load_controller_config, network_scales
 from offboard.control.controller import NeuroAdaptiveBackstepping
-from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
+from offboard.evaluation.flight import fly
 from offboard.missions import load_mission
-from offboard.service.config import load_service_config
-from offboard.tune import ENVELOPE_MAX_TILT_RAD, SEPARATION, BandwidthError, design, load_vehicle_description, tune
-from offboard.vehicles import load_vehicle_file, service_vehicle
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
+from offboard.tune import ENVELOPE_MAX_TILT_RAD, SEPARATION, BandwidthError, design, tune
+from offboard.vehicles import load_vehicle_description, load_vehicle_file, service_vehicle
 
 ROOT = Path(__file__).resolve().parents[2]
 VEHICLES = ROOT / "configs" / "vehicles"

@@ -27,10 +27,10 @@ import pytest
 
 from offboard.baselines import make_controller
 from offboard.config import load_config
-from offboard.evaluation.flight import DEFAULT_SERVICE_CONFIG, fly
+from offboard.evaluation.flight import fly
 from offboard.missions import load_mission
 from offboard.references import MinimumJerk
-from offboard.service.config import load_service_config
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM = ROOT / "configs" / "vehicles" / "paper.yaml"

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
 from offboard.config import load_config
-from offboard.service.runner import REPO_ROOT, controller_factory
+from offboard.configtools import REPO_ROOT
+from offboard.service.runner import controller_factory
 from tests.reliability.hostile import (
     KINDS,
     EmulatorTarget,

@@ -96,9 +96,10 @@ def test_emulator_with_a_key_rejects_unsigned_wrongly_signed_and_replayed_setpoi
 
 def test_service_and_emulator_with_the_same_key_talk_and_count_strangers(tmp_path: Path) -> None:
     from offboard.config import load_config
+    from offboard.configtools import REPO_ROOT
     from offboard.control.trajectory import hover
     from offboard.service.config import ServiceConfig
-    from offboard.service.runner import REPO_ROOT, controller_factory
+    from offboard.service.runner import controller_factory
     from offboard.service.service import OffboardService
 
     make = controller_factory(load_config(REPO_ROOT / "configs" / "paper.yaml"))

@@ -23,18 +23,17 @@ from pymavlink.dialects.v20 import common as mav
 
 from offboard.config import load_config
 from offboard.control.trajectory import MinimumJerk
-from offboard.evaluation.sitl import LOCKSTEP_SAFETY
-from offboard.service.autopilot import PX4_AUTO_SUB, PX4_MAIN
-from offboard.service.config import load_service_config
-from offboard.service.demo import SIM_CONFIGS
-from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
+from offboard.evaluation.sitl import DEMO_VEHICLES, LOCKSTEP_SAFETY
+from offboard.px4.modes import AUTO_SUB, MAIN, custom_mode
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
+from offboard.service.runner import build_service
 from offboard.service.service import Phase
 from sim_bridge import Emulator, load_sim_config
 
 pytestmark = pytest.mark.sitl
 
 MAIN_255 = 255 << 16
-AUTO_LAND = (PX4_MAIN["AUTO"] << 16) | (PX4_AUTO_SUB["LAND"] << 24)
+AUTO_LAND = custom_mode(MAIN["AUTO"], AUTO_SUB["LAND"])
 MOVE = MinimumJerk(np.zeros(3), np.array([3.0, 1.0, 1.5]), 0.0, 9.0, 0.0)  # the paper's mean speed, shorter
 SPOOF_PERIOD_S = 0.01  # wall clock between bursts (one frame of each kind per burst)
 
@@ -75,7 +74,7 @@ class _Spoofer:
 
 async def _fly_with_spoofer(tmp_path: Path, say) -> dict[str, Any]:
     # the ideal vehicle: the bound below is about the spoofer, not the default vehicle's wind and noise
-    sim_cfg = load_sim_config(SIM_CONFIGS["attitude"].with_name("ideal.yaml"), overrides={
+    sim_cfg = load_sim_config(DEMO_VEHICLES["attitude"].with_name("ideal.yaml"), overrides={
         "clock": {"lockstep_timeout_s": 0.005}, "vehicle": {"estimator_init_s": 0.0}})
     cfg = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(
         arm=True, output="attitude", end_action="hold", hold_s=1.0, max_rate_hz=1.0 / sim_cfg.plant.dt_s,

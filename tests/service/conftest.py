@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from offboard.config import load_config
+from offboard.configtools import REPO_ROOT
 from offboard.control.trajectory import MinimumJerk
 from offboard.service.config import ServiceConfig
 from offboard.service.position_target import PositionTargetStreamer
-from offboard.service.runner import REPO_ROOT, controller_factory
+from offboard.service.runner import controller_factory
 from offboard.service.service import OffboardService
 from offboard.service.step import warm_up
 

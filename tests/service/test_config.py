@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from offboard.config import load_config
-from offboard.configtools import ConfigError
-from offboard.service.config import VehicleModel, load_service_config
-from offboard.service.runner import DEFAULT_SERVICE_CONFIG, REPO_ROOT
+from offboard.configtools import REPO_ROOT, ConfigError
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, VehicleModel, load_service_config
 
 
 def test_shipped_service_config_loads() -> None:

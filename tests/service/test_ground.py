@@ -11,6 +11,7 @@ import pytest
 
 from offboard.baselines.se3 import Se3Controller, Se3Gains, Se3Params
 from offboard.config import load_config
+from offboard.configtools import REPO_ROOT as REPO
 from offboard.control.controller import NeuroAdaptiveBackstepping
 from offboard.control.types import VehicleState
 from offboard.missions import load_mission
@@ -27,7 +28,6 @@ from offboard.service.ground import (
     lift_off_integral_force_n,
     takeoff_thrust,
 )
-from offboard.service.runner import REPO_ROOT as REPO
 
 G = 9.81
 

@@ -15,9 +15,9 @@ from pymavlink.dialects.v20 import common as mav
 
 from offboard.baselines.factory import load_gains
 from offboard.config import load_config
+from offboard.configtools import REPO_ROOT
 from offboard.evaluation.flight import flight_controller, flight_sim_config, fly, service_config_for
 from offboard.missions import load_mission
-from offboard.service.runner import REPO_ROOT
 from offboard.service.state import RateGate, make_sample
 from offboard.service.step import law_setpoint, prestream_setpoint, setpoint_message
 from sim_bridge.px4 import Mode

@@ -18,10 +18,10 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from offboard.link.codec import decode_fast, encode, encode_set_attitude_target, new_codec
 from offboard.service import hot_path
-from offboard.service.config import load_service_config
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 from offboard.service.hot_path import AttitudeHotPath, peek_time_s
 from offboard.service.phases import Phase
-from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
+from offboard.service.runner import build_service
 from offboard.service.state import sample_from_odometry
 from offboard.service.step import attitude_target_fields, control_step
 from tests.service.conftest import new_service, quick_config, run

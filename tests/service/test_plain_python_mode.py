@@ -7,6 +7,7 @@ computed on ``uint8`` items overflowed there, every ODOMETRY went unanswered and
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -33,3 +34,18 @@ def test_plain_python_mode_is_really_uncompiled() -> None:
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["False", "function"]
+
+
+def test_the_demo_flies_ground_to_ground_in_plain_python(tmp_path: Path) -> None:
+    """``OFFBOARD_NO_JIT=1 offboard demo --no-figures``: the installed command completes, no callback error, and the
+    flight is the compiled one's (1.6 cm true RMS from lift-off to touchdown)."""
+    offboard = Path(sys.executable).with_name("offboard")
+    env = {**os.environ, "OFFBOARD_NO_JIT": "1"}
+    proc = subprocess.run([str(offboard), "demo", "--no-figures", "--out", str(tmp_path / "demo")], cwd=REPO,
+                          env=env, capture_output=True, text=True, timeout=1200)
+    output = proc.stdout + proc.stderr
+    assert proc.returncode == 0, output[-3000:]
+    assert "Traceback" not in output and "callback" not in output.lower(), output[-3000:]
+    metrics = json.loads((tmp_path / "demo" / "metrics.json").read_text())
+    assert metrics["ok"] and not metrics["armed_at_end"], metrics["message"]
+    assert metrics["true"]["flight"]["rms_m"] < 0.05

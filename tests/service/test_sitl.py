@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from offboard.config import load_config
-from offboard.replicate import run_replication
+from offboard.configtools import REPO_ROOT
 from offboard.service.demo import fly_demo
-from offboard.service.runner import REPO_ROOT
+from offboard.simulation import run_replication
 
 pytestmark = pytest.mark.sitl
 

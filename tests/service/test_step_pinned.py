@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from offboard.service.config import load_service_config
+from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 from offboard.service.phases import Phase
-from offboard.service.runner import DEFAULT_SERVICE_CONFIG, build_service
+from offboard.service.runner import build_service
 from offboard.service.state import sample_from_odometry
 from offboard.service.step import control_step
 

@@ -157,7 +157,7 @@ def test_an_ftp_reply_sent_to_the_vehicle_is_not_answered():
 
 def test_sys_status_has_no_geofence_and_reports_its_health_bit_set_so_mavproxy_sees_no_breach():
     v = _ready()
-    s = v._build("SYS_STATUS")
+    s = v.build_message("SYS_STATUS")
     fence = mav.MAV_SYS_STATUS_GEOFENCE
     assert not s.onboard_control_sensors_present & fence and not s.onboard_control_sensors_enabled & fence
     assert s.onboard_control_sensors_health & fence

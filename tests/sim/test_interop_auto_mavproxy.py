@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from sim_bridge.px4 import Mode, split_custom_mode
+from offboard.px4.modes import split_custom_mode
+from sim_bridge.px4 import Mode
 
 from .conftest import free_udp_port
 from .sim_process import offboard_sim, stop_by_pid

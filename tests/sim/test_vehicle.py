@@ -10,7 +10,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from offboard import frames
-from sim_bridge.px4 import Mode, custom_mode, mode_from_main_sub, split_custom_mode
+from offboard.px4.modes import custom_mode, split_custom_mode
+from sim_bridge.px4 import Mode, mode_from_main_sub
 from sim_bridge.vehicle import Vehicle
 
 from .conftest import ack_of, attitude_sp, command, from_gcs, run, sim_config, texts

@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from sim_bridge import Emulator
 from sim_bridge.config import DirectionFaults
-from sim_bridge.faults import DOWNLINK, UPLINK, FaultInjector
+from sim_bridge.fault_injection import DOWNLINK, UPLINK, FaultInjector
 
 from .conftest import async_test, sim_config
 from .udp_client import UdpGcs
@@ -116,7 +116,7 @@ async def test_downlink_outage_silences_telemetry_for_its_window():
 
 
 def test_control_loop_traffic_meets_the_same_faults_whatever_other_traffic_goes_by():
-    from sim_bridge.faults import LOOP, OTHER
+    from sim_bridge.fault_injection import LOOP, OTHER
 
     f = DirectionFaults(drop_probability=0.3, jitter_s=0.01, duplicate_probability=0.1)
     quiet, busy = FaultInjector(f, 3, UPLINK), FaultInjector(f, 3, UPLINK)

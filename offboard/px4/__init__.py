@@ -1,0 +1,1 @@
+"""What PX4 is on the wire, shared by the service and the emulator: its mode numbers and its parameters."""
