@@ -56,6 +56,7 @@ from offboard.frames import ned_to_paper, quat_from_paper_angles, thrust_axis_ne
 from offboard.simulation import closed_loop_derivative
 
 DEFAULT_INNER_BANDWIDTH_RAD_S = 6.5  # PX4's default MC_ROLL_P = MC_PITCH_P (attitude error → rate, 1/s)
+DEFAULT_LINK_DELAY_S = 0.004  # link and compute: the emulator's controller_latency_s (a sample to its answer's effect)
 STABILITY_MARGIN = 1e-6  # a pole with real part above −this (1/s) counts as unstable (numerical differentiation)
 _H = 1e-6
 
@@ -99,6 +100,35 @@ class LoopPoles:
 
 
 @dataclass(frozen=True)
+class AsFlown:
+    """The attitude output linearized as it is flown (``sampled_attitude_output``) and its margins.
+
+    Attributes
+    ----------
+    loop : SampledLoop
+        At the told mass.
+    delay_margin_s : float
+        More loop delay it stays stable with (``delay_margin_s``), s.
+    mass_range : tuple of float
+        The lightest and heaviest vehicle it is stable on, times the told mass (``mass_range``).
+    """
+
+    loop: SampledLoop
+    delay_margin_s: float
+    mass_range: tuple[float, float]
+
+    def line(self) -> str:
+        lp = self.loop
+        head = (f"as flown (sampled at {lp.rate_hz:g} Hz, the loop {lp.delay_s * 1000:.3g} ms late, the setpoint "
+                f"held): {'stable' if lp.stable else 'UNSTABLE'}, one-sample spectral radius {lp.spectral_radius:.4f}")
+        if not lp.stable:
+            return head
+        light, heavy = self.mass_range
+        return (f"{head}; delay margin {self.delay_margin_s * 1000:.3g} ms; stable on a vehicle {light:.2f} to "
+                f"{heavy:.2f} x the told mass")
+
+
+@dataclass(frozen=True)
 class CheckReport:
     """Theorem 1's margins and the hover poles of a controller for one output.
 
@@ -119,6 +149,8 @@ class CheckReport:
     loops : tuple of LoopPoles
     notes : tuple of str
         What zero gains disable, and how the rate source was linearized.
+    as_flown : AsFlown or None
+        The attitude output sampled and late, when a control rate was given.
     """
 
     output: str
@@ -129,6 +161,7 @@ class CheckReport:
     envelope_max_tilt_rad: float
     loops: tuple[LoopPoles, ...]
     notes: tuple[str, ...]
+    as_flown: AsFlown | None = None
 
     @property
     def theorem1_holds(self) -> bool:
@@ -141,8 +174,9 @@ class CheckReport:
 
     @property
     def ok(self) -> bool:
-        """Theorem 1 holds and every loop the output flies is stable."""
-        return self.theorem1_holds and self.unstable_loop is None
+        """Theorem 1 holds, every loop the output flies is stable, and so is the sampled, late loop (if checked)."""
+        flown = self.as_flown is None or self.as_flown.loop.stable
+        return self.theorem1_holds and self.unstable_loop is None and flown
 
     def verdict(self) -> str:
         """One line: stable, or what fails (the loop and its pole)."""
@@ -150,6 +184,11 @@ class CheckReport:
         if bad is not None:
             return (f"UNSTABLE: the {bad.name} linearized at hover has a pole at {format_pole(bad.slowest)} 1/s "
                     f"({self.output} output{self._inner()})")
+        if self.as_flown is not None and not self.as_flown.loop.stable:
+            lp = self.as_flown.loop
+            return (f"UNSTABLE as flown: sampled at {lp.rate_hz:g} Hz with the loop {lp.delay_s * 1000:.3g} ms late, "
+                    f"the attitude output's one-sample map has spectral radius {lp.spectral_radius:.4f} >= 1"
+                    f"{self._inner()}")
         if not self.theorem1_holds:
             which = "K_r1 - m*Lambda1" if self.margin1 <= 0.0 else "K_r2 - J(eta)*Lambda2"
             return f"FAILS Theorem 1: {which} is not positive definite (the linearized loops are stable)"
@@ -173,6 +212,8 @@ class CheckReport:
                        if lp.neutral else "")
             out.append(f"{lp.name}{tag}: {'stable' if lp.stable else 'UNSTABLE'}, poles (1/s): "
                        + ", ".join(format_pole(p) for p in _distinct(lp.poles)) + neutral)
+        if self.as_flown is not None:
+            out.append(self.as_flown.line())
         out.extend(f"note: {n}" for n in self.notes)
         out.append(self.verdict())
         return out
@@ -380,30 +421,237 @@ def attitude_output_poles(law: LawParams, inner_bandwidth_rad_s: float) -> tuple
     if not (math.isfinite(inner_bandwidth_rad_s) and inner_bandwidth_rad_s > 0.0):
         raise ValueError(f"the inner-loop bandwidth must be finite and > 0 rad/s, got {inner_bandwidth_rad_s:g}")
     L = int(law.v1.shape[1])
+    coords = _Coordinates(law, range(9), (True, False), (_learns(law.gain1), False), False)
+    return coords.poles(lambda xz: _attitude_output_derivative(law, inner_bandwidth_rad_s, xz, L))
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The attitude output as it is flown, linearized at hover: the law sampled at ``rate_hz`` on a state
+    ``delay_s`` late, its setpoint held between samples, through a first-order attitude loop, on a vehicle
+    ``mass_factor`` times the mass the law is told.
+
+    Attributes
+    ----------
+    rate_hz, delay_s, mass_factor : float
+    eigenvalues : ndarray, complex
+        Of the one-sample map (stable: every modulus below 1), largest modulus first; the neutral directions of the
+        continuous loop (an integral and a network output sharing one force) are left out.
+    """
+
+    rate_hz: float
+    delay_s: float
+    mass_factor: float
+    eigenvalues: np.ndarray
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.abs(self.eigenvalues[0])) if self.eigenvalues.size else 0.0
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0 - 1e-9
+
+    @property
+    def slowest_rad_s(self) -> complex:
+        """The largest-modulus eigenvalue as a continuous pole, ``log(λ) · rate_hz`` (1/s)."""
+        return complex(np.log(complex(self.eigenvalues[0])) * self.rate_hz) if self.eigenvalues.size else 0j
+
+
+def _expm(a: np.ndarray) -> np.ndarray:
+    """Matrix exponential (scaling and squaring, Taylor to order 20: the loops here are small and mild)."""
+    norm = float(np.max(np.sum(np.abs(a), axis=1))) if a.size else 0.0
+    k = max(0, math.ceil(math.log2(norm)) + 1) if norm > 0.5 else 0
+    b = a / 2.0**k
+    out, term = np.eye(a.shape[0]), np.eye(a.shape[0])
+    for i in range(1, 21):
+        term = term @ b / i
+        out = out + term
+    for _ in range(k):
+        out = out @ out
+    return out
+
+
+def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, delay_s: float = 0.0,
+                            mass_factor: float = 1.0) -> SampledLoop:
+    """The attitude output's loop as flown (:class:`SampledLoop`): the plant and the first-order attitude loop of
+    ``attitude_output_poles``, discretized exactly over one period ``1/rate_hz``; the law's integral and network
+    states advanced by forward Euler with the previous sample's derivative, as ``controller_step`` does; the whole
+    loop delay ``delay_s`` (estimator, link and compute: in a loop of identical channels it does not matter on
+    which side it sits) as whole samples on the state and the remainder on the setpoint. The vehicle weighs
+    ``mass_factor`` times the told mass: the law holds it with its integral, about which it is linearized."""
+    for name, value in (("inner_bandwidth_rad_s", inner_bandwidth_rad_s), ("rate_hz", rate_hz),
+                        ("mass_factor", mass_factor)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be finite and > 0, got {value:g}")
+    if not (math.isfinite(delay_s) and delay_s >= 0.0):
+        raise ValueError(f"delay_s must be finite and >= 0 s, got {delay_s:g}")
+    L = int(law.v1.shape[1])
+    o_i1 = law_offsets(L)[0]
     ref = np.zeros(12)
     m, g, w = law.mass_kg, law.gravity_m_s2, inner_bandwidth_rad_s
     coords = _Coordinates(law, range(9), (True, False), (_learns(law.gain1), False), False)
+    n_p, n = 9, coords.E.shape[1]
+    n_c = n - n_p
+    # the equilibrium: the integral holds the weight the told mass leaves out
+    xz0 = np.zeros(coords.E.shape[0])
+    xz0[STATE_SIZE + o_i1 : STATE_SIZE + o_i1 + 3] = np.linalg.solve(
+        np.asarray(law.k_i1, dtype=float), np.array([0.0, 0.0, (mass_factor - 1.0) * m * g]))
 
-    def derivative(xz: np.ndarray) -> np.ndarray:
+    def law_at(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xz = xz0 + coords.E @ s
         x, z = xz[:STATE_SIZE], xz[STATE_SIZE:]
         F, _, r1, mu1, _ = position_loop(x, ref, z, law)
         u, th_d, phi_d, _ = inverse_kinematics(F, 0.0, law.min_vertical_force_n)
-        thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(x[6:9].copy())))
         d = np.zeros_like(xz)
-        d[0:3] = x[3:6]
-        d[3:6] = u * thrust_dir / m
-        d[5] -= g
-        d[6:9] = w * (np.array([0.0, th_d, phi_d]) - x[6:9])
         d[STATE_SIZE:] = _network1_rate(law, z, mu1, r1, L)
         d[STATE_SIZE : STATE_SIZE + 3] = r1
+        return np.array([u, th_d, phi_d]), (coords.P @ d)[n_p:]
+
+    u0 = law_at(np.zeros(n))[0][0]
+    h = _H
+    G = np.empty((3, n))  # setpoint (u, θ_d, φ_d) per state
+    K = np.empty((n_c, n))  # controller state derivative per state
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h
+        (vp, cp), (vm, cm) = law_at(e), law_at(-e)
+        G[:, j] = (vp - vm) / (2.0 * h)
+        K[:, j] = (cp - cm) / (2.0 * h)
+
+    def plant(p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(p[6:9].copy())))
+        d = np.zeros(n_p)
+        d[0:3] = p[3:6]
+        d[3:6] = (u0 + v[0]) * thrust_dir / (mass_factor * m)
+        d[5] -= g
+        d[6:9] = w * (np.array([0.0, v[1], v[2]]) - p[6:9])
         return d
 
-    return coords.poles(derivative)
+    A = np.empty((n_p, n_p))
+    B = np.empty((n_p, 3))
+    for j in range(n_p):
+        e = np.zeros(n_p)
+        e[j] = h
+        A[:, j] = (plant(e, np.zeros(3)) - plant(-e, np.zeros(3))) / (2.0 * h)
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        B[:, j] = (plant(np.zeros(n_p), e) - plant(np.zeros(n_p), -e)) / (2.0 * h)
+    T = 1.0 / rate_hz
+    steps = int(math.floor(delay_s / T + 1e-9))
+    frac = delay_s - steps * T  # the setpoint acts this long after its sample's period starts
+
+    def hold(duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """exp(A d) and ∫_0^d exp(A s) ds B."""
+        M = np.zeros((n_p + 3, n_p + 3))
+        M[:n_p, :n_p], M[:n_p, n_p:] = A * duration, B * duration
+        E = _expm(M)
+        return E[:n_p, :n_p], E[:n_p, n_p:]
+
+    Phi, Gam_full = hold(T)
+    Phi_late, Gam_late = hold(T - frac)  # the part of the period the new setpoint acts
+    _, Gam_early = hold(frac)
+    Gam0, Gam1 = Gam_late, Phi_late @ Gam_early  # v_k over the period's end, v_{k−1} over its start
+    # the one-sample map on [p_k, c_k, v_{k-1}, p_{k-1}, ..., p_{k-steps}]; the law sees y_k = p_{k-steps}
+    size = n_p + n_c + 3 + steps * n_p
+    M = np.zeros((size, size))
+    i_c, i_v, i_buf = n_p, n_p + n_c, n_p + n_c + 3
+
+    def y_cols(k: int) -> slice:
+        return slice(0, n_p) if k == 0 else slice(i_buf + (k - 1) * n_p, i_buf + k * n_p)
+
+    y = y_cols(steps)
+    Gp, Gc, Kp, Kc = G[:, :n_p], G[:, n_p:], K[:, :n_p], K[:, n_p:]
+    # v_k = Gp y_k + Gc c_k
+    M[0:n_p, 0:n_p] += Phi
+    M[0:n_p, y] += Gam0 @ Gp
+    M[0:n_p, i_c:i_v] += Gam0 @ Gc
+    M[0:n_p, i_v:i_buf] += Gam1
+    M[i_c:i_v, i_c:i_v] += np.eye(n_c) + T * Kc
+    M[i_c:i_v, y] += T * Kp
+    M[i_v:i_buf, y] += Gp
+    M[i_v:i_buf, i_c:i_v] += Gc
+    for k in range(1, steps + 1):
+        M[y_cols(k), y_cols(k - 1)] += np.eye(n_p)
+    del Gam_full
+    eig = np.linalg.eigvals(M)
+    # the continuous loop's neutral directions (an integral and a network output sharing a force) stay at 1
+    _, neutral = coords.poles(lambda xz: _attitude_output_derivative(law, w, xz, L))
+    order = np.argsort(-np.abs(eig))
+    eig = eig[order]
+    if neutral:
+        near_one = np.argsort(np.abs(eig - 1.0))[:neutral]
+        eig = np.delete(eig, near_one)
+    return SampledLoop(float(rate_hz), float(delay_s), float(mass_factor), eig)
+
+
+def delay_margin_s(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, delay_s: float = 0.0,
+                   mass_factor: float = 1.0, max_s: float = 0.5) -> float:
+    """How much more loop delay than ``delay_s`` the sampled attitude output stays stable with (s; 0 when it is
+    not stable as it is, ``max_s`` when it still is at that much more), to a tenth of a sample."""
+    def stable(extra: float) -> bool:
+        return sampled_attitude_output(law, inner_bandwidth_rad_s, rate_hz, delay_s + extra, mass_factor).stable
+
+    if not stable(0.0):
+        return 0.0
+    if stable(max_s):
+        return max_s
+    lo, hi = 0.0, max_s
+    step = 0.1 / rate_hz
+    # the first unstable delay on a grid of a quarter sample, then bisection
+    grid = np.arange(step * 2.5, max_s, step * 2.5)
+    for d in grid:
+        if not stable(float(d)):
+            hi = float(d)
+            break
+        lo = float(d)
+    while hi - lo > step:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+def mass_range(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, delay_s: float = 0.0,
+               lightest: float = 0.3, heaviest: float = 3.0) -> tuple[float, float]:
+    """The lightest and heaviest vehicle, as multiples of the told mass, the sampled attitude output is stable
+    on (to 1 %; ``lightest``/``heaviest`` when stable there, NaN when not stable at the told mass)."""
+    def stable(k: float) -> bool:
+        return sampled_attitude_output(law, inner_bandwidth_rad_s, rate_hz, delay_s, k).stable
+
+    if not stable(1.0):
+        return math.nan, math.nan
+
+    def edge(lo: float, hi: float) -> float:  # stable at lo, look towards hi
+        if stable(hi):
+            return hi
+        while abs(hi - lo) > 0.01:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+        return lo
+
+    return edge(1.0, lightest), edge(1.0, heaviest)
+
+
+def _attitude_output_derivative(law: LawParams, w: float, xz: np.ndarray, L: int) -> np.ndarray:
+    x, z = xz[:STATE_SIZE], xz[STATE_SIZE:]
+    F, _, r1, mu1, _ = position_loop(x, np.zeros(12), z, law)
+    u, th_d, phi_d, _ = inverse_kinematics(F, 0.0, law.min_vertical_force_n)
+    thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(x[6:9].copy())))
+    d = np.zeros_like(xz)
+    d[0:3] = x[3:6]
+    d[3:6] = u * thrust_dir / law.mass_kg
+    d[5] -= law.gravity_m_s2
+    d[6:9] = w * (np.array([0.0, th_d, phi_d]) - x[6:9])
+    d[STATE_SIZE:] = _network1_rate(law, z, mu1, r1, L)
+    d[STATE_SIZE : STATE_SIZE + 3] = r1
+    return d
 
 
 def check_controller(ctrl: ControllerConfig, output: str = "torque",
                      inner_bandwidth_rad_s: float = DEFAULT_INNER_BANDWIDTH_RAD_S,
-                     plant: PaperPlantParams | None = None) -> CheckReport:
+                     plant: PaperPlantParams | None = None, control_rate_hz: float | None = None,
+                     loop_delay_s: float = 0.0) -> CheckReport:
     """Theorem 1's margins and the hover poles of ``ctrl`` flying ``output``.
 
     Parameters
@@ -416,6 +664,10 @@ def check_controller(ctrl: ControllerConfig, output: str = "torque",
         Bandwidth of the vehicle's attitude loop, modelled as first order (attitude output), rad/s.
     plant : PaperPlantParams, optional
         The plant of the torque-output loop (default: the controller's nominal rigid body, ``nominal_plant``).
+    control_rate_hz : float, optional
+        Attitude output: also check the loop as flown (:class:`AsFlown`), the law sampled at this rate, Hz.
+    loop_delay_s : float
+        With ``control_rate_hz``: how late the loop acts (the state's delay plus the link and compute), s.
 
     Returns
     -------
@@ -439,8 +691,14 @@ def check_controller(ctrl: ControllerConfig, output: str = "torque",
                      "torque loop is linearized in paper mode with the analytic eta_d rate")
     if any(_learns(g) for g in (law.gain1, law.gain2)):
         notes.append("the networks learn from W = 0: each adds its output W^T mu as three states of the loops it is in")
+    as_flown = None
+    if control_rate_hz is not None and not torque:
+        law_lin = linearizable(law)
+        loop = sampled_attitude_output(law_lin, inner_bandwidth_rad_s, control_rate_hz, loop_delay_s)
+        as_flown = AsFlown(loop, delay_margin_s(law_lin, inner_bandwidth_rad_s, control_rate_hz, loop_delay_s),
+                           mass_range(law_lin, inner_bandwidth_rad_s, control_rate_hz, loop_delay_s))
     return CheckReport(output, float(inner_bandwidth_rad_s), m1, m2, where, ctrl.envelope_max_tilt_rad,
-                       tuple(loops), tuple(notes))
+                       tuple(loops), tuple(notes), as_flown)
 
 
 def refusal(report: CheckReport, config: str) -> str | None:

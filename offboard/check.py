@@ -12,9 +12,10 @@ from pathlib import Path
 
 
 def _handle(args: argparse.Namespace) -> int:
-    from offboard.analysis import DEFAULT_INNER_BANDWIDTH_RAD_S, check_controller
+    from offboard.analysis import DEFAULT_INNER_BANDWIDTH_RAD_S, DEFAULT_LINK_DELAY_S, check_controller
     from offboard.config import load_controller_config
     from offboard.errors import UserError
+    from offboard.vehicles import DEFAULT_CONTROL_RATE_HZ
 
     bandwidth = args.inner_bandwidth
     if bandwidth is not None:
@@ -24,6 +25,10 @@ def _handle(args: argparse.Namespace) -> int:
             raise UserError("--inner-bandwidth models the vehicle's attitude loop: it goes with --output attitude")
         if args.vehicle is not None:
             raise UserError("--inner-bandwidth and --vehicle both give the attitude loop's bandwidth: give one")
+    link_delay_s = DEFAULT_LINK_DELAY_S if args.link_delay_ms is None else args.link_delay_ms / 1000.0
+    if not (math.isfinite(link_delay_s) and 0.0 <= link_delay_s <= 1.0):
+        raise UserError(f"--link-delay-ms must be between 0 and 1000 ms, got {args.link_delay_ms:g}")
+    rate_hz, state_delay_s = DEFAULT_CONTROL_RATE_HZ, 0.0
     source = "PX4's default MC_ROLL_P"
     if args.vehicle is not None:
         from offboard.vehicles import load_vehicle_description
@@ -33,6 +38,7 @@ def _handle(args: argparse.Namespace) -> int:
         except ValueError as exc:  # ConfigError: one line naming the file and the key
             raise UserError(f"--vehicle: {exc}") from None
         bandwidth = described.attitude_bandwidth_rad_s
+        rate_hz, state_delay_s = described.control_rate_hz, described.state_delay_s
         source = f"MC_ROLL_P, MC_PITCH_P of {args.vehicle}"
     elif bandwidth is not None:
         source = "--inner-bandwidth"
@@ -41,7 +47,7 @@ def _handle(args: argparse.Namespace) -> int:
     for output in outputs:
         ctrl = load_controller_config(args.config, output=output, check_theorem=False)
         w = DEFAULT_INNER_BANDWIDTH_RAD_S if bandwidth is None else bandwidth
-        report = check_controller(ctrl, output, w)
+        report = check_controller(ctrl, output, w, control_rate_hz=rate_hz, loop_delay_s=state_delay_s + link_delay_s)
         inner = (f", the vehicle's attitude loop modelled as first order at {w:g} rad/s ({source})"
                  if output == "attitude" else "")
         print(f"{args.config}: {output} output{inner}; linearized at hover at the origin")
@@ -66,5 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default 6.5 rad/s, PX4's MC_ROLL_P)")
     p.add_argument("--vehicle", type=Path, default=None, metavar="FILE",
                    help="the vehicle file (configs/vehicles/*.yaml) whose attitude loop (MC_ROLL_P, MC_PITCH_P) "
-                        "the law drives, for --output attitude")
+                        "the law drives, for --output attitude; its estimator's rate and delay are the sampled "
+                        "loop's (default 100 Hz, no delay)")
+    p.add_argument("--link-delay-ms", type=float, default=None, metavar="MS",
+                   help="how much later than the state's delay the setpoint acts (link and compute), for the "
+                        "attitude output as flown (default 4 ms)")
     p.set_defaults(handler=_handle)

@@ -15,12 +15,15 @@ attitude loop
     (``diag(Izz, Iyy, Ixx)``): the same triple pole at ``−ω_a``. K_r2 is raised where Theorem 1's
     ``K_r2 − J(η)Λ2 > 0`` needs it over the envelope ``|θ|, |φ| <= ENVELOPE_MAX_TILT_RAD``.
 margins
-    Each loop is at least ``SEPARATION`` (3) times faster than the loop it drives: with attitude output
-    ``ω_p <= ω_i / 3`` (ω_i the vehicle's attitude bandwidth); with torque output ``ω_a = 1 / (4 (τ_m + 1/f_c))``
-    (τ_m the motor time constant, f_c the control rate: the attitude loop's crossover, about 3 ω_a, loses at most
-    3/4 rad of phase to the motors and to one control period of delay) and ``ω_p <= ω_a / 3``. The default ``ω_p``
-    is that largest one; a faster one asked for is refused. With the first-order attitude loop, the cascade's
-    slowest pole is slower than ω_p (about 0.65 ω_p at ω_p = ω_i/3): ``tune`` prints and writes those poles.
+    The loop the position loop drives is ``SEPARATION[output]`` times faster: with attitude output
+    ``ω_p <= ω_s / 3.5``, ``ω_s = 1 / (1/ω_i + DELAY_WEIGHT τ_d)`` (ω_i the vehicle's attitude bandwidth, τ_d the
+    state's delay; 3.5 and not 3 so that a vehicle 30 % lighter than told, which raises the position loop's gain by
+    1/0.7, stays off the tilt limit: see ``SEPARATION`` and ``DELAY_WEIGHT``); with torque
+    output ``ω_a = 1 / (4 (τ_m + 1/f_c))`` (τ_m the motor time constant, f_c the control rate: the attitude loop's
+    crossover, about 3 ω_a, loses at most 3/4 rad of phase to the motors and to one control period of delay) and
+    ``ω_p <= ω_a / 3``. The default ``ω_p`` is that largest one; a faster one asked for is refused. With the
+    first-order attitude loop, the cascade's slowest pole is slower than ω_p: ``tune`` prints and writes those
+    poles.
 rate source
     ``rate_source: observer``: the desired angle rates from a velocity observer's acceleration, not the model's
     (under wind and a mass error the model's biases them; docs/library.md has the measurements).
@@ -46,7 +49,19 @@ import numpy as np
 from offboard.configtools import ConfigError
 from offboard.vehicles import VehicleDescription, load_vehicle_description
 
-SEPARATION = 3.0  # each loop at least this many times faster than the loop it drives
+# How many times faster than the position loop the loop it drives must be, per output. With attitude output that
+# loop is the vehicle's own (PX4's, first order at MC_ROLL_P), which the law does not tune, and a vehicle lighter than
+# told raises the position loop's gain by m_told / m: at 3x, 30 % lighter rode the tilt limit (figure-eight, 2 m/s
+# wind, the 30 g and the 2 kg vehicles: 10.8 and 12.6 cm RMS); at 3.5x the worst of -30/0/+30 % mass is 0.93 and
+# 0.91 cm (4x: 1.23, 1.21 cm), learning 37-63 % below the frozen law in each. Torque output, where tune designs the
+# attitude loop too, keeps 3x (the 30 g vehicle: worst 0.84 cm at 3x, 0.91 at 3.5x).
+SEPARATION = {"attitude": 3.5, "torque": 3.0}
+# Attitude output: a state that arrives late slows the loop the position loop drives, which is taken as the vehicle's
+# attitude loop with this many times the delay added to its time constant, 1 / (1/ω_i + DELAY_WEIGHT τ_d). Measured
+# on the 2 kg vehicle with the state 40 ms late (figure-eight, 2 m/s wind, 30 % lighter than told, learning law):
+# ω_p = ω_i / 4.25 rides the tilt limit (8.3 cm RMS), ω_i / 4.4 (the delay added once) flies 1.5 cm; 1.5 times the
+# delay (ω_i / 4.9) leaves a margin. Torque output does not design for the delay.
+DELAY_WEIGHT = 1.5
 DELAY_FACTOR = 4.0  # torque output: ω_a = 1 / (this · (τ_m + 1/f_c)), the motor lag and one control period
 ENVELOPE_MAX_TILT_RAD = 0.7  # Theorem 1's attitude envelope in the written config (40°; the service flies ≤ 35°)
 THEOREM1_RAISE = 1.1  # where Theorem 1 needs a larger K_r2, raise it to this times the smallest sufficient one
@@ -105,16 +120,22 @@ def _bandwidths(v: VehicleDescription, output: str, wanted_rad_s: float | None, 
             raise ConfigError(v.source, "attitude_bandwidth_rad_s", "missing: attitude output needs the bandwidth of "
                                                                      "the vehicle's attitude loop (PX4: MC_ROLL_P)")
         w_a = v.attitude_bandwidth_rad_s
-        limit = f"the vehicle's attitude loop, {w_a:g} rad/s, / {SEPARATION:g}"
+        w_slowest = 1.0 / (1.0 / w_a + DELAY_WEIGHT * v.state_delay_s)
+        limit = f"the vehicle's attitude loop, {w_a:g} rad/s, / {SEPARATION[output]:g}"
+        if v.state_delay_s > 0.0:
+            limit = (f"the vehicle's attitude loop, {w_a:g} rad/s, with the state {v.state_delay_s * 1000:g} ms late: "
+                     f"1/(1/{w_a:g} + {DELAY_WEIGHT:g} x {v.state_delay_s:g} s) = {w_slowest:.4g} rad/s, "
+                     f"/ {SEPARATION[output]:g}")
     else:
         if v.motor_time_constant_s is None:
             raise ConfigError(v.source, "motor_time_constant_s", "missing: torque output needs the motors' time "
                                                                   "constant (0 for none)")
         period = 1.0 / v.control_rate_hz
         w_a = 1.0 / (DELAY_FACTOR * (v.motor_time_constant_s + period))
+        w_slowest = w_a
         limit = (f"the attitude loop, 1/({DELAY_FACTOR:g} x ({v.motor_time_constant_s:g} s motor + {period:g} s "
-                 f"control period)) = {w_a:.4g} rad/s, / {SEPARATION:g}")
-    w_max = w_a / SEPARATION
+                 f"control period)) = {w_a:.4g} rad/s, / {SEPARATION[output]:g}")
+    w_max = w_slowest / SEPARATION[output]
     if wanted_rad_s is None:
         return w_max, w_a, limit
     problem = None
@@ -189,9 +210,11 @@ def controller_yaml(v: VehicleDescription, d: Design, f1: float = DEFAULT_F1, f2
     if d.output == "attitude":
         inner = f"the vehicle's attitude loop ({v.attitude_bandwidth_rad_s:g} rad/s, first order)"
         check = f"--output attitude --vehicle {v.source}"
+        delay_use = "slows the attitude loop the margin is taken from"
     else:
         inner = f"the attitude loop ({d.attitude_bandwidth_rad_s:.4g} rad/s)"
         check = "--output torque"
+        delay_use = "not designed for with torque output"
     w_p, w_a = d.position_bandwidth_rad_s, d.attitude_bandwidth_rad_s
     motor_s = v.motor_time_constant_s
     return f"""\
@@ -199,14 +222,15 @@ def controller_yaml(v: VehicleDescription, d: Design, f1: float = DEFAULT_F1, f2
 # Check it: `offboard check <this file> {check}`.
 # Assumed of the vehicle: told m = {v.mass_kg:g} kg, inertia {sigma} kg m^2;
 #   attitude loop first order at {v.attitude_bandwidth_rad_s:g} rad/s; motors first order, {motor_s:g} s;
-#   the law at {v.control_rate_hz:g} Hz; the state {v.state_delay_s * 1000:g} ms late (not designed for).
+#   the law at {v.control_rate_hz:g} Hz; the state {v.state_delay_s * 1000:g} ms late ({delay_use}).
 # Design at hover (offboard/tune.py):
 #   position loop: Lambda1 = w_p, K_r1 = 3 m w_p, K_i1 = m w_p^2: a triple pole at -w_p = -{w_p:.4g} rad/s
 #   attitude loop: Lambda2 = w_a, K_r2 = 3 w_a J0, K_i2 = w_a^2 J0 (J0 = diag(Izz, Iyy, Ixx)): a triple pole at
 #   -w_a = -{w_a:.4g} rad/s
-# Margins: the position loop at least {SEPARATION:g}x slower than {inner}: at most {w_a / SEPARATION:.4g} rad/s
-# ({d.limit}); Theorem 1: K_r1 - m Lambda1 = 2 m w_p > 0 and K_r2 - J(eta) Lambda2 > 0 for
-# |theta|, |phi| <= {ENVELOPE_MAX_TILT_RAD:g} rad.
+# Margins: the position loop at least {SEPARATION[d.output]:g}x slower than {inner}:
+#   the largest w_p allowed: {d.limit}.
+# Theorem 1: K_r1 - m Lambda1 = 2 m w_p > 0 and K_r2 - J(eta) Lambda2 > 0 for |theta|, |phi| <=
+#   {ENVELOPE_MAX_TILT_RAD:g} rad.
 # Learning rates are normalized: F1 = f1 m and F2 = f2 I_bar (I_bar = trace(Sigma)/3 = {i_bar:.4g} kg m^2), kappa
 # and the weight bound per unit mass and inertia: the same numbers mean the same on any vehicle.
 controller:
@@ -255,7 +279,7 @@ def tune(vehicle_path: str | Path, out_path: str | Path, output: str = "attitude
     RuntimeError
         The written config fails its own check (a bug of the design, never expected).
     """
-    from offboard.analysis import check_controller
+    from offboard.analysis import DEFAULT_LINK_DELAY_S, check_controller
     from offboard.config import load_controller_config
 
     v = load_vehicle_description(vehicle_path)
@@ -265,7 +289,8 @@ def tune(vehicle_path: str | Path, out_path: str | Path, output: str = "attitude
     out.write_text(text, encoding="utf-8")
     ctrl = load_controller_config(out, output=output)
     inner = v.attitude_bandwidth_rad_s if output == "attitude" else d.attitude_bandwidth_rad_s
-    report = check_controller(ctrl, output, float(inner))
+    report = check_controller(ctrl, output, float(inner), control_rate_hz=v.control_rate_hz,
+                              loop_delay_s=v.state_delay_s + DEFAULT_LINK_DELAY_S)
     if not report.ok:
         raise RuntimeError(f"the tuned config {out} fails its check: {report.verdict()}")
     lines = report.lines()

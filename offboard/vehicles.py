@@ -71,8 +71,8 @@ class VehicleDescription:
     control_rate_hz : float
         The law's update rate, Hz.
     state_delay_s : float
-        How late the state the law sees is (the estimator's delay), s: written into the file as an assumption; the
-        design does not yet take it into account.
+        How late the state the law sees is (the estimator's delay), s: with attitude output the design slows the
+        vehicle's attitude loop by it before taking its margin (``offboard.tune.DELAY_WEIGHT``).
     """
 
     source: str

@@ -101,6 +101,7 @@ FLAG_TESTS: dict[str, str] = {
     "check --output": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
     "check --inner-bandwidth": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
     "check --vehicle": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",
+    "check --link-delay-ms": CHECK + "test_check_vehicle_reports_the_loop_as_flown_and_fails_it_when_too_late",
     # offboard tune
     "tune --help": TUNE + "test_tune_help_names_the_vehicle_and_its_options",
     "tune VEHICLE": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",

@@ -16,7 +16,10 @@ from offboard.analysis import (
     attitude_loop_poles,
     attitude_output_poles,
     check_controller,
+    delay_margin_s,
+    mass_range,
     position_loop_poles,
+    sampled_attitude_output,
     torque_output_poles,
 )
 from offboard.config import controller_inertia, load_config, load_controller_config, theorem1_margins
@@ -135,6 +138,54 @@ def test_attitude_output_is_unstable_with_a_slow_inner_loop_and_stable_with_a_fa
     law = load_controller_config(PAPER_YAML).law
     assert attitude_output_poles(law, 1.0)[0][0].real > 0.05
     assert attitude_output_poles(law, 6.5)[0][0].real < -0.05
+
+
+# ------------------------------------------------------------------------------ the attitude output as flown
+def test_sampled_fast_and_on_time_the_loop_is_the_continuous_one():
+    law = load_controller_config(AIRFRAME_YAML, output="attitude").law
+    slowest = attitude_output_poles(law, 6.5)[0][0]
+    loop = sampled_attitude_output(law, 6.5, 2000.0, 0.0)
+    assert loop.stable
+    assert loop.slowest_rad_s.real == pytest.approx(slowest.real, rel=0.02)
+    assert abs(loop.slowest_rad_s.imag) == pytest.approx(abs(slowest.imag), rel=0.02)
+
+
+def test_the_delay_margin_is_what_the_delay_leaves_of_it():
+    law = load_controller_config(AIRFRAME_YAML, output="attitude").law
+    on_time = delay_margin_s(law, 6.5, 100.0, 0.0)
+    late = delay_margin_s(law, 6.5, 100.0, 0.03)
+    assert 0.03 < on_time < 0.5
+    assert late == pytest.approx(on_time - 0.03, abs=0.002)
+    assert not sampled_attitude_output(law, 6.5, 100.0, on_time + 0.005).stable
+
+
+def test_a_late_loop_is_stable_on_a_narrower_range_of_masses():
+    law = load_controller_config(AIRFRAME_YAML, output="attitude").law
+    late_s = 0.8 * delay_margin_s(law, 6.5, 100.0, 0.0)  # most of the margin used
+    light_on_time, heavy_on_time = mass_range(law, 6.5, 100.0, 0.0)
+    light_late, heavy_late = mass_range(law, 6.5, 100.0, late_s)
+    assert light_on_time < light_late < 1.0 <= heavy_late <= heavy_on_time
+    assert not sampled_attitude_output(law, 6.5, 100.0, late_s, 0.95 * light_late).stable
+    assert sampled_attitude_output(law, 6.5, 100.0, late_s, 1.05 * light_late).stable
+
+
+def test_check_vehicle_reports_the_loop_as_flown_and_fails_it_when_too_late(tmp_path):
+    out = tmp_path / "x500.yaml"
+    tuned = subprocess.run([str(OFFBOARD), "tune", REPO / "configs" / "vehicles" / "x500_2kg.yaml", "--out", out],
+                           capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert tuned.returncode == 0, tuned.stderr
+    vehicle = REPO / "configs" / "vehicles" / "x500_2kg.yaml"
+    ok = subprocess.run([str(OFFBOARD), "check", out, "--output", "attitude", "--vehicle", vehicle],
+                        capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert "as flown (sampled at 100 Hz, the loop 4 ms late" in ok.stdout and "delay margin" in ok.stdout
+    late = subprocess.run([str(OFFBOARD), "check", out, "--output", "attitude", "--vehicle", vehicle,
+                           "--link-delay-ms", "150"], capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert late.returncode == 1, late.stdout + late.stderr
+    assert late.stdout.strip().splitlines()[-1].strip().startswith("UNSTABLE as flown: sampled at 100 Hz")
+    bad = subprocess.run([str(OFFBOARD), "check", out, "--link-delay-ms", "-5"], capture_output=True, text=True,
+                         timeout=TIMEOUT_S)
+    assert bad.returncode == 2 and "--link-delay-ms" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_zero_integral_gains_leave_no_integral_states_and_no_zero_poles(tmp_path):

@@ -13,9 +13,10 @@ import pytest
 import yaml
 
 from offboard.analysis import check_controller, nominal_plant, position_loop_poles, torque_output_poles
+from offboard.baselines import load_gains
 from offboard.config import load_controller_config, network_scales
 from offboard.control.controller import NeuroAdaptiveBackstepping
-from offboard.evaluation.flight import fly
+from offboard.evaluation.flight import flight_controller, fly
 from offboard.missions import load_mission
 from offboard.service.config import DEFAULT_SERVICE_CONFIG, load_service_config
 from offboard.tune import ENVELOPE_MAX_TILT_RAD, SEPARATION, BandwidthError, design, tune
@@ -40,8 +41,8 @@ def description(name: str) -> Path:
 def test_tuned_gains_put_the_position_loop_at_the_bandwidth_and_satisfy_theorem_1(tmp_path, name, output):
     d, _ = tune(description(name), tmp_path / "c.yaml", output)
     ctrl = load_controller_config(tmp_path / "c.yaml", output=output)  # Theorem 1 is checked on loading
-    # the margin: the attitude loop at least 3x the position loop
-    assert d.attitude_bandwidth_rad_s >= SEPARATION * d.position_bandwidth_rad_s * (1 - 1e-9)
+    # the margin: the attitude loop at least SEPARATION[output] times the position loop
+    assert d.attitude_bandwidth_rad_s >= SEPARATION[output] * d.position_bandwidth_rad_s * (1 - 1e-9)
     # with F1 = 0 the position loop's poles are -Lambda1 and the roots of m s^2 + (K_r1 - m Lambda1) s + K_i1:
     # all three at -w_p (a triple pole, which numerical eigenvalues split by ~1e-2 relative)
     poles, _ = position_loop_poles(ctrl.law._replace(gain1=0.0 * ctrl.law.gain1))
@@ -88,7 +89,7 @@ def test_offboard_tune_writes_a_config_offboard_check_accepts(tmp_path, name):
     out = tmp_path / f"{name}.yaml"
     r = offboard("tune", description(name), "--out", out)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.startswith(f"wrote {out}: attitude output, position loop 2.167 rad/s")
+    assert r.stdout.startswith(f"wrote {out}: attitude output, position loop 1.857 rad/s")
     assert r.stdout.splitlines()[-1].strip().startswith("OK: Theorem 1 holds")
     text = out.read_text()
     assert "Theorem 1" in text and "Margins" in text and "#   OK: Theorem 1 holds" in text
@@ -127,7 +128,7 @@ def _one_line(r: subprocess.CompletedProcess[str]) -> str:
 
 def test_tune_refuses_bad_input_in_one_line_naming_the_key(tmp_path):
     fast = _one_line(offboard("tune", description("micro_30g"), "--bandwidth", "5", "--out", tmp_path / "c.yaml"))
-    assert "--bandwidth" in fast and "at most 2.17 rad/s" in fast
+    assert "--bandwidth" in fast and "at most 1.86 rad/s" in fast
     zero = _one_line(offboard("tune", description("micro_30g"), "--bandwidth", "0", "--out", tmp_path / "c.yaml"))
     assert "--bandwidth" in zero and "> 0" in zero
     bad = tmp_path / "v.yaml"
@@ -155,7 +156,7 @@ def test_tune_takes_the_told_mass_the_attitude_loop_and_the_estimator_of_the_veh
                                     "estimator": {"rate_hz": 50.0}}))
     s = load_vehicle_description(slow)
     assert s.attitude_bandwidth_rad_s == 4.5 and s.control_rate_hz == 50.0
-    assert design(s).position_bandwidth_rad_s == pytest.approx(4.5 / 3)
+    assert design(s).position_bandwidth_rad_s == pytest.approx(4.5 / 3.5)
     tune(slow, tmp_path / "c.yaml")
     text = (tmp_path / "c.yaml").read_text()
     assert "attitude loop first order at 4.5 rad/s" in text and "the law at 50 Hz" in text
@@ -167,14 +168,14 @@ def test_tune_takes_the_told_mass_the_attitude_loop_and_the_estimator_of_the_veh
 
 def test_the_vehicle_file_bandwidth_is_used_and_a_faster_argument_is_refused():
     v = load_vehicle_description(description("x500_2kg"))
-    assert design(v).position_bandwidth_rad_s == pytest.approx(6.5 / 3)
+    assert design(v).position_bandwidth_rad_s == pytest.approx(6.5 / 3.5)
     assert design(v, position_bandwidth_rad_s=1.0).position_bandwidth_rad_s == 1.0
     with pytest.raises(BandwidthError, match="--bandwidth: 3 rad/s is faster"):
         design(v, position_bandwidth_rad_s=3.0)
 
 
 # Flown offline on each vehicle's emulator (no wind, told the true mass), figure-eight, tuned gains. Measured RMS,
-# attitude output: paper 1 kg (the paper's plant) 0.24 cm, 30 g 0.15 cm, 2 kg 0.14 cm (max 0.52, 0.31, 0.32 cm);
+# attitude output: paper 1 kg (the paper's plant) 0.33 cm, 30 g 0.21 cm, 2 kg 0.20 cm (max 0.71, 0.43, 0.44 cm);
 # torque output: paper 1 kg 0.018 cm (max 0.04 cm), 30 g 0.08 cm, 2 kg 0.12 cm (max 0.12, 0.17 cm).
 FLIGHTS = [("paper", "attitude", 0.0075),
            ("micro_30g", "attitude", 0.0045),
@@ -221,3 +222,33 @@ def test_offboard_run_flies_the_tuned_30_g_vehicle_against_offboard_sim_within_2
     m = json.loads((f.log_dir / "metrics.json").read_text())
     print(f"micro 30 g through offboard run: RMS {m['rms_norm_m'] * 100:.2f} cm, max {m['max_error_m'] * 100:.2f} cm")
     assert m["rms_norm_m"] < 0.007 and m["max_error_m"] < 0.018
+
+
+# Measured (figure-eight, 2 m/s wind, the state 40 ms late, tune's w_p 1.34 rad/s): 30 % lighter than told, the law
+# 1.71 cm RMS, max tilt 5.5 deg, never saturated, SE(3)+I with the shipped gains 11.95 cm on its tilt limit;
+# told the true mass 0.69 against 0.70 cm; 30 % heavier 1.64 against 3.70 cm. At ω_i / 3 (before the margins took
+# the delay and a lighter vehicle into account) the law rode the tilt limit 30 % lighter: 16 cm RMS, 19.5 s saturated.
+def test_the_2_kg_vehicle_with_the_state_40_ms_late_flies_tunes_gains_off_the_tilt_limit(tmp_path):
+    data = yaml.safe_load(description("x500_2kg").read_text())
+    data["estimator"]["delay_s"] = 0.04
+    vehicle = tmp_path / "x500_late.yaml"
+    vehicle.write_text(yaml.safe_dump(data))
+    d, _ = tune(vehicle, tmp_path / "late.yaml", "attitude")
+    assert d.position_bandwidth_rad_s < 6.5 / 4.4  # the delay slows the loop the margin is taken from
+    ctrl = load_controller_config(tmp_path / "late.yaml", output="attitude")
+    reference = load_mission(ROOT / "configs" / "missions" / "figure8.yaml")[0]
+    own = service_vehicle(load_vehicle_file(vehicle))
+    svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(vehicle=own)
+    se3_gains = load_gains(ROOT / "configs" / "baselines" / "gains.yaml")["se3-integral"]
+    for mass_factor in (0.7, 1.0, 1.3):
+        overrides = {"plant": {"wind": {"constant_ned_m_s": [2.0, 0.0, 0.0]},
+                               "rigid_body": {"mass_kg": 2.0 * mass_factor},
+                               "told": {"mass_kg": 2.0, "inertia_kg_m2": [0.0217, 0.0217, 0.040]}}}
+        law = fly(NeuroAdaptiveBackstepping(ctrl.law, reference), reference, sim_config=vehicle,
+                  sim_overrides=overrides, output="attitude", hold_s=2.0, service_config=svc).metrics()
+        se3 = fly(flight_controller("se3-integral", ctrl, reference, se3_gains), reference, sim_config=vehicle,
+                  sim_overrides=overrides, output="attitude", hold_s=2.0, service_config=svc).metrics()
+        print(f"mass x{mass_factor:g}: law {law['rms_m'] * 100:.2f} cm (tilt {law['max_tilt_deg']:.1f} deg), "
+              f"SE(3)+I {se3['rms_m'] * 100:.2f} cm (tilt {se3['max_tilt_deg']:.1f} deg)")
+        assert law["ok"] and law["saturated_s"] == 0.0 and law["max_tilt_deg"] < 15.0
+        assert law["rms_m"] <= 1.1 * se3["rms_m"]
