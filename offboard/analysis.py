@@ -458,20 +458,6 @@ class SampledLoop:
         return complex(np.log(complex(self.eigenvalues[0])) * self.rate_hz) if self.eigenvalues.size else 0j
 
 
-def _expm(a: np.ndarray) -> np.ndarray:
-    """Matrix exponential (scaling and squaring, Taylor to order 20: the loops here are small and mild)."""
-    norm = float(np.max(np.sum(np.abs(a), axis=1))) if a.size else 0.0
-    k = max(0, math.ceil(math.log2(norm)) + 1) if norm > 0.5 else 0
-    b = a / 2.0**k
-    out, term = np.eye(a.shape[0]), np.eye(a.shape[0])
-    for i in range(1, 21):
-        term = term @ b / i
-        out = out + term
-    for _ in range(k):
-        out = out @ out
-    return out
-
-
 def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, delay_s: float = 0.0,
                             mass_factor: float = 1.0) -> SampledLoop:
     """The attitude output's loop as flown (:class:`SampledLoop`): the plant and the first-order attitude loop of
@@ -542,14 +528,16 @@ def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_h
     steps = int(math.floor(delay_s / T + 1e-9))
     frac = delay_s - steps * T  # the setpoint acts this long after its sample's period starts
 
+    from scipy.linalg import expm  # here: the service's start-up check (no control rate) does not load scipy
+
     def hold(duration: float) -> tuple[np.ndarray, np.ndarray]:
         """exp(A d) and ∫_0^d exp(A s) ds B."""
         M = np.zeros((n_p + 3, n_p + 3))
         M[:n_p, :n_p], M[:n_p, n_p:] = A * duration, B * duration
-        E = _expm(M)
+        E = expm(M)
         return E[:n_p, :n_p], E[:n_p, n_p:]
 
-    Phi, Gam_full = hold(T)
+    Phi, _ = hold(T)
     Phi_late, Gam_late = hold(T - frac)  # the part of the period the new setpoint acts
     _, Gam_early = hold(frac)
     Gam0, Gam1 = Gam_late, Phi_late @ Gam_early  # v_k over the period's end, v_{k−1} over its start
@@ -574,7 +562,6 @@ def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_h
     M[i_v:i_buf, i_c:i_v] += Gc
     for k in range(1, steps + 1):
         M[y_cols(k), y_cols(k - 1)] += np.eye(n_p)
-    del Gam_full
     eig = np.linalg.eigvals(M)
     # the continuous loop's neutral directions (an integral and a network output sharing a force) stay at 1
     _, neutral = coords.poles(lambda xz: _attitude_output_derivative(law, w, xz, L))
