@@ -569,7 +569,9 @@ def test_a_loss_seen_before_the_jump_of_the_vehicle_clock_is_still_an_outage(mak
     from .fake_vehicle import POSCTL
 
     messages: list[str] = []
-    service = new_service(quick_config(), make_controller, None, messages)
+    # the state may be a second old in wall time: the outage is in vehicle time, and a busy machine may take longer
+    # than quick_config's 0.15 s between the last sample and the heartbeat with the failsafe mode
+    service = new_service(quick_config(max_state_age_s=1.0), make_controller, None, messages)
     fake = FakePx4()
 
     async def outage_in_vehicle_time() -> None:
