@@ -474,7 +474,6 @@ def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_h
         raise ValueError(f"delay_s must be finite and >= 0 s, got {delay_s:g}")
     L = int(law.v1.shape[1])
     o_i1 = law_offsets(L)[0]
-    ref = np.zeros(12)
     m, g, w = law.mass_kg, law.gravity_m_s2, inner_bandwidth_rad_s
     coords = _Coordinates(law, range(9), (True, False), (_learns(law.gain1), False), False)
     n_p, n = 9, coords.E.shape[1]
@@ -485,14 +484,8 @@ def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_h
         np.asarray(law.k_i1, dtype=float), np.array([0.0, 0.0, (mass_factor - 1.0) * m * g]))
 
     def law_at(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        xz = xz0 + coords.E @ s
-        x, z = xz[:STATE_SIZE], xz[STATE_SIZE:]
-        F, _, r1, mu1, _ = position_loop(x, ref, z, law)
-        u, th_d, phi_d, _ = inverse_kinematics(F, 0.0, law.min_vertical_force_n)
-        d = np.zeros_like(xz)
-        d[STATE_SIZE:] = _network1_rate(law, z, mu1, r1, L)
-        d[STATE_SIZE : STATE_SIZE + 3] = r1
-        return np.array([u, th_d, phi_d]), (coords.P @ d)[n_p:]
+        setpoint, d = _attitude_output_law(law, xz0 + coords.E @ s, L)
+        return setpoint, (coords.P @ d)[n_p:]
 
     u0 = law_at(np.zeros(n))[0][0]
     h = _H
@@ -620,18 +613,26 @@ def mass_range(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, del
     return edge(1.0, lightest), edge(1.0, heaviest)
 
 
-def _attitude_output_derivative(law: LawParams, w: float, xz: np.ndarray, L: int) -> np.ndarray:
+def _attitude_output_law(law: LawParams, xz: np.ndarray, L: int) -> tuple[np.ndarray, np.ndarray]:
+    """The law's attitude setpoint ``(u, θ_d, φ_d)`` at ``xz`` and the derivative of its states (∫r1 and network 1;
+    zero on the plant's)."""
     x, z = xz[:STATE_SIZE], xz[STATE_SIZE:]
     F, _, r1, mu1, _ = position_loop(x, np.zeros(12), z, law)
     u, th_d, phi_d, _ = inverse_kinematics(F, 0.0, law.min_vertical_force_n)
-    thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(x[6:9].copy())))
     d = np.zeros_like(xz)
+    d[STATE_SIZE:] = _network1_rate(law, z, mu1, r1, L)
+    d[STATE_SIZE : STATE_SIZE + 3] = r1
+    return np.array([u, th_d, phi_d]), d
+
+
+def _attitude_output_derivative(law: LawParams, w: float, xz: np.ndarray, L: int) -> np.ndarray:
+    (u, th_d, phi_d), d = _attitude_output_law(law, xz, L)
+    x = xz[:STATE_SIZE]
+    thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(x[6:9].copy())))
     d[0:3] = x[3:6]
     d[3:6] = u * thrust_dir / law.mass_kg
     d[5] -= law.gravity_m_s2
     d[6:9] = w * (np.array([0.0, th_d, phi_d]) - x[6:9])
-    d[STATE_SIZE:] = _network1_rate(law, z, mu1, r1, L)
-    d[STATE_SIZE : STATE_SIZE + 3] = r1
     return d
 
 
