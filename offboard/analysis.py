@@ -39,10 +39,14 @@ from offboard.control.law import (
     MODE_PAPER,
     NN1_INPUTS,
     NN2_INPUTS,
+    OUT_TAU,
+    OUT_U,
+    OUTPUT_SIZE,
     RATE_ANALYTIC,
     RATE_COMMAND_FILTER,
     RATE_OBSERVER,
     LawParams,
+    evaluate,
     inverse_kinematics,
     law_offsets,
     observer_offset,
@@ -51,8 +55,10 @@ from offboard.control.law import (
     uses_backward_difference,
 )
 from offboard.control.networks import hidden_layer, tuning_law
-from offboard.dynamics.paper_plant import CORIOLIS_CHRISTOFFEL, STATE_SIZE, PaperPlantParams
+from offboard.dynamics.paper_plant import CORIOLIS_CHRISTOFFEL, STATE_SIZE, PaperPlantParams, plant_derivative
 from offboard.frames import ned_to_paper, quat_from_paper_angles, thrust_axis_ned
+from offboard.references.base import SAMPLE_SIZE
+from offboard.references.segment import min_jerk_sample
 from offboard.simulation import closed_loop_derivative
 
 DEFAULT_INNER_BANDWIDTH_RAD_S = 6.5  # PX4's default MC_ROLL_P = MC_PITCH_P (attitude error → rate, 1/s)
@@ -101,12 +107,14 @@ class LoopPoles:
 
 @dataclass(frozen=True)
 class AsFlown:
-    """The attitude output linearized as it is flown (``sampled_attitude_output``) and its margins.
+    """The loop linearized as it is flown (:class:`FlownLoop`) and its margins.
 
     Attributes
     ----------
     loop : SampledLoop
         At the told mass.
+    inner : str
+        What the output flies through (:attr:`FlownLoop.through`).
     delay_margin_s : float
         More loop delay it stays stable with (``delay_margin_s``), s.
     mass_range : tuple of float
@@ -114,13 +122,15 @@ class AsFlown:
     """
 
     loop: SampledLoop
+    inner: str
     delay_margin_s: float
     mass_range: tuple[float, float]
 
     def line(self) -> str:
         lp = self.loop
         head = (f"as flown (sampled at {lp.rate_hz:g} Hz, the loop {lp.delay_s * 1000:.3g} ms late, the setpoint "
-                f"held): {'stable' if lp.stable else 'UNSTABLE'}, one-sample spectral radius {lp.spectral_radius:.4f}")
+                f"held, through {self.inner}): {'stable' if lp.stable else 'UNSTABLE'}, one-sample spectral radius "
+                f"{lp.spectral_radius:.4f}")
         if not lp.stable:
             return head
         light, heavy = self.mass_range
@@ -150,7 +160,7 @@ class CheckReport:
     notes : tuple of str
         What zero gains disable, and how the rate source was linearized.
     as_flown : AsFlown or None
-        The attitude output sampled and late, when a control rate was given.
+        The output sampled and late, when a control rate was given.
     """
 
     output: str
@@ -187,8 +197,8 @@ class CheckReport:
         if self.as_flown is not None and not self.as_flown.loop.stable:
             lp = self.as_flown.loop
             return (f"UNSTABLE as flown: sampled at {lp.rate_hz:g} Hz with the loop {lp.delay_s * 1000:.3g} ms late, "
-                    f"the attitude output's one-sample map has spectral radius {lp.spectral_radius:.4f} >= 1"
-                    f"{self._inner()}")
+                    f"the {self.output} output's one-sample map has spectral radius {lp.spectral_radius:.4f} >= 1 "
+                    f"(through {self.as_flown.inner})")
         if not self.theorem1_holds:
             which = "K_r1 - m*Lambda1" if self.margin1 <= 0.0 else "K_r2 - J(eta)*Lambda2"
             return f"FAILS Theorem 1: {which} is not positive definite (the linearized loops are stable)"
@@ -410,8 +420,7 @@ def torque_output_poles(law: LawParams, plant: PaperPlantParams) -> tuple[np.nda
     coords = _Coordinates(law, range(STATE_SIZE), (True, True), (_learns(law.gain1), _learns(law.gain2)),
                           law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER,
                           law.mode == MODE_PAPER and law.rate_source == RATE_OBSERVER)
-    hover_segment = np.zeros(9)  # a minimum-jerk segment packed (start, end, t0, tf, yaw): hover at the origin
-    params = (plant, law, hover_segment, np.zeros(MEMORY_SIZE), np.zeros(2))
+    params = (plant, law, _HOVER_SEGMENT, np.zeros(MEMORY_SIZE), np.zeros(2))
     return coords.poles(lambda xz: closed_loop_derivative(0.0, xz, params))
 
 
@@ -423,6 +432,83 @@ def attitude_output_poles(law: LawParams, inner_bandwidth_rad_s: float) -> tuple
     L = int(law.v1.shape[1])
     coords = _Coordinates(law, range(9), (True, False), (_learns(law.gain1), False), False)
     return coords.poles(lambda xz: _attitude_output_derivative(law, inner_bandwidth_rad_s, xz, L))
+
+
+@dataclass(frozen=True)
+class InnerLoop:
+    """The vehicle's attitude loop linearized at hover: per FRD axis, a linear system from the angle setpoint to the
+    angle, ``x' = A x + b η_d`` with the angle first in ``x``; and how late the collective thrust follows.
+
+    Attributes
+    ----------
+    name : str
+        What it models, for reports.
+    channels : tuple of (ndarray (n, n), ndarray (n,))
+        ``(A, b)`` for roll, pitch and yaw (FRD x, y, z; the paper frame's φ, θ, ψ), states in SI units.
+    thrust_time_constant_s : float
+        First-order lag of the collective thrust, s (0: at once).
+    """
+
+    name: str
+    channels: tuple[tuple[np.ndarray, np.ndarray], ...]
+    thrust_time_constant_s: float = 0.0
+
+    @staticmethod
+    def first_order(bandwidth_rad_s: float) -> InnerLoop:
+        """``η̇ = ω_i (η_d − η)`` on every angle, the thrust at once."""
+        if not (math.isfinite(bandwidth_rad_s) and bandwidth_rad_s > 0.0):
+            raise ValueError(f"bandwidth_rad_s must be finite and > 0, got {bandwidth_rad_s:g}")
+        w = float(bandwidth_rad_s)
+        one = (np.array([[-w]]), np.array([w]))
+        return InnerLoop(f"first order at {w:g} rad/s", (one, one, one))
+
+    @property
+    def extra_states(self) -> int:
+        """States beyond the three angles (rates, torques, integrals, filters, the thrust)."""
+        return sum(a.shape[0] - 1 for a, _ in self.channels) + (1 if self.thrust_time_constant_s > 0.0 else 0)
+
+
+def px4_attitude_cascade(attitude_p: np.ndarray, rate_p: np.ndarray, rate_i: np.ndarray, rate_d: np.ndarray,
+                         rate_ff: np.ndarray, unit_torque_nm: np.ndarray, inertia_kg_m2: np.ndarray,
+                         motor_time_constant_s: float, angular_drag_nm_s: np.ndarray | None = None,
+                         dgyro_cutoff_hz: float = 30.0, rate_loop_dt_s: float = 0.0,
+                         name: str = "PX4's attitude and rate loops") -> InnerLoop:
+    """PX4's cascade per FRD axis, linear at hover (:class:`InnerLoop`): the attitude P (MC_*_P: rate setpoint
+    ``P_a (η_d − η)``), the rate PID on normalized torque (``P e + ∫ I e − D ω̇_f + FF ω_sp``, the gains already
+    times MC_*RATE_K, ω̇_f the rate's derivative low-passed at ``dgyro_cutoff_hz``), the torque ``unit_torque_nm``
+    per unit of normalized torque through first-order motors, and the body ``J ω̇ = τ − c ω``.
+
+    States per axis: the angle (rad), the rate (rad/s), the motors' torque (N·m), the rate integral (normalized)
+    and the filtered rate derivative (rad/s²). The rate loop's sampling (``rate_loop_dt_s``: its output held over a
+    step and its derivative a backward difference, about one step late in all) is added to the motors' lag; the
+    rate and integral limits, the allocator's saturation and the thrust curve are not in a linear model.
+    """
+    vecs = [np.broadcast_to(np.asarray(v, dtype=float), (3,))
+            for v in (attitude_p, rate_p, rate_i, rate_d, rate_ff, unit_torque_nm, inertia_kg_m2,
+                      np.zeros(3) if angular_drag_nm_s is None else angular_drag_nm_s)]
+    tau = float(motor_time_constant_s) + float(rate_loop_dt_s)
+    if not (math.isfinite(tau) and tau > 0.0):
+        raise ValueError(f"the motors' time constant plus the rate loop's step must be > 0 s, got {tau:g}")
+    wc = 2.0 * math.pi * float(dgyro_cutoff_hz)
+    channels = []
+    for k in range(3):
+        pa, kp, ki, kd, ff, unit, j, c = (float(v[k]) for v in vecs)
+        if not (j > 0.0 and unit > 0.0):
+            raise ValueError(f"axis {k}: inertia and torque per unit command must be > 0")
+        # x = (angle, rate, torque, integral, filtered derivative); the normalized command
+        # n = -(kp + ff) pa angle - kp rate + integral - kd deriv + (kp + ff) pa setpoint
+        n_row = np.array([-(kp + ff) * pa, -kp, 0.0, 1.0, -kd])
+        a = np.zeros((5, 5))
+        a[0, 1] = 1.0
+        a[1, 1], a[1, 2] = -c / j, 1.0 / j
+        a[2] = unit / tau * n_row
+        a[2, 2] -= 1.0 / tau
+        a[3] = ki * np.array([-pa, -1.0, 0.0, 0.0, 0.0])
+        a[4] = wc * np.array([0.0, -c / j, 1.0 / j, 0.0, -1.0])
+        b = np.array([0.0, 0.0, unit / tau * (kp + ff) * pa, ki * pa, 0.0])
+        channels.append((a, b))
+    return InnerLoop(name, tuple(channels), tau)
+
 
 
 @dataclass(frozen=True)
@@ -458,25 +544,21 @@ class SampledLoop:
         return complex(np.log(complex(self.eigenvalues[0])) * self.rate_hz) if self.eigenvalues.size else 0j
 
 
-def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, delay_s: float = 0.0,
+def sampled_attitude_output(law: LawParams, inner: InnerLoop, rate_hz: float, delay_s: float = 0.0,
                             mass_factor: float = 1.0) -> SampledLoop:
-    """The attitude output's loop as flown (:class:`SampledLoop`): the plant and the first-order attitude loop of
-    ``attitude_output_poles``, discretized exactly over one period ``1/rate_hz``; the law's integral and network
-    states advanced by forward Euler with the previous sample's derivative, as ``controller_step`` does; the whole
-    loop delay ``delay_s`` (estimator, link and compute: in a loop of identical channels it does not matter on
-    which side it sits) as whole samples on the state and the remainder on the setpoint. The vehicle weighs
+    """The attitude output's loop as flown (:class:`SampledLoop`): the plant and the vehicle's attitude loop
+    ``inner`` (:class:`InnerLoop`: first order, as ``attitude_output_poles`` has it, or PX4's cascade), discretized
+    exactly over one period ``1/rate_hz``; the law's integral and network states advanced by forward Euler with the
+    previous sample's derivative, as ``controller_step`` does; the whole loop delay ``delay_s`` (estimator, link
+    and compute: in a loop of identical channels it does not matter on which side it sits) as whole samples on the
+    state the law sees (position, velocity, angles) and the remainder on the setpoint. The vehicle weighs
     ``mass_factor`` times the told mass: the law holds it with its integral, about which it is linearized."""
-    for name, value in (("inner_bandwidth_rad_s", inner_bandwidth_rad_s), ("rate_hz", rate_hz),
-                        ("mass_factor", mass_factor)):
-        if not (math.isfinite(value) and value > 0.0):
-            raise ValueError(f"{name} must be finite and > 0, got {value:g}")
-    if not (math.isfinite(delay_s) and delay_s >= 0.0):
-        raise ValueError(f"delay_s must be finite and >= 0 s, got {delay_s:g}")
+    _check_sampling(rate_hz, delay_s, mass_factor)
     L = int(law.v1.shape[1])
     o_i1 = law_offsets(L)[0]
-    m, g, w = law.mass_kg, law.gravity_m_s2, inner_bandwidth_rad_s
+    m, g = law.mass_kg, law.gravity_m_s2
     coords = _Coordinates(law, range(9), (True, False), (_learns(law.gain1), False), False)
-    n_p, n = 9, coords.E.shape[1]
+    n_p, n = 9, coords.E.shape[1]  # the states the law sees (ζ, ζ̇, η); the loop's coordinates
     n_c = n - n_p
     # the equilibrium: the integral holds the weight the told mass leaves out
     xz0 = np.zeros(coords.E.shape[0])
@@ -497,47 +579,125 @@ def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_h
         (vp, cp), (vm, cm) = law_at(e), law_at(-e)
         G[:, j] = (vp - vm) / (2.0 * h)
         K[:, j] = (cp - cm) / (2.0 * h)
+    A, B = _flown_plant(inner, u0, mass_factor * m, g)
+    eig = _sampled_eigenvalues(A, B, G, K, n_p, rate_hz, delay_s)
+    # the continuous loop's neutral directions (an integral and a network output sharing a force) stay at 1; they
+    # are the law's own, the same through any attitude loop
+    _, neutral = coords.poles(lambda xz: _attitude_output_derivative(law, _ANY_BANDWIDTH_RAD_S, xz, L))
+    return SampledLoop(float(rate_hz), float(delay_s), float(mass_factor), _without_neutral(eig, neutral))
 
-    def plant(p: np.ndarray, v: np.ndarray) -> np.ndarray:
-        thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(p[6:9].copy())))
-        d = np.zeros(n_p)
-        d[0:3] = p[3:6]
-        d[3:6] = (u0 + v[0]) * thrust_dir / (mass_factor * m)
-        d[5] -= g
-        d[6:9] = w * (np.array([0.0, v[1], v[2]]) - p[6:9])
-        return d
 
+def sampled_torque_output(law: LawParams, plant: PaperPlantParams, rate_hz: float, delay_s: float = 0.0,
+                          mass_factor: float = 1.0) -> SampledLoop:
+    """The torque output's loop as flown (:class:`SampledLoop`): the whole law on ``plant`` (the paper's equations,
+    linearized at hover) sampled at ``rate_hz``, its thrust and torques held between samples, the loop ``delay_s``
+    late, on a plant ``mass_factor`` times ``plant``'s mass (the law is told its own), as
+    ``sampled_attitude_output`` has it for the attitude output. Motors that lag are not in it."""
+    _check_sampling(rate_hz, delay_s, mass_factor)
+    law = linearizable(law)
+    L = int(law.v1.shape[1])
+    o_i1 = law_offsets(L)[0]
+    m, g = law.mass_kg, law.gravity_m_s2
+    coords = _Coordinates(law, range(STATE_SIZE), (True, True), (_learns(law.gain1), _learns(law.gain2)),
+                          law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER,
+                          law.mode == MODE_PAPER and law.rate_source == RATE_OBSERVER)
+    n_p, n = STATE_SIZE, coords.E.shape[1]
+    n_c = n - n_p
+    flown = plant._replace(mass_kg=float(plant.mass_kg) * mass_factor)
+    xz0 = np.zeros(coords.E.shape[0])
+    xz0[STATE_SIZE + o_i1 : STATE_SIZE + o_i1 + 3] = np.linalg.solve(
+        np.asarray(law.k_i1, dtype=float), np.array([0.0, 0.0, (flown.mass_kg - m) * g]))
+    ref = np.zeros(SAMPLE_SIZE)
+    ref[:12] = min_jerk_sample(_HOVER_SEGMENT, 0.0)
+
+    def law_at(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xz = xz0 + coords.E @ s
+        out, z_dot = np.empty(OUTPUT_SIZE), np.empty(xz.shape[0] - STATE_SIZE)
+        status = evaluate(0.0, xz[:STATE_SIZE], ref, 0.0, xz[STATE_SIZE:], np.zeros(MEMORY_SIZE), law, out, z_dot,
+                          True)
+        if status != 0:
+            raise ValueError(f"the law cannot be evaluated at hover (status {status})")
+        d = np.zeros_like(xz)
+        d[STATE_SIZE:] = z_dot
+        return np.concatenate(([out[OUT_U]], out[OUT_TAU : OUT_TAU + 3])), (coords.P @ d)[n_p:]
+
+    v0 = law_at(np.zeros(n))[0]
+    G = np.empty((4, n))
+    K = np.empty((n_c, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = _H
+        (vp, cp), (vm, cm) = law_at(e), law_at(-e)
+        G[:, j] = (vp - vm) / (2.0 * _H)
+        K[:, j] = (cp - cm) / (2.0 * _H)
     A = np.empty((n_p, n_p))
-    B = np.empty((n_p, 3))
+    B = np.empty((n_p, 4))
+    x0 = np.zeros(n_p)
     for j in range(n_p):
         e = np.zeros(n_p)
-        e[j] = h
-        A[:, j] = (plant(e, np.zeros(3)) - plant(-e, np.zeros(3))) / (2.0 * h)
-    for j in range(3):
-        e = np.zeros(3)
-        e[j] = h
-        B[:, j] = (plant(np.zeros(n_p), e) - plant(np.zeros(n_p), -e)) / (2.0 * h)
+        e[j] = _H
+        A[:, j] = (plant_derivative(x0 + e, v0[0], v0[1:], flown) - plant_derivative(x0 - e, v0[0], v0[1:], flown)) / (
+            2.0 * _H)
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = _H
+        vp, vm = v0 + e, v0 - e
+        B[:, j] = (plant_derivative(x0, vp[0], vp[1:], flown) - plant_derivative(x0, vm[0], vm[1:], flown)) / (2.0 * _H)
+    eig = _sampled_eigenvalues(A, B, G, K, n_p, rate_hz, delay_s)
+    params = (plant._replace(mass_kg=float(m)), law, _HOVER_SEGMENT, np.zeros(MEMORY_SIZE), np.zeros(2))
+    _, neutral = coords.poles(lambda xz: closed_loop_derivative(0.0, xz, params))
+    return SampledLoop(float(rate_hz), float(delay_s), float(mass_factor), _without_neutral(eig, neutral))
+
+
+_HOVER_SEGMENT = np.zeros(9)  # a minimum-jerk segment packed (start, end, t0, tf, yaw): hover at the origin
+
+
+def _check_sampling(rate_hz: float, delay_s: float, mass_factor: float) -> None:
+    for name, value in (("rate_hz", rate_hz), ("mass_factor", mass_factor)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be finite and > 0, got {value:g}")
+    if not (math.isfinite(delay_s) and delay_s >= 0.0):
+        raise ValueError(f"delay_s must be finite and >= 0 s, got {delay_s:g}")
+
+
+def _without_neutral(eig: np.ndarray, neutral: int) -> np.ndarray:
+    """The one-sample map's eigenvalues, largest modulus first, without the ``neutral`` ones nearest 1 (the
+    continuous loop's neutral directions stay at 1)."""
+    eig = eig[np.argsort(-np.abs(eig))]
+    if neutral:
+        eig = np.delete(eig, np.argsort(np.abs(eig - 1.0))[:neutral])
+    return eig
+
+
+def _sampled_eigenvalues(A: np.ndarray, B: np.ndarray, G: np.ndarray, K: np.ndarray, n_p: int, rate_hz: float,
+                         delay_s: float) -> np.ndarray:
+    """Eigenvalues of the one-sample map of a sampled loop: the plant ``x' = A x + B v`` (its first ``n_p`` states
+    are what the law sees), the law's output ``v = G (y, c)`` held over a period, its states ``c`` advanced by
+    forward Euler with ``c' = K (y, c)``, and the whole delay ``delay_s`` as whole samples on ``y`` and the
+    remainder on ``v``."""
+    from scipy.linalg import expm  # here: the service's start-up check (no control rate) does not load scipy
+
+    n_x, n_v = A.shape[0], B.shape[1]
+    n_c = K.shape[0]
     T = 1.0 / rate_hz
     steps = int(math.floor(delay_s / T + 1e-9))
     frac = delay_s - steps * T  # the setpoint acts this long after its sample's period starts
 
-    from scipy.linalg import expm  # here: the service's start-up check (no control rate) does not load scipy
-
     def hold(duration: float) -> tuple[np.ndarray, np.ndarray]:
         """exp(A d) and ∫_0^d exp(A s) ds B."""
-        M = np.zeros((n_p + 3, n_p + 3))
-        M[:n_p, :n_p], M[:n_p, n_p:] = A * duration, B * duration
+        M = np.zeros((n_x + n_v, n_x + n_v))
+        M[:n_x, :n_x], M[:n_x, n_x:] = A * duration, B * duration
         E = expm(M)
-        return E[:n_p, :n_p], E[:n_p, n_p:]
+        return E[:n_x, :n_x], E[:n_x, n_x:]
 
     Phi, _ = hold(T)
     Phi_late, Gam_late = hold(T - frac)  # the part of the period the new setpoint acts
     _, Gam_early = hold(frac)
     Gam0, Gam1 = Gam_late, Phi_late @ Gam_early  # v_k over the period's end, v_{k−1} over its start
-    # the one-sample map on [p_k, c_k, v_{k-1}, p_{k-1}, ..., p_{k-steps}]; the law sees y_k = p_{k-steps}
-    size = n_p + n_c + 3 + steps * n_p
+    # the one-sample map on [x_k, c_k, v_{k-1}, y_{k-1}, ..., y_{k-steps}]; y_k = x_k[:n_p], the law sees y_{k-steps}
+    size = n_x + n_c + n_v + steps * n_p
     M = np.zeros((size, size))
-    i_c, i_v, i_buf = n_p, n_p + n_c, n_p + n_c + 3
+    i_c, i_v, i_buf = n_x, n_x + n_c, n_x + n_c + n_v
 
     def y_cols(k: int) -> slice:
         return slice(0, n_p) if k == 0 else slice(i_buf + (k - 1) * n_p, i_buf + k * n_p)
@@ -545,72 +705,140 @@ def sampled_attitude_output(law: LawParams, inner_bandwidth_rad_s: float, rate_h
     y = y_cols(steps)
     Gp, Gc, Kp, Kc = G[:, :n_p], G[:, n_p:], K[:, :n_p], K[:, n_p:]
     # v_k = Gp y_k + Gc c_k
-    M[0:n_p, 0:n_p] += Phi
-    M[0:n_p, y] += Gam0 @ Gp
-    M[0:n_p, i_c:i_v] += Gam0 @ Gc
-    M[0:n_p, i_v:i_buf] += Gam1
+    M[0:n_x, 0:n_x] += Phi
+    M[0:n_x, y] += Gam0 @ Gp
+    M[0:n_x, i_c:i_v] += Gam0 @ Gc
+    M[0:n_x, i_v:i_buf] += Gam1
     M[i_c:i_v, i_c:i_v] += np.eye(n_c) + T * Kc
     M[i_c:i_v, y] += T * Kp
     M[i_v:i_buf, y] += Gp
     M[i_v:i_buf, i_c:i_v] += Gc
     for k in range(1, steps + 1):
         M[y_cols(k), y_cols(k - 1)] += np.eye(n_p)
-    eig = np.linalg.eigvals(M)
-    # the continuous loop's neutral directions (an integral and a network output sharing a force) stay at 1
-    _, neutral = coords.poles(lambda xz: _attitude_output_derivative(law, w, xz, L))
-    order = np.argsort(-np.abs(eig))
-    eig = eig[order]
-    if neutral:
-        near_one = np.argsort(np.abs(eig - 1.0))[:neutral]
-        eig = np.delete(eig, near_one)
-    return SampledLoop(float(rate_hz), float(delay_s), float(mass_factor), eig)
+    return np.linalg.eigvals(M)
 
 
-def delay_margin_s(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, delay_s: float = 0.0,
-                   mass_factor: float = 1.0, max_s: float = 0.5) -> float:
-    """How much more loop delay than ``delay_s`` the sampled attitude output stays stable with (s; 0 when it is
-    not stable as it is, ``max_s`` when it still is at that much more), to a tenth of a sample."""
-    def stable(extra: float) -> bool:
-        return sampled_attitude_output(law, inner_bandwidth_rad_s, rate_hz, delay_s + extra, mass_factor).stable
-
-    if not stable(0.0):
-        return 0.0
-    if stable(max_s):
-        return max_s
-    lo, hi = 0.0, max_s
-    step = 0.1 / rate_hz
-    # the first unstable delay on a grid of a quarter sample, then bisection
-    grid = np.arange(step * 2.5, max_s, step * 2.5)
-    for d in grid:
-        if not stable(float(d)):
-            hi = float(d)
-            break
-        lo = float(d)
-    while hi - lo > step:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
-    return lo
+_ANY_BANDWIDTH_RAD_S = 5.0
+_PAPER_ANGLE_AXIS = (2, 1, 0)  # η = (ψ, θ, φ) of the paper frame: yaw, pitch and roll of FRD
 
 
-def mass_range(law: LawParams, inner_bandwidth_rad_s: float, rate_hz: float, delay_s: float = 0.0,
-               lightest: float = 0.3, heaviest: float = 3.0) -> tuple[float, float]:
-    """The lightest and heaviest vehicle, as multiples of the told mass, the sampled attitude output is stable
-    on (to 1 %; ``lightest``/``heaviest`` when stable there, NaN when not stable at the told mass)."""
-    def stable(k: float) -> bool:
-        return sampled_attitude_output(law, inner_bandwidth_rad_s, rate_hz, delay_s, k).stable
+def _flown_plant(inner: InnerLoop, u0_n: float, mass_kg: float, g: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of the plant the attitude output flies, linear at hover: ``x = (ζ, ζ̇, η, the inner loop's other
+    states, the thrust if it lags)``, ``v = (u, θ_d, φ_d)`` (ψ_d held at 0)."""
+    n_x = 9 + inner.extra_states
+    A = np.zeros((n_x, n_x))
+    B = np.zeros((n_x, 3))
 
-    if not stable(1.0):
-        return math.nan, math.nan
+    def accel(eta: np.ndarray, u: float) -> np.ndarray:
+        thrust_dir = ned_to_paper(thrust_axis_ned(quat_from_paper_angles(eta.copy())))
+        return u * thrust_dir / mass_kg - np.array([0.0, 0.0, g])
 
-    def edge(lo: float, hi: float) -> float:  # stable at lo, look towards hi
-        if stable(hi):
-            return hi
-        while abs(hi - lo) > 0.01:
+    A[0:3, 3:6] = np.eye(3)
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = _H
+        A[3:6, 6 + j] = (accel(e, u0_n) - accel(-e, u0_n)) / (2.0 * _H)
+    du = (accel(np.zeros(3), u0_n + _H) - accel(np.zeros(3), u0_n - _H)) / (2.0 * _H)
+    nxt = 9
+    for j, axis in enumerate(_PAPER_ANGLE_AXIS):
+        a, b = inner.channels[axis]
+        idx = [6 + j, *range(nxt, nxt + a.shape[0] - 1)]
+        nxt += a.shape[0] - 1
+        A[np.ix_(idx, idx)] = a
+        if j > 0:  # θ_d is v[1], φ_d v[2]
+            B[idx, j] = b
+    if inner.thrust_time_constant_s > 0.0:
+        A[3:6, nxt] = du
+        A[nxt, nxt] = -1.0 / inner.thrust_time_constant_s
+        B[nxt, 0] = 1.0 / inner.thrust_time_constant_s
+    else:
+        B[3:6, 0] = du
+    return A, B
+
+
+@dataclass(frozen=True)
+class FlownLoop:
+    """A law's loop as it is flown, for any delay and vehicle mass: the attitude output through ``inner``
+    (:func:`sampled_attitude_output`) or the torque output on ``plant`` (:func:`sampled_torque_output`), the law
+    sampled at ``rate_hz``.
+
+    Attributes
+    ----------
+    law : LawParams
+    rate_hz : float
+    inner : InnerLoop or None
+        The vehicle's attitude loop (attitude output).
+    plant : PaperPlantParams or None
+        The plant the torques drive (torque output), at the told mass.
+    """
+
+    law: LawParams
+    rate_hz: float
+    inner: InnerLoop | None = None
+    plant: PaperPlantParams | None = None
+
+    def __post_init__(self) -> None:
+        if (self.inner is None) == (self.plant is None):
+            raise ValueError("a flown loop has an inner loop (attitude output) or a plant (torque output), not both")
+
+    @property
+    def output(self) -> str:
+        return "attitude" if self.inner is not None else "torque"
+
+    @property
+    def through(self) -> str:
+        """What the output flies through, for reports."""
+        return self.inner.name if self.inner is not None else "the paper's plant at hover"
+
+    def at(self, delay_s: float = 0.0, mass_factor: float = 1.0) -> SampledLoop:
+        """The loop ``delay_s`` late on a vehicle ``mass_factor`` times the told mass."""
+        if self.inner is not None:
+            return sampled_attitude_output(self.law, self.inner, self.rate_hz, delay_s, mass_factor)
+        assert self.plant is not None
+        return sampled_torque_output(self.law, self.plant, self.rate_hz, delay_s, mass_factor)
+
+    def delay_margin_s(self, delay_s: float = 0.0, mass_factor: float = 1.0, max_s: float = 0.5) -> float:
+        """How much more loop delay than ``delay_s`` it stays stable with (s; 0 when it is not stable as it is,
+        ``max_s`` when it still is at that much more), to a tenth of a sample."""
+        def stable(extra: float) -> bool:
+            return self.at(delay_s + extra, mass_factor).stable
+
+        if not stable(0.0):
+            return 0.0
+        if stable(max_s):
+            return max_s
+        lo, hi = 0.0, max_s
+        step = 0.1 / self.rate_hz
+        # the first unstable delay on a grid of a quarter sample, then bisection
+        grid = np.arange(step * 2.5, max_s, step * 2.5)
+        for d in grid:
+            if not stable(float(d)):
+                hi = float(d)
+                break
+            lo = float(d)
+        while hi - lo > step:
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if stable(mid) else (lo, mid)
         return lo
 
-    return edge(1.0, lightest), edge(1.0, heaviest)
+    def mass_range(self, delay_s: float = 0.0, lightest: float = 0.3, heaviest: float = 3.0) -> tuple[float, float]:
+        """The lightest and heaviest vehicle, as multiples of the told mass, it is stable on (to 1 %;
+        ``lightest``/``heaviest`` when stable there, NaN when not stable at the told mass)."""
+        def stable(k: float) -> bool:
+            return self.at(delay_s, k).stable
+
+        if not stable(1.0):
+            return math.nan, math.nan
+
+        def edge(lo: float, hi: float) -> float:  # stable at lo, look towards hi
+            if stable(hi):
+                return hi
+            while abs(hi - lo) > 0.01:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+            return lo
+
+        return edge(1.0, lightest), edge(1.0, heaviest)
 
 
 def _attitude_output_law(law: LawParams, xz: np.ndarray, L: int) -> tuple[np.ndarray, np.ndarray]:
@@ -639,7 +867,7 @@ def _attitude_output_derivative(law: LawParams, w: float, xz: np.ndarray, L: int
 def check_controller(ctrl: ControllerConfig, output: str = "torque",
                      inner_bandwidth_rad_s: float = DEFAULT_INNER_BANDWIDTH_RAD_S,
                      plant: PaperPlantParams | None = None, control_rate_hz: float | None = None,
-                     loop_delay_s: float = 0.0) -> CheckReport:
+                     loop_delay_s: float = 0.0, inner_loop: InnerLoop | None = None) -> CheckReport:
     """Theorem 1's margins and the hover poles of ``ctrl`` flying ``output``.
 
     Parameters
@@ -653,9 +881,12 @@ def check_controller(ctrl: ControllerConfig, output: str = "torque",
     plant : PaperPlantParams, optional
         The plant of the torque-output loop (default: the controller's nominal rigid body, ``nominal_plant``).
     control_rate_hz : float, optional
-        Attitude output: also check the loop as flown (:class:`AsFlown`), the law sampled at this rate, Hz.
+        Also check the loop as flown (:class:`AsFlown`, :class:`FlownLoop`), the law sampled at this rate, Hz.
     loop_delay_s : float
         With ``control_rate_hz``: how late the loop acts (the state's delay plus the link and compute), s.
+    inner_loop : InnerLoop, optional
+        With ``control_rate_hz``: the attitude loop the sampled loop flies through (default: first order at
+        ``inner_bandwidth_rad_s``; ``offboard.vehicles.attitude_loop`` gives a vehicle's own PX4 cascade).
 
     Returns
     -------
@@ -680,11 +911,12 @@ def check_controller(ctrl: ControllerConfig, output: str = "torque",
     if any(_learns(g) for g in (law.gain1, law.gain2)):
         notes.append("the networks learn from W = 0: each adds its output W^T mu as three states of the loops it is in")
     as_flown = None
-    if control_rate_hz is not None and not torque:
+    if control_rate_hz is not None:
         law_lin = linearizable(law)
-        loop = sampled_attitude_output(law_lin, inner_bandwidth_rad_s, control_rate_hz, loop_delay_s)
-        as_flown = AsFlown(loop, delay_margin_s(law_lin, inner_bandwidth_rad_s, control_rate_hz, loop_delay_s),
-                           mass_range(law_lin, inner_bandwidth_rad_s, control_rate_hz, loop_delay_s))
+        flown = (FlownLoop(law_lin, control_rate_hz, plant=plant or nominal_plant(ctrl)) if torque else
+                 FlownLoop(law_lin, control_rate_hz, inner=inner_loop or InnerLoop.first_order(inner_bandwidth_rad_s)))
+        as_flown = AsFlown(flown.at(loop_delay_s), flown.through, flown.delay_margin_s(loop_delay_s),
+                           flown.mass_range(loop_delay_s))
     return CheckReport(output, float(inner_bandwidth_rad_s), m1, m2, where, ctrl.envelope_max_tilt_rad,
                        tuple(loops), tuple(notes), as_flown)
 
@@ -700,14 +932,22 @@ def refusal(report: CheckReport, config: str) -> str | None:
 
 __all__ = [
     "DEFAULT_INNER_BANDWIDTH_RAD_S",
+    "AsFlown",
     "CheckReport",
+    "FlownLoop",
+    "InnerLoop",
     "LoopPoles",
+    "SampledLoop",
     "attitude_loop_poles",
     "attitude_output_poles",
     "check_controller",
     "format_pole",
+    "linearizable",
     "nominal_plant",
     "position_loop_poles",
+    "px4_attitude_cascade",
     "refusal",
+    "sampled_attitude_output",
+    "sampled_torque_output",
     "torque_output_poles",
 ]

@@ -24,6 +24,11 @@ margins
     ``ω_p <= ω_a / 3``. The default ``ω_p`` is that largest one; a faster one asked for is refused. With the
     first-order attitude loop, the cascade's slowest pole is slower than ω_p: ``tune`` prints and writes those
     poles.
+margins as flown
+    Attitude output, ω_p not given: the written file is checked as flown (``offboard.analysis.FlownLoop``: sampled,
+    late by the estimator's delay and the link's, through the vehicle's own PX4 attitude and rate loops) and must
+    be stable from ``REQUIRED_MASS_RANGE[0]`` to ``[1]`` times the told mass with ``REQUIRED_DELAY_MARGIN_S`` more
+    delay; where not, ω_p is lowered by ``MARGIN_STEP`` until it is.
 rate source
     ``rate_source: observer``: the desired angle rates from a velocity observer's acceleration, not the model's
     (under wind and a mass error the model's biases them; docs/library.md has the measurements).
@@ -46,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from offboard.analysis import CheckReport
 from offboard.configtools import ConfigError
 from offboard.vehicles import VehicleDescription, load_vehicle_description
 
@@ -62,6 +68,13 @@ SEPARATION = {"attitude": 3.5, "torque": 3.0}
 # ω_p = ω_i / 4.25 rides the tilt limit (8.3 cm RMS), ω_i / 4.4 (the delay added once) flies 1.5 cm; 1.5 times the
 # delay (ω_i / 4.9) leaves a margin. Torque output does not design for the delay.
 DELAY_WEIGHT = 1.5
+# Attitude output: the margins the design must keep as flown (``offboard.analysis.FlownLoop``: sampled, late, through
+# the vehicle's own attitude and rate loops). Stable on a vehicle this much lighter and heavier than told, and with
+# this much more delay than the vehicle file's estimator and the link's; where the rule above leaves less, ω_p is
+# lowered by MARGIN_STEP until they hold (the project's vehicles keep them at the rule's ω_p).
+REQUIRED_MASS_RANGE = (0.7, 1.3)
+REQUIRED_DELAY_MARGIN_S = 0.02
+MARGIN_STEP = 0.95
 DELAY_FACTOR = 4.0  # torque output: ω_a = 1 / (this · (τ_m + 1/f_c)), the motor lag and one control period
 ENVELOPE_MAX_TILT_RAD = 0.7  # Theorem 1's attitude envelope in the written config (40°; the service flies ≤ 35°)
 THEOREM1_RAISE = 1.1  # where Theorem 1 needs a larger K_r2, raise it to this times the smallest sufficient one
@@ -199,8 +212,9 @@ def _vec(a: np.ndarray) -> str:
 
 
 def controller_yaml(v: VehicleDescription, d: Design, f1: float = DEFAULT_F1, f2: float = DEFAULT_F2,
-                    kappa: float = DEFAULT_KAPPA, rate_source: str = "observer") -> str:
-    """The ``controller:`` section of ``d`` for ``v``, with comments (units, axis orders, the rules)."""
+                    kappa: float = DEFAULT_KAPPA, rate_source: str = "observer", margins_note: str = "") -> str:
+    """The ``controller:`` section of ``d`` for ``v``, with comments (units, axis orders, the rules);
+    ``margins_note``: a comment line on the margins as flown (``tune``)."""
     inertia = np.diag(v.inertia_kg_m2) if np.allclose(v.inertia_kg_m2, np.diag(np.diag(v.inertia_kg_m2))) else None
     sigma = _vec(inertia) if inertia is not None else str(v.inertia_kg_m2.tolist())
     i_bar = float(np.trace(v.inertia_kg_m2) / 3.0)
@@ -229,7 +243,7 @@ def controller_yaml(v: VehicleDescription, d: Design, f1: float = DEFAULT_F1, f2
 #   -w_a = -{w_a:.4g} rad/s
 # Margins: the position loop at least {SEPARATION[d.output]:g}x slower than {inner}:
 #   the largest w_p allowed: {d.limit}.
-# Theorem 1: K_r1 - m Lambda1 = 2 m w_p > 0 and K_r2 - J(eta) Lambda2 > 0 for |theta|, |phi| <=
+{margins_note}# Theorem 1: K_r1 - m Lambda1 = 2 m w_p > 0 and K_r2 - J(eta) Lambda2 > 0 for |theta|, |phi| <=
 #   {ENVELOPE_MAX_TILT_RAD:g} rad.
 # Learning rates are normalized: F1 = f1 m and F2 = f2 I_bar (I_bar = trace(Sigma)/3 = {i_bar:.4g} kg m^2), kappa
 # and the weight bound per unit mass and inertia: the same numbers mean the same on any vehicle.
@@ -266,6 +280,16 @@ controller:
 """
 
 
+def keeps_margins(report: CheckReport) -> bool:
+    """Whether a checked attitude output keeps ``REQUIRED_MASS_RANGE`` and ``REQUIRED_DELAY_MARGIN_S`` as flown."""
+    flown = report.as_flown
+    if flown is None or not flown.loop.stable:
+        return False
+    light, heavy = flown.mass_range
+    return (flown.delay_margin_s >= REQUIRED_DELAY_MARGIN_S and light <= REQUIRED_MASS_RANGE[0]
+            and heavy >= REQUIRED_MASS_RANGE[1])
+
+
 def tune(vehicle_path: str | Path, out_path: str | Path, output: str = "attitude",
          position_bandwidth_rad_s: float | None = None) -> tuple[Design, list[str]]:
     """Design, write ``out_path``, read it back and check it; returns the design and ``offboard check``'s lines.
@@ -283,14 +307,31 @@ def tune(vehicle_path: str | Path, out_path: str | Path, output: str = "attitude
     from offboard.config import load_controller_config
 
     v = load_vehicle_description(vehicle_path)
-    d = design(v, output, position_bandwidth_rad_s)
     out = Path(out_path)
-    text = controller_yaml(v, d)
-    out.write_text(text, encoding="utf-8")
-    ctrl = load_controller_config(out, output=output)
-    inner = v.attitude_bandwidth_rad_s if output == "attitude" else d.attitude_bandwidth_rad_s
-    report = check_controller(ctrl, output, float(inner), control_rate_hz=v.control_rate_hz,
-                              loop_delay_s=v.state_delay_s + DEFAULT_LINK_DELAY_S)
+    w_p = position_bandwidth_rad_s
+    chosen = position_bandwidth_rad_s is not None or v.position_bandwidth_rad_s is not None
+    rule_w_p: float | None = None
+    while True:
+        d = design(v, output, w_p)
+        rule_w_p = d.position_bandwidth_rad_s if rule_w_p is None else rule_w_p
+        note = ""
+        if output == "attitude" and not chosen:
+            lowered = (f"; lowered from the rule's {rule_w_p:.4g} rad/s to keep them"
+                       if d.position_bandwidth_rad_s < rule_w_p else "")
+            note = (f"#   As flown (through {v.inner_loop().name}, the state {v.state_delay_s * 1000:g} ms late and "
+                    f"the link {DEFAULT_LINK_DELAY_S * 1000:g} ms):\n#   stable from {REQUIRED_MASS_RANGE[0]:g} to "
+                    f"{REQUIRED_MASS_RANGE[1]:g} x the told mass with {REQUIRED_DELAY_MARGIN_S * 1000:g} ms more "
+                    f"delay{lowered}.\n")
+        text = controller_yaml(v, d, margins_note=note)
+        out.write_text(text, encoding="utf-8")
+        ctrl = load_controller_config(out, output=output)
+        inner = v.attitude_bandwidth_rad_s if output == "attitude" else d.attitude_bandwidth_rad_s
+        report = check_controller(ctrl, output, float(inner), control_rate_hz=v.control_rate_hz,
+                                  loop_delay_s=v.state_delay_s + DEFAULT_LINK_DELAY_S,
+                                  inner_loop=v.inner_loop() if output == "attitude" else None)
+        if output != "attitude" or chosen or keeps_margins(report):
+            break
+        w_p = d.position_bandwidth_rad_s * MARGIN_STEP
     if not report.ok:
         raise RuntimeError(f"the tuned config {out} fails its check: {report.verdict()}")
     lines = report.lines()
@@ -325,7 +366,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "MC_ROLL_P, the motors' time constant, the estimator's rate), write a "
                                    "controller: section whose linearized poles at "
                                    "hover are placed at the position bandwidth asked for (default: the largest that "
-                                   "keeps the attitude loop 3x faster), with Theorem 1 satisfied and learning rates "
+                                   "keeps the attitude loop 3.5x faster and, as flown through the vehicle's own "
+                                   "attitude and rate loops, stable 30 % lighter and heavier than told with 20 ms "
+                                   "more delay), with Theorem 1 satisfied and learning rates "
                                    "normalized by mass and inertia; the file is checked as `offboard check` does.")
     p.add_argument("vehicle", type=Path, metavar="VEHICLE", help="a vehicle file (configs/vehicles/*.yaml)")
     p.add_argument("--output", choices=OUTPUTS, default="attitude",

@@ -22,11 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from offboard.analysis import InnerLoop, px4_attitude_cascade
 from offboard.service.config import HOVER_THRUST_PARAM, LIMIT_PARAMS, VehicleModel
 from sim_bridge.config import SimConfig, load_sim_config
+from sim_bridge.control import DGYRO_CUTOFF_HZ, px4_attitude_gains, px4_rate_gains
+from sim_bridge.mixer import normalized_mix
 
-__all__ = ["VehicleDescription", "description_from_vehicle", "load_vehicle_description", "load_vehicle_file",
-           "service_vehicle"]
+__all__ = ["VehicleDescription", "attitude_loop", "description_from_vehicle", "load_vehicle_description",
+           "load_vehicle_file", "service_vehicle"]
 
 DEFAULT_CONTROL_RATE_HZ = 100.0  # the service's state rate: the law steps once per sample
 
@@ -73,6 +76,9 @@ class VehicleDescription:
     state_delay_s : float
         How late the state the law sees is (the estimator's delay), s: with attitude output the design slows the
         vehicle's attitude loop by it before taking its margin (``offboard.tune.DELAY_WEIGHT``).
+    attitude_loop : InnerLoop or None
+        The vehicle's attitude and rate loops linearized at hover (:func:`attitude_loop`), what ``offboard check``
+        flies the attitude output through as flown; None: first order at ``attitude_bandwidth_rad_s``.
     """
 
     source: str
@@ -85,6 +91,33 @@ class VehicleDescription:
     position_bandwidth_rad_s: float | None
     control_rate_hz: float
     state_delay_s: float = 0.0
+    attitude_loop: InnerLoop | None = None
+
+    def inner_loop(self) -> InnerLoop:
+        """The attitude loop as flown: :attr:`attitude_loop`, else first order at the attitude bandwidth."""
+        if self.attitude_loop is not None:
+            return self.attitude_loop
+        if self.attitude_bandwidth_rad_s is None:
+            raise ValueError(f"{self.source}: no attitude loop described")
+        return InnerLoop.first_order(self.attitude_bandwidth_rad_s)
+
+
+def attitude_loop(vehicle: SimConfig) -> InnerLoop | None:
+    """The vehicle's own attitude and rate loops (its PX4 parameters MC_*_P, MC_*RATE_P/I/D/K/FF) on its airframe
+    (the quad-X mixer's torque per unit command, the true inertia, angular drag and motor lag, the rate loop's
+    step ``plant.dt_s``), linearized at hover (``offboard.analysis.px4_attitude_cascade``); None without a mixer
+    (the paper's plant takes generalized torques)."""
+    plant = vehicle.plant
+    if plant.model != "rigid_body" or plant.mixer is None:
+        return None
+    params = vehicle.build_params()
+    att, rate = px4_attitude_gains(params), px4_rate_gains(params)
+    rb = plant.rigid_body
+    unit = normalized_mix(plant.mixer.effectiveness())[1][:3]
+    inertia = np.diag(np.asarray(rb.inertia_kg_m2, dtype=float))
+    return px4_attitude_cascade(att.p, rate.p, rate.i, rate.d, rate.ff, unit, inertia, rb.motor_time_constant_s,
+                                np.broadcast_to(np.asarray(rb.drag_angular_nm_s, dtype=float), (3,)),
+                                DGYRO_CUTOFF_HZ, plant.dt_s, name=f"PX4's attitude and rate loops of {vehicle.name}")
 
 
 def description_from_vehicle(vehicle: SimConfig) -> VehicleDescription:
@@ -103,7 +136,7 @@ def description_from_vehicle(vehicle: SimConfig) -> VehicleDescription:
         attitude_bandwidth_rad_s=float(min(params["MC_ROLL_P"], params["MC_PITCH_P"])),
         motor_time_constant_s=float(motor_s), position_bandwidth_rad_s=None,
         control_rate_hz=float(min(rate, DEFAULT_CONTROL_RATE_HZ)) if rate > 0.0 else DEFAULT_CONTROL_RATE_HZ,
-        state_delay_s=float(vehicle.estimator.delay_s))
+        state_delay_s=float(vehicle.estimator.delay_s), attitude_loop=attitude_loop(vehicle))
 
 
 def load_vehicle_description(path: str | Path) -> VehicleDescription:

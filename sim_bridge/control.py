@@ -18,6 +18,7 @@ every simulated step, so their arithmetic is compiled: one call each instead of 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -323,6 +324,38 @@ class Px4AttitudeGains:
     max_rate_rad_s: np.ndarray
 
 
+@dataclass
+class Px4RateGains:
+    """PX4's MC_*RATE_P/I/D/FF per FRD axis (already multiplied by MC_*RATE_K), and MC_*_INT_LIM."""
+
+    p: np.ndarray
+    i: np.ndarray
+    d: np.ndarray
+    ff: np.ndarray
+    integral_limit: np.ndarray
+
+
+AXES = ("ROLL", "PITCH", "YAW")  # PX4's parameter names per FRD axis: MC_ROLL_P, MC_ROLLRATE_P, ...
+INTEGRAL_LIMIT_PARAMS = ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM")
+DGYRO_CUTOFF_HZ = 30.0  # PX4's IMU_DGYRO_CUTOFF: the low-pass on the rate derivative the D term acts on
+
+
+def px4_attitude_gains(params: Mapping[str, float]) -> Px4AttitudeGains:
+    """The attitude controller's gains from PX4's parameters (MC_*_P, MC_YAW_WEIGHT, MC_*RATE_MAX in deg/s)."""
+    return Px4AttitudeGains(np.array([params[f"MC_{a}_P"] for a in AXES], dtype=float), float(params["MC_YAW_WEIGHT"]),
+                            np.radians([params[f"MC_{a}RATE_MAX"] for a in AXES]))
+
+
+def px4_rate_gains(params: Mapping[str, float]) -> Px4RateGains:
+    """The rate controller's gains from PX4's parameters: MC_*RATE_P/I/D times MC_*RATE_K (PX4's parallel form),
+    MC_*RATE_FF and the integral limits."""
+    k = np.array([params[f"MC_{a}RATE_K"] for a in AXES], dtype=float)
+    return Px4RateGains(k * [params[f"MC_{a}RATE_P"] for a in AXES], k * [params[f"MC_{a}RATE_I"] for a in AXES],
+                        k * [params[f"MC_{a}RATE_D"] for a in AXES],
+                        np.array([params[f"MC_{a}RATE_FF"] for a in AXES], dtype=float),
+                        np.array([params[n] for n in INTEGRAL_LIMIT_PARAMS], dtype=float))
+
+
 def px4_attitude_rate_setpoint(q_ned_frd: np.ndarray, q_sp_ned_frd: np.ndarray, gains: Px4AttitudeGains,
                                yawspeed_sp_rad_s: float = math.nan) -> np.ndarray:
     """:func:`px4_attitude_rates` with the gains of ``gains``."""
@@ -353,17 +386,6 @@ def bodyz_to_attitude(body_z_ned: np.ndarray, yaw_rad: float) -> np.ndarray:
     R[:, 1] = y
     R[:, 2] = z
     return wire.quat_from_rotation(R)
-
-
-@dataclass
-class Px4RateGains:
-    """PX4's MC_*RATE_P/I/D/FF per FRD axis (already multiplied by MC_*RATE_K), and MC_*_INT_LIM."""
-
-    p: np.ndarray
-    i: np.ndarray
-    d: np.ndarray
-    ff: np.ndarray
-    integral_limit: np.ndarray
 
 
 @njit(cache=True)
@@ -404,7 +426,7 @@ class Px4RateControl:
     (``set_saturation``), is scaled down for large errors (PX4's i_factor, 400°/s) and clamped to the limits.
     """
 
-    def __init__(self, gains: Px4RateGains, dgyro_cutoff_hz: float = 30.0) -> None:
+    def __init__(self, gains: Px4RateGains, dgyro_cutoff_hz: float = DGYRO_CUTOFF_HZ) -> None:
         self.gains = gains
         self.dgyro_cutoff_hz = dgyro_cutoff_hz
         self.reset()

@@ -32,9 +32,10 @@ from sim_bridge.control import (
     PositionSetpoint,
     Px4AttitudeGains,
     Px4RateControl,
-    Px4RateGains,
+    px4_attitude_gains,
     px4_attitude_rate_setpoint,
     px4_attitude_rates,
+    px4_rate_gains,
     px4_rate_pid,
 )
 from sim_bridge.hover_thrust import HoverThrustEstimator
@@ -45,7 +46,6 @@ from sim_bridge.px4 import Mode
 from sim_bridge.setpoints import ActuatorSetpoint, Setpoint, VehicleAttitudeSetpoint
 from sim_bridge.takeoff import WANT_TAKEOFF_ABOVE_M, WANT_TAKEOFF_CLIMB_M_S, TakeoffHandling
 
-_AXES = ("ROLL", "PITCH", "YAW")
 HTE_IN_AIR_M = 1.0  # PX4's hover thrust estimator runs once the vehicle is this far above the ground
 MOVE_MODES = frozenset({Mode.AUTO_LOITER, Mode.AUTO_RTL})  # the modes that fly a line move when they have one
 
@@ -56,7 +56,6 @@ class GroundState(NamedTuple):
     ground_contact: bool
     maybe_landed: bool
     landed: bool
-_INT_LIM = ("MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM")
 
 
 @njit(cache=True)
@@ -154,7 +153,7 @@ class InnerLoops:
         self._gains_version = -1
         self._att_gains: Px4AttitudeGains | None = None
         self._pos_gains: PositionGains | None = None
-        self.rate_ctrl = Px4RateControl(self._rate_gains())
+        self.rate_ctrl = Px4RateControl(px4_rate_gains(self.params))
         self.pos_ctrl = PositionController(self._position_gains(), nominal.gravity_m_s2)
         self.hte = HoverThrustEstimator(params["MPC_THR_HOVER"], params["HTE_HT_ERR_INIT"], params["HTE_HT_NOISE"],
                                         params["HTE_ACC_GATE"])
@@ -194,29 +193,19 @@ class InnerLoops:
     def _refresh_gains(self) -> None:
         p = self.params
         self._gains_version = p.version
-        self._att_gains = Px4AttitudeGains(np.array([p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]]),
-                                           p["MC_YAW_WEIGHT"],
-                                           np.radians([p["MC_ROLLRATE_MAX"], p["MC_PITCHRATE_MAX"],
-                                                       p["MC_YAWRATE_MAX"]]))
+        self._att_gains = px4_attitude_gains(p)
         self._pos_gains = PositionGains(
             p["MPC_XY_P"], p["MPC_Z_P"], p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_P_ACC"],
             p["MPC_Z_VEL_I_ACC"], p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"],
             math.radians(p["MPC_TILTMAX_AIR"]), p["MPC_THR_MIN"], p["MPC_THR_MAX"], p["MPC_THR_HOVER"])
         self._att_packed = np.concatenate((self._att_gains.p, [self._att_gains.yaw_weight],
                                            self._att_gains.max_rate_rad_s)).astype(float)
-        rate_gains = self._rate_gains()
+        rate_gains = px4_rate_gains(self.params)
         self._rate_packed = np.stack([rate_gains.p, rate_gains.i, rate_gains.d, rate_gains.ff,
                                       rate_gains.integral_limit]).astype(float)
         self._thr_mdl_fac = float(p["THR_MDL_FAC"])
         if hasattr(self, "rate_ctrl"):
             self.rate_ctrl.gains = rate_gains
-
-    def _rate_gains(self) -> Px4RateGains:
-        p = self.params
-        k = np.array([p[f"MC_{a}RATE_K"] for a in _AXES])
-        return Px4RateGains(k * [p[f"MC_{a}RATE_P"] for a in _AXES], k * [p[f"MC_{a}RATE_I"] for a in _AXES],
-                            k * [p[f"MC_{a}RATE_D"] for a in _AXES], np.array([p[f"MC_{a}RATE_FF"] for a in _AXES]),
-                            np.array([p[n] for n in _INT_LIM]))
 
     def _position_gains(self) -> PositionGains:
         """The position controller's gains (a fresh copy: callers may adjust it)."""

@@ -13,11 +13,11 @@ import pytest
 import yaml
 
 from offboard.analysis import (
+    FlownLoop,
+    InnerLoop,
     attitude_loop_poles,
     attitude_output_poles,
     check_controller,
-    delay_margin_s,
-    mass_range,
     position_loop_poles,
     sampled_attitude_output,
     torque_output_poles,
@@ -31,6 +31,7 @@ PAPER_YAML = REPO / "configs" / "paper.yaml"
 AIRFRAME_YAML = REPO / "configs" / "airframe.yaml"
 OFFBOARD = Path(sys.executable).with_name("offboard")
 TIMEOUT_S = 300.0  # a first call compiles the closed loop's kernels
+FIRST_ORDER = InnerLoop.first_order(6.5)  # PX4's default MC_ROLL_P as a first-order attitude loop
 
 
 def offboard(*args: object, timeout_s: float = TIMEOUT_S) -> subprocess.CompletedProcess[str]:
@@ -144,7 +145,7 @@ def test_attitude_output_is_unstable_with_a_slow_inner_loop_and_stable_with_a_fa
 def test_sampled_fast_and_on_time_the_loop_is_the_continuous_one():
     law = load_controller_config(AIRFRAME_YAML, output="attitude").law
     slowest = attitude_output_poles(law, 6.5)[0][0]
-    loop = sampled_attitude_output(law, 6.5, 2000.0, 0.0)
+    loop = sampled_attitude_output(law, FIRST_ORDER, 2000.0, 0.0)
     assert loop.stable
     assert loop.slowest_rad_s.real == pytest.approx(slowest.real, rel=0.02)
     assert abs(loop.slowest_rad_s.imag) == pytest.approx(abs(slowest.imag), rel=0.02)
@@ -152,21 +153,21 @@ def test_sampled_fast_and_on_time_the_loop_is_the_continuous_one():
 
 def test_the_delay_margin_is_what_the_delay_leaves_of_it():
     law = load_controller_config(AIRFRAME_YAML, output="attitude").law
-    on_time = delay_margin_s(law, 6.5, 100.0, 0.0)
-    late = delay_margin_s(law, 6.5, 100.0, 0.03)
+    on_time = FlownLoop(law, 100.0, FIRST_ORDER).delay_margin_s(0.0)
+    late = FlownLoop(law, 100.0, FIRST_ORDER).delay_margin_s(0.03)
     assert 0.03 < on_time < 0.5
     assert late == pytest.approx(on_time - 0.03, abs=0.002)
-    assert not sampled_attitude_output(law, 6.5, 100.0, on_time + 0.005).stable
+    assert not sampled_attitude_output(law, FIRST_ORDER, 100.0, on_time + 0.005).stable
 
 
 def test_a_late_loop_is_stable_on_a_narrower_range_of_masses():
     law = load_controller_config(AIRFRAME_YAML, output="attitude").law
-    late_s = 0.8 * delay_margin_s(law, 6.5, 100.0, 0.0)  # most of the margin used
-    light_on_time, heavy_on_time = mass_range(law, 6.5, 100.0, 0.0)
-    light_late, heavy_late = mass_range(law, 6.5, 100.0, late_s)
+    late_s = 0.8 * FlownLoop(law, 100.0, FIRST_ORDER).delay_margin_s(0.0)  # most of the margin used
+    light_on_time, heavy_on_time = FlownLoop(law, 100.0, FIRST_ORDER).mass_range(0.0)
+    light_late, heavy_late = FlownLoop(law, 100.0, FIRST_ORDER).mass_range(late_s)
     assert light_on_time < light_late < 1.0 <= heavy_late <= heavy_on_time
-    assert not sampled_attitude_output(law, 6.5, 100.0, late_s, 0.95 * light_late).stable
-    assert sampled_attitude_output(law, 6.5, 100.0, late_s, 1.05 * light_late).stable
+    assert not sampled_attitude_output(law, FIRST_ORDER, 100.0, late_s, 0.95 * light_late).stable
+    assert sampled_attitude_output(law, FIRST_ORDER, 100.0, late_s, 1.05 * light_late).stable
 
 
 def test_check_vehicle_reports_the_loop_as_flown_and_fails_it_when_too_late(tmp_path):

@@ -252,3 +252,34 @@ def test_the_2_kg_vehicle_with_the_state_40_ms_late_flies_tunes_gains_off_the_ti
               f"SE(3)+I {se3['rms_m'] * 100:.2f} cm (tilt {se3['max_tilt_deg']:.1f} deg)")
         assert law["ok"] and law["saturated_s"] == 0.0 and law["max_tilt_deg"] < 15.0
         assert law["rms_m"] <= 1.1 * se3["rms_m"]
+
+
+# Measured (2026-12-25, figure-eight, 2 m/s wind): the 2 kg vehicle with MC_ROLLRATE_K = MC_PITCHRATE_K = 0.3 (0.56
+# shipped). The separation rule alone gives w_p 1.86 rad/s: it rides the tilt limit at the told mass (16 cm RMS, 8 s on
+# the limit) and 30 % lighter (30 cm). Keeping the margins as flown lowers it to 1.23 rad/s: 2.1 / 0.8 / 2.0 cm RMS at
+# 0.7 / 1.0 / 1.3 times the told mass, never on a limit.
+def test_tune_lowers_the_bandwidth_until_the_margins_hold_as_flown_through_a_softer_rate_loop(tmp_path):
+    from offboard.evaluation.agreement import SweepCase, run_case
+    from offboard.tune import REQUIRED_DELAY_MARGIN_S, REQUIRED_MASS_RANGE
+
+    data = yaml.safe_load(description("x500_2kg").read_text())
+    data["vehicle"]["params"].update({"MC_ROLLRATE_K": 0.3, "MC_PITCHRATE_K": 0.3})
+    vehicle = tmp_path / "x500_soft.yaml"
+    vehicle.write_text(yaml.safe_dump(data))
+    rule, _ = tune(description("x500_2kg"), tmp_path / "rule.yaml", "attitude")
+    d, lines = tune(vehicle, tmp_path / "soft.yaml", "attitude")
+    assert d.position_bandwidth_rad_s < 0.8 * rule.position_bandwidth_rad_s
+    flown = check_controller(load_controller_config(tmp_path / "soft.yaml", output="attitude"), "attitude",
+                             control_rate_hz=100.0, loop_delay_s=0.004,
+                             inner_loop=load_vehicle_description(vehicle).inner_loop()).as_flown
+    assert flown is not None and flown.delay_margin_s >= REQUIRED_DELAY_MARGIN_S
+    assert flown.mass_range[0] <= REQUIRED_MASS_RANGE[0] and flown.mass_range[1] >= REQUIRED_MASS_RANGE[1]
+    assert any("through PX4's attitude and rate loops" in line for line in lines)
+    faster = rule.position_bandwidth_rad_s / d.position_bandwidth_rad_s  # the rule's gains on the soft vehicle
+    for mass_factor in (0.7, 1.0, 1.3):
+        ok = run_case(tmp_path / "soft.yaml", vehicle, SweepCase(0, 1.0, mass_factor, 0.0, (2.0, 0.0, 0.0)))
+        print(ok.line())
+        assert ok.predicted_stable and ok.flies and ok.flight["rms_m"] < 0.06
+    bad = run_case(tmp_path / "soft.yaml", vehicle, SweepCase(1, faster, 1.0, 0.0, (2.0, 0.0, 0.0)))
+    print(bad.line())
+    assert not bad.predicted_stable and not bad.flies
