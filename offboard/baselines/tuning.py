@@ -3,8 +3,9 @@
 Each controller's position-loop gains are searched (log scale, within the bounds of ``SPACES``) to minimize the
 mean RMS position error of an offline flight (``offboard.evaluation.flight``, attitude output at 100 Hz) of
 ``TUNING_MISSION`` over ``SCENARIOS`` — the non-ideal default vehicle (``configs/vehicles/default.yaml``: 10 % heavier
-than told, wind with gusts, sensor noise, a 10 ms late estimator) and the same vehicle 20 % heavier than told,
-with twice the noise and a 20 ms estimator delay. A candidate is infeasible (score ``inf``) when any flight fails
+than told, wind with gusts, sensor noise, a 10 ms late estimator) and the same vehicle 20 % lighter and 20 %
+heavier than told, each with its state 60 ms late (the same mismatch on either side for every controller). A
+candidate is infeasible (score ``inf``) when any flight fails
 or when its setpoint is saturated (tilt beyond the service's ``max_tilt_deg`` or thrust beyond its limits) for
 more than ``MAX_SATURATED_FRACTION`` of a flight: a controller is not allowed to buy accuracy by living on its
 limits.
@@ -88,9 +89,10 @@ class TuningScenario:
 SCENARIOS = (
     TuningScenario("default vehicle", {}, 0),
     # The state 60 ms late: an estimator 10 ms late plus a link 20-30 ms late each way (the delay margin the tuned
-    # gains must have to fly ``offboard faults``' delay row).
-    TuningScenario("+20 % mass, 2x noise, 60 ms state delay",
-                   {"mass_error": 0.2, "noise_scale": 2.0, "estimator_delay_s": 0.06}, 1),
+    # gains must have to fly ``offboard faults``' delay row), on a vehicle as much lighter as heavier than told:
+    # every controller is tuned over the same symmetric mismatch.
+    TuningScenario("-20 % mass, 60 ms state delay", {"mass_error": -0.2, "estimator_delay_s": 0.06}, 1),
+    TuningScenario("+20 % mass, 60 ms state delay", {"mass_error": 0.2, "estimator_delay_s": 0.06}, 2),
 )
 
 

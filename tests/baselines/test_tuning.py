@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from offboard.baselines import NabGains, Se3Gains, load_gains
-from offboard.baselines.tuning import SPACES, Param, gains_from_values, search, values_from_gains
+from offboard.baselines.tuning import SCENARIOS, SPACES, Param, gains_from_values, search, values_from_gains
 from offboard.control.names import TRACKING_CONTROLLERS
 
 SPACE = (Param("a", 0.1, 10.0), Param("b", 0.1, 10.0))
@@ -82,7 +82,7 @@ def test_the_tuning_command_writes_a_gains_file_with_how_they_were_found(tmp_pat
     assert proc.returncode == 0, proc.stderr
     doc = yaml.safe_load(out.read_text())
     how = doc["tuning"]
-    assert how["budget_evaluations"] == 2 and how["seed"] == 4 and len(how["scenarios"]) == 2
+    assert how["budget_evaluations"] == 2 and how["seed"] == 4 and len(how["scenarios"]) == len(SCENARIOS)
     assert "--budget 2" in how["command"]
     entry = doc["controllers"]["se3-integral"]
     assert entry["evaluations"] == 2 and entry["score"] <= entry["start_score"]
@@ -129,7 +129,7 @@ def test_the_search_never_evaluates_an_inadmissible_point():
 
 
 def test_gains_the_controller_refuses_score_infinity_on_every_scenario():
-    from offboard.baselines.tuning import SCENARIOS, evaluate_gains
+    from offboard.baselines.tuning import evaluate_gains
 
     score, per = evaluate_gains("nab", NabGains(3.0, 2.0, 0.5))  # K_r1 - m Lambda1 < 0: Theorem 1 fails
     assert score == math.inf and set(per) == {s.name for s in SCENARIOS}

@@ -18,8 +18,10 @@ from offboard.analysis import (
     attitude_loop_poles,
     attitude_output_poles,
     check_controller,
+    nominal_plant,
     position_loop_poles,
     sampled_attitude_output,
+    sampled_torque_output,
     torque_output_poles,
 )
 from offboard.config import controller_inertia, load_config, load_controller_config, theorem1_margins
@@ -149,6 +151,24 @@ def test_sampled_fast_and_on_time_the_loop_is_the_continuous_one():
     assert loop.stable
     assert loop.slowest_rad_s.real == pytest.approx(slowest.real, rel=0.02)
     assert abs(loop.slowest_rad_s.imag) == pytest.approx(abs(slowest.imag), rel=0.02)
+
+
+def test_sampled_fast_and_on_time_the_torque_loop_is_the_continuous_one():
+    ctrl = load_controller_config(PAPER_YAML)
+    slowest = torque_output_poles(ctrl.law, nominal_plant(ctrl))[0][0]
+    loop = sampled_torque_output(ctrl.law, nominal_plant(ctrl), 2000.0, 0.0)
+    assert loop.slowest_rad_s.real == pytest.approx(slowest.real, rel=0.05)
+    assert abs(loop.slowest_rad_s.imag) == pytest.approx(abs(slowest.imag), rel=0.02)
+
+
+# Measured: Section V's gains with Lambda1 = Lambda2 = 0.9 / 1.05 fly the paper's plant at 100 Hz (4 ms late) and
+# diverge (the emulator, figure-eight); continuous, both are stable (-0.31 and -0.18 1/s); sampled, 0.9988 and 1.0001.
+def test_the_torque_output_as_flown_is_unstable_where_the_continuous_loop_is_not():
+    ctrl = load_controller_config(PAPER_YAML)
+    for lam, flies in ((0.9, True), (1.05, False)):
+        law = ctrl.law._replace(lambda1=np.eye(3) * lam, lambda2=np.eye(3) * lam)
+        assert torque_output_poles(law, nominal_plant(ctrl))[0][0].real < 0.0
+        assert sampled_torque_output(law, nominal_plant(ctrl), 100.0, 0.004).stable is flies
 
 
 def test_the_delay_margin_is_what_the_delay_leaves_of_it():

@@ -283,3 +283,13 @@ def test_tune_lowers_the_bandwidth_until_the_margins_hold_as_flown_through_a_sof
     bad = run_case(tmp_path / "soft.yaml", vehicle, SweepCase(1, faster, 1.0, 0.0, (2.0, 0.0, 0.0)))
     print(bad.line())
     assert not bad.predicted_stable and not bad.flies
+
+
+def test_the_shipped_tuned_file_is_what_tune_writes_for_its_vehicle(tmp_path):
+    shipped = ROOT / "configs" / "controllers" / "default.yaml"
+    p = subprocess.run([str(Path(sys.executable).with_name("offboard")), "tune", "configs/vehicles/default.yaml",
+                        "--out", tmp_path / "default.yaml"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "default.yaml").read_text() == shipped.read_text(), (
+        "configs/controllers/default.yaml is stale: rerun `offboard tune configs/vehicles/default.yaml --out "
+        "configs/controllers/default.yaml`")

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from offboard.baselines.tuning import SCENARIOS
+
 MISSION = "reference:\n  type: hover\n  start_m: [0.0, 0.0, 3.0]\n"
 GAINS = "controllers:\n  se3:\n    gains: {k_x_1_s2: [6, 6, 8], k_v_1_s: [4, 4, 5]}\n"
 
@@ -23,7 +25,7 @@ def test_the_table_has_a_row_per_mission_and_vehicle_and_a_column_per_controller
     lines = proc.stdout.strip().splitlines()
     assert lines[0] == "| mission | vehicle | se3 default | se3 tuned |"
     rows = [line.split(" | ") for line in lines[2:]]
-    assert len(rows) == 3 and all(r[0] == "| hover" for r in rows)
+    assert len(rows) == len(SCENARIOS) + 1 and all(r[0] == "| hover" for r in rows)  # and a day in wind
     for r in rows:  # RMS in metres, a few centimetres in hover
         assert all(0.0 < float(c.strip(" |")) < 0.5 for c in r[2:])
 

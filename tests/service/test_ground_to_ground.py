@@ -40,11 +40,12 @@ def _demo(tmp_path: Path, *flags: str) -> tuple[dict, str]:
     return json.loads((out / "metrics.json").read_text()), proc.stdout
 
 
-def test_demo_flies_the_paper_trajectory_ground_to_ground_within_2_cm_never_tilted_on_the_ground(tmp_path) -> None:
+def test_demo_flies_the_paper_trajectory_ground_to_ground_within_5_cm_never_tilted_on_the_ground(tmp_path) -> None:
     m, out = _demo(tmp_path)
     true = m["true"]
-    # measured (the default non-ideal vehicle): 1.3 cm RMS, at most 4.3 cm, from lift-off to touchdown
-    assert m["ok"] and true["flight"]["rms_m"] <= 0.02 and true["flight"]["max_error_m"] <= 0.10, true
+    # measured (the default non-ideal vehicle, the gains tuned 20 % lighter and heavier than told): 2.2 cm RMS, at
+    # most 7.6 cm, from lift-off to touchdown
+    assert m["ok"] and true["flight"]["rms_m"] <= 0.05 and true["flight"]["max_error_m"] <= 0.20, true
     assert true["mission"]["samples"] > 0.5 * true["flight"]["samples"]
     assert true["takeoff"]["samples"] > 0 and true["landing"]["samples"] > 0
     assert true["ground_setpoint_tilt_max_deg"] <= 2.0  # level before lift-off (measured 0.00°)
