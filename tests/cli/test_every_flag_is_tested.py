@@ -21,6 +21,7 @@ CLOCK = "tests/sim/test_clock.py::"
 CHECK = "tests/core/test_check.py::"
 TUNE = "tests/core/test_tune.py::"
 CAMPAIGN = "tests/campaigns/test_campaign_cli.py::"
+AGREEMENT = "tests/campaigns/test_check_agreement.py::"
 GCS = CLOCK + "test_sim_cli_opens_the_ground_station_link_from_the_config_or_the_flag_and_no_gcs_disables_it"
 MISSION_FLIGHTS = "tests/references/test_mission_flights.py::"
 MISSIONS_CLI = "tests/references/test_missions_cli.py::"
@@ -102,6 +103,10 @@ FLAG_TESTS: dict[str, str] = {
     "check --inner-bandwidth": CHECK + "test_check_with_a_slow_inner_loop_exits_1_naming_the_unstable_pole",
     "check --vehicle": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",
     "check --link-delay-ms": CHECK + "test_check_vehicle_reports_the_loop_as_flown_and_fails_it_when_too_late",
+    "check --sweep": AGREEMENT + "test_offboard_check_sweep_prints_each_case_and_the_agreement",
+    "check --seed": AGREEMENT + "test_offboard_check_sweep_prints_each_case_and_the_agreement",
+    "check --workers": AGREEMENT + "test_offboard_check_sweep_prints_each_case_and_the_agreement",
+    "check --min-agreement": AGREEMENT + "test_offboard_check_sweep_prints_each_case_and_the_agreement",
     # offboard tune
     "tune --help": TUNE + "test_tune_help_names_the_vehicle_and_its_options",
     "tune VEHICLE": TUNE + "test_offboard_tune_writes_a_config_offboard_check_accepts",
