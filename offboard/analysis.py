@@ -559,7 +559,6 @@ def sampled_attitude_output(law: LawParams, inner: InnerLoop, rate_hz: float, de
     m, g = law.mass_kg, law.gravity_m_s2
     coords = _Coordinates(law, range(9), (True, False), (_learns(law.gain1), False), False)
     n_p, n = 9, coords.E.shape[1]  # the states the law sees (ζ, ζ̇, η); the loop's coordinates
-    n_c = n - n_p
     # the equilibrium: the integral holds the weight the told mass leaves out
     xz0 = np.zeros(coords.E.shape[0])
     xz0[STATE_SIZE + o_i1 : STATE_SIZE + o_i1 + 3] = np.linalg.solve(
@@ -570,15 +569,7 @@ def sampled_attitude_output(law: LawParams, inner: InnerLoop, rate_hz: float, de
         return setpoint, (coords.P @ d)[n_p:]
 
     u0 = law_at(np.zeros(n))[0][0]
-    h = _H
-    G = np.empty((3, n))  # setpoint (u, θ_d, φ_d) per state
-    K = np.empty((n_c, n))  # controller state derivative per state
-    for j in range(n):
-        e = np.zeros(n)
-        e[j] = h
-        (vp, cp), (vm, cm) = law_at(e), law_at(-e)
-        G[:, j] = (vp - vm) / (2.0 * h)
-        K[:, j] = (cp - cm) / (2.0 * h)
+    G, K = _law_jacobians(law_at, n)  # setpoint (u, θ_d, φ_d) and controller state derivative per state
     A, B = _flown_plant(inner, u0, mass_factor * m, g)
     eig = _sampled_eigenvalues(A, B, G, K, n_p, rate_hz, delay_s)
     # the continuous loop's neutral directions (an integral and a network output sharing a force) stay at 1; they
@@ -602,7 +593,6 @@ def sampled_torque_output(law: LawParams, plant: PaperPlantParams, rate_hz: floa
                           law.mode == MODE_PAPER and law.rate_source == RATE_COMMAND_FILTER,
                           law.mode == MODE_PAPER and law.rate_source == RATE_OBSERVER)
     n_p, n = STATE_SIZE, coords.E.shape[1]
-    n_c = n - n_p
     flown = plant._replace(mass_kg=float(plant.mass_kg) * mass_factor)
     xz0 = np.zeros(coords.E.shape[0])
     xz0[STATE_SIZE + o_i1 : STATE_SIZE + o_i1 + 3] = np.linalg.solve(
@@ -622,14 +612,7 @@ def sampled_torque_output(law: LawParams, plant: PaperPlantParams, rate_hz: floa
         return np.concatenate(([out[OUT_U]], out[OUT_TAU : OUT_TAU + 3])), (coords.P @ d)[n_p:]
 
     v0 = law_at(np.zeros(n))[0]
-    G = np.empty((4, n))
-    K = np.empty((n_c, n))
-    for j in range(n):
-        e = np.zeros(n)
-        e[j] = _H
-        (vp, cp), (vm, cm) = law_at(e), law_at(-e)
-        G[:, j] = (vp - vm) / (2.0 * _H)
-        K[:, j] = (cp - cm) / (2.0 * _H)
+    G, K = _law_jacobians(law_at, n)  # thrust and torques, and controller state derivative, per state
     A = np.empty((n_p, n_p))
     B = np.empty((n_p, 4))
     x0 = np.zeros(n_p)
@@ -716,6 +699,22 @@ def _sampled_eigenvalues(A: np.ndarray, B: np.ndarray, G: np.ndarray, K: np.ndar
     for k in range(1, steps + 1):
         M[y_cols(k), y_cols(k - 1)] += np.eye(n_p)
     return np.linalg.eigvals(M)
+
+
+def _law_jacobians(law_at: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+                   n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences at zero of ``law_at(s) -> (output, controller state derivative)`` over ``n``
+    coordinates: ``(G, K)``, one column per coordinate."""
+    v0, c0 = law_at(np.zeros(n))
+    G = np.empty((v0.shape[0], n))
+    K = np.empty((c0.shape[0], n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = _H
+        (vp, cp), (vm, cm) = law_at(e), law_at(-e)
+        G[:, j] = (vp - vm) / (2.0 * _H)
+        K[:, j] = (cp - cm) / (2.0 * _H)
+    return G, K
 
 
 _ANY_BANDWIDTH_RAD_S = 5.0

@@ -51,8 +51,8 @@ def test_check_as_flown_predicts_a_flight_on_either_side_of_the_boundary(micro_g
 
 def test_offboard_check_sweep_prints_each_case_and_the_agreement(micro_gains):
     p = subprocess.run([str(OFFBOARD), "check", micro_gains, "--vehicle", VEHICLES / "micro_30g.yaml", "--sweep", "4",
-                        "--seed", "2", "--workers", "2", "--min-agreement", "0.75"], capture_output=True, text=True, timeout=600,
-                       stdin=subprocess.DEVNULL)
+                        "--seed", "2", "--workers", "2", "--min-agreement", "0.75"], capture_output=True, text=True,
+                       timeout=600, stdin=subprocess.DEVNULL)
     assert p.returncode == 0, p.stdout + p.stderr
     lines = p.stdout.splitlines()
     assert sum(line.strip().startswith("case ") for line in lines) == 4
