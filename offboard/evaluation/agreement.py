@@ -147,6 +147,16 @@ def _true_mass_kg(vehicle: SimConfig) -> float:
     return float(plant.rigid_body.mass_kg if plant.model == "rigid_body" else plant.paper.mass_kg)
 
 
+def _mass_factor(vehicle: SimConfig, law: LawParams, case: SweepCase) -> float:
+    """The vehicle's mass over the mass its thrust is scaled for: with attitude output the service scales the law's
+    thrust by the hover thrust the vehicle publishes for its told mass (``plant.told``), so the law's own mass
+    cancels; with torque output the thrust is in newtons, for the law's mass."""
+    true_kg = _true_mass_kg(vehicle) * case.mass_factor
+    if _output_of(vehicle) == "attitude":
+        return true_kg / float(vehicle.plant.nominal.mass_kg)
+    return true_kg / float(law.mass_kg)
+
+
 def flown_loop(ctrl: ControllerConfig, vehicle: SimConfig, law: LawParams | None = None) -> FlownLoop:
     """The loop check predicts ``vehicle``'s flight with: its own attitude loop (attitude output) or its paper
     plant at the told mass (torque output), at its control rate."""
@@ -181,9 +191,8 @@ def run_case(config: str | Path, vehicle_path: str | Path, case: SweepCase,
     ctrl = load_controller_config(config, output=output, check_theorem=False)
     law = scaled_position_loop(ctrl.law, case.scale)
     d = description_from_vehicle(vehicle)
-    told_kg = float(ctrl.law.mass_kg)
     delay_s = d.state_delay_s + case.extra_delay_s + DEFAULT_LINK_DELAY_S
-    loop = flown_loop(ctrl, vehicle, law).at(delay_s, _true_mass_kg(vehicle) * case.mass_factor / told_kg)
+    loop = flown_loop(ctrl, vehicle, law).at(delay_s, _mass_factor(vehicle, law, case))
     reference = load_mission(mission)[0]
     svc = load_service_config(DEFAULT_SERVICE_CONFIG).with_overrides(vehicle=service_vehicle(vehicle))
     flight: FlightMetrics = fly(NeuroAdaptiveBackstepping(law, reference), reference, sim_config=vehicle_path,
