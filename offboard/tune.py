@@ -75,6 +75,7 @@ DELAY_WEIGHT = 1.5
 REQUIRED_MASS_RANGE = (0.7, 1.3)
 REQUIRED_DELAY_MARGIN_S = 0.02
 MARGIN_STEP = 0.95
+MAX_MARGIN_STEPS = 60  # 0.95^60: below 5 % of the rule's ω_p tune gives up (the vehicle's loops leave no margin)
 DELAY_FACTOR = 4.0  # torque output: ω_a = 1 / (this · (τ_m + 1/f_c)), the motor lag and one control period
 ENVELOPE_MAX_TILT_RAD = 0.7  # Theorem 1's attitude envelope in the written config (40°; the service flies ≤ 35°)
 THEOREM1_RAISE = 1.1  # where Theorem 1 needs a larger K_r2, raise it to this times the smallest sufficient one
@@ -331,6 +332,11 @@ def tune(vehicle_path: str | Path, out_path: str | Path, output: str = "attitude
                                   inner_loop=v.inner_loop() if output == "attitude" else None)
         if output != "attitude" or chosen or keeps_margins(report):
             break
+        if d.position_bandwidth_rad_s < rule_w_p * MARGIN_STEP**MAX_MARGIN_STEPS:
+            flown = report.as_flown.line() if report.as_flown else ""
+            raise BandwidthError(f"{vehicle_path}: no position bandwidth down to {d.position_bandwidth_rad_s:.3g} "
+                                 f"rad/s keeps the margins as flown ({flown}); check the vehicle's attitude and rate "
+                                 "loop parameters, or give --bandwidth")
         w_p = d.position_bandwidth_rad_s * MARGIN_STEP
     if not report.ok:
         raise RuntimeError(f"the tuned config {out} fails its check: {report.verdict()}")
