@@ -33,7 +33,7 @@ def _spec(tmp_path: Path, gains: Path | None, name: str):
 
 
 @pytest.mark.xfail(strict=True, reason="known: with the tuned MPC_* gains the link flight and the offline one differ "
-                   "by 9 % (RMS 1.95 against 2.13 cm; with PX4's defaults they agree within 2 %): the two paths "
+                   "by 9 % (RMS 1.93 against 2.12 cm; with PX4's defaults they agree within 2 %): the two paths "
                    "still differ for px4-position with gains set over PARAM_SET")
 def test_campaign_px4_position_runs_fly_the_gains_files_gains_offline_and_over_the_link(tmp_path: Path) -> None:
     tuned_spec = _spec(tmp_path, REPO / "configs" / "baselines" / "gains.yaml", "tuned")
