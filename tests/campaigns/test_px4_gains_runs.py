@@ -48,7 +48,7 @@ def test_campaign_px4_position_runs_fly_the_gains_files_gains_offline_and_over_t
                               start_offset_m(run.factors, run.seed))
     print(f"px4-position: tuned offline {offline['rms_m'] * 100:.2f} cm, over the link "
           f"{over_link['rms_m'] * 100:.2f} cm; PX4's defaults offline {own['rms_m'] * 100:.2f} cm")
-    # measured: 2.13 cm offline, 1.95 cm over the link with the tuned gains; 8.03 cm with PX4's defaults
+    # measured: 2.12 cm offline, 1.93 cm over the link with the tuned gains; 8.03 cm with PX4's defaults
     assert offline["ok"] and over_link["ok"] and own["ok"], (offline["failure"], over_link["failure"])
     assert over_link["rms_m"] == pytest.approx(offline["rms_m"], rel=0.05)
     assert own["rms_m"] > 1.5 * offline["rms_m"]
