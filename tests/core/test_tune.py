@@ -225,8 +225,9 @@ def test_offboard_run_flies_the_tuned_30_g_vehicle_against_offboard_sim_within_2
 
 
 # Measured (figure-eight, 2 m/s wind, the state 40 ms late, tune's w_p 1.34 rad/s): 30 % lighter than told, the law
-# 1.71 cm RMS, max tilt 5.5 deg, never saturated, SE(3)+I with the shipped gains 11.95 cm on its tilt limit;
-# told the true mass 0.69 against 0.70 cm; 30 % heavier 1.64 against 3.70 cm. At ω_i / 3 (before the margins took
+# 1.71 cm RMS, max tilt 5.5 deg, never saturated, SE(3)+I with the shipped gains 3.54 cm (11.95 cm on its tilt limit
+# with the gains tuned on a heavier vehicle only); told the true mass 0.69 against 0.78 cm; 30 % heavier 1.64
+# against 3.76 cm. At ω_i / 3 (before the margins took
 # the delay and a lighter vehicle into account) the law rode the tilt limit 30 % lighter: 16 cm RMS, 19.5 s saturated.
 def test_the_2_kg_vehicle_with_the_state_40_ms_late_flies_tunes_gains_off_the_tilt_limit(tmp_path):
     data = yaml.safe_load(description("x500_2kg").read_text())
