@@ -19,6 +19,8 @@ def _handle(args: argparse.Namespace) -> int:
     from offboard.errors import UserError
     from offboard.vehicles import DEFAULT_CONTROL_RATE_HZ
 
+    if args.sweep is not None:
+        _sweep_args(args)
     bandwidth = args.inner_bandwidth
     if bandwidth is not None:
         if not (math.isfinite(bandwidth) and bandwidth > 0.0):
@@ -65,9 +67,9 @@ def _handle(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _sweep(args: argparse.Namespace) -> int:
+def _sweep_args(args: argparse.Namespace) -> None:
+    """Refuse sweep options that cannot go together, before anything is printed or flown."""
     from offboard.errors import UserError
-    from offboard.evaluation.agreement import agreement, draw_cases, run_sweep, summary, wind_applies
 
     if args.vehicle is None:
         raise UserError("--sweep flies the vehicle of --vehicle: give one")
@@ -76,6 +78,11 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.link_delay_ms is not None or args.output is not None:
         raise UserError("--sweep flies the output the vehicle takes with the emulator's link delay: leave out "
                         "--output and --link-delay-ms")
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from offboard.evaluation.agreement import agreement, draw_cases, run_sweep, summary, wind_applies
+
     cases = draw_cases(args.sweep, args.seed, wind=wind_applies(args.vehicle))
     print(f"sweep: {len(cases)} cases from seed {args.seed}, each predicted as flown and flown offline on "
           f"{args.vehicle}")

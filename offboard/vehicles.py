@@ -116,8 +116,8 @@ def attitude_loop(vehicle: SimConfig) -> InnerLoop | None:
     unit = normalized_mix(plant.mixer.effectiveness())[1][:3]
     inertia = np.diag(np.asarray(rb.inertia_kg_m2, dtype=float))
     return px4_attitude_cascade(att.p, rate.p, rate.i, rate.d, rate.ff, unit, inertia, rb.motor_time_constant_s,
-                                np.broadcast_to(np.asarray(rb.drag_angular_nm_s, dtype=float), (3,)),
-                                DGYRO_CUTOFF_HZ, plant.dt_s, name=f"PX4's attitude and rate loops of {vehicle.name}")
+                                rb.drag_angular_nm_s, DGYRO_CUTOFF_HZ, plant.dt_s,
+                                name=f"PX4's attitude and rate loops of {vehicle.name}")
 
 
 def description_from_vehicle(vehicle: SimConfig) -> VehicleDescription:

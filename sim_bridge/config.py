@@ -19,6 +19,7 @@ from offboard.dynamics import ground, paper_plant, rigid_body
 from offboard.dynamics.plant_params import read_paper_plant
 from offboard.px4.params import ParamStore
 from sim_bridge import wire
+from sim_bridge.control import AXES
 from sim_bridge.estimator import EstimatorConfig
 from sim_bridge.mixer import QuadXGeometry
 from sim_bridge.params import default_specs
@@ -464,7 +465,7 @@ _RATE_RESPONSE = {"P": 18.0, "I": 8.0, "D": 0.05}
 def _rate_gains_without_mixer(plant: PlantConfig) -> dict[str, float]:
     inertia = np.diag(np.asarray(plant.nominal.inertia_kg_m2, float))
     out: dict[str, float] = {}
-    for k, axis in enumerate(("ROLL", "PITCH", "YAW")):
+    for k, axis in enumerate(AXES):
         scale = float(inertia[k] / plant.limits.max_torque_nm[k])
         for term, response in _RATE_RESPONSE.items():
             out[f"MC_{axis}RATE_{term}"] = min(response * scale, 20.0 if term != "D" else 1.0)
